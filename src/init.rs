@@ -1,0 +1,278 @@
+//! Initial configurations (`docs/model.md` section 4): random non-overlapping circles, or the
+//! frame of a previous run.
+
+use std::path::{Path, PathBuf};
+
+use arrow_array::{Array, Float64Array, Int32Array, Int64Array, RecordBatch};
+use rand::{Rng, RngExt};
+
+use crate::output::read_table;
+
+/// Bead positions and polarities of every cell, before the ECS world exists.
+#[derive(Clone, Debug, Default)]
+pub struct Configuration {
+    /// Bead x, ring by ring.
+    pub x: Vec<f64>,
+    /// Bead y.
+    pub y: Vec<f64>,
+    /// Prefix offsets of the rings (`cells + 1` entries).
+    pub ring_start: Vec<u32>,
+    /// Polarity angle of every cell.
+    pub theta: Vec<f64>,
+}
+
+/// Why a configuration could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum InitError {
+    /// Random placement gave up.
+    #[error(
+        "could place only {placed} of {requested} cells (centres at least {min_distance} apart in a {side} x {side} box) after {attempts} attempts: the box is too crowded for random placement; use fewer or smaller cells, a smaller gap or a larger box"
+    )]
+    Crowded {
+        /// Cells placed.
+        placed: usize,
+        /// Cells asked for.
+        requested: usize,
+        /// Minimum centre distance.
+        min_distance: f64,
+        /// Box side.
+        side: f64,
+        /// Attempts made.
+        attempts: u64,
+    },
+    /// A previous run could not be loaded.
+    #[error("cells.run `{run}`: {message}")]
+    FromRun {
+        /// The run directory.
+        run: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// Places `count` circles of radius `radius`, centres at least `2 radius + gap` apart (minimum
+/// image), `beads` beads each, evenly spaced counter-clockwise, angular jitter `jitter` times the
+/// spacing. Polarity angles are uniform. Cells are numbered in strips of rows so that cells close
+/// in index are close in space.
+///
+/// # Errors
+/// [`InitError::Crowded`] when the cells cannot all be placed.
+pub fn random_circles<R: Rng>(
+    rng: &mut R,
+    side: f64,
+    count: usize,
+    beads: usize,
+    radius: f64,
+    gap: f64,
+    jitter: f64,
+) -> Result<Configuration, InitError> {
+    let min_d = 2.0 * radius + gap;
+    let bins = ((side / min_d).floor() as usize).max(1);
+    let width = side / bins as f64;
+    let mut grid: Vec<Vec<usize>> = vec![Vec::new(); bins * bins];
+    let mut centres: Vec<(f64, f64)> = Vec::with_capacity(count);
+    let max_attempts = 2_000_000u64.max(2000 * count as u64);
+    let mut attempts = 0u64;
+    let bin = |v: f64| ((v / width) as usize).min(bins - 1);
+    while centres.len() < count {
+        if attempts >= max_attempts {
+            return Err(InitError::Crowded {
+                placed: centres.len(),
+                requested: count,
+                min_distance: min_d,
+                side,
+                attempts,
+            });
+        }
+        attempts += 1;
+        let cx = rng.random::<f64>() * side;
+        let cy = rng.random::<f64>() * side;
+        let (bx, by) = (bin(cx) as isize, bin(cy) as isize);
+        let n = bins as isize;
+        let mut ok = true;
+        'scan: for oy in -1..=1 {
+            for ox in -1..=1 {
+                let b = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as usize;
+                for &k in &grid[b] {
+                    let (mut dx, mut dy) = (centres[k].0 - cx, centres[k].1 - cy);
+                    dx -= side * (dx / side).round();
+                    dy -= side * (dy / side).round();
+                    if dx * dx + dy * dy < min_d * min_d {
+                        ok = false;
+                        break 'scan;
+                    }
+                }
+            }
+        }
+        if bins < 3 {
+            // The 3x3 stencil does not cover every image with fewer than 3 bins: check all.
+            ok = centres.iter().all(|&(x, y)| {
+                let (mut dx, mut dy) = (x - cx, y - cy);
+                dx -= side * (dx / side).round();
+                dy -= side * (dy / side).round();
+                dx * dx + dy * dy >= min_d * min_d
+            });
+        }
+        if ok {
+            grid[bin(cy) * bins + bin(cx)].push(centres.len());
+            centres.push((cx, cy));
+        }
+    }
+    // Number cells by strips of rows (boustrophedon) for memory locality.
+    let strip = (2.0 * radius).max(side / 4096.0);
+    let key = |c: &(f64, f64)| {
+        let row = (c.1 / strip) as i64;
+        let along = if row % 2 == 0 { c.0 } else { side - c.0 };
+        (row, along)
+    };
+    centres.sort_by(|a, b| {
+        let (ka, kb) = (key(a), key(b));
+        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
+    });
+    let mut conf = Configuration {
+        ring_start: vec![0],
+        ..Configuration::default()
+    };
+    let spacing = std::f64::consts::TAU / beads as f64;
+    for &(cx, cy) in &centres {
+        for k in 0..beads {
+            let mut phi = spacing * k as f64;
+            if jitter > 0.0 {
+                phi += jitter * spacing * (2.0 * rng.random::<f64>() - 1.0);
+            }
+            conf.x.push(cx + radius * phi.cos());
+            conf.y.push(cy + radius * phi.sin());
+        }
+        conf.ring_start.push(conf.x.len() as u32);
+        conf.theta.push(rng.random::<f64>() * std::f64::consts::TAU);
+    }
+    Ok(conf)
+}
+
+fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+    b.column_by_name(name)
+        .ok_or_else(|| format!("column `{name}` is missing"))?
+        .as_any()
+        .downcast_ref::<T>()
+        .ok_or_else(|| format!("column `{name}` has an unexpected type"))
+}
+
+/// Loads the frame at `step` (the last frame when `None`) of the run in `run`, with the
+/// polarities of its per-cell table at that step (random when the table lacks that step).
+///
+/// # Errors
+/// [`InitError::FromRun`] when the run has no frames, lacks the step, or its rings are broken.
+pub fn from_run<R: Rng>(
+    rng: &mut R,
+    run: &Path,
+    step: Option<u64>,
+) -> Result<Configuration, InitError> {
+    let fail = |message: String| InitError::FromRun {
+        run: run.to_path_buf(),
+        message,
+    };
+    let frames = read_table(&run.join("frames")).map_err(|e| fail(e.to_string()))?;
+    let mut last = None::<i64>;
+    for b in &frames {
+        let s = column::<Int64Array>(b, "step").map_err(fail)?;
+        if let Some(m) = arrow_arith_max(s) {
+            last = Some(last.map_or(m, |l: i64| l.max(m)));
+        }
+    }
+    let Some(last) = last else {
+        return Err(fail("the run has no frames".into()));
+    };
+    let want = step.map_or(last, |s| s as i64);
+    let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
+    for b in &frames {
+        let s = column::<Int64Array>(b, "step").map_err(fail)?;
+        let c = column::<Int32Array>(b, "cell").map_err(fail)?;
+        let k = column::<Int32Array>(b, "bead").map_err(fail)?;
+        let x = b
+            .column_by_name("x")
+            .ok_or_else(|| fail("column `x` is missing".into()))?;
+        let y = b
+            .column_by_name("y")
+            .ok_or_else(|| fail("column `y` is missing".into()))?;
+        let x = arrow_cast_f64(x.as_ref()).map_err(fail)?;
+        let y = arrow_cast_f64(y.as_ref()).map_err(fail)?;
+        for r in 0..b.num_rows() {
+            if s.value(r) == want {
+                rows.push((c.value(r), k.value(r), x[r], y[r]));
+            }
+        }
+    }
+    if rows.is_empty() {
+        return Err(fail(format!(
+            "no frame at step {want} (the last frame is at step {last})"
+        )));
+    }
+    rows.sort_by_key(|r| (r.0, r.1));
+    let mut conf = Configuration {
+        ring_start: vec![0],
+        ..Configuration::default()
+    };
+    let mut expected_cell = 0;
+    let mut i = 0;
+    while i < rows.len() {
+        let cell = rows[i].0;
+        if cell != expected_cell {
+            return Err(fail(format!(
+                "frame at step {want}: cell {expected_cell} is missing"
+            )));
+        }
+        let mut k = 0;
+        while i < rows.len() && rows[i].0 == cell {
+            if rows[i].1 != k {
+                return Err(fail(format!(
+                    "frame at step {want}: cell {cell} lacks bead {k}"
+                )));
+            }
+            conf.x.push(rows[i].2);
+            conf.y.push(rows[i].3);
+            k += 1;
+            i += 1;
+        }
+        if k < 3 {
+            return Err(fail(format!("cell {cell} has {k} beads; a ring needs 3")));
+        }
+        conf.ring_start.push(conf.x.len() as u32);
+        expected_cell += 1;
+    }
+    let cells = conf.ring_start.len() - 1;
+    conf.theta = (0..cells)
+        .map(|_| rng.random::<f64>() * std::f64::consts::TAU)
+        .collect();
+    if let Ok(table) = read_table(&run.join("cells")) {
+        for b in &table {
+            let (Ok(s), Ok(c), Ok(p)) = (
+                column::<Int64Array>(b, "step"),
+                column::<Int32Array>(b, "cell"),
+                column::<Float64Array>(b, "polarity"),
+            ) else {
+                continue;
+            };
+            for r in 0..b.num_rows() {
+                let a = c.value(r) as usize;
+                if s.value(r) == want && a < cells {
+                    conf.theta[a] = p.value(r);
+                }
+            }
+        }
+    }
+    Ok(conf)
+}
+
+fn arrow_arith_max(a: &Int64Array) -> Option<i64> {
+    a.values().iter().copied().max()
+}
+
+fn arrow_cast_f64(a: &dyn Array) -> Result<Vec<f64>, String> {
+    if let Some(f) = a.as_any().downcast_ref::<Float64Array>() {
+        return Ok(f.values().to_vec());
+    }
+    if let Some(f) = a.as_any().downcast_ref::<arrow_array::Float32Array>() {
+        return Ok(f.values().iter().map(|&v| f64::from(v)).collect());
+    }
+    Err("coordinates must be float64 or float32".into())
+}

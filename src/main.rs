@@ -1,0 +1,273 @@
+//! The `tissue-ecs` command line: `scene` runs a scene, `check` validates one.
+
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+
+use tissue_ecs::params::{Severity, stability};
+use tissue_ecs::scene::{CellsSpec, LoadedScene};
+use tissue_ecs::sim::{Progress, RunMeta, Simulation, Status};
+
+#[derive(Parser)]
+#[command(
+    name = "tissue-ecs",
+    version,
+    about = "Bead-spring simulations of active tissue monolayers"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scene (RON) and write its tables (Parquet) into a run directory.
+    Scene(SceneArgs),
+    /// Validate a scene without running it and print its derived quantities.
+    Check(CheckArgs),
+}
+
+#[derive(Args)]
+struct SceneArgs {
+    /// The scene file.
+    file: PathBuf,
+    /// Run directory (default: runs/<scene name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override a scene field, e.g. `--set params.k_adh=30 --set stages[1].steps=1000`.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    sets: Vec<String>,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Replace a run already in the output directory.
+    #[arg(long)]
+    overwrite: bool,
+}
+
+#[derive(Args)]
+struct CheckArgs {
+    /// The scene file.
+    file: PathBuf,
+    /// Override a scene field, as for `scene`.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    sets: Vec<String>,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Scene(a) => run_scene(&a),
+        Command::Check(a) => check(&a),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn verdict(s: Severity) -> &'static str {
+    match s {
+        Severity::Ok => "ok",
+        Severity::Warning => "WARNING",
+        Severity::Error => "ERROR",
+    }
+}
+
+/// Prints the derived quantities; returns whether any check is an error.
+fn print_check(scene: &LoadedScene) -> bool {
+    let p = &scene.params;
+    let s = &scene.scene;
+    println!("scene {}", scene.file.display());
+    match &s.cells {
+        CellsSpec::Random { count, beads, .. } => {
+            println!(
+                "  cells: {count} random circles x {beads} beads, box {}",
+                s.domain.side()
+            );
+        }
+        CellsSpec::FromRun { run, step } => println!(
+            "  cells: from run {run} at {}, box {}",
+            step.map_or("the last frame".to_string(), |s| format!("step {s}")),
+            s.domain.side()
+        ),
+    }
+    let steps: u64 = s.stages.iter().map(|x| x.steps()).sum();
+    let plan: Vec<String> = s
+        .stages
+        .iter()
+        .map(|x| format!("{} {}", x.name(), x.steps()))
+        .collect();
+    println!("  stages: {} ({steps} steps)", plan.join(", "));
+    println!(
+        "  parameters: K_s {} l0 {} P {} K_adh {} K_rep {} rc_adh {} rc_rep {} c {} F_mot {} D_r {} dt {}",
+        p.k_s, p.l0, p.pressure, p.k_adh, p.k_rep, p.rc_adh, p.rc_rep, p.drag, p.f_mot, p.d_r, p.dt
+    );
+    println!("dimensionless groups (length l0, time c/K_s):");
+    println!("  P~     = P / K_s           = {:.6}", p.p_tilde());
+    println!("  K_adh~ = K_adh / K_s       = {:.6e}", p.k_adh_tilde());
+    println!("  v0~    = F_mot / (K_s l0)  = {:.6e}", p.v0_tilde());
+    println!("  D_r~   = D_r c / K_s       = {:.6e}", p.d_r_tilde());
+    println!("derived:");
+    println!(
+        "  v0 = F_mot / c = {:.6}, D0 = v0^2 / (2 D_r) = {:.6}",
+        p.v0(),
+        p.d0()
+    );
+    if let CellsSpec::Random { beads, .. } = &s.cells {
+        let l = p.isolated_bond_length(*beads);
+        println!(
+            "  isolated-cell bond length l0 (1 + P / (2 K_s tan(pi/M))) = {l:.6} (radius {:.4})",
+            l / (2.0 * (std::f64::consts::PI / f64::from(*beads)).sin())
+        );
+    }
+    println!("stability of the explicit Euler step:");
+    let mut error = false;
+    for r in stability(p) {
+        println!(
+            "  {:<20} = {:>10.4}  {:<7}  {}",
+            r.name,
+            r.value,
+            verdict(r.severity),
+            r.note
+        );
+        error |= r.severity == Severity::Error;
+    }
+    error
+}
+
+fn check(a: &CheckArgs) -> Result<ExitCode> {
+    let scene = LoadedScene::from_file(&a.file, &a.sets)?;
+    if print_check(&scene) {
+        eprintln!(
+            "error: {}: the scene is numerically unstable (see ERROR above)",
+            a.file.display()
+        );
+        return Ok(ExitCode::FAILURE);
+    }
+    println!("ok: {} is valid", a.file.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn default_out(file: &Path) -> PathBuf {
+    let stem = file
+        .file_stem()
+        .map_or_else(|| "run".into(), |s| s.to_string_lossy().into_owned());
+    PathBuf::from("runs").join(stem)
+}
+
+fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
+    let scene = LoadedScene::from_file(&a.file, &a.sets)?;
+    for r in stability(&scene.params) {
+        match r.severity {
+            Severity::Ok => {}
+            Severity::Warning => eprintln!(
+                "warning: {}: {} = {:.4}: {}",
+                a.file.display(),
+                r.name,
+                r.value,
+                r.note
+            ),
+            Severity::Error => anyhow::bail!(
+                "{}: {} = {:.4}: {} (run `tissue-ecs check` for all derived quantities)",
+                a.file.display(),
+                r.name,
+                r.value,
+                r.note
+            ),
+        }
+    }
+    let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    anyhow::ensure!(threads >= 1, "--threads must be at least 1");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the worker threads")?;
+    let mut sim = pool.install(|| Simulation::new(&scene, Some(&out), a.overwrite))?;
+    sim.set_meta(RunMeta {
+        command_line: std::env::args().collect(),
+        threads,
+    });
+    let total: u64 = sim.stages().iter().map(|s| s.steps()).sum();
+    let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len();
+    eprintln!(
+        "running {} ({} cells, {beads} beads, {total} steps, {threads} thread(s)) -> {}",
+        a.file.display(),
+        sim.world.resource::<tissue_ecs::tissue::Beads>().cells(),
+        out.display()
+    );
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps {msg} ({per_sec}, ETA {eta})",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let started = Instant::now();
+    let mut last_line = Instant::now();
+    let mut observe = |p: &Progress| {
+        if let Some(bar) = &bar {
+            bar.set_position(p.step);
+            bar.set_message(p.stage_name);
+        } else if last_line.elapsed() >= Duration::from_secs(10) {
+            last_line = Instant::now();
+            let rate = p.step as f64 / started.elapsed().as_secs_f64();
+            let eta = (p.total - p.step) as f64 / rate.max(1e-9);
+            eprintln!(
+                "step {}/{} ({:.1}%) stage {} ({}): {:.0} steps/s, ETA {:.0} s",
+                p.step,
+                p.total,
+                100.0 * p.step as f64 / p.total as f64,
+                p.stage,
+                p.stage_name,
+                rate,
+                eta
+            );
+        }
+    };
+    let report = pool.install(|| sim.run(&mut observe))?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    eprintln!(
+        "{}: {} steps in {:.2} s, {:.3e} bead-steps/s ({} beads, {threads} thread(s), {} neighbour-list builds)",
+        if report.status == Status::Completed {
+            "completed"
+        } else {
+            "FAILED"
+        },
+        report.steps,
+        report.wall.as_secs_f64(),
+        report.bead_steps_per_second(),
+        report.beads,
+        report.list_builds,
+    );
+    eprint!("{}", report.timing_table());
+    for (name, parts, rows) in &report.tables {
+        eprintln!("  {name}: {rows} rows in {parts} part(s)");
+    }
+    eprintln!("output: {}", out.display());
+    if let Some(f) = &report.fault {
+        eprintln!(
+            "error: {}: the run stopped at {f}; everything written before is in {} (manifest status `failed`)",
+            a.file.display(),
+            out.display()
+        );
+        return Ok(ExitCode::FAILURE);
+    }
+    Ok(ExitCode::SUCCESS)
+}

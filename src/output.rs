@@ -1,0 +1,314 @@
+//! Parquet output: chunked tables that survive a killed run, and the run manifest
+//! (`docs/output.md` documents every table and column).
+//!
+//! Each table is a directory of self-contained Parquet files `part-000000.parquet`,
+//! `part-000001.parquet`, ... Rows are buffered in memory and written out as a new part when the
+//! scene's flush trigger fires, when a table's buffer grows past [`MAX_PENDING_ROWS`], and when the
+//! run ends (normally or not). A part is written to a hidden temporary file (`.part-....tmp`,
+//! ignored by pyarrow, pandas and polars), synced, and renamed into place, so a run killed at any
+//! moment leaves only complete parts behind.
+
+use std::collections::BTreeMap;
+use std::fs::{self, File};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::RecordBatch;
+use arrow_schema::SchemaRef;
+use bevy_ecs::prelude::Resource;
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+
+/// A table writes a part by itself once this many rows are buffered.
+pub const MAX_PENDING_ROWS: usize = 4 << 20;
+
+/// Why output failed.
+#[derive(Debug, thiserror::Error)]
+pub enum OutputError {
+    /// A file system operation failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file or directory.
+        path: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// Parquet encoding or decoding failed.
+    #[error("{path}: {source}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        source: parquet::errors::ParquetError,
+    },
+    /// A batch does not match its table.
+    #[error("table `{table}`: {message}")]
+    Table {
+        /// The table.
+        table: String,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
+    move |source| OutputError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// One chunked Parquet table.
+#[derive(Debug)]
+pub struct TableWriter {
+    name: String,
+    dir: PathBuf,
+    schema: SchemaRef,
+    pending: Vec<RecordBatch>,
+    pending_rows: usize,
+    next_part: u32,
+    rows_written: u64,
+}
+
+impl TableWriter {
+    /// Table name (its directory name).
+    #[must_use]
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+    /// Part files written so far.
+    #[must_use]
+    pub fn parts(&self) -> u32 {
+        self.next_part
+    }
+    /// Rows written to part files so far.
+    #[must_use]
+    pub fn rows_written(&self) -> u64 {
+        self.rows_written
+    }
+
+    fn flush(&mut self) -> Result<(), OutputError> {
+        if self.pending_rows == 0 {
+            return Ok(());
+        }
+        let file_name = format!("part-{:06}.parquet", self.next_part);
+        let final_path = self.dir.join(&file_name);
+        let tmp_path = self.dir.join(format!(".{file_name}.tmp"));
+        let file = File::create(&tmp_path).map_err(io(&tmp_path))?;
+        let props = WriterProperties::builder()
+            .set_compression(Compression::SNAPPY)
+            .build();
+        let parquet_err = |source| OutputError::Parquet {
+            path: tmp_path.clone(),
+            source,
+        };
+        let mut writer =
+            ArrowWriter::try_new(file, self.schema.clone(), Some(props)).map_err(parquet_err)?;
+        for b in &self.pending {
+            writer.write(b).map_err(parquet_err)?;
+        }
+        let file = writer.into_inner().map_err(parquet_err)?;
+        file.sync_all().map_err(io(&tmp_path))?;
+        drop(file);
+        fs::rename(&tmp_path, &final_path).map_err(io(&final_path))?;
+        sync_dir(&self.dir)?;
+        self.next_part += 1;
+        self.rows_written += self.pending_rows as u64;
+        self.pending.clear();
+        self.pending_rows = 0;
+        Ok(())
+    }
+}
+
+fn sync_dir(dir: &Path) -> Result<(), OutputError> {
+    File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))
+}
+
+/// The run's tables, by name. Built-in probes and user systems write through the same resource.
+#[derive(Resource, Debug)]
+pub struct Tables {
+    dir: Option<PathBuf>,
+    tables: BTreeMap<String, TableWriter>,
+}
+
+impl Tables {
+    /// Tables under the run directory `dir`; `None` keeps nothing (for tests and benchmarks).
+    #[must_use]
+    pub fn new(dir: Option<PathBuf>) -> Self {
+        Self {
+            dir,
+            tables: BTreeMap::new(),
+        }
+    }
+
+    /// The run directory, if output is on.
+    #[must_use]
+    pub fn dir(&self) -> Option<&Path> {
+        self.dir.as_deref()
+    }
+
+    /// Registers a table (idempotent for the same schema) and creates its directory.
+    ///
+    /// # Errors
+    /// The directory cannot be created, or the name is taken with another schema.
+    pub fn register(&mut self, name: &str, schema: SchemaRef) -> Result<(), OutputError> {
+        if let Some(t) = self.tables.get(name) {
+            if t.schema != schema {
+                return Err(OutputError::Table {
+                    table: name.into(),
+                    message: "registered twice with different schemas".into(),
+                });
+            }
+            return Ok(());
+        }
+        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+            return Err(OutputError::Table {
+                table: name.into(),
+                message: "table names use letters, digits and `_` only".into(),
+            });
+        }
+        let dir = self
+            .dir
+            .as_ref()
+            .map_or_else(PathBuf::new, |d| d.join(name));
+        if self.dir.is_some() {
+            fs::create_dir_all(&dir).map_err(io(&dir))?;
+        }
+        self.tables.insert(
+            name.to_string(),
+            TableWriter {
+                name: name.into(),
+                dir,
+                schema,
+                pending: Vec::new(),
+                pending_rows: 0,
+                next_part: 0,
+                rows_written: 0,
+            },
+        );
+        Ok(())
+    }
+
+    /// Buffers a batch for table `name`.
+    ///
+    /// # Errors
+    /// Unknown table, schema mismatch, or a failed write when the buffer is full.
+    pub fn append(&mut self, name: &str, batch: RecordBatch) -> Result<(), OutputError> {
+        let has_dir = self.dir.is_some();
+        let t = self
+            .tables
+            .get_mut(name)
+            .ok_or_else(|| OutputError::Table {
+                table: name.into(),
+                message: "not registered".into(),
+            })?;
+        if batch.schema() != t.schema {
+            return Err(OutputError::Table {
+                table: name.into(),
+                message: format!(
+                    "batch schema {:?} differs from the table's {:?}",
+                    batch.schema(),
+                    t.schema
+                ),
+            });
+        }
+        if !has_dir {
+            t.rows_written += batch.num_rows() as u64;
+            return Ok(());
+        }
+        t.pending_rows += batch.num_rows();
+        t.pending.push(batch);
+        if t.pending_rows >= MAX_PENDING_ROWS {
+            t.flush()?;
+        }
+        Ok(())
+    }
+
+    /// Writes every table's buffered rows as a new part.
+    ///
+    /// # Errors
+    /// The first failed write (the other tables are still attempted).
+    pub fn flush_all(&mut self) -> Result<(), OutputError> {
+        let mut first = None;
+        for t in self.tables.values_mut() {
+            if let Err(e) = t.flush() {
+                first.get_or_insert(e);
+            }
+        }
+        first.map_or(Ok(()), Err)
+    }
+
+    /// Summary per table: (name, parts, rows).
+    #[must_use]
+    pub fn summary(&self) -> Vec<(String, u32, u64)> {
+        self.tables
+            .values()
+            .map(|t| (t.name.clone(), t.parts(), t.rows_written()))
+            .collect()
+    }
+}
+
+/// Reads every part of a table directory, in part order.
+///
+/// # Errors
+/// A part that cannot be opened or decoded.
+pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
+    let mut parts: Vec<PathBuf> = fs::read_dir(dir)
+        .map_err(io(dir))?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("part-") && n.ends_with(".parquet"))
+        })
+        .collect();
+    parts.sort();
+    let mut out = Vec::new();
+    for p in parts {
+        let file = File::open(&p).map_err(io(&p))?;
+        let perr = |source| OutputError::Parquet {
+            path: p.clone(),
+            source,
+        };
+        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+            .map_err(perr)?
+            .build()
+            .map_err(perr)?;
+        for b in reader {
+            out.push(b.map_err(|e| OutputError::Parquet {
+                path: p.clone(),
+                source: e.into(),
+            })?);
+        }
+    }
+    Ok(out)
+}
+
+/// Writes `value` as pretty JSON to `path` atomically (temporary file, sync, rename).
+///
+/// # Errors
+/// Any failed file operation.
+pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), OutputError> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .and_then(|n| n.to_str())
+        .unwrap_or("manifest.json");
+    let tmp = dir.join(format!(".{name}.tmp"));
+    let text = serde_json::to_string_pretty(value).unwrap_or_default();
+    fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
+    File::open(&tmp)
+        .and_then(|f| f.sync_all())
+        .map_err(io(&tmp))?;
+    fs::rename(&tmp, path).map_err(io(path))?;
+    sync_dir(dir)
+}
+
+/// Shared helper: an `Arc`'d schema from fields.
+#[must_use]
+pub fn schema(fields: Vec<arrow_schema::Field>) -> SchemaRef {
+    Arc::new(arrow_schema::Schema::new(fields))
+}

@@ -1,0 +1,766 @@
+//! Scenes: the RON files that describe a run (`docs/scenes.md`).
+//!
+//! A scene is parsed with serde (unknown fields and wrong types are errors with the line and
+//! column ron reports), then validated field by field; every validation error names the file, the
+//! line and column of the offending value (found with [`crate::ronpath`]) and the field path.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::params::Params;
+use crate::ronpath::{self, RonDoc, Segment};
+use crate::trigger::Trigger;
+
+/// A whole scene as written in RON.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Seed of every random stream of the run (placement, polarity, noise).
+    pub seed: u64,
+    /// The simulation box.
+    #[serde(rename = "box")]
+    pub domain: Domain,
+    /// How the cells are made.
+    pub cells: CellsSpec,
+    /// Tissue-wide parameters; anything left out takes the paper's value.
+    #[serde(default)]
+    pub params: ParamSpec,
+    /// Per-cell parameter overrides for heterogeneous tissues.
+    #[serde(default)]
+    pub overrides: Vec<CellOverride>,
+    /// The protocol, run in order.
+    pub stages: Vec<Stage>,
+    /// What to write and when.
+    #[serde(default)]
+    pub output: OutputSpec,
+    /// Neighbour-list settings.
+    #[serde(default)]
+    pub neighbour: NeighbourSpec,
+    /// Reference frame of the integration.
+    #[serde(default)]
+    pub frame: Frame,
+}
+
+/// The simulation box.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum Domain {
+    /// Square periodic box of side `side`, minimum image, unwrapped coordinates.
+    Periodic {
+        /// Box side `L` (length).
+        side: f64,
+    },
+}
+
+impl Domain {
+    /// Box side.
+    #[must_use]
+    pub fn side(&self) -> f64 {
+        match self {
+            Self::Periodic { side } => *side,
+        }
+    }
+}
+
+/// How the cells of the run are created.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum CellsSpec {
+    /// Random non-overlapping centres, beads on circles (`docs/model.md` 4).
+    Random {
+        /// Number of cells `N`.
+        count: u32,
+        /// Beads per cell `M` (>= 3).
+        beads: u32,
+        /// Initial circle radius `a`.
+        #[serde(default = "default_radius")]
+        radius: f64,
+        /// Extra gap `dr` between initial circles (centres at least `2a + dr` apart);
+        /// defaults to `rc_rep`.
+        #[serde(default)]
+        gap: Option<f64>,
+        /// Random angular jitter of the beads, as a fraction of the bead spacing (0 to 0.5).
+        #[serde(default)]
+        jitter: f64,
+    },
+    /// The final (or a chosen) frame of a previous run, with its polarities when available.
+    FromRun {
+        /// The previous run's directory (relative paths are relative to the scene file).
+        run: String,
+        /// Step to load; the last frame when left out.
+        #[serde(default)]
+        step: Option<u64>,
+    },
+}
+
+fn default_radius() -> f64 {
+    1.0
+}
+
+/// Tissue-wide parameters as a scene gives them: dimensional values or the dimensionless groups
+/// of `docs/model.md` 1.1 (never both for one quantity). Missing values take the paper's defaults.
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct ParamSpec {
+    pub k_s: Option<f64>,
+    pub l0: Option<f64>,
+    pub pressure: Option<f64>,
+    pub k_adh: Option<f64>,
+    pub k_rep: Option<f64>,
+    pub rc_adh: Option<f64>,
+    pub rc_rep: Option<f64>,
+    pub drag: Option<f64>,
+    pub f_mot: Option<f64>,
+    pub d_r: Option<f64>,
+    pub dt: Option<f64>,
+    /// `P / K_s`.
+    pub p_tilde: Option<f64>,
+    /// `K_adh / K_s`.
+    pub k_adh_tilde: Option<f64>,
+    /// `F_mot / (K_s l0)`.
+    pub v0_tilde: Option<f64>,
+    /// `D_r c / K_s`.
+    pub d_r_tilde: Option<f64>,
+}
+
+/// Parameters for cells `first .. first + count` that differ from the tissue-wide ones.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+#[allow(missing_docs)]
+pub struct CellOverride {
+    /// First cell index.
+    pub first: u32,
+    /// Number of cells.
+    pub count: u32,
+    #[serde(default)]
+    pub k_s: Option<f64>,
+    #[serde(default)]
+    pub l0: Option<f64>,
+    #[serde(default)]
+    pub pressure: Option<f64>,
+    #[serde(default)]
+    pub f_mot: Option<f64>,
+    #[serde(default)]
+    pub d_r: Option<f64>,
+}
+
+/// One stage of the protocol.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub enum Stage {
+    /// No motility, no polarity noise: cells inflate and relax.
+    Passive {
+        /// Steps.
+        steps: u64,
+    },
+    /// Motility and rotational noise on; the stage clock restarts at 0.
+    Active {
+        /// Steps.
+        steps: u64,
+    },
+}
+
+impl Stage {
+    /// Steps of the stage.
+    #[must_use]
+    pub fn steps(&self) -> u64 {
+        match self {
+            Self::Passive { steps } | Self::Active { steps } => *steps,
+        }
+    }
+    /// Whether motility and noise are on.
+    #[must_use]
+    pub fn is_active(&self) -> bool {
+        matches!(self, Self::Active { .. })
+    }
+    /// `passive` or `active`.
+    #[must_use]
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Passive { .. } => "passive",
+            Self::Active { .. } => "active",
+        }
+    }
+}
+
+/// Outputs and their triggers (`docs/output.md`).
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputSpec {
+    /// Bead frames.
+    #[serde(default)]
+    pub frames: FramesSpec,
+    /// Per-cell table; fires with the frames when left out.
+    #[serde(default)]
+    pub cells: Option<Trigger>,
+    /// Observables time series.
+    #[serde(default = "default_observables")]
+    pub observables: Trigger,
+    /// When buffered rows of every table are written out as a new part file.
+    #[serde(default = "default_flush")]
+    pub flush: Trigger,
+}
+
+impl Default for OutputSpec {
+    fn default() -> Self {
+        Self {
+            frames: FramesSpec::default(),
+            cells: None,
+            observables: default_observables(),
+            flush: default_flush(),
+        }
+    }
+}
+
+fn default_observables() -> Trigger {
+    Trigger::every(1000)
+}
+
+fn default_flush() -> Trigger {
+    Trigger::every(50_000)
+}
+
+/// Bead frame output.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FramesSpec {
+    /// When to write a frame.
+    #[serde(default = "default_frames")]
+    pub trigger: Trigger,
+    /// Float width of x and y.
+    #[serde(default)]
+    pub precision: Precision,
+}
+
+impl Default for FramesSpec {
+    fn default() -> Self {
+        Self {
+            trigger: default_frames(),
+            precision: Precision::F64,
+        }
+    }
+}
+
+fn default_frames() -> Trigger {
+    Trigger::every(5000)
+}
+
+/// Floating-point width of written coordinates.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub enum Precision {
+    /// float64 (default).
+    #[default]
+    F64,
+    /// float32 (half the size).
+    F32,
+}
+
+/// Verlet-list settings.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NeighbourSpec {
+    /// Skin added to `rc_adh` (length); the list is rebuilt when a bead drifts by half of it.
+    #[serde(default = "default_skin")]
+    pub skin: f64,
+}
+
+impl Default for NeighbourSpec {
+    fn default() -> Self {
+        Self {
+            skin: default_skin(),
+        }
+    }
+}
+
+fn default_skin() -> f64 {
+    0.2
+}
+
+/// Reference frame of the integration.
+#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
+pub enum Frame {
+    /// After each step, shift all beads so the centre of mass of all beads stays put (the paper).
+    #[default]
+    CentreOfMass,
+    /// No correction.
+    Lab,
+}
+
+/// One problem found in a scene.
+#[derive(Clone, Debug, PartialEq)]
+pub struct FieldError {
+    /// 1-based line of the value (or of its nearest spelled-out parent).
+    pub line: usize,
+    /// 1-based column.
+    pub column: usize,
+    /// Field path, e.g. `cells.beads`.
+    pub field: String,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Why a scene could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum SceneError {
+    /// The file could not be read.
+    #[error("{file}: cannot read scene: {source}")]
+    Io {
+        /// The file.
+        file: PathBuf,
+        /// The cause.
+        source: std::io::Error,
+    },
+    /// A `--set` argument is malformed or does not apply.
+    #[error("{file}: --set {arg}: {message}")]
+    Set {
+        /// The scene file.
+        file: PathBuf,
+        /// The argument as given.
+        arg: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The text does not parse into a scene, or its values are invalid.
+    #[error("{}", format_field_errors(file, errors))]
+    Invalid {
+        /// The scene file.
+        file: PathBuf,
+        /// Every problem found.
+        errors: Vec<FieldError>,
+    },
+}
+
+fn format_field_errors(file: &Path, errors: &[FieldError]) -> String {
+    let mut s = String::new();
+    for (k, e) in errors.iter().enumerate() {
+        if k > 0 {
+            s.push('\n');
+        }
+        s.push_str(&format!(
+            "{}:{}:{}: field `{}`: {}",
+            file.display(),
+            e.line,
+            e.column,
+            e.field,
+            e.message
+        ));
+    }
+    s
+}
+
+/// A scene read from a file, with the text it was parsed from (after `--set`).
+#[derive(Clone, Debug)]
+pub struct LoadedScene {
+    /// Where it came from.
+    pub file: PathBuf,
+    /// The RON text after applying `--set` edits.
+    pub text: String,
+    /// The `--set` arguments applied, in order.
+    pub sets: Vec<String>,
+    /// The parsed scene.
+    pub scene: Scene,
+    /// Resolved tissue-wide parameters.
+    pub params: Params,
+}
+
+fn ron_options() -> ron::Options {
+    ron::Options::default().with_default_extension(ron::extensions::Extensions::IMPLICIT_SOME)
+}
+
+impl LoadedScene {
+    /// Reads, edits (`--set path=value`), parses and validates a scene file.
+    ///
+    /// # Errors
+    /// [`SceneError`] naming the file, the line and column, and the field.
+    pub fn from_file(file: impl AsRef<Path>, sets: &[String]) -> Result<Self, SceneError> {
+        let file = file.as_ref().to_path_buf();
+        let text = std::fs::read_to_string(&file).map_err(|source| SceneError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Self::from_text(file, &text, sets)
+    }
+
+    /// As [`Self::from_file`], for scene text already in memory (`file` names it in messages).
+    ///
+    /// # Errors
+    /// [`SceneError`] naming the file, the line and column, and the field.
+    pub fn from_text(file: PathBuf, text: &str, sets: &[String]) -> Result<Self, SceneError> {
+        let mut text = text.to_string();
+        for arg in sets {
+            let set_err = |message: String| SceneError::Set {
+                file: file.clone(),
+                arg: arg.clone(),
+                message,
+            };
+            let (path, value) = arg
+                .split_once('=')
+                .ok_or_else(|| set_err("expected path=value, e.g. params.k_adh=30".into()))?;
+            let path = ronpath::parse_path(path).map_err(set_err)?;
+            if value.trim().is_empty() {
+                return Err(set_err("the value is empty".into()));
+            }
+            text = ronpath::set_path(&text, &path, value.trim()).map_err(set_err)?;
+        }
+        let invalid = |errors: Vec<FieldError>| SceneError::Invalid {
+            file: file.clone(),
+            errors,
+        };
+        let doc = RonDoc::parse(&text).map_err(|(at, message)| {
+            let (line, column) = ronpath::line_col(&text, at);
+            invalid(vec![FieldError {
+                line,
+                column,
+                field: "(scene)".into(),
+                message,
+            }])
+        })?;
+        let scene: Scene = ron_options().from_str(&text).map_err(|e| {
+            let (line, column) = (e.span.start.line, e.span.start.col);
+            let offset = offset_of(&text, line, column);
+            let path = ronpath::format_path(&doc.path_at(offset));
+            invalid(vec![FieldError {
+                line,
+                column,
+                field: if path.is_empty() {
+                    "(scene)".into()
+                } else {
+                    path
+                },
+                message: e.code.to_string(),
+            }])
+        })?;
+        let (params, mut problems) = resolve_params(&scene.params);
+        problems.extend(validate(&scene, &params));
+        if !problems.is_empty() {
+            let errors = problems
+                .into_iter()
+                .map(|(path, message)| {
+                    let segs = ronpath::parse_path(&path).unwrap_or_default();
+                    let (line, column) = doc.locate(&segs);
+                    FieldError {
+                        line,
+                        column,
+                        field: path,
+                        message,
+                    }
+                })
+                .collect();
+            return Err(invalid(errors));
+        }
+        Ok(Self {
+            file,
+            text,
+            sets: sets.to_vec(),
+            scene,
+            params,
+        })
+    }
+}
+
+fn offset_of(text: &str, line: usize, column: usize) -> usize {
+    let mut off = 0;
+    for (k, l) in text.split_inclusive('\n').enumerate() {
+        if k + 1 == line {
+            return off
+                + l.char_indices()
+                    .nth(column.saturating_sub(1))
+                    .map_or(l.len(), |(b, _)| b);
+        }
+        off += l.len();
+    }
+    text.len()
+}
+
+/// Resolves dimensional and dimensionless parameters; returns the problems as (path, message).
+fn resolve_params(s: &ParamSpec) -> (Params, Vec<(String, String)>) {
+    let d = Params::default();
+    let mut problems = Vec::new();
+    let k_s = s.k_s.unwrap_or(d.k_s);
+    let l0 = s.l0.unwrap_or(d.l0);
+    let drag = s.drag.unwrap_or(d.drag);
+    let mut pick = |dim: Option<f64>,
+                    dim_name: &str,
+                    tilde: Option<f64>,
+                    tilde_name: &str,
+                    from_tilde: &dyn Fn(f64) -> f64,
+                    default: f64| match (dim, tilde) {
+        (Some(_), Some(_)) => {
+            problems.push((
+                format!("params.{tilde_name}"),
+                format!(
+                    "both params.{dim_name} and params.{tilde_name} are given; give one of them"
+                ),
+            ));
+            default
+        }
+        (Some(v), None) => v,
+        (None, Some(t)) => from_tilde(t),
+        (None, None) => default,
+    };
+    let pressure = pick(
+        s.pressure,
+        "pressure",
+        s.p_tilde,
+        "p_tilde",
+        &|t| t * k_s,
+        d.pressure,
+    );
+    let k_adh = pick(
+        s.k_adh,
+        "k_adh",
+        s.k_adh_tilde,
+        "k_adh_tilde",
+        &|t| t * k_s,
+        d.k_adh,
+    );
+    let f_mot = pick(
+        s.f_mot,
+        "f_mot",
+        s.v0_tilde,
+        "v0_tilde",
+        &|t| t * k_s * l0,
+        d.f_mot,
+    );
+    let d_r = pick(
+        s.d_r,
+        "d_r",
+        s.d_r_tilde,
+        "d_r_tilde",
+        &|t| t * k_s / drag,
+        d.d_r,
+    );
+    let p = Params {
+        k_s,
+        l0,
+        pressure,
+        k_adh,
+        k_rep: s.k_rep.unwrap_or(d.k_rep),
+        rc_adh: s.rc_adh.unwrap_or(d.rc_adh),
+        rc_rep: s.rc_rep.unwrap_or(d.rc_rep),
+        drag,
+        f_mot,
+        d_r,
+        dt: s.dt.unwrap_or(d.dt),
+    };
+    (p, problems)
+}
+
+/// Random sequential adsorption of equal disks jams at a coverage of about 0.547.
+pub const RSA_JAMMING_COVERAGE: f64 = 0.547;
+
+fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
+    let mut e: Vec<(String, String)> = Vec::new();
+    let mut need = |ok: bool, path: &str, msg: String| {
+        if !ok {
+            e.push((path.to_string(), msg));
+        }
+    };
+    let positive = [
+        ("k_s", p.k_s),
+        ("l0", p.l0),
+        ("k_rep", p.k_rep),
+        ("rc_adh", p.rc_adh),
+        ("rc_rep", p.rc_rep),
+        ("drag", p.drag),
+        ("dt", p.dt),
+    ];
+    for (name, v) in positive {
+        need(
+            v.is_finite() && v > 0.0,
+            &format!("params.{name}"),
+            format!("must be a finite number > 0, got {v}"),
+        );
+    }
+    let non_negative = [
+        ("pressure", p.pressure, "p_tilde"),
+        ("k_adh", p.k_adh, "k_adh_tilde"),
+        ("f_mot", p.f_mot, "v0_tilde"),
+        ("d_r", p.d_r, "d_r_tilde"),
+    ];
+    for (name, v, tilde) in non_negative {
+        let given_tilde = match tilde {
+            "p_tilde" => scene.params.p_tilde.is_some(),
+            "k_adh_tilde" => scene.params.k_adh_tilde.is_some(),
+            "v0_tilde" => scene.params.v0_tilde.is_some(),
+            _ => scene.params.d_r_tilde.is_some(),
+        };
+        let path = if given_tilde { tilde } else { name };
+        need(
+            v.is_finite() && v >= 0.0,
+            &format!("params.{path}"),
+            format!("must be a finite number >= 0, got {v}"),
+        );
+    }
+    need(
+        !(p.rc_adh <= p.rc_rep),
+        "params.rc_adh",
+        format!(
+            "the adhesion cut-off ({}) must exceed the repulsion cut-off rc_rep ({})",
+            p.rc_adh, p.rc_rep
+        ),
+    );
+    let side = scene.domain.side();
+    let skin = scene.neighbour.skin;
+    need(
+        skin.is_finite() && skin > 0.0,
+        "neighbour.skin",
+        format!("must be a finite number > 0, got {skin}"),
+    );
+    let list_radius = p.rc_adh + skin.max(0.0);
+    if !(side.is_finite() && side > 0.0) {
+        need(
+            false,
+            "box.side",
+            format!("must be a finite number > 0, got {side}"),
+        );
+    } else {
+        need(
+            side >= 2.0 * list_radius,
+            "box.side",
+            format!(
+                "the box side {side} must be at least twice the neighbour radius rc_adh + skin = {list_radius}"
+            ),
+        );
+    }
+    match &scene.cells {
+        CellsSpec::Random {
+            count,
+            beads,
+            radius,
+            gap,
+            jitter,
+        } => {
+            need(*count >= 1, "cells.count", "must be at least 1".into());
+            need(
+                *beads >= 3,
+                "cells.beads",
+                format!("a ring needs at least 3 beads, got {beads}"),
+            );
+            need(
+                radius.is_finite() && *radius > 0.0,
+                "cells.radius",
+                format!("must be a finite number > 0, got {radius}"),
+            );
+            let gap_v = gap.unwrap_or(p.rc_rep);
+            need(
+                gap_v.is_finite() && gap_v >= 0.0,
+                "cells.gap",
+                format!("must be a finite number >= 0, got {gap_v}"),
+            );
+            need(
+                (0.0..0.5).contains(jitter),
+                "cells.jitter",
+                format!("must lie in [0, 0.5) (a fraction of the bead spacing), got {jitter}"),
+            );
+            if side.is_finite() && side > 0.0 && radius.is_finite() && *radius > 0.0 {
+                let disk = radius + 0.5 * gap_v.max(0.0);
+                let coverage =
+                    f64::from(*count) * std::f64::consts::PI * disk * disk / (side * side);
+                need(
+                    coverage <= RSA_JAMMING_COVERAGE,
+                    "cells.count",
+                    format!(
+                        "{count} initial circles of radius {radius} with gap {gap_v} would cover {coverage:.3} of \
+                         the {side} x {side} box; random placement jams near {RSA_JAMMING_COVERAGE}: use fewer or \
+                         smaller cells or a larger box"
+                    ),
+                );
+                need(
+                    2.0 * disk < side / 2.0,
+                    "cells.radius",
+                    format!(
+                        "an initial cell of radius {radius} does not fit twice across the box side {side}"
+                    ),
+                );
+            }
+        }
+        CellsSpec::FromRun { run, .. } => {
+            need(
+                !run.is_empty(),
+                "cells.run",
+                "must name a run directory".into(),
+            );
+        }
+    }
+    let cell_count = match &scene.cells {
+        CellsSpec::Random { count, .. } => Some(*count),
+        CellsSpec::FromRun { .. } => None,
+    };
+    for (k, o) in scene.overrides.iter().enumerate() {
+        let base = format!("overrides[{k}]");
+        need(
+            o.count >= 1,
+            &format!("{base}.count"),
+            "must be at least 1".into(),
+        );
+        if let Some(n) = cell_count {
+            need(
+                u64::from(o.first) + u64::from(o.count) <= u64::from(n),
+                &format!("{base}.count"),
+                format!(
+                    "cells {}..{} do not exist: the scene has {n} cells",
+                    o.first,
+                    u64::from(o.first) + u64::from(o.count)
+                ),
+            );
+        }
+        for (name, v, strict) in [
+            ("k_s", o.k_s, true),
+            ("l0", o.l0, true),
+            ("pressure", o.pressure, false),
+            ("f_mot", o.f_mot, false),
+            ("d_r", o.d_r, false),
+        ] {
+            if let Some(v) = v {
+                need(
+                    v.is_finite() && (v > 0.0 || (!strict && v == 0.0)),
+                    &format!("{base}.{name}"),
+                    format!(
+                        "must be a finite number {} 0, got {v}",
+                        if strict { ">" } else { ">=" }
+                    ),
+                );
+            }
+        }
+    }
+    need(
+        !scene.stages.is_empty(),
+        "stages",
+        "a scene needs at least one stage".into(),
+    );
+    for (k, s) in scene.stages.iter().enumerate() {
+        need(
+            s.steps() >= 1,
+            &format!("stages[{k}].steps"),
+            "must be at least 1".into(),
+        );
+    }
+    let o = &scene.output;
+    let mut triggers = vec![
+        ("output.frames.trigger", &o.frames.trigger),
+        ("output.observables", &o.observables),
+        ("output.flush", &o.flush),
+    ];
+    if let Some(c) = &o.cells {
+        triggers.push(("output.cells", c));
+    }
+    for (path, t) in triggers {
+        if let Err(m) = t.validate() {
+            need(false, path, m);
+        }
+    }
+    e
+}
+
+impl fmt::Display for LoadedScene {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())
+    }
+}
+
+/// Re-exported for the field path type used in messages.
+pub type FieldPath = Vec<Segment>;

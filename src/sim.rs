@@ -1,0 +1,1111 @@
+//! The step schedule and the run driver.
+//!
+//! One step of the simulation is one run of a bevy_ecs [`Schedule`] on the single-threaded
+//! executor; heavy systems use rayon inside. The sets run in this order:
+//!
+//! ```text
+//! StepSet::Bin        maintain_neighbour_list   rebuild the Verlet list if a bead drifted > skin/2
+//! StepSet::Forces     gather_cells              per-cell constants and motility from components
+//!                     compute_forces            ring (Eq. 1) + motility, then pairs (Eq. 2)
+//! StepSet::Integrate  euler_step                r += dt/c (F - <F>)   (<F> only in the CoM frame)
+//!                     rotate_polarity           theta += sqrt(2 D_r dt) xi   (active stages)
+//!                     advance_clock             t += 1
+//! StepSet::Constrain  (rigid walls: a later issue)
+//! StepSet::Observe    record_observables, user probes         on their triggers, at the new t
+//! StepSet::Write      write_frames, write_cells, flush_tables on their triggers
+//! ```
+//!
+//! Before the first step the driver runs `Observe` and `Write` alone once, at `t = 0`, so the
+//! initial configuration is sampled by every trigger that fires at 0 (see [`crate::trigger`]).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use arrow_array::{ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch};
+use arrow_schema::{DataType, Field, SchemaRef};
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::geometry;
+use crate::init::{self, Configuration, InitError};
+use crate::kernels::{self, PairLaw, RingConstants};
+use crate::neighbour::build_verlet_list;
+use crate::output::{self, OutputError, Tables};
+use crate::params::Params;
+use crate::scene::{CellsSpec, LoadedScene, Precision, Stage};
+use crate::tissue::*;
+
+/// The ordered sets of one step; see the module documentation for what runs in each.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum StepSet {
+    /// Neighbour binning and Verlet-list maintenance.
+    Bin,
+    /// Force evaluation.
+    Forces,
+    /// Euler step, polarity diffusion, clock.
+    Integrate,
+    /// Position constraints (walls).
+    Constrain,
+    /// Probes: analysis on triggers.
+    Observe,
+    /// Writers: output on triggers.
+    Write,
+}
+
+/// The six sets in order.
+pub const STEP_SETS: [StepSet; 6] = [
+    StepSet::Bin,
+    StepSet::Forces,
+    StepSet::Integrate,
+    StepSet::Constrain,
+    StepSet::Observe,
+    StepSet::Write,
+];
+
+/// Label of the step schedule.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct StepSchedule;
+
+/// Timing marks between the sets (internal).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct Mark(usize);
+
+/// When true, only `Observe` and `Write` run (the sample at t = 0).
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct SampleOnly(pub bool);
+
+/// Wall time spent in each set.
+#[derive(Resource, Clone, Debug)]
+pub struct SetTimers {
+    last: Instant,
+    /// Accumulated time per set, in [`STEP_SETS`] order.
+    pub totals: [Duration; 6],
+}
+
+impl Default for SetTimers {
+    fn default() -> Self {
+        Self {
+            last: Instant::now(),
+            totals: [Duration::ZERO; 6],
+        }
+    }
+}
+
+fn mark<const K: usize>(mut t: ResMut<SetTimers>) {
+    let now = Instant::now();
+    if K > 0 {
+        let d = now - t.last;
+        t.totals[K - 1] += d;
+    }
+    t.last = now;
+}
+
+fn stepping(s: Res<SampleOnly>) -> bool {
+    !s.0
+}
+
+/// Marker of the built-in observables probe.
+#[derive(Component)]
+pub struct ObservablesProbe;
+/// Marker of the frame writer.
+#[derive(Component)]
+pub struct FramesProbe;
+/// Marker of the per-cell table writer.
+#[derive(Component)]
+pub struct CellsProbe;
+/// Marker of the flush trigger.
+#[derive(Component)]
+pub struct FlushProbe;
+
+/// Precision of frame coordinates.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct FramePrecision(pub Precision);
+
+/// Rebuilds the Verlet list when a bead has drifted more than half the skin since the last build.
+pub fn maintain_neighbour_list(
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    law: Res<InterCell>,
+    mut ws: ResMut<Workspace>,
+) {
+    let ws = &mut *ws;
+    let half = 0.5 * ws.skin;
+    if ws.list.max_drift_squared(&beads.x, &beads.y) > half * half {
+        build_verlet_list(
+            &mut ws.list,
+            &mut ws.bins,
+            &beads.x,
+            &beads.y,
+            &beads.cell,
+            sbox.side,
+            law.0.rc_adh + ws.skin,
+        );
+    }
+}
+
+/// Copies per-cell mechanics and the motility force (zero in passive stages) into the workspace.
+pub fn gather_cells(
+    clock: Res<Clock>,
+    cells: Query<(&CellId, &Mechanics, &Motility, &Polarity)>,
+    mut ws: ResMut<Workspace>,
+) {
+    for (id, m, mot, pol) in &cells {
+        let f = if clock.active { mot.f_mot } else { 0.0 };
+        let (s, c) = pol.theta.sin_cos();
+        ws.constants[id.0 as usize] = RingConstants {
+            k_s: m.k_s,
+            l0: m.l0,
+            pressure: m.pressure,
+            motility_x: f * c,
+            motility_y: f * s,
+        };
+    }
+}
+
+/// Ring + motility forces, then the inter-cell pair forces, then the net force.
+pub fn compute_forces(
+    beads: Res<Beads>,
+    law: Res<InterCell>,
+    integ: Res<Integrator>,
+    mut ws: ResMut<Workspace>,
+) {
+    let ws = &mut *ws;
+    kernels::ring_forces(
+        &beads.x,
+        &beads.y,
+        beads.layout(),
+        &ws.constants,
+        &ws.groups,
+        &mut ws.fx,
+        &mut ws.fy,
+    );
+    kernels::pair_forces(
+        &beads.x, &beads.y, &ws.list, &law.0, BEAD_CHUNK, &mut ws.fx, &mut ws.fy,
+    );
+    ws.net_force = if integ.frame == crate::scene::Frame::CentreOfMass {
+        let (fx, fy) = (&ws.fx, &ws.fy);
+        kernels::ordered_sum(fx.len(), BEAD_CHUNK, |i| (fx[i], fy[i]))
+    } else {
+        (0.0, 0.0)
+    };
+}
+
+/// Overdamped Euler step `r += dt/c (F - <F>)`; flags non-finite positions and jumps.
+pub fn euler_step(
+    mut beads: ResMut<Beads>,
+    mut ws: ResMut<Workspace>,
+    integ: Res<Integrator>,
+    clock: Res<Clock>,
+    mut health: ResMut<Health>,
+) {
+    let beads = &mut *beads;
+    let n = beads.x.len();
+    let scale = integ.dt / integ.drag;
+    let (mx, my) = (ws.net_force.0 / n as f64, ws.net_force.1 / n as f64);
+    let (fx, fy) = (&ws.fx, &ws.fy);
+    // Per chunk: (largest squared step, first non-finite bead, bead of the largest step).
+    let stats: Vec<(f64, Option<usize>, usize)> = beads
+        .x
+        .par_chunks_mut(BEAD_CHUNK)
+        .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
+        .enumerate()
+        .map(|(k, (x, y))| {
+            let base = k * BEAD_CHUNK;
+            let (mut big, mut at, mut bad) = (0.0f64, base, None);
+            for i in 0..x.len() {
+                let dx = scale * (fx[base + i] - mx);
+                let dy = scale * (fy[base + i] - my);
+                x[i] += dx;
+                y[i] += dy;
+                let d2 = dx * dx + dy * dy;
+                if d2 > big {
+                    big = d2;
+                    at = base + i;
+                }
+                if bad.is_none() && !(x[i].is_finite() && y[i].is_finite()) {
+                    bad = Some(base + i);
+                }
+            }
+            (big, bad, at)
+        })
+        .collect();
+    let mut worst = (0.0f64, 0usize);
+    for &(big, bad, at) in &stats {
+        if let Some(b) = bad {
+            health.raise(Fault::NonFinite {
+                step: clock.step + 1,
+                bead: b,
+                cell: beads.cell[b],
+            });
+        }
+        if big > worst.0 {
+            worst = (big, at);
+        }
+    }
+    ws.last_max_step = worst.0.sqrt();
+    if ws.last_max_step > integ.max_step {
+        health.raise(Fault::Jump {
+            step: clock.step + 1,
+            bead: worst.1,
+            cell: beads.cell[worst.1],
+            distance: ws.last_max_step,
+            bound: integ.max_step,
+        });
+    }
+}
+
+/// Rotational diffusion of the polarity, `theta += sqrt(2 D_r dt) xi`, in active stages only.
+/// The Gaussian draws are taken in cell order from one stream, so the result does not depend on
+/// query order or threads.
+pub fn rotate_polarity(
+    clock: Res<Clock>,
+    mut rng: ResMut<NoiseRng>,
+    mut ws: ResMut<Workspace>,
+    mut cells: Query<(&CellId, &Motility, &mut Polarity)>,
+) {
+    if !clock.active {
+        return;
+    }
+    let rng = &mut rng.0;
+    for xi in &mut ws.noise {
+        *xi = StandardNormal.sample(rng);
+    }
+    for (id, mot, mut pol) in &mut cells {
+        pol.theta += (2.0 * mot.d_r * clock.dt).sqrt() * ws.noise[id.0 as usize];
+    }
+}
+
+/// `t += 1`.
+pub fn advance_clock(mut clock: ResMut<Clock>) {
+    clock.step += 1;
+}
+
+/// Per-cell geometry of the current configuration, in cell order.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct CellGeometry {
+    /// Centre (mean bead position), unwrapped.
+    pub centre: (f64, f64),
+    /// Area (shoelace).
+    pub area: f64,
+    /// Perimeter.
+    pub perimeter: f64,
+    /// Sum of `|l_i - l0|` over the ring's bonds.
+    pub tension_sum: f64,
+}
+
+/// Geometry of every cell (parallel over cells, deterministic).
+#[must_use]
+pub fn cell_geometry(beads: &Beads, l0: &[f64]) -> Vec<CellGeometry> {
+    (0..beads.cells())
+        .into_par_iter()
+        .map(|a| {
+            let (x, y) = beads.ring(a);
+            CellGeometry {
+                centre: geometry::centre(x, y),
+                area: geometry::area(x, y),
+                perimeter: geometry::perimeter(x, y),
+                tension_sum: geometry::tension_sum(x, y, l0[a]),
+            }
+        })
+        .collect()
+}
+
+/// Tissue-level observables of one configuration.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TissueObservables {
+    /// `phi = sum A / L^2`.
+    pub area_fraction: f64,
+    /// Mean over cells of `P / sqrt(A)`.
+    pub mean_shape_index: f64,
+    /// Mean over all bonds of `|l - l0|`.
+    pub mean_tension: f64,
+}
+
+/// Computes [`TissueObservables`] from cell geometry.
+#[must_use]
+pub fn tissue_observables(geo: &[CellGeometry], bonds: usize, side: f64) -> TissueObservables {
+    let n = geo.len() as f64;
+    TissueObservables {
+        area_fraction: geo.iter().map(|g| g.area).sum::<f64>() / (side * side),
+        mean_shape_index: geo
+            .iter()
+            .map(|g| g.perimeter / g.area.abs().sqrt())
+            .sum::<f64>()
+            / n,
+        mean_tension: geo.iter().map(|g| g.tension_sum).sum::<f64>() / bonds as f64,
+    }
+}
+
+fn rest_lengths(cells: &Query<(&CellId, &Mechanics)>, n: usize) -> Vec<f64> {
+    let mut l0 = vec![0.0; n];
+    for (id, m) in cells {
+        l0[id.0 as usize] = m.l0;
+    }
+    l0
+}
+
+/// Schema of the `observables` table.
+#[must_use]
+pub fn observables_schema() -> SchemaRef {
+    output::schema(vec![
+        Field::new("step", DataType::Int64, false),
+        Field::new("stage", DataType::Int32, false),
+        Field::new("time", DataType::Float64, false),
+        Field::new("area_fraction", DataType::Float64, false),
+        Field::new("mean_shape_index", DataType::Float64, false),
+        Field::new("mean_tension", DataType::Float64, false),
+        Field::new("max_bead_step", DataType::Float64, false),
+        Field::new("list_builds", DataType::Int64, false),
+    ])
+}
+
+/// Schema of the `frames` table.
+#[must_use]
+pub fn frames_schema(precision: Precision) -> SchemaRef {
+    let float = match precision {
+        Precision::F64 => DataType::Float64,
+        Precision::F32 => DataType::Float32,
+    };
+    output::schema(vec![
+        Field::new("step", DataType::Int64, false),
+        Field::new("stage", DataType::Int32, false),
+        Field::new("time", DataType::Float64, false),
+        Field::new("cell", DataType::Int32, false),
+        Field::new("bead", DataType::Int32, false),
+        Field::new("x", float.clone(), false),
+        Field::new("y", float, false),
+    ])
+}
+
+/// Schema of the `cells` table.
+#[must_use]
+pub fn cells_schema() -> SchemaRef {
+    output::schema(vec![
+        Field::new("step", DataType::Int64, false),
+        Field::new("stage", DataType::Int32, false),
+        Field::new("time", DataType::Float64, false),
+        Field::new("cell", DataType::Int32, false),
+        Field::new("x", DataType::Float64, false),
+        Field::new("y", DataType::Float64, false),
+        Field::new("polarity", DataType::Float64, false),
+        Field::new("area", DataType::Float64, false),
+        Field::new("perimeter", DataType::Float64, false),
+        Field::new("shape_index", DataType::Float64, false),
+    ])
+}
+
+fn push_batch(
+    tables: &mut Tables,
+    health: &mut Health,
+    name: &str,
+    schema: SchemaRef,
+    cols: Vec<ArrayRef>,
+) {
+    let result = RecordBatch::try_new(schema, cols)
+        .map_err(|e| OutputError::Table {
+            table: name.into(),
+            message: e.to_string(),
+        })
+        .and_then(|b| tables.append(name, b));
+    if let Err(e) = result {
+        health.raise(Fault::Output(e.to_string()));
+    }
+}
+
+/// Appends one row of tissue observables.
+pub fn record_observables(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    ws: Res<Workspace>,
+    cells: Query<(&CellId, &Mechanics)>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
+    let l0 = rest_lengths(&cells, beads.cells());
+    let geo = cell_geometry(&beads, &l0);
+    let o = tissue_observables(&geo, beads.len(), sbox.side);
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![clock.step as i64])),
+        Arc::new(Int32Array::from(vec![clock.stage as i32])),
+        Arc::new(Float64Array::from(vec![clock.time()])),
+        Arc::new(Float64Array::from(vec![o.area_fraction])),
+        Arc::new(Float64Array::from(vec![o.mean_shape_index])),
+        Arc::new(Float64Array::from(vec![o.mean_tension])),
+        Arc::new(Float64Array::from(vec![ws.last_max_step])),
+        Arc::new(Int64Array::from(vec![ws.list.builds as i64])),
+    ];
+    push_batch(
+        &mut tables,
+        &mut health,
+        "observables",
+        observables_schema(),
+        cols,
+    );
+}
+
+/// Appends the bead positions of the current step.
+pub fn write_frames(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    precision: Res<FramePrecision>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
+    let n = beads.len();
+    let mut bead = Vec::with_capacity(n);
+    for a in 0..beads.cells() {
+        let r = beads.layout().range(a);
+        bead.extend((0..r.len()).map(|k| k as i32));
+    }
+    let (xs, ys): (ArrayRef, ArrayRef) = match precision.0 {
+        Precision::F64 => (
+            Arc::new(Float64Array::from(beads.x.clone())),
+            Arc::new(Float64Array::from(beads.y.clone())),
+        ),
+        Precision::F32 => (
+            Arc::new(Float32Array::from_iter_values(
+                beads.x.iter().map(|&v| v as f32),
+            )),
+            Arc::new(Float32Array::from_iter_values(
+                beads.y.iter().map(|&v| v as f32),
+            )),
+        ),
+    };
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
+        Arc::new(Int32Array::from(vec![clock.stage as i32; n])),
+        Arc::new(Float64Array::from(vec![clock.time(); n])),
+        Arc::new(Int32Array::from_iter_values(
+            beads.cell.iter().map(|&c| c as i32),
+        )),
+        Arc::new(Int32Array::from(bead)),
+        xs,
+        ys,
+    ];
+    push_batch(
+        &mut tables,
+        &mut health,
+        "frames",
+        frames_schema(precision.0),
+        cols,
+    );
+}
+
+/// Appends the per-cell table of the current step.
+pub fn write_cells(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    cells: Query<(&CellId, &Mechanics)>,
+    polarity: Query<(&CellId, &Polarity)>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
+    let n = beads.cells();
+    let l0 = rest_lengths(&cells, n);
+    let geo = cell_geometry(&beads, &l0);
+    let mut theta = vec![0.0; n];
+    for (id, p) in &polarity {
+        theta[id.0 as usize] = p.theta;
+    }
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
+        Arc::new(Int32Array::from(vec![clock.stage as i32; n])),
+        Arc::new(Float64Array::from(vec![clock.time(); n])),
+        Arc::new(Int32Array::from_iter_values(0..n as i32)),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.centre.0),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.centre.1),
+        )),
+        Arc::new(Float64Array::from(theta)),
+        Arc::new(Float64Array::from_iter_values(geo.iter().map(|g| g.area))),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.perimeter),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.perimeter / g.area.abs().sqrt()),
+        )),
+    ];
+    push_batch(&mut tables, &mut health, "cells", cells_schema(), cols);
+}
+
+/// Writes every table's buffered rows as a new part file.
+pub fn flush_tables(mut tables: ResMut<Tables>, mut health: ResMut<Health>) {
+    if let Err(e) = tables.flush_all() {
+        health.raise(Fault::Output(e.to_string()));
+    }
+}
+
+/// Why a simulation could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    /// The initial configuration failed.
+    #[error(transparent)]
+    Init(#[from] InitError),
+    /// The output directory is unusable.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The run directory already holds a run.
+    #[error(
+        "{0}: the directory already holds a run (manifest.json); choose another --out or pass --overwrite"
+    )]
+    Exists(PathBuf),
+}
+
+/// Progress of a running simulation, passed to the observer callback.
+#[derive(Clone, Debug)]
+pub struct Progress {
+    /// Global step.
+    pub step: u64,
+    /// Total steps of all stages.
+    pub total: u64,
+    /// Stage index.
+    pub stage: usize,
+    /// Stage name.
+    pub stage_name: &'static str,
+}
+
+/// Final state of a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Status {
+    /// All stages ran.
+    Completed,
+    /// Stopped by a fault.
+    Failed,
+}
+
+/// What a finished run reports.
+#[derive(Clone, Debug)]
+pub struct RunReport {
+    /// How it ended.
+    pub status: Status,
+    /// The fault, when it failed.
+    pub fault: Option<Fault>,
+    /// Steps taken.
+    pub steps: u64,
+    /// Beads in the tissue.
+    pub beads: usize,
+    /// Wall time of the stepping loop.
+    pub wall: Duration,
+    /// Time per set, in [`STEP_SETS`] order.
+    pub set_times: [Duration; 6],
+    /// Neighbour-list builds.
+    pub list_builds: u64,
+    /// Tables written: (name, parts, rows).
+    pub tables: Vec<(String, u32, u64)>,
+    /// The run directory, when output is on.
+    pub dir: Option<PathBuf>,
+}
+
+impl RunReport {
+    /// Throughput in bead-steps per second.
+    #[must_use]
+    pub fn bead_steps_per_second(&self) -> f64 {
+        self.steps as f64 * self.beads as f64 / self.wall.as_secs_f64().max(1e-12)
+    }
+
+    /// A LAMMPS-style table of where the time went.
+    #[must_use]
+    pub fn timing_table(&self) -> String {
+        let total: f64 = self.set_times.iter().map(Duration::as_secs_f64).sum();
+        let mut s = String::from("section      seconds   share\n");
+        for (set, d) in STEP_SETS.iter().zip(self.set_times) {
+            let secs = d.as_secs_f64();
+            s.push_str(&format!(
+                "{:<11} {:>8.3} {:>6.1}%\n",
+                format!("{set:?}"),
+                secs,
+                100.0 * secs / total.max(1e-12)
+            ));
+        }
+        s
+    }
+}
+
+/// Provenance recorded in the manifest.
+#[derive(Clone, Debug, Default)]
+pub struct RunMeta {
+    /// The command line.
+    pub command_line: Vec<String>,
+    /// Threads of the rayon pool.
+    pub threads: usize,
+}
+
+/// A ready-to-run simulation: the world, its step schedule and the protocol.
+pub struct Simulation {
+    /// The ECS world (components, state resources, workspace).
+    pub world: World,
+    schedule: Schedule,
+    stages: Vec<Stage>,
+    scene: Option<LoadedScene>,
+    meta: RunMeta,
+    started: Option<chrono::DateTime<chrono::Utc>>,
+}
+
+impl Simulation {
+    /// Builds the world of a scene. With `out = Some(dir)`, tables and the manifest go to `dir`
+    /// (which must not hold a run already unless `overwrite`); with `None` nothing is written.
+    ///
+    /// # Errors
+    /// [`SetupError`] when the cells cannot be made or the output directory is unusable.
+    pub fn new(
+        loaded: &LoadedScene,
+        out: Option<&Path>,
+        overwrite: bool,
+    ) -> Result<Self, SetupError> {
+        let scene = &loaded.scene;
+        let p = loaded.params;
+        let side = scene.domain.side();
+        let mut place_rng = ChaCha8Rng::seed_from_u64(scene.seed);
+        let mut noise_rng = ChaCha8Rng::seed_from_u64(scene.seed);
+        noise_rng.set_stream(1);
+        let conf = match &scene.cells {
+            CellsSpec::Random {
+                count,
+                beads,
+                radius,
+                gap,
+                jitter,
+            } => init::random_circles(
+                &mut place_rng,
+                side,
+                *count as usize,
+                *beads as usize,
+                *radius,
+                gap.unwrap_or(p.rc_rep),
+                *jitter,
+            )?,
+            CellsSpec::FromRun { run, step } => {
+                let base = loaded.file.parent().unwrap_or(Path::new("."));
+                init::from_run(&mut place_rng, &base.join(run), *step)?
+            }
+        };
+        let tables = match out {
+            Some(dir) => {
+                if dir.join("manifest.json").exists() {
+                    if !overwrite {
+                        return Err(SetupError::Exists(dir.to_path_buf()));
+                    }
+                    for t in ["frames", "cells", "observables"] {
+                        let _ = std::fs::remove_dir_all(dir.join(t));
+                    }
+                }
+                std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
+                    path: dir.to_path_buf(),
+                    source,
+                })?;
+                Tables::new(Some(dir.to_path_buf()))
+            }
+            None => Tables::new(None),
+        };
+        let mut sim = Self::from_configuration(conf, &p, side, scene.neighbour.skin, tables)?;
+        sim.apply_overrides(loaded);
+        sim.world.insert_resource(NoiseRng(noise_rng));
+        sim.world.resource_mut::<Integrator>().frame = scene.frame;
+        let precision = scene.output.frames.precision;
+        sim.world.insert_resource(FramePrecision(precision));
+        {
+            let mut tables = sim.world.resource_mut::<Tables>();
+            tables.register("frames", frames_schema(precision))?;
+        }
+        let frames = scene.output.frames.trigger.clone();
+        let cells = scene.output.cells.clone().unwrap_or_else(|| frames.clone());
+        sim.world.spawn((
+            Probe {
+                name: "frames".into(),
+                trigger: frames,
+            },
+            FramesProbe,
+        ));
+        sim.world.spawn((
+            Probe {
+                name: "cells".into(),
+                trigger: cells,
+            },
+            CellsProbe,
+        ));
+        sim.world.spawn((
+            Probe {
+                name: "observables".into(),
+                trigger: scene.output.observables.clone(),
+            },
+            ObservablesProbe,
+        ));
+        sim.world.spawn((
+            Probe {
+                name: "flush".into(),
+                trigger: scene.output.flush.clone(),
+            },
+            FlushProbe,
+        ));
+        sim.stages = scene.stages.clone();
+        sim.scene = Some(loaded.clone());
+        Ok(sim)
+    }
+
+    /// A world from an explicit configuration with uniform parameters `p`, no stages and no
+    /// probes; the building block of [`Self::new`], and handy in tests and benchmarks.
+    ///
+    /// # Errors
+    /// Registering the built-in tables fails (only with output on).
+    pub fn from_configuration(
+        conf: Configuration,
+        p: &Params,
+        side: f64,
+        skin: f64,
+        mut tables: Tables,
+    ) -> Result<Self, SetupError> {
+        let mut world = World::new();
+        let n_cells = conf.ring_start.len() - 1;
+        let n_beads = conf.x.len();
+        let mut cell_of = Vec::with_capacity(n_beads);
+        for a in 0..n_cells {
+            let r = conf.ring_start[a]..conf.ring_start[a + 1];
+            cell_of.extend(r.map(|_| a as u32));
+        }
+        for a in 0..n_cells {
+            world.spawn((
+                CellId(a as u32),
+                Ring {
+                    first: conf.ring_start[a],
+                    len: conf.ring_start[a + 1] - conf.ring_start[a],
+                },
+                Polarity {
+                    theta: conf.theta[a],
+                },
+                Mechanics {
+                    k_s: p.k_s,
+                    l0: p.l0,
+                    pressure: p.pressure,
+                },
+                Motility {
+                    f_mot: p.f_mot,
+                    d_r: p.d_r,
+                },
+            ));
+        }
+        let beads = Beads {
+            x: conf.x,
+            y: conf.y,
+            cell: cell_of,
+            ring_start: conf.ring_start,
+        };
+        let groups = kernels::cell_groups(beads.layout(), BEAD_CHUNK);
+        world.insert_resource(Workspace {
+            fx: vec![0.0; n_beads],
+            fy: vec![0.0; n_beads],
+            constants: vec![
+                RingConstants {
+                    k_s: p.k_s,
+                    l0: p.l0,
+                    pressure: p.pressure,
+                    motility_x: 0.0,
+                    motility_y: 0.0,
+                };
+                n_cells
+            ],
+            groups,
+            skin,
+            noise: vec![0.0; n_cells],
+            ..Workspace::default()
+        });
+        world.insert_resource(beads);
+        world.insert_resource(SimBox { side });
+        world.insert_resource(InterCell(PairLaw {
+            k_rep: p.k_rep,
+            rc_rep: p.rc_rep,
+            k_adh: p.k_adh,
+            rc_adh: p.rc_adh,
+        }));
+        world.insert_resource(Integrator {
+            dt: p.dt,
+            drag: p.drag,
+            frame: crate::scene::Frame::CentreOfMass,
+            max_step: 0.5,
+        });
+        world.insert_resource(Clock {
+            dt: p.dt,
+            ..Clock::default()
+        });
+        world.insert_resource(NoiseRng(ChaCha8Rng::seed_from_u64(0)));
+        world.insert_resource(Health::default());
+        world.insert_resource(SampleOnly(false));
+        world.insert_resource(SetTimers::default());
+        world.insert_resource(FramePrecision(Precision::F64));
+        if tables.dir().is_some() {
+            tables.register("observables", observables_schema())?;
+            tables.register("cells", cells_schema())?;
+        }
+        world.insert_resource(tables);
+        let mut schedule = Schedule::new(StepSchedule);
+        schedule.set_executor(SingleThreadedExecutor::new());
+        schedule.configure_sets(
+            (
+                Mark(0),
+                StepSet::Bin,
+                Mark(1),
+                StepSet::Forces,
+                Mark(2),
+                StepSet::Integrate,
+                Mark(3),
+                StepSet::Constrain,
+                Mark(4),
+                StepSet::Observe,
+                Mark(5),
+                StepSet::Write,
+                Mark(6),
+            )
+                .chain(),
+        );
+        for set in [
+            StepSet::Bin,
+            StepSet::Forces,
+            StepSet::Integrate,
+            StepSet::Constrain,
+        ] {
+            schedule.configure_sets(set.run_if(stepping));
+        }
+        schedule.add_systems((
+            mark::<0>.in_set(Mark(0)),
+            mark::<1>.in_set(Mark(1)),
+            mark::<2>.in_set(Mark(2)),
+            mark::<3>.in_set(Mark(3)),
+            mark::<4>.in_set(Mark(4)),
+            mark::<5>.in_set(Mark(5)),
+            mark::<6>.in_set(Mark(6)),
+        ));
+        schedule.add_systems(maintain_neighbour_list.in_set(StepSet::Bin));
+        schedule.add_systems(
+            (gather_cells, compute_forces)
+                .chain()
+                .in_set(StepSet::Forces),
+        );
+        schedule.add_systems(
+            (euler_step, rotate_polarity, advance_clock)
+                .chain()
+                .in_set(StepSet::Integrate),
+        );
+        schedule.add_systems(
+            record_observables
+                .run_if(probe_due::<ObservablesProbe>)
+                .in_set(StepSet::Observe),
+        );
+        schedule.add_systems(
+            (
+                write_frames.run_if(probe_due::<FramesProbe>),
+                write_cells.run_if(probe_due::<CellsProbe>),
+                flush_tables.run_if(probe_due::<FlushProbe>),
+            )
+                .chain()
+                .in_set(StepSet::Write),
+        );
+        Ok(Self {
+            world,
+            schedule,
+            stages: Vec::new(),
+            scene: None,
+            meta: RunMeta::default(),
+            started: None,
+        })
+    }
+
+    fn apply_overrides(&mut self, loaded: &LoadedScene) {
+        let overrides = loaded.scene.overrides.clone();
+        let mut q = self
+            .world
+            .query::<(&CellId, &mut Mechanics, &mut Motility)>();
+        for (id, mut m, mut mot) in q.iter_mut(&mut self.world) {
+            for o in &overrides {
+                if (o.first..o.first + o.count).contains(&id.0) {
+                    m.k_s = o.k_s.unwrap_or(m.k_s);
+                    m.l0 = o.l0.unwrap_or(m.l0);
+                    m.pressure = o.pressure.unwrap_or(m.pressure);
+                    mot.f_mot = o.f_mot.unwrap_or(mot.f_mot);
+                    mot.d_r = o.d_r.unwrap_or(mot.d_r);
+                }
+            }
+        }
+    }
+
+    /// Adds systems to one of the step's sets, e.g. a probe gated by [`probe_due`].
+    pub fn add_systems<M>(
+        &mut self,
+        set: StepSet,
+        systems: impl IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M>,
+    ) -> &mut Self {
+        self.schedule.add_systems(systems.in_set(set));
+        self
+    }
+
+    /// Sets the provenance written into the manifest.
+    pub fn set_meta(&mut self, meta: RunMeta) {
+        self.meta = meta;
+    }
+
+    /// Sets stage `index` of a protocol as current (clock, motility switch).
+    fn enter_stage(&mut self, index: usize, active: bool) {
+        let mut clock = self.world.resource_mut::<Clock>();
+        clock.stage = index as u32;
+        clock.stage_start = clock.step;
+        clock.active = active;
+    }
+
+    /// Runs `steps` steps in the current stage, or as a free-standing active (`active = true`) or
+    /// passive stretch; no sampling at t = 0, no manifest. Returns the first fault, if any.
+    pub fn advance(&mut self, steps: u64, active: bool) -> Option<Fault> {
+        self.world.resource_mut::<Clock>().active = active;
+        for _ in 0..steps {
+            self.schedule.run(&mut self.world);
+            if let Some(f) = self.world.resource::<Health>().fault.clone() {
+                return Some(f);
+            }
+        }
+        None
+    }
+
+    /// Runs `Observe` and `Write` alone at the current step (the sample at t = 0).
+    pub fn sample_now(&mut self) {
+        self.world.resource_mut::<SampleOnly>().0 = true;
+        self.schedule.run(&mut self.world);
+        self.world.resource_mut::<SampleOnly>().0 = false;
+    }
+
+    /// Runs every stage of the scene, calling `observe` about every second of wall time, and
+    /// finishes (flushes tables, writes the manifest) whether or not a fault stopped it.
+    ///
+    /// # Errors
+    /// Writing the manifest failed; a fault inside the run is reported in the [`RunReport`].
+    pub fn run(&mut self, observe: &mut dyn FnMut(&Progress)) -> Result<RunReport, OutputError> {
+        self.started = Some(chrono::Utc::now());
+        self.write_manifest("running", None, None)?;
+        let total: u64 = self.stages.iter().map(Stage::steps).sum();
+        let n_beads = self.world.resource::<Beads>().len();
+        let t0 = Instant::now();
+        let mut last_report = Instant::now();
+        let steps_before = self.world.resource::<Clock>().step;
+        let stages = self.stages.clone();
+        self.world.resource_mut::<SetTimers>().totals = [Duration::ZERO; 6];
+        let mut fault = None;
+        if let Some(first) = stages.first() {
+            self.enter_stage(0, first.is_active());
+        }
+        self.sample_now();
+        fault = fault.or_else(|| self.world.resource::<Health>().fault.clone());
+        'stages: for (k, stage) in stages.iter().enumerate() {
+            if fault.is_some() {
+                break;
+            }
+            self.enter_stage(k, stage.is_active());
+            for _ in 0..stage.steps() {
+                self.schedule.run(&mut self.world);
+                if let Some(f) = &self.world.resource::<Health>().fault {
+                    fault = Some(f.clone());
+                    break 'stages;
+                }
+                if last_report.elapsed() >= Duration::from_millis(500) {
+                    last_report = Instant::now();
+                    observe(&Progress {
+                        step: self.world.resource::<Clock>().step,
+                        total,
+                        stage: k,
+                        stage_name: stage.name(),
+                    });
+                }
+            }
+        }
+        let wall = t0.elapsed();
+        let flush = self.world.resource_mut::<Tables>().flush_all();
+        if let (Err(e), None) = (&flush, &fault) {
+            fault = Some(Fault::Output(e.to_string()));
+        }
+        let clock = *self.world.resource::<Clock>();
+        let report = RunReport {
+            status: if fault.is_some() {
+                Status::Failed
+            } else {
+                Status::Completed
+            },
+            fault: fault.clone(),
+            steps: clock.step - steps_before,
+            beads: n_beads,
+            wall,
+            set_times: self.world.resource::<SetTimers>().totals,
+            list_builds: self.world.resource::<Workspace>().list.builds,
+            tables: self.world.resource::<Tables>().summary(),
+            dir: self.world.resource::<Tables>().dir().map(Path::to_path_buf),
+        };
+        let status = if fault.is_some() {
+            "failed"
+        } else {
+            "completed"
+        };
+        self.write_manifest(status, fault.as_ref(), Some(&report))?;
+        Ok(report)
+    }
+
+    /// The scene's stages.
+    #[must_use]
+    pub fn stages(&self) -> &[Stage] {
+        &self.stages
+    }
+
+    fn write_manifest(
+        &self,
+        status: &str,
+        fault: Option<&Fault>,
+        report: Option<&RunReport>,
+    ) -> Result<(), OutputError> {
+        let tables = self.world.resource::<Tables>();
+        let Some(dir) = tables.dir() else {
+            return Ok(());
+        };
+        let mut first = 0u64;
+        let stages: Vec<serde_json::Value> = self
+            .stages
+            .iter()
+            .enumerate()
+            .map(|(k, s)| {
+                let v = serde_json::json!({
+                    "index": k, "kind": s.name(), "steps": s.steps(),
+                    "first_step": first + 1, "last_step": first + s.steps(),
+                });
+                first += s.steps();
+                v
+            })
+            .collect();
+        let beads = self.world.resource::<Beads>();
+        let scene = self.scene.as_ref();
+        let value = serde_json::json!({
+            "format": "tissue-ecs run",
+            "format_version": 1,
+            "crate_version": env!("CARGO_PKG_VERSION"),
+            "status": status,
+            "message": fault.map(ToString::to_string),
+            "scene_file": scene.map(|s| s.file.display().to_string()),
+            "scene_text": scene.map(|s| s.text.clone()),
+            "sets": scene.map(|s| s.sets.clone()),
+            "seed": scene.map(|s| s.scene.seed),
+            "params": scene.map(|s| s.params),
+            "box_side": self.world.resource::<SimBox>().side,
+            "cells": beads.cells(),
+            "beads": beads.len(),
+            "stages": stages,
+            "command_line": self.meta.command_line,
+            "threads": self.meta.threads,
+            "start_time": self.started.map(|t| t.to_rfc3339()),
+            "end_time": report.map(|_| chrono::Utc::now().to_rfc3339()),
+            "steps_done": report.map(|r| r.steps),
+            "wall_seconds": report.map(|r| r.wall.as_secs_f64()),
+            "bead_steps_per_second": report.map(RunReport::bead_steps_per_second),
+            "tables": tables.summary().iter().map(|(n, p, r)| serde_json::json!({"name": n, "parts": p, "rows": r})).collect::<Vec<_>>(),
+        });
+        output::write_json_atomic(&dir.join("manifest.json"), &value)
+    }
+}

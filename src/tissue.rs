@@ -1,0 +1,268 @@
+//! The ECS data model: what defines the tissue (components and state resources, which a checkpoint
+//! saves) apart from the scratch the step needs (the [`Workspace`], rebuilt, never saved).
+//!
+//! Cells are entities with [`CellId`], [`Ring`], [`Polarity`], [`Mechanics`] and [`Motility`].
+//! Beads are not entities: their positions live in the structure-of-arrays resource [`Beads`], each
+//! cell's ring contiguous, so the force kernels run over plain slices. A cell's [`Ring`] says which
+//! slice is its own.
+
+use bevy_ecs::prelude::*;
+use rand_chacha::ChaCha8Rng;
+
+use crate::kernels::{PairLaw, RingConstants, RingLayout};
+use crate::neighbour::{CellList, NeighbourList};
+use crate::scene::Frame;
+use crate::trigger::Trigger;
+
+/// Index of a cell: its position in every per-cell array and table (0-based).
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct CellId(pub u32);
+
+/// The cell's beads: `first .. first + len` in [`Beads`], counter-clockwise. Fixed for the run.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Ring {
+    /// Index of the first bead.
+    pub first: u32,
+    /// Number of beads `M` of this cell.
+    pub len: u32,
+}
+
+impl Ring {
+    /// The bead index range.
+    #[must_use]
+    pub fn range(&self) -> std::ops::Range<usize> {
+        self.first as usize..(self.first + self.len) as usize
+    }
+}
+
+/// Direction of self-propulsion, as an angle (radians, unwrapped: it diffuses freely).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct Polarity {
+    /// Angle `theta` of the polarity vector `(cos theta, sin theta)`.
+    pub theta: f64,
+}
+
+/// Intracellular mechanics of one cell (Eq. 1).
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct Mechanics {
+    /// Spring stiffness `K_s`.
+    pub k_s: f64,
+    /// Rest length `l0`.
+    pub l0: f64,
+    /// Internal pressure `P`.
+    pub pressure: f64,
+}
+
+/// Self-propulsion of one cell.
+#[derive(Component, Clone, Copy, Debug, PartialEq)]
+pub struct Motility {
+    /// Motility force per bead `F_mot`.
+    pub f_mot: f64,
+    /// Rotational diffusion `D_r` of the polarity.
+    pub d_r: f64,
+}
+
+/// Bead state in structure-of-arrays form (unwrapped coordinates).
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Beads {
+    /// x of every bead.
+    pub x: Vec<f64>,
+    /// y of every bead.
+    pub y: Vec<f64>,
+    /// Owning cell of every bead.
+    pub cell: Vec<u32>,
+    /// `ring_start[a] .. ring_start[a + 1]` are the beads of cell `a`.
+    pub ring_start: Vec<u32>,
+}
+
+impl Beads {
+    /// Number of beads.
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.x.len()
+    }
+    /// Whether there are no beads.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.x.is_empty()
+    }
+    /// Number of cells.
+    #[must_use]
+    pub fn cells(&self) -> usize {
+        self.ring_start.len().saturating_sub(1)
+    }
+    /// The ring layout for the kernels.
+    #[must_use]
+    pub fn layout(&self) -> RingLayout<'_> {
+        RingLayout {
+            starts: &self.ring_start,
+        }
+    }
+    /// x and y of cell `a`'s beads.
+    #[must_use]
+    pub fn ring(&self, a: usize) -> (&[f64], &[f64]) {
+        let r = self.layout().range(a);
+        (&self.x[r.clone()], &self.y[r])
+    }
+}
+
+/// The periodic box.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct SimBox {
+    /// Side `L`.
+    pub side: f64,
+}
+
+/// The inter-cell law (Eq. 2), tissue-wide.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct InterCell(pub PairLaw);
+
+/// Integration settings.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct Integrator {
+    /// Time step `dt`.
+    pub dt: f64,
+    /// Drag `c`.
+    pub drag: f64,
+    /// Reference frame.
+    pub frame: Frame,
+    /// A bead moving further than this in one step stops the run (length).
+    pub max_step: f64,
+}
+
+/// Simulation clock.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct Clock {
+    /// Global step count `t`, 0 before the first step.
+    pub step: u64,
+    /// Index of the current stage.
+    pub stage: u32,
+    /// Global step at which the current stage started.
+    pub stage_start: u64,
+    /// Whether motility and polarity noise are on in this stage.
+    pub active: bool,
+    /// Time step.
+    pub dt: f64,
+}
+
+impl Clock {
+    /// Time since the start of the current stage.
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        (self.step - self.stage_start) as f64 * self.dt
+    }
+}
+
+/// The random stream of the polarity noise (serialisable state).
+#[derive(Resource, Clone, Debug)]
+pub struct NoiseRng(pub ChaCha8Rng);
+
+/// A probe or writer: a name and the trigger that decides when it runs. Put it on an entity
+/// together with a marker component `P` and gate the system with [`probe_due::<P>`].
+#[derive(Component, Clone, Debug)]
+pub struct Probe {
+    /// Name, for messages and timing.
+    pub name: String,
+    /// When it runs.
+    pub trigger: Trigger,
+}
+
+/// Run condition: true when the trigger of the (first) [`Probe`] marked with `P` fires now.
+pub fn probe_due<P: Component>(clock: Res<Clock>, probes: Query<&Probe, With<P>>) -> bool {
+    probes.iter().any(|p| p.trigger.fires(clock.step))
+}
+
+/// What stopped a run early.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Fault {
+    /// A non-finite coordinate.
+    NonFinite {
+        /// Step at which it appeared.
+        step: u64,
+        /// The bead.
+        bead: usize,
+        /// Its cell.
+        cell: u32,
+    },
+    /// A bead moved further than the bound in one step.
+    Jump {
+        /// Step.
+        step: u64,
+        /// The bead.
+        bead: usize,
+        /// Its cell.
+        cell: u32,
+        /// How far it moved.
+        distance: f64,
+        /// The bound.
+        bound: f64,
+    },
+    /// Writing output failed.
+    Output(String),
+}
+
+impl std::fmt::Display for Fault {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::NonFinite { step, bead, cell } => write!(
+                f,
+                "step {step}: bead {bead} of cell {cell} has a non-finite position (the integration blew up)"
+            ),
+            Self::Jump {
+                step,
+                bead,
+                cell,
+                distance,
+                bound,
+            } => write!(
+                f,
+                "step {step}: bead {bead} of cell {cell} moved {distance:.4} in one step, beyond the bound {bound} (the integration is unstable)"
+            ),
+            Self::Output(m) => write!(f, "output failed: {m}"),
+        }
+    }
+}
+
+/// Faults raised by systems; the driver stops the run at the end of the step.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct Health {
+    /// The first fault, if any.
+    pub fault: Option<Fault>,
+}
+
+impl Health {
+    /// Records a fault unless one is already recorded.
+    pub fn raise(&mut self, fault: Fault) {
+        self.fault.get_or_insert(fault);
+    }
+}
+
+/// Scratch of the step: force buffers, per-cell constants gathered from the components, the
+/// neighbour list. Rebuilt from the state, never saved.
+#[derive(Resource, Debug, Default)]
+pub struct Workspace {
+    /// Force on every bead, x.
+    pub fx: Vec<f64>,
+    /// Force on every bead, y.
+    pub fy: Vec<f64>,
+    /// Per-cell constants for the ring kernel.
+    pub constants: Vec<RingConstants>,
+    /// Groups of whole cells for parallel ring forces.
+    pub groups: Vec<std::ops::Range<usize>>,
+    /// Neighbour list.
+    pub list: NeighbourList,
+    /// Bins used to build it.
+    pub bins: CellList,
+    /// Verlet skin.
+    pub skin: f64,
+    /// Gaussian draws of the polarity noise, per cell.
+    pub noise: Vec<f64>,
+    /// Net force on all beads this step (removed in the centre-of-mass frame).
+    pub net_force: (f64, f64),
+    /// Largest bead displacement of the last step.
+    pub last_max_step: f64,
+}
+
+/// Bead chunk size of the parallel pair kernel and reductions (fixed: results never depend on it
+/// or on the thread count, only the work split does).
+pub const BEAD_CHUNK: usize = 2048;
