@@ -70,7 +70,7 @@ mod tests {
         assert!((shape_index(&x, &y) - 4.0).abs() < 1e-15);
         assert!((regular_polygon_shape_index(6) - 3.7224).abs() < 1e-4);
         assert!((regular_polygon_shape_index(5) - 3.8119).abs() < 1e-4);
-        assert!((regular_polygon_shape_index(50) - 3.5471).abs() < 1e-4);
+        assert!((regular_polygon_shape_index(50) - 3.5472).abs() < 1e-4);
         let xr: Vec<f64> = x.iter().rev().copied().collect();
         let yr: Vec<f64> = y.iter().rev().copied().collect();
         assert!((area(&xr, &yr) + 1.0).abs() < 1e-15);

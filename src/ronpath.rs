@@ -572,7 +572,7 @@ mod tests {
         let doc = RonDoc::parse(SCENE).unwrap();
         assert_eq!(doc.locate(&parse_path("seed").unwrap()), (3, 9));
         assert_eq!(doc.locate(&parse_path("box.side").unwrap()), (4, 23));
-        assert_eq!(doc.locate(&parse_path("stages[1].steps").unwrap()), (5, 47));
+        assert_eq!(doc.locate(&parse_path("stages[1].steps").unwrap()), (5, 46));
         let off = SCENE.find("20").unwrap();
         assert_eq!(format_path(&doc.path_at(off)), "stages[1].steps");
     }
@@ -584,7 +584,10 @@ mod tests {
         assert!(out.contains("Active(steps: 1000)"), "{out}");
         let p = parse_path("params.k_adh").unwrap();
         let out = set_path(SCENE, &p, "30").unwrap();
-        assert!(out.contains("params: (k_adh: 30), seed: 7"), "{out}");
+        assert!(
+            out.contains("Scene(params: (k_adh: 30), \n  seed: 7"),
+            "{out}"
+        );
         let out2 = set_path(&out, &parse_path("params.k_s").unwrap(), "100").unwrap();
         assert!(out2.contains("params: (k_s: 100, k_adh: 30)"), "{out2}");
         assert!(set_path(SCENE, &parse_path("stages[5].steps").unwrap(), "1").is_err());

@@ -421,7 +421,18 @@ impl LoadedScene {
         let scene: Scene = ron_options().from_str(&text).map_err(|e| {
             let (line, column) = (e.span.start.line, e.span.start.col);
             let offset = offset_of(&text, line, column);
-            let path = ronpath::format_path(&doc.path_at(offset));
+            let mut path = doc.path_at(offset);
+            let message = match &e.code {
+                ron::Error::MissingStructField { field, .. } => {
+                    path.push(Segment::Field((*field).to_string()));
+                    format!("the required field `{field}` is missing")
+                }
+                ron::Error::IntegerOutOfBounds => {
+                    "integer out of range (this field takes a non-negative integer)".to_string()
+                }
+                other => other.to_string(),
+            };
+            let path = ronpath::format_path(&path);
             invalid(vec![FieldError {
                 line,
                 column,
@@ -430,7 +441,7 @@ impl LoadedScene {
                 } else {
                     path
                 },
-                message: e.code.to_string(),
+                message,
             }])
         })?;
         let (params, mut problems) = resolve_params(&scene.params);
@@ -761,6 +772,3 @@ impl fmt::Display for LoadedScene {
         write!(f, "{}", self.file.display())
     }
 }
-
-/// Re-exported for the field path type used in messages.
-pub type FieldPath = Vec<Segment>;

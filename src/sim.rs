@@ -839,10 +839,8 @@ impl Simulation {
         world.insert_resource(SampleOnly(false));
         world.insert_resource(SetTimers::default());
         world.insert_resource(FramePrecision(Precision::F64));
-        if tables.dir().is_some() {
-            tables.register("observables", observables_schema())?;
-            tables.register("cells", cells_schema())?;
-        }
+        tables.register("observables", observables_schema())?;
+        tables.register("cells", cells_schema())?;
         world.insert_resource(tables);
         let mut schedule = Schedule::new(StepSchedule);
         schedule.set_executor(SingleThreadedExecutor::new());

@@ -1,0 +1,62 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use rand::{RngExt, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use tissue_ecs::init::Configuration;
+
+/// A seeded generator.
+pub fn rng(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed)
+}
+
+/// `cells` rings of `beads` beads of radius `radius` centred on a square lattice of spacing
+/// `spacing` (so they are isolated when `spacing > 2 radius + cut-off`), polarity `theta`.
+pub fn lattice_of_rings(
+    per_side: usize,
+    spacing: f64,
+    beads: usize,
+    radius: f64,
+    theta: impl Fn(usize) -> f64,
+) -> Configuration {
+    let mut c = Configuration {
+        ring_start: vec![0],
+        ..Configuration::default()
+    };
+    for a in 0..per_side * per_side {
+        let (cx, cy) = (
+            spacing * (0.5 + (a % per_side) as f64),
+            spacing * (0.5 + (a / per_side) as f64),
+        );
+        for k in 0..beads {
+            let phi = std::f64::consts::TAU * k as f64 / beads as f64;
+            c.x.push(cx + radius * phi.cos());
+            c.y.push(cy + radius * phi.sin());
+        }
+        c.ring_start.push(c.x.len() as u32);
+        c.theta.push(theta(a));
+    }
+    c
+}
+
+/// Random points for pair tests: `n` beads in `cells` cells, scattered uniformly in the box and
+/// then shifted by random whole box images (unwrapped coordinates).
+pub fn scattered_beads(
+    seed: u64,
+    n: usize,
+    cells: u32,
+    side: f64,
+) -> (Vec<f64>, Vec<f64>, Vec<u32>) {
+    let mut r = rng(seed);
+    let mut x = Vec::with_capacity(n);
+    let mut y = Vec::with_capacity(n);
+    let mut cell = Vec::with_capacity(n);
+    for _ in 0..n {
+        let kx = r.random_range(-3i32..=3) as f64;
+        let ky = r.random_range(-3i32..=3) as f64;
+        x.push(r.random::<f64>() * side + kx * side);
+        y.push(r.random::<f64>() * side + ky * side);
+        cell.push(r.random_range(0..cells));
+    }
+    (x, y, cell)
+}

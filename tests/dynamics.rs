@@ -1,0 +1,216 @@
+//! Dynamics with known answers (docs/model.md 7): the isolated cell (Young-Laplace), an active
+//! cell's speed, the active-Brownian MSD, the centre-of-mass frame, and determinism.
+
+mod common;
+
+use tissue_ecs::geometry;
+use tissue_ecs::output::Tables;
+use tissue_ecs::params::Params;
+use tissue_ecs::scene::{Frame, LoadedScene};
+use tissue_ecs::sim::Simulation;
+use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity};
+
+fn scene(text: &str) -> LoadedScene {
+    LoadedScene::from_text("test.ron".into(), text, &[]).expect("valid scene")
+}
+
+fn check_regular_polygon(beads: &Beads, p: &Params, m: u32) {
+    let (x, y) = beads.ring(0);
+    let expected = p.isolated_bond_length(m);
+    assert!((expected - 0.265_568).abs() < 5e-7, "formula: {expected}");
+    for i in 0..x.len() {
+        let j = (i + 1) % x.len();
+        let l = (x[j] - x[i]).hypot(y[j] - y[i]);
+        assert!(
+            ((l - expected) / expected).abs() < 1e-6,
+            "bond {i}: {l} vs {expected}"
+        );
+    }
+    let s = geometry::shape_index(x, y);
+    let s_exact = geometry::regular_polygon_shape_index(m);
+    assert!((s - s_exact).abs() < 1e-6, "shape index {s} vs {s_exact}");
+    assert!((s_exact - 3.5472).abs() < 1e-4);
+}
+
+#[test]
+fn isolated_cell_relaxes_to_the_young_laplace_polygon() {
+    let s = scene(
+        "(seed: 3, box: Periodic(side: 12.0), cells: Random(count: 1, beads: 50),
+          stages: [Passive(steps: 20000)])",
+    );
+    let mut sim = Simulation::new(&s, None, false).unwrap();
+    let report = sim.run(&mut |_| {}).unwrap();
+    assert!(report.fault.is_none(), "{:?}", report.fault);
+    check_regular_polygon(sim.world.resource::<Beads>(), &s.params, 50);
+}
+
+#[test]
+fn jittered_isolated_cell_also_becomes_regular() {
+    let s = scene(
+        "(seed: 4, box: Periodic(side: 12.0), cells: Random(count: 1, beads: 50, jitter: 0.3),
+          stages: [Passive(steps: 40000)])",
+    );
+    let mut sim = Simulation::new(&s, None, false).unwrap();
+    sim.run(&mut |_| {}).unwrap();
+    check_regular_polygon(sim.world.resource::<Beads>(), &s.params, 50);
+}
+
+fn isolated_cells(per_side: usize, p: &Params, theta: impl Fn(usize) -> f64) -> Simulation {
+    let conf = common::lattice_of_rings(per_side, 3.0, 10, 0.2, theta);
+    let side = 3.0 * per_side as f64;
+    Simulation::from_configuration(conf, p, side, 0.2, Tables::new(None)).unwrap()
+}
+
+fn centres(sim: &Simulation) -> Vec<(f64, f64)> {
+    let b = sim.world.resource::<Beads>();
+    (0..b.cells())
+        .map(|a| {
+            let (x, y) = b.ring(a);
+            geometry::centre(x, y)
+        })
+        .collect()
+}
+
+#[test]
+fn single_active_cell_moves_at_v0_along_its_polarity() {
+    let p = Params {
+        d_r: 0.0,
+        ..Params::default()
+    };
+    let mut sim = isolated_cells(1, &p, |_| 0.7);
+    sim.world.resource_mut::<Integrator>().frame = Frame::Lab;
+    sim.advance(3000, false); // inflate to the regular polygon first
+    let before = centres(&sim)[0];
+    let steps = 2000;
+    sim.advance(steps, true);
+    let after = centres(&sim)[0];
+    let t = steps as f64 * p.dt;
+    let (ex, ey) = (p.v0() * t * 0.7f64.cos(), p.v0() * t * 0.7f64.sin());
+    let (dx, dy) = (after.0 - before.0, after.1 - before.1);
+    assert!(
+        (dx - ex).abs() < 1e-9 && (dy - ey).abs() < 1e-9,
+        "moved ({dx}, {dy}), expected ({ex}, {ey})"
+    );
+}
+
+#[test]
+fn centre_of_mass_frame_keeps_the_centre_of_mass_fixed() {
+    let p = Params::default();
+    let mut sim = isolated_cells(4, &p, |a| a as f64);
+    let com = |sim: &Simulation| {
+        let b = sim.world.resource::<Beads>();
+        (
+            b.x.iter().sum::<f64>() / b.len() as f64,
+            b.y.iter().sum::<f64>() / b.len() as f64,
+        )
+    };
+    let before = com(&sim);
+    sim.advance(2000, true);
+    let after = com(&sim);
+    assert!((after.0 - before.0).abs() < 1e-10 && (after.1 - before.1).abs() < 1e-10);
+    // ... while the cells themselves do move.
+    let c = centres(&sim);
+    assert!(
+        c.iter()
+            .any(|&(x, _)| (x - 1.5).abs() > 0.1 && (x - 4.5).abs() > 0.1)
+    );
+}
+
+/// Isolated active cells (no pair forces) are active Brownian particles:
+/// MSD(t) = 4 D0 (t - tau (1 - exp(-t / tau))), tau = 1 / D_r, D0 = v0^2 / (2 D_r).
+/// 400 cells, seed fixed, time-origin averaged; tolerance 10% (about 4 standard errors).
+#[test]
+fn isolated_active_cells_follow_the_active_brownian_msd() {
+    let p = Params {
+        d_r: 5.0,
+        k_rep: 0.0,
+        k_adh: 0.0,
+        ..Params::default()
+    };
+    let mut sim = isolated_cells(20, &p, |a| 0.37 * a as f64);
+    sim.world.resource_mut::<Integrator>().frame = Frame::Lab;
+    sim.advance(2000, false);
+    let mut track = vec![centres(&sim)];
+    let sample = 100;
+    for _ in 0..200 {
+        assert!(sim.advance(sample, true).is_none());
+        track.push(centres(&sim));
+    }
+    let tau = 1.0 / p.d_r;
+    for lag_samples in [10usize, 20, 50] {
+        let (mut sum, mut count) = (0.0, 0usize);
+        for t0 in 0..track.len() - lag_samples {
+            for a in 0..track[0].len() {
+                let (dx, dy) = (
+                    track[t0 + lag_samples][a].0 - track[t0][a].0,
+                    track[t0 + lag_samples][a].1 - track[t0][a].1,
+                );
+                sum += dx * dx + dy * dy;
+                count += 1;
+            }
+        }
+        let msd = sum / count as f64;
+        let t = (lag_samples as u64 * sample) as f64 * p.dt;
+        let expected = 4.0 * p.d0() * (t - tau * (1.0 - (-t / tau).exp()));
+        let rel = (msd - expected).abs() / expected;
+        assert!(
+            rel < 0.10,
+            "lag {t}: MSD {msd} vs {expected} ({:.1}%)",
+            100.0 * rel
+        );
+    }
+}
+
+const DENSE: &str = "(seed: SEED, box: Periodic(side: 23.0),
+    cells: Random(count: 64, beads: 50),
+    params: (k_adh: 30.0),
+    stages: [Passive(steps: 1500), Active(steps: 1500)],
+    output: (frames: (trigger: Periodic(period: 500)), observables: Periodic(period: 250)))";
+
+fn run_in_pool(
+    threads: usize,
+    seed: u64,
+    out: Option<&std::path::Path>,
+) -> (Vec<f64>, Vec<f64>, Vec<f64>) {
+    let s = scene(&DENSE.replace("SEED", &seed.to_string()));
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::new(&s, out, false).unwrap();
+        let r = sim.run(&mut |_| {}).unwrap();
+        assert!(r.fault.is_none(), "{:?}", r.fault);
+        let mut q = sim.world.query::<(&CellId, &Polarity)>();
+        let mut theta: Vec<(u32, f64)> = q.iter(&sim.world).map(|(c, p)| (c.0, p.theta)).collect();
+        theta.sort_by_key(|t| t.0);
+        let b = sim.world.resource::<Beads>();
+        (
+            b.x.clone(),
+            b.y.clone(),
+            theta.into_iter().map(|t| t.1).collect(),
+        )
+    })
+}
+
+#[test]
+fn same_seed_gives_identical_results_with_one_and_two_threads() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("one"), dir.path().join("two"));
+    let one = run_in_pool(1, 11, Some(&a));
+    let two = run_in_pool(2, 11, Some(&b));
+    assert!(
+        one.0.len() > 2 * tissue_ecs::tissue::BEAD_CHUNK - 2100,
+        "several chunks"
+    );
+    assert_eq!(one, two);
+    let fa = tissue_ecs::output::read_table(&a.join("frames")).unwrap();
+    let fb = tissue_ecs::output::read_table(&b.join("frames")).unwrap();
+    assert_eq!(fa.iter().map(|b| b.num_rows()).sum::<usize>(), 7 * 3200);
+    assert_eq!(fa, fb, "frames differ between thread counts");
+    let other = run_in_pool(2, 12, None);
+    assert_ne!(
+        one.0, other.0,
+        "a different seed must give a different tissue"
+    );
+}

@@ -1,0 +1,247 @@
+//! Force kernels against the conservation laws and brute-force references of docs/model.md 7.
+
+mod common;
+
+use rand::RngExt;
+use tissue_ecs::kernels::{
+    PairLaw, RingConstants, RingLayout, cell_groups, pair_forces, pair_forces_brute_force,
+    ring_forces, ring_forces_range,
+};
+use tissue_ecs::neighbour::{CellList, NeighbourList, brute_force_pairs, build_verlet_list};
+use tissue_ecs::params::Params;
+
+fn constants(p: &Params, spring: bool, pressure: bool) -> RingConstants {
+    RingConstants {
+        k_s: if spring { p.k_s } else { 0.0 },
+        l0: p.l0,
+        pressure: if pressure { p.pressure } else { 0.0 },
+        motility_x: 0.0,
+        motility_y: 0.0,
+    }
+}
+
+/// An irregular ring: a circle with random radial and angular noise.
+fn irregular_ring(seed: u64, m: usize) -> (Vec<f64>, Vec<f64>) {
+    let mut r = common::rng(seed);
+    let (mut x, mut y) = (Vec::new(), Vec::new());
+    for k in 0..m {
+        let phi = std::f64::consts::TAU * (k as f64 + 0.3 * (r.random::<f64>() - 0.5)) / m as f64;
+        let rad = 1.0 + 0.2 * (r.random::<f64>() - 0.5);
+        x.push(37.0 + rad * phi.cos());
+        y.push(-12.0 + rad * phi.sin());
+    }
+    (x, y)
+}
+
+fn ring_force(x: &[f64], y: &[f64], c: RingConstants) -> (Vec<f64>, Vec<f64>) {
+    let starts = [0, x.len() as u32];
+    let layout = RingLayout { starts: &starts };
+    let (mut fx, mut fy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    ring_forces_range(x, y, layout, &[c], 0..1, &mut fx, &mut fy);
+    (fx, fy)
+}
+
+#[test]
+fn spring_part_sums_to_zero_on_every_cell() {
+    let p = Params::default();
+    for seed in 0..20 {
+        let (x, y) = irregular_ring(seed, 50);
+        let (fx, fy) = ring_force(&x, &y, constants(&p, true, false));
+        let scale: f64 = fx.iter().map(|f| f.abs()).sum::<f64>();
+        assert!(scale > 1.0, "the test ring must be under tension");
+        let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
+        assert!(
+            sx.abs() < 1e-13 * scale && sy.abs() < 1e-13 * scale,
+            "{sx} {sy}"
+        );
+    }
+}
+
+#[test]
+fn pressure_part_is_p_l0_times_the_sum_of_unit_normals() {
+    let p = Params::default();
+    // Regular polygon: the net pressure force vanishes.
+    let m = 50;
+    let x: Vec<f64> = (0..m)
+        .map(|k| (std::f64::consts::TAU * k as f64 / m as f64).cos())
+        .collect();
+    let y: Vec<f64> = (0..m)
+        .map(|k| (std::f64::consts::TAU * k as f64 / m as f64).sin())
+        .collect();
+    let (fx, fy) = ring_force(&x, &y, constants(&p, false, true));
+    let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
+    assert!(sx.abs() < 1e-13 && sy.abs() < 1e-13, "regular: {sx} {sy}");
+    // Every pressure force points outwards on a convex ring (the sign check: the ring inflates).
+    for k in 0..m {
+        assert!(fx[k] * x[k] + fy[k] * y[k] > 0.0);
+    }
+    // Irregular ring: equal to P l0 sum of outward unit normals (-d.y, d.x)/l, d = r_i - r_{i+1},
+    // and clearly non-zero.
+    for seed in 0..10 {
+        let (x, y) = irregular_ring(100 + seed, 50);
+        let (fx, fy) = ring_force(&x, &y, constants(&p, false, true));
+        let (mut nx, mut ny) = (0.0, 0.0);
+        for i in 0..50 {
+            let j = (i + 1) % 50;
+            let (dx, dy) = (x[i] - x[j], y[i] - y[j]);
+            let l = dx.hypot(dy);
+            nx += -dy / l;
+            ny += dx / l;
+        }
+        let (ex, ey) = (p.pressure * p.l0 * nx, p.pressure * p.l0 * ny);
+        let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
+        assert!(
+            (sx - ex).abs() < 1e-12 && (sy - ey).abs() < 1e-12,
+            "{sx} vs {ex}, {sy} vs {ey}"
+        );
+        assert!(
+            ex.hypot(ey) > 1e-3,
+            "an irregular ring has a net pressure force"
+        );
+    }
+}
+
+#[test]
+fn ring_kernel_matches_the_component_formula() {
+    // docs/model.md Eq. 1 written out per bead, against the bond-wise kernel.
+    let p = Params::default();
+    let (x, y) = irregular_ring(7, 23);
+    let (fx, fy) = ring_force(&x, &y, constants(&p, true, true));
+    let m = x.len();
+    for i in 0..m {
+        let (a, b) = ((i + m - 1) % m, (i + 1) % m);
+        let (d1x, d1y) = (x[a] - x[i], y[a] - y[i]);
+        let (d2x, d2y) = (x[i] - x[b], y[i] - y[b]);
+        let (l1, l2) = (d1x.hypot(d1y), d2x.hypot(d2y));
+        let h = 0.5 * p.pressure * p.l0;
+        let ex = p.k_s * (l1 - p.l0) * d1x / l1
+            - p.k_s * (l2 - p.l0) * d2x / l2
+            - h * (d1y / l1 + d2y / l2);
+        let ey = p.k_s * (l1 - p.l0) * d1y / l1 - p.k_s * (l2 - p.l0) * d2y / l2
+            + h * (d1x / l1 + d2x / l2);
+        assert!(
+            (fx[i] - ex).abs() < 1e-12 && (fy[i] - ey).abs() < 1e-12,
+            "bead {i}"
+        );
+    }
+}
+
+#[test]
+fn parallel_ring_kernel_is_bit_identical_to_serial() {
+    let p = Params::default();
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    let mut starts = vec![0u32];
+    for a in 0..200 {
+        let (rx, ry) = irregular_ring(a, 20 + (a as usize % 31));
+        x.extend(rx.iter().map(|v| v + a as f64));
+        y.extend(ry);
+        starts.push(x.len() as u32);
+    }
+    let layout = RingLayout { starts: &starts };
+    let c: Vec<RingConstants> = (0..200)
+        .map(|a| RingConstants {
+            motility_x: 0.01 * a as f64,
+            ..constants(&p, true, true)
+        })
+        .collect();
+    let (mut sx, mut sy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    ring_forces_range(&x, &y, layout, &c, 0..200, &mut sx, &mut sy);
+    let groups = cell_groups(layout, 300);
+    assert!(groups.len() > 5);
+    let (mut px, mut py) = (vec![0.0; x.len()], vec![0.0; x.len()]);
+    ring_forces(&x, &y, layout, &c, &groups, &mut px, &mut py);
+    assert_eq!(sx, px);
+    assert_eq!(sy, py);
+}
+
+fn law() -> PairLaw {
+    let p = Params {
+        k_adh: 30.0,
+        ..Params::default()
+    };
+    PairLaw {
+        k_rep: p.k_rep,
+        rc_rep: p.rc_rep,
+        k_adh: p.k_adh,
+        rc_adh: p.rc_adh,
+    }
+}
+
+#[test]
+fn pair_law_is_eq_2() {
+    let l = law();
+    // Repulsion pushes i away from j (j at +x), adhesion pulls towards, nothing beyond rc_adh.
+    let (f, _) = l.force(0.1, 0.0);
+    assert!((f + l.k_rep * (l.rc_rep - 0.1)).abs() < 1e-12);
+    let (f, _) = l.force(0.2, 0.0);
+    assert!((f - l.k_adh * (l.rc_adh - 0.2)).abs() < 1e-12);
+    assert_eq!(l.force(0.29, 0.0), (0.0, 0.0));
+    // The published law is discontinuous at rc_rep.
+    assert!(l.magnitude(l.rc_rep - 1e-12) < 0.0 && l.magnitude(l.rc_rep) > 0.0);
+}
+
+#[test]
+fn verlet_list_finds_exactly_the_brute_force_pairs() {
+    let side = 7.3;
+    for seed in 0..8 {
+        let (x, y, cell) = common::scattered_beads(seed, 900, 40, side);
+        for radius in [0.28, 0.48, 1.1] {
+            let mut list = NeighbourList::default();
+            let mut bins = CellList::default();
+            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
+            let expected = brute_force_pairs(&x, &y, &cell, side, radius);
+            let crossing = expected
+                .iter()
+                .filter(|&&(i, j)| {
+                    let wrap = |v: f64| v - side * (v / side).floor();
+                    let (i, j) = (i as usize, j as usize);
+                    ((wrap(x[i]) - wrap(x[j])).abs() > side / 2.0)
+                        || ((wrap(y[i]) - wrap(y[j])).abs() > side / 2.0)
+                })
+                .count();
+            assert!(
+                crossing > 0,
+                "the sample must include pairs across the periodic boundary"
+            );
+            assert!(!expected.is_empty());
+            assert_eq!(list.sorted_pairs(), expected, "seed {seed} radius {radius}");
+        }
+    }
+}
+
+#[test]
+fn pair_forces_from_the_list_match_brute_force_and_sum_to_zero() {
+    let side = 6.1;
+    let l = law();
+    for seed in 0..6 {
+        let (x, y, cell) = common::scattered_beads(50 + seed, 1200, 30, side);
+        let mut list = NeighbourList::default();
+        let mut bins = CellList::default();
+        build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, l.rc_adh + 0.2);
+        let n = x.len();
+        let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces(&x, &y, &list, &l, 256, &mut fx, &mut fy);
+        let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces_brute_force(&x, &y, &cell, &l, Some(side), &mut bx, &mut by);
+        let scale = fx.iter().map(|f| f.abs()).fold(0.0, f64::max);
+        assert!(scale > 1.0, "configuration has contacts");
+        for i in 0..n {
+            assert!(
+                (fx[i] - bx[i]).abs() < 1e-12 * scale && (fy[i] - by[i]).abs() < 1e-12 * scale,
+                "bead {i}"
+            );
+        }
+        let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
+        let total = fx.iter().map(|f| f.abs()).sum::<f64>();
+        assert!(
+            sx.abs() < 1e-12 * total && sy.abs() < 1e-12 * total,
+            "{sx} {sy}"
+        );
+        // Different chunkings give the same bits.
+        let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces(&x, &y, &list, &l, 97, &mut gx, &mut gy);
+        assert_eq!(fx, gx);
+        assert_eq!(fy, gy);
+    }
+}
