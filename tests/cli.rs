@@ -1,0 +1,338 @@
+//! The command line end to end: `scene`, `check`, crash-safe output, loading a previous run,
+//! and the Parquet output read by polars and pandas.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+
+fn write_scene(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+const SMALL: &str = "Scene(
+    seed: 5,
+    box: Periodic(side: 11.5),
+    cells: Random(count: 16, beads: 20, radius: 0.6),
+    stages: [Passive(steps: 600), Active(steps: 600)],
+    output: (
+        frames: (trigger: Periodic(period: 200)),
+        observables: Periodic(period: 100),
+        flush: Periodic(period: 400),
+    ),
+)";
+
+fn manifest(run: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(run.join("manifest.json")).unwrap()).unwrap()
+}
+
+#[test]
+fn scene_runs_and_reports_throughput_and_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "small.ron", SMALL);
+    let out = dir.path().join("run");
+    let o = Command::new(BIN)
+        .args([
+            "scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--threads",
+            "2",
+        ])
+        .args(["--set", "params.k_adh=30"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("completed: 1200 steps") && err.contains("bead-steps/s"),
+        "{err}"
+    );
+    assert!(err.contains(&format!("output: {}", out.display())), "{err}");
+    assert!(
+        err.contains("Forces") && err.contains("share"),
+        "timing table: {err}"
+    );
+    let m = manifest(&out);
+    assert_eq!(m["status"], "completed");
+    assert_eq!(m["params"]["k_adh"], 30.0);
+    assert_eq!(m["seed"], 5);
+    assert_eq!(m["steps_done"], 1200);
+    assert_eq!(m["stages"][1]["first_step"], 601);
+    assert!(m["scene_text"].as_str().unwrap().contains("k_adh: 30"));
+    // A second run into the same directory is refused, nothing is lost...
+    let again = Command::new(BIN)
+        .args([
+            "scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(!again.status.success());
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--overwrite"));
+    assert_eq!(manifest(&out)["params"]["k_adh"], 30.0);
+    // ... unless asked for.
+    let over = Command::new(BIN)
+        .args([
+            "scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--overwrite",
+        ])
+        .output()
+        .unwrap();
+    assert!(over.status.success());
+    assert_eq!(manifest(&out)["params"]["k_adh"], 0.001);
+}
+
+#[test]
+fn check_prints_derived_quantities_and_flags_the_paper_edge() {
+    let scenes = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let o = Command::new(BIN)
+        .args(["check"])
+        .arg(scenes.join("fluid_solid.ron"))
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{out}");
+    for needle in [
+        "P~",
+        "K_adh~",
+        "v0~",
+        "D_r~",
+        "0.265568",
+        "c/K_s over dt",
+        "c/K_rep over dt",
+        "c/P over dt",
+        "v0 dt over l0",
+        "v0 dt over rc_rep",
+    ] {
+        assert!(out.contains(needle), "missing {needle}: {out}");
+    }
+    assert!(
+        out.lines().any(|l| l.contains("c/K_rep over dt")
+            && l.contains("WARNING")
+            && l.contains("rattle")),
+        "{out}"
+    );
+    let o = Command::new(BIN)
+        .args(["check"])
+        .arg(scenes.join("fluid_solid.ron"))
+        .args(["--set", "params.dt=0.01"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stdout).contains("ERROR"));
+    let bad = Command::new(BIN)
+        .args(["check", "no/such/scene.ron"])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("no/such/scene.ron"));
+}
+
+fn parts(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map(|r| r.filter_map(Result::ok).map(|e| e.path()).collect())
+        .unwrap_or_default();
+    v.sort();
+    v
+}
+
+#[test]
+fn a_killed_run_leaves_every_completed_part_readable() {
+    let dir = tempfile::tempdir().unwrap();
+    let long = SMALL
+        .replace("Active(steps: 600)", "Active(steps: 100000000)")
+        .replace(
+            "flush: Periodic(period: 400)",
+            "flush: Periodic(period: 300)",
+        )
+        .replace("Periodic(period: 200)", "Periodic(period: 100)");
+    let scene = write_scene(dir.path(), "long.ron", &long);
+    let out = dir.path().join("run");
+    for round in 0..3 {
+        let _ = std::fs::remove_dir_all(&out);
+        let mut child = Command::new(BIN)
+            .args([
+                "scene",
+                scene.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ])
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        let want = 3 + 2 * round;
+        let start = Instant::now();
+        while parts(&out.join("frames"))
+            .iter()
+            .filter(|p| p.extension().is_some_and(|e| e == "parquet"))
+            .count()
+            < want
+        {
+            assert!(
+                start.elapsed() < Duration::from_secs(60),
+                "no parts written"
+            );
+            std::thread::sleep(Duration::from_millis(5));
+        }
+        std::thread::sleep(Duration::from_millis(7 * round as u64));
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        assert_eq!(manifest(&out)["status"], "running");
+        for table in ["frames", "cells", "observables"] {
+            let batches = tissue_ecs::output::read_table(&out.join(table))
+                .unwrap_or_else(|e| panic!("round {round}: {table}: {e}"));
+            assert!(batches.iter().map(|b| b.num_rows()).sum::<usize>() > 0);
+        }
+        // Only complete parts carry the public name; leftovers are hidden temporaries.
+        for p in parts(&out.join("frames")) {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            assert!(
+                name.starts_with("part-") && name.ends_with(".parquet") || name.starts_with('.'),
+                "{name}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_new_scene_starts_from_the_final_frame_of_a_previous_run() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "first.ron", SMALL);
+    let first = dir.path().join("first");
+    let o = Command::new(BIN)
+        .args([
+            "scene",
+            scene.to_str().unwrap(),
+            "--out",
+            first.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let next = SMALL
+        .replace(
+            "cells: Random(count: 16, beads: 20, radius: 0.6)",
+            "cells: FromRun(run: \"first\")",
+        )
+        .replace(
+            "stages: [Passive(steps: 600), Active(steps: 600)]",
+            "stages: [Active(steps: 10)]",
+        );
+    let scene = write_scene(dir.path(), "second.ron", &next);
+    let loaded = tissue_ecs::scene::LoadedScene::from_file(&scene, &[]).unwrap();
+    let sim = tissue_ecs::sim::Simulation::new(&loaded, None, false).unwrap();
+    let beads = sim.world.resource::<tissue_ecs::tissue::Beads>();
+    assert_eq!(beads.cells(), 16);
+    assert_eq!(beads.len(), 320);
+    // The last frame of the first run (step 1200) is exactly the loaded state.
+    let frames = tissue_ecs::output::read_table(&first.join("frames")).unwrap();
+    let mut last = Vec::new();
+    for b in &frames {
+        use arrow_array::{Array, Float64Array, Int64Array};
+        let step = b
+            .column_by_name("step")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<Int64Array>()
+            .unwrap();
+        let x = b
+            .column_by_name("x")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .unwrap();
+        for r in 0..b.num_rows() {
+            if step.value(r) == 1200 {
+                last.push(x.value(r));
+            }
+        }
+        assert!(!step.is_empty());
+    }
+    assert_eq!(last, beads.x);
+    let missing = next.replace(
+        "FromRun(run: \"first\")",
+        "FromRun(run: \"first\", step: 7)",
+    );
+    let scene = write_scene(dir.path(), "third.ron", &missing);
+    let loaded = tissue_ecs::scene::LoadedScene::from_file(&scene, &[]).unwrap();
+    let err = tissue_ecs::sim::Simulation::new(&loaded, None, false)
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("no frame at step 7"), "{err}");
+}
+
+/// The interpreter with polars, pyarrow and pandas: `TISSUE_ECS_PYTHON`, else a venv under
+/// `target/pyenv`, created (pip install -r tools/requirements.txt) when missing.
+fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("TISSUE_ECS_PYTHON") {
+        return p.into();
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let venv = root.join("target").join("pyenv");
+    let py = venv.join("bin").join("python");
+    let ready = py.exists()
+        && Command::new(&py)
+            .args(["-c", "import polars, pyarrow, pandas"])
+            .status()
+            .is_ok_and(|s| s.success());
+    if !ready {
+        let ok = Command::new("python3")
+            .arg("-m")
+            .arg("venv")
+            .arg(&venv)
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "cannot create a venv at {}", venv.display());
+        let ok = Command::new(&py)
+            .args(["-m", "pip", "install", "-q", "-r"])
+            .arg(root.join("tools").join("requirements.txt"))
+            .status()
+            .unwrap()
+            .success();
+        assert!(ok, "pip install -r tools/requirements.txt failed");
+    }
+    py
+}
+
+#[test]
+fn output_reads_in_polars_and_pandas_with_the_documented_schema() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "small.ron", SMALL);
+    let out = dir.path().join("run");
+    let o = Command::new(BIN)
+        .args([
+            "scene",
+            scene.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // Frames at 0, 200, ..., 1200; observables every 100 from 0.
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_output.py");
+    let r = Command::new(python())
+        .arg(script)
+        .arg(&out)
+        .args(["7", "16", "320", "13"])
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&r.stdout),
+        String::from_utf8_lossy(&r.stderr)
+    );
+}

@@ -1,0 +1,139 @@
+//! Scene parsing, validation, `--set`, and the shipped scenes.
+
+use tissue_ecs::scene::{LoadedScene, SceneError};
+
+fn load(text: &str, sets: &[&str]) -> Result<LoadedScene, SceneError> {
+    let sets: Vec<String> = sets.iter().map(|s| (*s).to_string()).collect();
+    LoadedScene::from_text("scenes/x.ron".into(), text, &sets)
+}
+
+const OK: &str = "Scene(
+    seed: 1,
+    box: Periodic(side: 20.0),
+    cells: Random(count: 4, beads: 50),
+    stages: [Passive(steps: 10), Active(steps: 20)],
+)";
+
+fn message(r: Result<LoadedScene, SceneError>) -> String {
+    r.expect_err("the scene must be rejected").to_string()
+}
+
+#[test]
+fn unknown_field_names_file_line_column_and_field() {
+    let m = message(load(&OK.replace("beads: 50", "beads: 50, colour: 3"), &[]));
+    assert!(m.starts_with("scenes/x.ron:4:"), "{m}");
+    assert!(
+        m.contains("cells.colour") && m.contains("Unexpected field named `colour`"),
+        "{m}"
+    );
+}
+
+#[test]
+fn negative_bead_count_is_rejected_with_its_field() {
+    let m = message(load(&OK.replace("beads: 50", "beads: -5"), &[]));
+    assert!(
+        m.contains("scenes/x.ron:4:") && m.contains("`cells.beads`"),
+        "{m}"
+    );
+    let m = message(load(&OK.replace("beads: 50", "beads: 2"), &[]));
+    assert!(
+        m.contains("`cells.beads`") && m.contains("at least 3 beads"),
+        "{m}"
+    );
+}
+
+#[test]
+fn box_too_small_for_the_cells_is_rejected() {
+    let m = message(load(&OK.replace("count: 4", "count: 200"), &[]));
+    assert!(
+        m.contains("`cells.count`") && m.contains("random placement jams"),
+        "{m}"
+    );
+    let m = message(load(&OK.replace("side: 20.0", "side: 0.5"), &[]));
+    assert!(
+        m.contains("`box.side`") && m.contains("twice the neighbour radius"),
+        "{m}"
+    );
+}
+
+#[test]
+fn missing_required_field_and_wrong_type() {
+    let m = message(load(&OK.replace("seed: 1,", ""), &[]));
+    assert!(m.contains("`seed`") && m.contains("missing"), "{m}");
+    let m = message(load(&OK.replace("side: 20.0", "side: \"big\""), &[]));
+    assert!(
+        m.contains("scenes/x.ron:3:") && m.contains("`box.side`"),
+        "{m}"
+    );
+}
+
+#[test]
+fn dimensional_and_dimensionless_for_one_quantity_is_an_error() {
+    let both = OK.replace(
+        "seed: 1,",
+        "seed: 1, params: (pressure: 25.0, p_tilde: 0.2),",
+    );
+    let m = message(load(&both, &[]));
+    assert!(
+        m.contains("params.p_tilde") && m.contains("give one of them"),
+        "{m}"
+    );
+    let tilde = load(&OK.replace("seed: 1,", "seed: 1, params: (p_tilde: 0.25, k_adh_tilde: 0.25, v0_tilde: 0.01, d_r_tilde: 0.001),"), &[]).unwrap();
+    let p = tilde.params;
+    assert!((p.pressure - 30.0).abs() < 1e-12);
+    assert!((p.k_adh - 30.0).abs() < 1e-12);
+    assert!((p.f_mot - 0.12).abs() < 1e-12);
+    assert!((p.d_r - 0.24).abs() < 1e-12);
+}
+
+#[test]
+fn every_error_is_reported_not_just_the_first() {
+    let bad = OK.replace("seed: 1,", "seed: 1, params: (k_s: -1.0, dt: 0.0),");
+    let m = message(load(&bad, &[]));
+    assert!(m.contains("params.k_s") && m.contains("params.dt"), "{m}");
+    assert_eq!(m.lines().count(), 2, "{m}");
+}
+
+#[test]
+fn set_edits_fields_present_and_absent() {
+    let s = load(
+        OK,
+        &["params.k_adh=30", "stages[1].steps=1000", "box.side=25"],
+    )
+    .unwrap();
+    assert_eq!(s.params.k_adh, 30.0);
+    assert_eq!(s.scene.stages[1].steps(), 1000);
+    assert_eq!(s.scene.domain.side(), 25.0);
+    assert!(s.text.contains("k_adh: 30"));
+    let m = message(load(OK, &["stages[4].steps=1"]));
+    assert!(
+        m.contains("--set stages[4].steps=1") && m.contains("out of range"),
+        "{m}"
+    );
+    let m = message(load(OK, &["params.k_adh"]));
+    assert!(m.contains("expected path=value"), "{m}");
+    let m = message(load(OK, &["params.bogus=1"]));
+    assert!(m.contains("bogus"), "{m}");
+    let m = message(load(OK, &["cells.beads=-3"]));
+    assert!(m.contains("`cells.beads`"), "{m}");
+}
+
+#[test]
+fn shipped_scenes_are_valid() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut n = 0;
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "ron") {
+            LoadedScene::from_file(&p, &[]).unwrap_or_else(|e| panic!("{e}"));
+            n += 1;
+        }
+    }
+    assert!(n >= 3);
+    let fs = LoadedScene::from_file(dir.join("fluid_solid.ron"), &[]).unwrap();
+    assert_eq!(fs.params.k_adh, 0.01);
+    assert_eq!(
+        fs.scene.stages.iter().map(|s| s.steps()).sum::<u64>(),
+        10_050_000
+    );
+}
