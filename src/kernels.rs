@@ -150,8 +150,18 @@ pub fn ring_forces(
         .for_each(|(cells, fx, fy)| ring_forces_range(x, y, layout, constants, cells, fx, fy));
 }
 
+/// Entries handled per block by [`pair_forces_range`] (fits in L1 with its three buffers).
+const PAIR_BLOCK: usize = 512;
+
 /// Adds the inter-cell pair forces of the beads `beads` to `fx`, `fy` (which hold exactly those
 /// beads, starting at `beads.start`), using the entries of `list`.
+///
+/// Works in blocks of consecutive beads: gather the separations of all their entries and keep
+/// (without branching) only those inside `rc_adh` - typically one in four, as the skin is wide -
+/// then compute the force coefficients of the kept ones in a branch-free loop the compiler
+/// vectorises (square root and division dominate the cost), then sum each bead's kept entries
+/// in list order. Entries beyond the cut-off contribute exactly zero in [`PairLaw::force`], so
+/// the sums equal those of the plain loop over all entries.
 pub fn pair_forces_range(
     x: &[f64],
     y: &[f64],
@@ -162,17 +172,77 @@ pub fn pair_forces_range(
     fy: &mut [f64],
 ) {
     let base = beads.start;
-    for i in beads {
-        let (xi, yi) = (x[i], y[i]);
-        let (mut sx, mut sy) = (0.0, 0.0);
-        for e in list.entries(i) {
-            let j = list.partner[e] as usize;
-            let (gx, gy) = law.force(x[j] - xi + list.shift_x[e], y[j] - yi + list.shift_y[e]);
-            sx += gx;
-            sy += gy;
+    let off = &list.offsets;
+    let rc2 = law.rc_adh * law.rc_adh;
+    let mut dxb = [0.0f64; PAIR_BLOCK];
+    let mut dyb = [0.0f64; PAIR_BLOCK];
+    let mut r2b = [0.0f64; PAIR_BLOCK];
+    let mut sb = [0.0f64; PAIR_BLOCK];
+    let mut ends = [0usize; PAIR_BLOCK];
+    let mut i = beads.start;
+    while i < beads.end {
+        let e0 = off[i] as usize;
+        let mut k = i;
+        while k < beads.end && off[k + 1] as usize - e0 <= PAIR_BLOCK && k - i < PAIR_BLOCK {
+            k += 1;
         }
-        fx[i - base] += sx;
-        fy[i - base] += sy;
+        if k == i {
+            // More entries than a block (never at sane densities): one bead on its own.
+            let (mut sx, mut sy) = (0.0, 0.0);
+            for e in list.entries(i) {
+                let j = list.partner[e] as usize;
+                let (gx, gy) =
+                    law.force(x[j] - x[i] + list.shift_x[e], y[j] - y[i] + list.shift_y[e]);
+                sx += gx;
+                sy += gy;
+            }
+            fx[i - base] += sx;
+            fy[i - base] += sy;
+            i += 1;
+            continue;
+        }
+        let mut m = 0;
+        for b in i..k {
+            let (xb, yb) = (x[b], y[b]);
+            for e in off[b] as usize..off[b + 1] as usize {
+                let j = list.partner[e] as usize;
+                let dx = x[j] - xb + list.shift_x[e];
+                let dy = y[j] - yb + list.shift_y[e];
+                let r2 = dx * dx + dy * dy;
+                dxb[m] = dx;
+                dyb[m] = dy;
+                r2b[m] = r2;
+                m += usize::from(r2 < rc2 && r2 > 0.0);
+            }
+            ends[b - i] = m;
+        }
+        pair_coefficients(&r2b[..m], law, &mut sb[..m]);
+        let mut t = 0;
+        for b in i..k {
+            let (mut sx, mut sy) = (0.0, 0.0);
+            while t < ends[b - i] {
+                sx += sb[t] * dxb[t];
+                sy += sb[t] * dyb[t];
+                t += 1;
+            }
+            fx[b - base] += sx;
+            fy[b - base] += sy;
+        }
+        i = k;
+    }
+}
+
+/// `s = f(r) / r` for squared separations `0 < r2 < rc_adh^2`, so that the force on bead i is
+/// `s d`; the same operations as [`PairLaw::force`], without branches.
+#[inline(always)]
+fn pair_coefficients(r2: &[f64], law: &PairLaw, s: &mut [f64]) {
+    let (k_rep, rc_rep, k_adh, rc_adh) = (law.k_rep, law.rc_rep, law.k_adh, law.rc_adh);
+    for t in 0..s.len() {
+        let r = r2[t].sqrt();
+        let rep = -k_rep * (rc_rep - r);
+        let adh = k_adh * (rc_adh - r);
+        let mag = if r < rc_rep { rep } else { adh };
+        s[t] = mag / r;
     }
 }
 
@@ -265,26 +335,31 @@ fn split_by_groups<'a>(
     pieces
 }
 
-/// Sum over `0..len` of `term(i)` in fixed-size blocks summed in order: the same bits for any
-/// number of threads.
-pub fn ordered_sum<F>(len: usize, block: usize, term: F) -> (f64, f64)
-where
-    F: Fn(usize) -> (f64, f64) + Sync,
-{
-    let blocks = len.div_ceil(block);
-    let partial: Vec<(f64, f64)> = (0..blocks)
-        .into_par_iter()
-        .map(|b| {
-            let mut s = (0.0, 0.0);
-            for i in b * block..((b + 1) * block).min(len) {
-                let t = term(i);
-                s.0 += t.0;
-                s.1 += t.1;
-            }
-            s
-        })
+/// Sums of `a` and of `b` (equal lengths) in fixed-size blocks summed in order, four interleaved
+/// accumulators per block: the same bits for any number of threads.
+#[must_use]
+pub fn ordered_sum(a: &[f64], b: &[f64], block: usize) -> (f64, f64) {
+    let partial: Vec<(f64, f64)> = a
+        .par_chunks(block)
+        .zip(b.par_chunks(block))
+        .map(|(a, b)| (sum4(a), sum4(b)))
         .collect();
     partial
         .iter()
         .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1))
+}
+
+fn sum4(v: &[f64]) -> f64 {
+    let mut acc = [0.0f64; 4];
+    let mut chunks = v.chunks_exact(4);
+    for c in &mut chunks {
+        for l in 0..4 {
+            acc[l] += c[l];
+        }
+    }
+    let mut s = (acc[0] + acc[1]) + (acc[2] + acc[3]);
+    for &r in chunks.remainder() {
+        s += r;
+    }
+    s
 }

@@ -244,7 +244,7 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         bar.finish_and_clear();
     }
     eprintln!(
-        "{}: {} steps in {:.2} s, {:.3e} bead-steps/s ({} beads, {threads} thread(s), {} neighbour-list builds)",
+        "{}: {} steps in {:.2} s, {:.3e} bead-steps/s ({} beads, {threads} thread(s), {} neighbour-list builds, {:.2} list entries per bead)",
         if report.status == Status::Completed {
             "completed"
         } else {
@@ -255,6 +255,7 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         report.bead_steps_per_second(),
         report.beads,
         report.list_builds,
+        report.list_entries_per_bead,
     );
     eprint!("{}", report.timing_table());
     for (name, parts, rows) in &report.tables {

@@ -50,27 +50,6 @@ impl NeighbourList {
     pub fn is_empty(&self) -> bool {
         self.partner.is_empty()
     }
-
-    /// Largest squared displacement of any bead since the last build (0 before the first build is
-    /// never returned: an unbuilt list reports infinity).
-    #[must_use]
-    pub fn max_drift_squared(&self, x: &[f64], y: &[f64]) -> f64 {
-        if self.ref_x.len() != x.len() {
-            return f64::INFINITY;
-        }
-        x.par_chunks(4096)
-            .zip(y.par_chunks(4096))
-            .zip(self.ref_x.par_chunks(4096).zip(self.ref_y.par_chunks(4096)))
-            .map(|((x, y), (rx, ry))| {
-                let mut m: f64 = 0.0;
-                for k in 0..x.len() {
-                    let (dx, dy) = (x[k] - rx[k], y[k] - ry[k]);
-                    m = m.max(dx * dx + dy * dy);
-                }
-                m
-            })
-            .reduce(|| 0.0, f64::max)
-    }
 }
 
 /// Square bins over a periodic box, rebuilt from scratch by a counting sort.

@@ -135,7 +135,8 @@ pub fn maintain_neighbour_list(
 ) {
     let ws = &mut *ws;
     let half = 0.5 * ws.skin;
-    if ws.list.max_drift_squared(&beads.x, &beads.y) > half * half {
+    if ws.list.builds == 0 || ws.max_drift_squared > half * half {
+        ws.max_drift_squared = 0.0;
         build_verlet_list(
             &mut ws.list,
             &mut ws.bins,
@@ -188,8 +189,7 @@ pub fn compute_forces(
         &beads.x, &beads.y, &ws.list, &law.0, BEAD_CHUNK, &mut ws.fx, &mut ws.fy,
     );
     ws.net_force = if integ.frame == crate::scene::Frame::CentreOfMass {
-        let (fx, fy) = (&ws.fx, &ws.fy);
-        kernels::ordered_sum(fx.len(), BEAD_CHUNK, |i| (fx[i], fy[i]))
+        kernels::ordered_sum(&ws.fx, &ws.fy, BEAD_CHUNK)
     } else {
         (0.0, 0.0)
     };
@@ -207,56 +207,104 @@ pub fn euler_step(
     let n = beads.x.len();
     let scale = integ.dt / integ.drag;
     let (mx, my) = (ws.net_force.0 / n as f64, ws.net_force.1 / n as f64);
+    let ws = &mut *ws;
     let (fx, fy) = (&ws.fx, &ws.fy);
-    // Per chunk: (largest squared step, first non-finite bead, bead of the largest step).
-    let stats: Vec<(f64, Option<usize>, usize)> = beads
+    let (rx, ry) = (&ws.list.ref_x, &ws.list.ref_y);
+    // Per chunk: (largest squared step, largest squared drift since the last list build, and a
+    // sum that is finite exactly when every new position is).
+    let stats: Vec<(f64, f64, f64)> = beads
         .x
         .par_chunks_mut(BEAD_CHUNK)
         .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
         .enumerate()
         .map(|(k, (x, y))| {
-            let base = k * BEAD_CHUNK;
-            let (mut big, mut at, mut bad) = (0.0f64, base, None);
-            for i in 0..x.len() {
-                let dx = scale * (fx[base + i] - mx);
-                let dy = scale * (fy[base + i] - my);
-                x[i] += dx;
-                y[i] += dy;
-                let d2 = dx * dx + dy * dy;
-                if d2 > big {
-                    big = d2;
-                    at = base + i;
-                }
-                if bad.is_none() && !(x[i].is_finite() && y[i].is_finite()) {
-                    bad = Some(base + i);
-                }
-            }
-            (big, bad, at)
+            let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
+            euler_chunk(
+                x,
+                y,
+                (&fx[r.clone()], &fy[r.clone()]),
+                (&rx[r.clone()], &ry[r]),
+                scale,
+                (mx, my),
+            )
         })
         .collect();
-    let mut worst = (0.0f64, 0usize);
-    for &(big, bad, at) in &stats {
-        if let Some(b) = bad {
-            health.raise(Fault::NonFinite {
-                step: clock.step + 1,
-                bead: b,
-                cell: beads.cell[b],
-            });
-        }
-        if big > worst.0 {
-            worst = (big, at);
-        }
+    let (mut big, mut finite, mut drift_max) = (0.0f64, true, ws.max_drift_squared);
+    for &(b, drift, sum) in &stats {
+        big = big.max(b);
+        drift_max = drift_max.max(drift);
+        finite &= sum.is_finite();
     }
-    ws.last_max_step = worst.0.sqrt();
-    if ws.last_max_step > integ.max_step {
+    if !finite {
+        let bad = (0..n)
+            .find(|&i| !(beads.x[i].is_finite() && beads.y[i].is_finite()))
+            .unwrap_or(0);
+        health.raise(Fault::NonFinite {
+            step: clock.step + 1,
+            bead: bad,
+            cell: beads.cell[bad],
+        });
+    }
+    let last_max_step = big.sqrt();
+    if last_max_step > integ.max_step {
+        // Rare: find which bead it was.
+        let at = (0..n)
+            .max_by(|&i, &j| {
+                let d = |i: usize| (scale * (fx[i] - mx)).hypot(scale * (fy[i] - my));
+                d(i).total_cmp(&d(j))
+            })
+            .unwrap_or(0);
         health.raise(Fault::Jump {
             step: clock.step + 1,
-            bead: worst.1,
-            cell: beads.cell[worst.1],
-            distance: ws.last_max_step,
+            bead: at,
+            cell: beads.cell[at],
+            distance: last_max_step,
             bound: integ.max_step,
         });
     }
+    ws.max_drift_squared = drift_max;
+    ws.last_max_step = last_max_step;
+}
+
+/// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
+/// the running maxima in vector registers.
+#[inline(always)]
+fn euler_chunk(
+    x: &mut [f64],
+    y: &mut [f64],
+    f: (&[f64], &[f64]),
+    reference: (&[f64], &[f64]),
+    scale: f64,
+    mean: (f64, f64),
+) -> (f64, f64, f64) {
+    let (fx, fy) = f;
+    let (rx, ry) = reference;
+    let n = x.len();
+    let (mut big, mut drift, mut sum) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    let lanes = n / 4 * 4;
+    let mut step = |i: usize, l: usize| {
+        let dx = scale * (fx[i] - mean.0);
+        let dy = scale * (fy[i] - mean.1);
+        x[i] += dx;
+        y[i] += dy;
+        let d2 = dx * dx + dy * dy;
+        big[l] = if d2 > big[l] { d2 } else { big[l] };
+        let (ux, uy) = (x[i] - rx[i], y[i] - ry[i]);
+        let u2 = ux * ux + uy * uy;
+        drift[l] = if u2 > drift[l] { u2 } else { drift[l] };
+        sum[l] += x[i] + y[i];
+    };
+    for i in (0..lanes).step_by(4) {
+        for l in 0..4 {
+            step(i + l, l);
+        }
+    }
+    for i in lanes..n {
+        step(i, 0);
+    }
+    let max4 = |v: [f64; 4]| v.iter().fold(0.0f64, |m, &a| if a > m { a } else { m });
+    // A NaN step or drift is caught by the sum, which NaN and infinity make non-finite.
+    (max4(big), max4(drift), sum.iter().sum())
 }
 
 /// Rotational diffusion of the polarity, `theta += sqrt(2 D_r dt) xi`, in active stages only.
@@ -598,6 +646,8 @@ pub struct RunReport {
     pub set_times: [Duration; 6],
     /// Neighbour-list builds.
     pub list_builds: u64,
+    /// Entries per bead of the final neighbour list (each pair counts under both beads).
+    pub list_entries_per_bead: f64,
     /// Tables written: (name, parts, rows).
     pub tables: Vec<(String, u32, u64)>,
     /// The run directory, when output is on.
@@ -1036,6 +1086,8 @@ impl Simulation {
             wall,
             set_times: self.world.resource::<SetTimers>().totals,
             list_builds: self.world.resource::<Workspace>().list.builds,
+            list_entries_per_bead: self.world.resource::<Workspace>().list.len() as f64
+                / n_beads.max(1) as f64,
             tables: self.world.resource::<Tables>().summary(),
             dir: self.world.resource::<Tables>().dir().map(Path::to_path_buf),
         };

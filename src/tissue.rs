@@ -261,6 +261,9 @@ pub struct Workspace {
     pub net_force: (f64, f64),
     /// Largest bead displacement of the last step.
     pub last_max_step: f64,
+    /// Largest squared bead displacement since the last neighbour-list build, kept up to date by
+    /// every system that moves beads (the Euler step).
+    pub max_drift_squared: f64,
 }
 
 /// Bead chunk size of the parallel pair kernel and reductions (fixed: results never depend on it

@@ -1,0 +1,79 @@
+//! One step of the paper workload (256 cells x 50 beads, box 46, K_adh = 30) and its kernels.
+//!
+//! The tissue is relaxed for 10^4 passive steps first (a few seconds), then each kernel is timed
+//! on that fixed configuration. Run: `cargo bench --bench step`. Throughput is reported per
+//! bead, so criterion's "elements/s" are bead-steps/s.
+
+use std::hint::black_box;
+use std::time::Duration;
+
+use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use tissue_ecs::kernels;
+use tissue_ecs::scene::LoadedScene;
+use tissue_ecs::sim::Simulation;
+use tissue_ecs::tissue::{BEAD_CHUNK, Beads, InterCell, Workspace};
+
+fn relaxed_paper_tissue() -> Simulation {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fluid_solid.ron");
+    let sets = vec!["params.k_adh=30".to_string()];
+    let scene = LoadedScene::from_file(path, &sets).expect("scene");
+    let mut sim = Simulation::new(&scene, None, false).expect("setup");
+    assert!(sim.advance(10_000, false).is_none());
+    sim
+}
+
+fn bench(c: &mut Criterion) {
+    let mut sim = relaxed_paper_tissue();
+    let n = sim.world.resource::<Beads>().len() as u64;
+    let mut g = c.benchmark_group("paper_256x50");
+    g.warm_up_time(Duration::from_secs(1))
+        .measurement_time(Duration::from_secs(4))
+        .throughput(Throughput::Elements(n));
+    g.bench_function("active_step", |b| {
+        b.iter(|| black_box(sim.advance(1, true)))
+    });
+    let beads = sim.world.resource::<Beads>().clone();
+    let law = sim.world.resource::<InterCell>().0;
+    let ws = sim.world.resource_mut::<Workspace>().into_inner();
+    let (mut fx, mut fy) = (vec![0.0; beads.len()], vec![0.0; beads.len()]);
+    let within = (0..beads.len())
+        .flat_map(|i| ws.list.entries(i).map(move |e| (i, e)))
+        .filter(|&(i, e)| {
+            let j = ws.list.partner[e] as usize;
+            let dx = beads.x[j] - beads.x[i] + ws.list.shift_x[e];
+            let dy = beads.y[j] - beads.y[i] + ws.list.shift_y[e];
+            dx * dx + dy * dy < law.rc_adh * law.rc_adh
+        })
+        .count();
+    eprintln!(
+        "neighbour list: {:.2} entries per bead, {:.2} within rc_adh",
+        ws.list.len() as f64 / beads.len() as f64,
+        within as f64 / beads.len() as f64
+    );
+    g.bench_function("ring_forces", |b| {
+        b.iter(|| {
+            kernels::ring_forces(
+                &beads.x,
+                &beads.y,
+                beads.layout(),
+                &ws.constants,
+                &ws.groups,
+                &mut fx,
+                &mut fy,
+            );
+            black_box(&fx);
+        });
+    });
+    g.bench_function("pair_forces", |b| {
+        b.iter(|| {
+            kernels::pair_forces(
+                &beads.x, &beads.y, &ws.list, &law, BEAD_CHUNK, &mut fx, &mut fy,
+            );
+            black_box(&fx);
+        });
+    });
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
