@@ -116,6 +116,9 @@ impl CellList {
     }
 }
 
+/// One chunk's share of a list build: counts per bead, partners, shifts.
+type ChunkEntries = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
+
 /// Rebuilds `list` with every pair of beads of different cells closer than `radius` (minimum image
 /// in the periodic box of side `side`). Requires `side >= 2 * radius` so the minimum image is
 /// unique within the radius.
@@ -137,7 +140,7 @@ pub fn build_verlet_list(
     let n = x.len();
     const CHUNK: usize = 2048;
     let cells_ref = &*cells;
-    let per_chunk: Vec<(Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>)> = (0..n.div_ceil(CHUNK))
+    let per_chunk: Vec<ChunkEntries> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut counts = Vec::with_capacity(CHUNK);

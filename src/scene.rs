@@ -607,7 +607,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
         );
     }
     need(
-        !(p.rc_adh <= p.rc_rep),
+        p.rc_adh > p.rc_rep || p.rc_adh.is_nan() || p.rc_rep.is_nan(),
         "params.rc_adh",
         format!(
             "the adhesion cut-off ({}) must exceed the repulsion cut-off rc_rep ({})",

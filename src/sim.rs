@@ -983,6 +983,47 @@ impl Simulation {
     }
 
     /// Adds systems to one of the step's sets, e.g. a probe gated by [`probe_due`].
+    ///
+    /// A custom analysis: the largest cell area every 100 steps, into a table of its own written
+    /// through the same [`Tables`] resource as the built-in tables.
+    ///
+    /// ```
+    /// use std::sync::Arc;
+    /// use arrow_array::{Float64Array, Int64Array, RecordBatch};
+    /// use arrow_schema::{DataType, Field};
+    /// use bevy_ecs::prelude::*;
+    /// use tissue_ecs::{geometry, output, scene::LoadedScene, trigger::Trigger};
+    /// use tissue_ecs::sim::{Simulation, StepSet};
+    /// use tissue_ecs::tissue::{probe_due, Beads, Clock, Probe, Ring};
+    ///
+    /// #[derive(Component)]
+    /// struct LargestCell;
+    ///
+    /// fn largest_cell(clock: Res<Clock>, beads: Res<Beads>, rings: Query<&Ring>,
+    ///                 mut tables: ResMut<output::Tables>) {
+    ///     let biggest = rings.iter().map(|r| {
+    ///         let range = r.range();
+    ///         geometry::area(&beads.x[range.clone()], &beads.y[range])
+    ///     }).fold(0.0, f64::max);
+    ///     let schema = output::schema(vec![Field::new("step", DataType::Int64, false),
+    ///                                      Field::new("largest_area", DataType::Float64, false)]);
+    ///     tables.register("largest_cell", schema.clone()).unwrap();
+    ///     let batch = RecordBatch::try_new(schema, vec![
+    ///         Arc::new(Int64Array::from(vec![clock.step as i64])),
+    ///         Arc::new(Float64Array::from(vec![biggest]))]).unwrap();
+    ///     tables.append("largest_cell", batch).unwrap();
+    /// }
+    ///
+    /// let text = "(seed: 2, box: Periodic(side: 12.0), cells: Random(count: 2, beads: 30),
+    ///              stages: [Passive(steps: 300)])";
+    /// let scene = LoadedScene::from_text("doc.ron".into(), text, &[]).unwrap();
+    /// let mut sim = Simulation::new(&scene, None, false).unwrap();
+    /// sim.world.spawn((Probe { name: "largest_cell".into(), trigger: Trigger::every(100) }, LargestCell));
+    /// sim.add_systems(StepSet::Observe, largest_cell.run_if(probe_due::<LargestCell>));
+    /// let report = sim.run(&mut |_| {}).unwrap();
+    /// let rows = report.tables.iter().find(|t| t.0 == "largest_cell").unwrap().2;
+    /// assert_eq!(rows, 4); // steps 0, 100, 200, 300
+    /// ```
     pub fn add_systems<M>(
         &mut self,
         set: StepSet,
@@ -1141,6 +1182,7 @@ impl Simulation {
             "scene_file": scene.map(|s| s.file.display().to_string()),
             "scene_text": scene.map(|s| s.text.clone()),
             "sets": scene.map(|s| s.sets.clone()),
+            "scene": scene.and_then(|s| serde_json::to_value(&s.scene).ok()),
             "seed": scene.map(|s| s.scene.seed),
             "params": scene.map(|s| s.params),
             "box_side": self.world.resource::<SimBox>().side,

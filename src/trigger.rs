@@ -48,7 +48,7 @@ impl Trigger {
     #[must_use]
     pub fn fires(&self, t: u64) -> bool {
         match self {
-            Self::Periodic { period, phase } => t >= *phase && (t - phase) % period == 0,
+            Self::Periodic { period, phase } => t >= *phase && (t - phase).is_multiple_of(*period),
             Self::At(steps) => steps.contains(&t),
             Self::Before(s) => t < *s,
             Self::After(s) => t > *s,

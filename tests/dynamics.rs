@@ -140,11 +140,8 @@ fn isolated_active_cells_follow_the_active_brownian_msd() {
     for lag_samples in [10usize, 20, 50] {
         let (mut sum, mut count) = (0.0, 0usize);
         for t0 in 0..track.len() - lag_samples {
-            for a in 0..track[0].len() {
-                let (dx, dy) = (
-                    track[t0 + lag_samples][a].0 - track[t0][a].0,
-                    track[t0 + lag_samples][a].1 - track[t0][a].1,
-                );
+            for (a, b) in track[t0].iter().zip(&track[t0 + lag_samples]) {
+                let (dx, dy) = (b.0 - a.0, b.1 - a.1);
                 sum += dx * dx + dy * dy;
                 count += 1;
             }
