@@ -336,3 +336,44 @@ fn output_reads_in_polars_and_pandas_with_the_documented_schema() {
         String::from_utf8_lossy(&r.stderr)
     );
 }
+
+#[test]
+fn a_blow_up_stops_the_run_with_step_cell_and_bead_and_keeps_the_output() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = write_scene(dir.path(), "small.ron", SMALL);
+    // dt ten times the paper's: the ring's stiffest mode is unstable (check says ERROR; the
+    // library runs it anyway, and the detector must stop it).
+    let loaded =
+        tissue_ecs::scene::LoadedScene::from_file(&scene, &["params.dt=0.01".into()]).unwrap();
+    let out = dir.path().join("run");
+    let mut sim = tissue_ecs::sim::Simulation::new(&loaded, Some(&out), false).unwrap();
+    let report = sim.run(&mut |_| {}).unwrap();
+    assert_eq!(report.status, tissue_ecs::sim::Status::Failed);
+    let msg = report.fault.unwrap().to_string();
+    assert!(
+        msg.starts_with("step ") && msg.contains("bead ") && msg.contains("cell "),
+        "{msg}"
+    );
+    assert!(report.steps < 1200);
+    let m = manifest(&out);
+    assert_eq!(m["status"], "failed");
+    assert_eq!(m["message"], msg.as_str());
+    let obs = tissue_ecs::output::read_table(&out.join("observables")).unwrap();
+    assert!(
+        obs.iter().map(|b| b.num_rows()).sum::<usize>() >= 1,
+        "rows before the fault are kept"
+    );
+    // The command line refuses to start such a scene at all.
+    let o = Command::new(BIN)
+        .args([
+            "scene",
+            scene.to_str().unwrap(),
+            "--out",
+            dir.path().join("cli").to_str().unwrap(),
+        ])
+        .args(["--set", "params.dt=0.01"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("c/K_s over dt"));
+}

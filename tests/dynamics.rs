@@ -211,3 +211,41 @@ fn same_seed_gives_identical_results_with_one_and_two_threads() {
         "a different seed must give a different tissue"
     );
 }
+
+/// Per-cell overrides: two isolated cells, one with a higher pressure, each relaxes to its own
+/// Young-Laplace bond length.
+#[test]
+fn per_cell_pressure_override_gives_each_cell_its_own_young_laplace_size() {
+    let s = scene(
+        "(seed: 9, box: Periodic(side: 16.0), cells: Random(count: 2, beads: 40, radius: 0.8),
+          overrides: [(first: 1, count: 1, pressure: 40.0)],
+          stages: [Passive(steps: 20000)])",
+    );
+    let mut sim = Simulation::new(&s, None, false).unwrap();
+    sim.run(&mut |_| {}).unwrap();
+    let b = sim.world.resource::<Beads>();
+    for (cell, pressure) in [(0usize, 25.0), (1, 40.0)] {
+        let p = Params {
+            pressure,
+            ..s.params
+        };
+        let expected = p.isolated_bond_length(40);
+        let (x, y) = b.ring(cell);
+        let mean = geometry::perimeter(x, y) / 40.0;
+        assert!(
+            ((mean - expected) / expected).abs() < 1e-6,
+            "cell {cell}: {mean} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn crowded_placement_is_a_clear_error() {
+    let mut r = common::rng(1);
+    let e = tissue_ecs::init::random_circles(&mut r, 10.0, 40, 10, 1.0, 0.1, 0.0).unwrap_err();
+    let m = e.to_string();
+    assert!(
+        m.contains("could place only") && m.contains("of 40 cells"),
+        "{m}"
+    );
+}
