@@ -110,25 +110,36 @@ pub fn ring_forces_range(
     for a in cells {
         let c = constants[a];
         let range = layout.range(a);
-        let (first, last) = (range.start, range.end - 1);
+        let (xs, ys) = (&x[range.clone()], &y[range.clone()]);
+        let (fxs, fys) = (
+            &mut fx[range.start - base..range.end - base],
+            &mut fy[range.start - base..range.end - base],
+        );
         let half_p = 0.5 * c.pressure * c.l0;
-        // Bond terms (t, n) of bond b, d_b = r_b - r_{b+1}.
-        let bond = |b: usize, next: usize| -> (f64, f64, f64, f64) {
-            let dx = x[b] - x[next];
-            let dy = y[b] - y[next];
+        // Bond terms (t, n) of the bond from (xb, yb) to (xn, yn), d = r_b - r_next.
+        let bond = |xb: f64, yb: f64, xn: f64, yn: f64| -> (f64, f64, f64, f64) {
+            let (dx, dy) = (xb - xn, yb - yn);
             let l = (dx * dx + dy * dy).sqrt();
             let inv = 1.0 / l;
             let s = c.k_s * (l - c.l0) * inv;
             (s * dx, s * dy, -half_p * dy * inv, half_p * dx * inv)
         };
+        let m = xs.len();
         // The bond entering the first bead is the ring's closing bond last -> first.
-        let (mut tx_prev, mut ty_prev, mut nx_prev, mut ny_prev) = bond(last, first);
-        for i in range {
-            let next = if i == last { first } else { i + 1 };
-            let (tx, ty, nx, ny) = bond(i, next);
-            fx[i - base] = tx_prev - tx + nx_prev + nx + c.motility_x;
-            fy[i - base] = ty_prev - ty + ny_prev + ny + c.motility_y;
-            (tx_prev, ty_prev, nx_prev, ny_prev) = (tx, ty, nx, ny);
+        let mut prev = bond(xs[m - 1], ys[m - 1], xs[0], ys[0]);
+        let next_x = xs[1..].iter().chain(std::iter::once(&xs[0]));
+        let next_y = ys[1..].iter().chain(std::iter::once(&ys[0]));
+        for ((((&xb, &yb), (&xn, &yn)), fxb), fyb) in xs
+            .iter()
+            .zip(ys)
+            .zip(next_x.zip(next_y))
+            .zip(fxs.iter_mut())
+            .zip(fys.iter_mut())
+        {
+            let cur = bond(xb, yb, xn, yn);
+            *fxb = prev.0 - cur.0 + prev.2 + cur.2 + c.motility_x;
+            *fyb = prev.1 - cur.1 + prev.3 + cur.3 + c.motility_y;
+            prev = cur;
         }
     }
 }
@@ -152,16 +163,19 @@ pub fn ring_forces(
 
 /// Entries handled per block by [`pair_forces_range`] (fits in L1 with its three buffers).
 const PAIR_BLOCK: usize = 512;
+const _: () = assert!(PAIR_BLOCK.is_power_of_two());
 
 /// Adds the inter-cell pair forces of the beads `beads` to `fx`, `fy` (which hold exactly those
 /// beads, starting at `beads.start`), using the entries of `list`.
 ///
-/// Works in blocks of consecutive beads: gather the separations of all their entries and keep
-/// (without branching) only those inside `rc_adh` - typically one in four, as the skin is wide -
-/// then compute the force coefficients of the kept ones in a branch-free loop the compiler
-/// vectorises (square root and division dominate the cost), then sum each bead's kept entries
-/// in list order. Entries beyond the cut-off contribute exactly zero in [`PairLaw::force`], so
-/// the sums equal those of the plain loop over all entries.
+/// Works in blocks of list entries, every loop with a trip count that does not depend on how many
+/// entries a bead has (a bead has a handful, so per-bead loops would mispredict their exit every
+/// bead): gather the separations of the block's entries and keep, without branching, only those
+/// inside `rc_adh` (typically one in three, as the skin is wide); compute the force coefficients of
+/// the kept ones in a branch-free loop the compiler vectorises; add each kept entry's force to its
+/// bead, in list order. Entries beyond the cut-off contribute exactly zero in [`PairLaw::force`].
+/// The order of additions on a bead is fixed by the list alone, so the result is the same for any
+/// chunking of the beads and any number of threads.
 pub fn pair_forces_range(
     x: &[f64],
     y: &[f64],
@@ -172,63 +186,50 @@ pub fn pair_forces_range(
     fy: &mut [f64],
 ) {
     let base = beads.start;
-    let off = &list.offsets;
     let rc2 = law.rc_adh * law.rc_adh;
     let mut dxb = [0.0f64; PAIR_BLOCK];
     let mut dyb = [0.0f64; PAIR_BLOCK];
     let mut r2b = [0.0f64; PAIR_BLOCK];
     let mut sb = [0.0f64; PAIR_BLOCK];
-    let mut ends = [0usize; PAIR_BLOCK];
-    let mut i = beads.start;
-    while i < beads.end {
-        let e0 = off[i] as usize;
-        let mut k = i;
-        while k < beads.end && off[k + 1] as usize - e0 <= PAIR_BLOCK && k - i < PAIR_BLOCK {
-            k += 1;
-        }
-        if k == i {
-            // More entries than a block (never at sane densities): one bead on its own.
-            let (mut sx, mut sy) = (0.0, 0.0);
-            for e in list.entries(i) {
-                let j = list.partner[e] as usize;
-                let (gx, gy) =
-                    law.force(x[j] - x[i] + list.shift_x[e], y[j] - y[i] + list.shift_y[e]);
-                sx += gx;
-                sy += gy;
-            }
-            fx[i - base] += sx;
-            fy[i - base] += sy;
-            i += 1;
-            continue;
-        }
+    let mut ob = [0u32; PAIR_BLOCK];
+    let first = list.offsets[beads.start] as usize;
+    let last = list.offsets[beads.end] as usize;
+    let mut e0 = first;
+    while e0 < last {
+        let e1 = (e0 + PAIR_BLOCK).min(last);
         let mut m = 0;
-        for b in i..k {
-            let (xb, yb) = (x[b], y[b]);
-            for e in off[b] as usize..off[b + 1] as usize {
-                let j = list.partner[e] as usize;
-                let dx = x[j] - xb + list.shift_x[e];
-                let dy = y[j] - yb + list.shift_y[e];
-                let r2 = dx * dx + dy * dy;
-                dxb[m] = dx;
-                dyb[m] = dy;
-                r2b[m] = r2;
-                m += usize::from(r2 < rc2 && r2 > 0.0);
-            }
-            ends[b - i] = m;
+        let entries = (
+            &list.owner[e0..e1],
+            &list.partner[e0..e1],
+            &list.shift_x[e0..e1],
+            &list.shift_y[e0..e1],
+        );
+        for (((&o, &j), &shx), &shy) in entries
+            .0
+            .iter()
+            .zip(entries.1)
+            .zip(entries.2)
+            .zip(entries.3)
+        {
+            let (o, j) = (o as usize, j as usize);
+            let dx = x[j] - x[o] + shx;
+            let dy = y[j] - y[o] + shy;
+            let r2 = dx * dx + dy * dy;
+            // m < PAIR_BLOCK always; the mask (a power of two) lets the compiler drop the checks.
+            let slot = m & (PAIR_BLOCK - 1);
+            dxb[slot] = dx;
+            dyb[slot] = dy;
+            r2b[slot] = r2;
+            ob[slot] = o as u32;
+            m += usize::from(r2 < rc2 && r2 > 0.0);
         }
         pair_coefficients(&r2b[..m], law, &mut sb[..m]);
-        let mut t = 0;
-        for b in i..k {
-            let (mut sx, mut sy) = (0.0, 0.0);
-            while t < ends[b - i] {
-                sx += sb[t] * dxb[t];
-                sy += sb[t] * dyb[t];
-                t += 1;
-            }
-            fx[b - base] += sx;
-            fy[b - base] += sy;
+        for (((&o, &s), &dx), &dy) in ob[..m].iter().zip(&sb[..m]).zip(&dxb[..m]).zip(&dyb[..m]) {
+            let o = o as usize - base;
+            fx[o] += s * dx;
+            fy[o] += s * dy;
         }
-        i = k;
+        e0 = e1;
     }
 }
 

@@ -19,6 +19,9 @@ pub struct NeighbourList {
     pub offsets: Vec<u32>,
     /// The partner bead of each entry.
     pub partner: Vec<u32>,
+    /// The bead each entry belongs to (`owner[e] = i` for `e` in `entries(i)`), so kernels can
+    /// loop over entries without a loop per bead.
+    pub owner: Vec<u32>,
     /// Image shift added to the unwrapped `x[j] - x[i]` of each entry (a multiple of the box side).
     pub shift_x: Vec<f64>,
     /// Image shift added to the unwrapped `y[j] - y[i]`.
@@ -174,11 +177,14 @@ pub fn build_verlet_list(
     list.offsets.clear();
     list.offsets.push(0);
     list.partner.clear();
+    list.owner.clear();
     list.shift_x.clear();
     list.shift_y.clear();
     let mut total = 0u32;
     for (counts, partner, sx, sy) in per_chunk {
         for c in counts {
+            let bead = list.offsets.len() as u32 - 1;
+            list.owner.extend(std::iter::repeat_n(bead, c as usize));
             total += c;
             list.offsets.push(total);
         }
