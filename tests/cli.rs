@@ -25,6 +25,18 @@ const SMALL: &str = "Scene(
     ),
 )";
 
+/// Runs `tissue-ecs scene SCENE --out OUT EXTRA...` and returns its output.
+fn run_scene(scene: &Path, out: &Path, extra: &[&str]) -> std::process::Output {
+    Command::new(BIN)
+        .arg("scene")
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
 fn manifest(run: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(run.join("manifest.json")).unwrap()).unwrap()
 }
@@ -34,18 +46,11 @@ fn scene_runs_and_reports_throughput_and_output() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "small.ron", SMALL);
     let out = dir.path().join("run");
-    let o = Command::new(BIN)
-        .args([
-            "scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--threads",
-            "2",
-        ])
-        .args(["--set", "params.k_adh=30"])
-        .output()
-        .unwrap();
+    let o = run_scene(
+        &scene,
+        &out,
+        &["--threads", "2", "--set", "params.k_adh=30"],
+    );
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
     assert!(
@@ -65,29 +70,12 @@ fn scene_runs_and_reports_throughput_and_output() {
     assert_eq!(m["stages"][1]["first_step"], 601);
     assert!(m["scene_text"].as_str().unwrap().contains("k_adh: 30"));
     // A second run into the same directory is refused, nothing is lost...
-    let again = Command::new(BIN)
-        .args([
-            "scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let again = run_scene(&scene, &out, &[]);
     assert!(!again.status.success());
     assert!(String::from_utf8_lossy(&again.stderr).contains("--overwrite"));
     assert_eq!(manifest(&out)["params"]["k_adh"], 30.0);
     // ... unless asked for.
-    let over = Command::new(BIN)
-        .args([
-            "scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--overwrite",
-        ])
-        .output()
-        .unwrap();
+    let over = run_scene(&scene, &out, &["--overwrite"]);
     assert!(over.status.success());
     assert_eq!(manifest(&out)["params"]["k_adh"], 0.001);
 }
@@ -209,15 +197,7 @@ fn a_new_scene_starts_from_the_final_frame_of_a_previous_run() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "first.ron", SMALL);
     let first = dir.path().join("first");
-    let o = Command::new(BIN)
-        .args([
-            "scene",
-            scene.to_str().unwrap(),
-            "--out",
-            first.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run_scene(&scene, &first, &[]);
     assert!(o.status.success());
     let next = SMALL
         .replace(
@@ -311,15 +291,7 @@ fn output_reads_in_polars_and_pandas_with_the_documented_schema() {
     let dir = tempfile::tempdir().unwrap();
     let scene = write_scene(dir.path(), "small.ron", SMALL);
     let out = dir.path().join("run");
-    let o = Command::new(BIN)
-        .args([
-            "scene",
-            scene.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .output()
-        .unwrap();
+    let o = run_scene(&scene, &out, &[]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // Frames at 0, 200, ..., 1200; observables every 100 from 0.
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_output.py");
@@ -364,16 +336,11 @@ fn a_blow_up_stops_the_run_with_step_cell_and_bead_and_keeps_the_output() {
         "rows before the fault are kept"
     );
     // The command line refuses to start such a scene at all.
-    let o = Command::new(BIN)
-        .args([
-            "scene",
-            scene.to_str().unwrap(),
-            "--out",
-            dir.path().join("cli").to_str().unwrap(),
-        ])
-        .args(["--set", "params.dt=0.01"])
-        .output()
-        .unwrap();
+    let o = run_scene(
+        &scene,
+        &dir.path().join("cli"),
+        &["--set", "params.dt=0.01"],
+    );
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("c/K_s over dt"));
 }
