@@ -211,7 +211,7 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         let bar = ProgressBar::new(total);
         bar.set_style(
             ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps {msg} ({per_sec}, ETA {eta})",
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps, {msg}, ETA {eta}",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
@@ -221,8 +221,12 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     let mut last_line = Instant::now();
     let mut observe = |p: &Progress| {
         if let Some(bar) = &bar {
+            let rate = p.step as f64 / started.elapsed().as_secs_f64().max(1e-9);
+            bar.set_message(format!(
+                "stage {} ({}), {rate:.0} steps/s",
+                p.stage, p.stage_name
+            ));
             bar.set_position(p.step);
-            bar.set_message(p.stage_name);
         } else if last_line.elapsed() >= Duration::from_secs(10) {
             last_line = Instant::now();
             let rate = p.step as f64 / started.elapsed().as_secs_f64();
