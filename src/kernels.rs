@@ -165,6 +165,38 @@ pub fn ring_forces(
 const PAIR_BLOCK: usize = 512;
 const _: () = assert!(PAIR_BLOCK.is_power_of_two());
 
+/// Every force of the step in one parallel pass over the cell groups: ring and motility forces
+/// ([`ring_forces_range`]) written, then pair forces ([`pair_forces_range`]) added, for the beads
+/// of each group. Returns the total force on all beads, summed per group ([`sum4`] order) and then
+/// over groups in order, so it is the same for any number of threads. One parallel region per call
+/// instead of one per kernel: waking the worker threads costs more than a small kernel does.
+#[allow(clippy::too_many_arguments)]
+pub fn all_forces(
+    x: &[f64],
+    y: &[f64],
+    layout: RingLayout<'_>,
+    constants: &[RingConstants],
+    groups: &[std::ops::Range<usize>],
+    list: &NeighbourList,
+    law: &PairLaw,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) -> (f64, f64) {
+    let pieces = split_by_groups(layout, groups, fx, fy);
+    let partial: Vec<(f64, f64)> = pieces
+        .into_par_iter()
+        .map(|(cells, fx, fy)| {
+            let beads = layout.starts[cells.start] as usize..layout.starts[cells.end] as usize;
+            ring_forces_range(x, y, layout, constants, cells, fx, fy);
+            pair_forces_range(x, y, list, law, beads, fx, fy);
+            (sum4(fx), sum4(fy))
+        })
+        .collect();
+    partial
+        .iter()
+        .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1))
+}
+
 /// Adds the inter-cell pair forces of the beads `beads` to `fx`, `fy` (which hold exactly those
 /// beads, starting at `beads.start`), using the entries of `list`.
 ///
@@ -336,20 +368,7 @@ fn split_by_groups<'a>(
     pieces
 }
 
-/// Sums of `a` and of `b` (equal lengths) in fixed-size blocks summed in order, four interleaved
-/// accumulators per block: the same bits for any number of threads.
-#[must_use]
-pub fn ordered_sum(a: &[f64], b: &[f64], block: usize) -> (f64, f64) {
-    let partial: Vec<(f64, f64)> = a
-        .par_chunks(block)
-        .zip(b.par_chunks(block))
-        .map(|(a, b)| (sum4(a), sum4(b)))
-        .collect();
-    partial
-        .iter()
-        .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1))
-}
-
+/// Sum of `v` with four interleaved accumulators (a fixed order, vectorisable).
 fn sum4(v: &[f64]) -> f64 {
     let mut acc = [0.0f64; 4];
     let mut chunks = v.chunks_exact(4);

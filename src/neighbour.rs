@@ -67,6 +67,9 @@ pub struct CellList {
     /// Bead indices sorted by bin (stable: increasing index within a bin).
     pub order: Vec<u32>,
     bin_of: Vec<u32>,
+    /// The distinct bins of each bin's 3x3 neighbourhood (9, or fewer with < 3 bins a side),
+    /// recomputed only when the number of bins changes.
+    stencils: Vec<([u32; 9], u8)>,
 }
 
 impl CellList {
@@ -75,7 +78,10 @@ impl CellList {
     /// Positions may be unwrapped; they are wrapped into `[0, side)` for binning only.
     pub fn build(&mut self, x: &[f64], y: &[f64], side: f64, radius: f64) {
         let bins = ((side / radius).floor() as usize).max(1);
-        self.bins = bins;
+        if bins != self.bins || self.stencils.len() != bins * bins {
+            self.bins = bins;
+            self.build_stencils();
+        }
         self.width = side / bins as f64;
         let inv = 1.0 / self.width;
         let bin_coord = |v: f64| -> usize {
@@ -103,20 +109,39 @@ impl CellList {
         }
     }
 
-    /// The distinct bins of the 3x3 neighbourhood of bin `b` (fewer when there are < 3 bins a side).
-    fn stencil(&self, b: usize, out: &mut Vec<usize>) {
-        out.clear();
+    /// The distinct bins of the 3x3 neighbourhood of every bin.
+    fn build_stencils(&mut self) {
         let n = self.bins as isize;
-        let (bx, by) = ((b % self.bins) as isize, (b / self.bins) as isize);
-        for oy in -1..=1 {
-            for ox in -1..=1 {
-                let nb = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as usize;
-                if !out.contains(&nb) {
-                    out.push(nb);
+        self.stencils.clear();
+        for b in 0..self.bins * self.bins {
+            let (bx, by) = ((b % self.bins) as isize, (b / self.bins) as isize);
+            let mut s = ([0u32; 9], 0u8);
+            for oy in -1..=1 {
+                for ox in -1..=1 {
+                    let nb = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as u32;
+                    if !s.0[..s.1 as usize].contains(&nb) {
+                        s.0[s.1 as usize] = nb;
+                        s.1 += 1;
+                    }
                 }
             }
+            self.stencils.push(s);
         }
     }
+
+    /// The distinct bins of the 3x3 neighbourhood of bin `b`.
+    fn stencil(&self, b: usize) -> &[u32] {
+        let (bins, count) = &self.stencils[b];
+        &bins[..*count as usize]
+    }
+}
+
+/// Nearest integer (ties to even) for `|v| < 2^51`, without a libm call on baseline x86-64: adding
+/// and subtracting 1.5 * 2^52 rounds in the floating-point unit. Exactly odd: `-v -> -result`.
+#[inline(always)]
+fn nearest_integer(v: f64) -> f64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    (v + MAGIC) - MAGIC
 }
 
 /// One chunk's share of a list build: counts per bead, partners, shifts.
@@ -140,6 +165,7 @@ pub fn build_verlet_list(
     );
     cells.build(x, y, side, radius);
     let r2 = radius * radius;
+    let inv_side = 1.0 / side;
     let n = x.len();
     const CHUNK: usize = 2048;
     let cells_ref = &*cells;
@@ -148,19 +174,20 @@ pub fn build_verlet_list(
         .map(|c| {
             let mut counts = Vec::with_capacity(CHUNK);
             let (mut partner, mut sx, mut sy) = (Vec::new(), Vec::new(), Vec::new());
-            let mut stencil = Vec::with_capacity(9);
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
                 let before = partner.len();
-                cells_ref.stencil(cells_ref.bin_of[i] as usize, &mut stencil);
-                for &b in &stencil {
+                let (xi, yi, ci) = (x[i], y[i], cell_of[i]);
+                for &b in cells_ref.stencil(cells_ref.bin_of[i] as usize) {
+                    let b = b as usize;
                     let slots = cells_ref.start[b] as usize..cells_ref.start[b + 1] as usize;
                     for &j in &cells_ref.order[slots] {
                         let j = j as usize;
-                        if cell_of[j] == cell_of[i] {
+                        if cell_of[j] == ci {
                             continue;
                         }
-                        let (ux, uy) = (x[j] - x[i], y[j] - y[i]);
-                        let (shx, shy) = (-side * (ux / side).round(), -side * (uy / side).round());
+                        let (ux, uy) = (x[j] - xi, y[j] - yi);
+                        let shx = -side * nearest_integer(ux * inv_side);
+                        let shy = -side * nearest_integer(uy * inv_side);
                         let (dx, dy) = (ux + shx, uy + shy);
                         if dx * dx + dy * dy < r2 {
                             partner.push(j as u32);

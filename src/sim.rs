@@ -176,20 +176,19 @@ pub fn compute_forces(
     mut ws: ResMut<Workspace>,
 ) {
     let ws = &mut *ws;
-    kernels::ring_forces(
+    let net = kernels::all_forces(
         &beads.x,
         &beads.y,
         beads.layout(),
         &ws.constants,
         &ws.groups,
+        &ws.list,
+        &law.0,
         &mut ws.fx,
         &mut ws.fy,
     );
-    kernels::pair_forces(
-        &beads.x, &beads.y, &ws.list, &law.0, BEAD_CHUNK, &mut ws.fx, &mut ws.fy,
-    );
     ws.net_force = if integ.frame == crate::scene::Frame::CentreOfMass {
-        kernels::ordered_sum(&ws.fx, &ws.fy, BEAD_CHUNK)
+        net
     } else {
         (0.0, 0.0)
     };

@@ -245,3 +245,54 @@ fn pair_forces_from_the_list_match_brute_force_and_sum_to_zero() {
         assert_eq!(fy, gy);
     }
 }
+
+#[test]
+fn fused_force_pass_equals_the_separate_kernels() {
+    let p = Params {
+        k_adh: 30.0,
+        ..Params::default()
+    };
+    let side = 9.0;
+    // Rings scattered over the box, overlapping enough to have contacts across the boundary.
+    let mut x = Vec::new();
+    let mut y = Vec::new();
+    let mut starts = vec![0u32];
+    for a in 0..60u64 {
+        let (rx, ry) = irregular_ring(300 + a, 25);
+        let (cx, cy) = ((a % 8) as f64 * 1.13 - 37.0, (a / 8) as f64 * 1.17 + 12.0);
+        x.extend(rx.iter().map(|v| v + cx));
+        y.extend(ry.iter().map(|v| v + cy));
+        starts.push(x.len() as u32);
+    }
+    let cell: Vec<u32> = (0..60u32)
+        .flat_map(|a| std::iter::repeat_n(a, 25))
+        .collect();
+    let layout = RingLayout { starts: &starts };
+    let c: Vec<RingConstants> = (0..60)
+        .map(|a| RingConstants {
+            motility_x: 0.1,
+            motility_y: -0.02 * a as f64,
+            ..constants(&p, true, true)
+        })
+        .collect();
+    let l = law();
+    let mut list = NeighbourList::default();
+    let mut bins = CellList::default();
+    build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, l.rc_adh + 0.2);
+    assert!(!list.is_empty());
+    let groups = cell_groups(layout, 200);
+    let n = x.len();
+    let (mut ax, mut ay) = (vec![0.0; n], vec![0.0; n]);
+    ring_forces(&x, &y, layout, &c, &groups, &mut ax, &mut ay);
+    pair_forces(&x, &y, &list, &l, 333, &mut ax, &mut ay);
+    let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+    let net =
+        tissue_ecs::kernels::all_forces(&x, &y, layout, &c, &groups, &list, &l, &mut bx, &mut by);
+    assert_eq!(ax, bx);
+    assert_eq!(ay, by);
+    let (sx, sy) = (ax.iter().sum::<f64>(), ay.iter().sum::<f64>());
+    assert!(
+        (net.0 - sx).abs() < 1e-10 && (net.1 - sy).abs() < 1e-10,
+        "{net:?} vs ({sx}, {sy})"
+    );
+}
