@@ -3,6 +3,8 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, Result};
@@ -30,6 +32,17 @@ enum Command {
     Scene(SceneArgs),
     /// Validate a scene without running it and print its derived quantities.
     Check(CheckArgs),
+    /// Continue a killed or interrupted run from its newest intact checkpoint.
+    Resume(ResumeArgs),
+}
+
+#[derive(Args)]
+struct ResumeArgs {
+    /// The run directory.
+    dir: PathBuf,
+    /// Worker threads (default: all cores). Results do not depend on it.
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 #[derive(Args)]
@@ -64,6 +77,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Scene(a) => run_scene(&a),
         Command::Check(a) => check(&a),
+        Command::Resume(a) => resume(&a),
     };
     match result {
         Ok(code) => code,
@@ -164,6 +178,27 @@ fn default_out(file: &Path) -> PathBuf {
     PathBuf::from("runs").join(stem)
 }
 
+fn worker_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize)> {
+    let threads = threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    anyhow::ensure!(threads >= 1, "--threads must be at least 1");
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .context("cannot start the worker threads")?;
+    Ok((pool, threads))
+}
+
+/// SIGINT and SIGTERM set this flag; the run stops at the end of the step, checkpointed.
+fn stop_flag() -> Result<Arc<AtomicBool>> {
+    let flag = Arc::new(AtomicBool::new(false));
+    for sig in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(sig, Arc::clone(&flag))
+            .context("cannot install the signal handlers")?;
+    }
+    Ok(flag)
+}
+
 fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     let scene = LoadedScene::from_file(&a.file, &a.sets)?;
     for r in stability(&scene.params) {
@@ -186,29 +221,62 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         }
     }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
-    anyhow::ensure!(threads >= 1, "--threads must be at least 1");
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("cannot start the worker threads")?;
-    let mut sim = pool.install(|| Simulation::new(&scene, Some(&out), a.overwrite))?;
+    let (pool, threads) = worker_pool(a.threads)?;
+    let sim = pool.install(|| Simulation::new(&scene, Some(&out), a.overwrite))?;
+    eprintln!("running {} -> {}", a.file.display(), out.display());
+    drive(sim, &pool, threads, &out)
+}
+
+fn resume(a: &ResumeArgs) -> Result<ExitCode> {
+    let manifest = std::fs::read_to_string(a.dir.join("manifest.json")).with_context(|| {
+        format!(
+            "{}: not a run directory (no manifest.json)",
+            a.dir.display()
+        )
+    })?;
+    let status = serde_json::from_str::<serde_json::Value>(&manifest)
+        .ok()
+        .and_then(|m| m["status"].as_str().map(str::to_string));
+    if status.as_deref() == Some("completed") {
+        eprintln!(
+            "{}: the run is complete; nothing to resume",
+            a.dir.display()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    let (pool, threads) = worker_pool(a.threads)?;
+    let (sim, refused) = pool.install(|| Simulation::resume(&a.dir))?;
+    for r in refused {
+        eprintln!("warning: checkpoint refused: {r}");
+    }
+    let step = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
+    eprintln!(
+        "resuming {} from the checkpoint at step {step}",
+        a.dir.display()
+    );
+    drive(sim, &pool, threads, &a.dir)
+}
+
+/// Runs a prepared simulation with progress, summary and signal handling.
+fn drive(
+    mut sim: Simulation,
+    pool: &rayon::ThreadPool,
+    threads: usize,
+    out: &Path,
+) -> Result<ExitCode> {
     sim.set_meta(RunMeta {
         command_line: std::env::args().collect(),
         threads,
     });
+    sim.set_stop_flag(stop_flag()?);
     let total: u64 = sim.stages().iter().map(|s| s.steps()).sum();
     let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len();
-    eprintln!(
-        "running {} ({} cells, {beads} beads, {total} steps, {threads} thread(s)) -> {}",
-        a.file.display(),
-        sim.world.resource::<tissue_ecs::tissue::Beads>().cells(),
-        out.display()
-    );
+    let cells = sim.world.resource::<tissue_ecs::tissue::Beads>().cells();
+    eprintln!("  {cells} cells, {beads} beads, {total} steps, {threads} thread(s)");
+    let first_step = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
     let bar = std::io::stderr().is_terminal().then(|| {
         let bar = ProgressBar::new(total);
+        bar.set_position(first_step);
         bar.set_style(
             ProgressStyle::with_template(
                 "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps, {msg}, ETA {eta}",
@@ -220,8 +288,8 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     let started = Instant::now();
     let mut last_line = Instant::now();
     let mut observe = |p: &Progress| {
+        let rate = (p.step - first_step) as f64 / started.elapsed().as_secs_f64().max(1e-9);
         if let Some(bar) = &bar {
-            let rate = p.step as f64 / started.elapsed().as_secs_f64().max(1e-9);
             bar.set_message(format!(
                 "stage {} ({}), {rate:.0} steps/s",
                 p.stage, p.stage_name
@@ -229,7 +297,6 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
             bar.set_position(p.step);
         } else if last_line.elapsed() >= Duration::from_secs(10) {
             last_line = Instant::now();
-            let rate = p.step as f64 / started.elapsed().as_secs_f64();
             let eta = (p.total - p.step) as f64 / rate.max(1e-9);
             eprintln!(
                 "step {}/{} ({:.1}%) stage {} ({}): {:.0} steps/s, ETA {:.0} s",
@@ -249,10 +316,10 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     }
     eprintln!(
         "{}: {} steps in {:.2} s, {:.3e} bead-steps/s ({} beads, {threads} thread(s), {} neighbour-list builds, {:.2} list entries per bead)",
-        if report.status == Status::Completed {
-            "completed"
-        } else {
-            "FAILED"
+        match report.status {
+            Status::Completed => "completed",
+            Status::Failed => "FAILED",
+            Status::Interrupted => "interrupted",
         },
         report.steps,
         report.wall.as_secs_f64(),
@@ -266,13 +333,24 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         eprintln!("  {name}: {rows} rows in {parts} part(s)");
     }
     eprintln!("output: {}", out.display());
-    if let Some(f) = &report.fault {
-        eprintln!(
-            "error: {}: the run stopped at {f}; everything written before is in {} (manifest status `failed`)",
-            a.file.display(),
-            out.display()
-        );
-        return Ok(ExitCode::FAILURE);
+    match report.status {
+        Status::Completed => Ok(ExitCode::SUCCESS),
+        Status::Interrupted => {
+            eprintln!(
+                "interrupted at step {}: checkpoint written; continue with `tissue-ecs resume {}`",
+                report.final_step,
+                out.display()
+            );
+            Ok(ExitCode::from(130))
+        }
+        Status::Failed => {
+            if let Some(f) = &report.fault {
+                eprintln!(
+                    "error: the run stopped at {f}; everything written before is in {} (manifest status `failed`)",
+                    out.display()
+                );
+            }
+            Ok(ExitCode::FAILURE)
+        }
     }
-    Ok(ExitCode::SUCCESS)
 }

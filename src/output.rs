@@ -240,6 +240,50 @@ impl Tables {
         first.map_or(Ok(()), Err)
     }
 
+    /// Cuts every table back to the state of a checkpoint: `counts` holds (name, parts, rows) as
+    /// [`Self::summary`] gave them then. Parts written after it, and hidden temporary files, are
+    /// removed; numbering continues from there. Buffered rows are dropped.
+    ///
+    /// # Errors
+    /// A table of the checkpoint is not registered, or a file cannot be removed.
+    pub fn restore(&mut self, counts: &[(String, u32, u64)]) -> Result<(), OutputError> {
+        for (name, parts, rows) in counts {
+            let t = self
+                .tables
+                .get_mut(name)
+                .ok_or_else(|| OutputError::Table {
+                    table: name.clone(),
+                    message: "is in the checkpoint but not in this run".into(),
+                })?;
+            t.pending.clear();
+            t.pending_rows = 0;
+            t.next_part = *parts;
+            t.rows_written = *rows;
+            if self.dir.is_none() {
+                continue;
+            }
+            let entries = fs::read_dir(&t.dir).map_err(io(&t.dir))?;
+            for e in entries.filter_map(Result::ok) {
+                let path = e.path();
+                let Some(file) = path.file_name().and_then(|n| n.to_str()) else {
+                    continue;
+                };
+                let stale = if file.starts_with('.') {
+                    true
+                } else {
+                    file.strip_prefix("part-")
+                        .and_then(|r| r.strip_suffix(".parquet"))
+                        .and_then(|k| k.parse::<u32>().ok())
+                        .is_some_and(|k| k >= *parts)
+                };
+                if stale {
+                    fs::remove_file(&path).map_err(io(&path))?;
+                }
+            }
+        }
+        Ok(())
+    }
+
     /// Summary per table: (name, parts, rows).
     #[must_use]
     pub fn summary(&self) -> Vec<(String, u32, u64)> {

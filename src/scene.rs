@@ -41,6 +41,9 @@ pub struct Scene {
     /// Reference frame of the integration.
     #[serde(default)]
     pub frame: Frame,
+    /// Blow-up detection.
+    #[serde(default)]
+    pub safety: SafetySpec,
 }
 
 /// The simulation box.
@@ -202,6 +205,9 @@ pub struct OutputSpec {
     /// When buffered rows of every table are written out as a new part file.
     #[serde(default = "default_flush")]
     pub flush: Trigger,
+    /// When a checkpoint is written (all tables are flushed first).
+    #[serde(default = "default_checkpoint")]
+    pub checkpoint: Trigger,
 }
 
 impl Default for OutputSpec {
@@ -211,6 +217,7 @@ impl Default for OutputSpec {
             cells: None,
             observables: default_observables(),
             flush: default_flush(),
+            checkpoint: default_checkpoint(),
         }
     }
 }
@@ -221,6 +228,33 @@ fn default_observables() -> Trigger {
 
 fn default_flush() -> Trigger {
     Trigger::every(50_000)
+}
+
+fn default_checkpoint() -> Trigger {
+    Trigger::every(100_000)
+}
+
+/// Blow-up detection.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SafetySpec {
+    /// A bead moving further than this in one step stops the run (length). Beads rattle by up to
+    /// ~0.08 per step at the paper's parameters, so the default 0.5 (half a cell radius) leaves
+    /// room for that and still catches an unstable integration within a few steps.
+    #[serde(default = "default_max_step")]
+    pub max_step: f64,
+}
+
+impl Default for SafetySpec {
+    fn default() -> Self {
+        Self {
+            max_step: default_max_step(),
+        }
+    }
+}
+
+fn default_max_step() -> f64 {
+    0.5
 }
 
 /// Bead frame output.
@@ -360,6 +394,9 @@ pub struct LoadedScene {
     pub text: String,
     /// The `--set` arguments applied, in order.
     pub sets: Vec<String>,
+    /// Directory that relative paths in the scene (`cells: FromRun(run: ...)`) are relative to:
+    /// the scene file's directory, made absolute when possible.
+    pub base_dir: PathBuf,
     /// The parsed scene.
     pub scene: Scene,
     /// Resolved tissue-wide parameters.
@@ -462,7 +499,17 @@ impl LoadedScene {
                 .collect();
             return Err(invalid(errors));
         }
+        let parent = file.parent().unwrap_or(Path::new("."));
+        let parent = if parent.as_os_str().is_empty() {
+            Path::new(".")
+        } else {
+            parent
+        };
+        let base_dir = parent
+            .canonicalize()
+            .unwrap_or_else(|_| parent.to_path_buf());
         Ok(Self {
+            base_dir,
             file,
             text,
             sets: sets.to_vec(),
@@ -750,11 +797,18 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             "must be at least 1".into(),
         );
     }
+    let max_step = scene.safety.max_step;
+    need(
+        max_step.is_finite() && max_step > 0.0,
+        "safety.max_step",
+        format!("must be a finite number > 0, got {max_step}"),
+    );
     let o = &scene.output;
     let mut triggers = vec![
         ("output.frames.trigger", &o.frames.trigger),
         ("output.observables", &o.observables),
         ("output.flush", &o.flush),
+        ("output.checkpoint", &o.checkpoint),
     ];
     if let Some(c) = &o.cells {
         triggers.push(("output.cells", c));

@@ -31,6 +31,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
+use crate::checkpoint::{self, Checkpoint};
 use crate::geometry;
 use crate::init::{self, Configuration, InitError};
 use crate::kernels::{self, PairLaw, RingConstants};
@@ -583,6 +584,71 @@ pub fn write_cells(
     push_batch(&mut tables, &mut health, "cells", cells_schema(), cols);
 }
 
+/// Marker of the checkpoint writer.
+#[derive(Component)]
+pub struct CheckpointProbe;
+
+/// CRC-32 of the scene text, to match checkpoints with their run.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct SceneCrc(pub u32);
+
+/// Flushes every table, then writes a checkpoint of the world's state into the run directory.
+///
+/// # Errors
+/// A message when flushing or writing fails (the previous checkpoints stay).
+pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, String> {
+    world
+        .resource_mut::<Tables>()
+        .flush_all()
+        .map_err(|e| e.to_string())?;
+    let dir = world
+        .resource::<Tables>()
+        .dir()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| "no run directory".to_string())?;
+    let mut q = world.query::<(&CellId, &Polarity)>();
+    let cells = world.resource::<Beads>().cells();
+    let mut theta = vec![0.0; cells];
+    for (id, p) in q.iter(world) {
+        theta[id.0 as usize] = p.theta;
+    }
+    let beads = world.resource::<Beads>();
+    let clock = world.resource::<Clock>();
+    let ws = world.resource::<Workspace>();
+    let rng = &world.resource::<NoiseRng>().0;
+    let ckpt = Checkpoint {
+        header: checkpoint::Header {
+            step: clock.step,
+            stage: clock.stage,
+            stage_start: clock.stage_start,
+            active: clock.active,
+            beads: beads.len() as u64,
+            cells: cells as u64,
+            rng_seed: rng.get_seed().to_vec(),
+            rng_stream: rng.get_stream(),
+            rng_word_pos: rng.get_word_pos().to_string(),
+            list_builds: ws.list.builds,
+            max_drift_squared_bits: ws.max_drift_squared.to_bits(),
+            last_max_step_bits: ws.last_max_step.to_bits(),
+            tables: world.resource::<Tables>().summary(),
+            scene_crc: world.resource::<SceneCrc>().0,
+        },
+        x: beads.x.clone(),
+        y: beads.y.clone(),
+        ref_x: ws.list.ref_x.clone(),
+        ref_y: ws.list.ref_y.clone(),
+        theta,
+    };
+    checkpoint::write(&dir, &ckpt).map_err(|e| e.to_string())
+}
+
+/// The checkpoint writer as a system (exclusive: it reads the whole state).
+pub fn checkpoint_system(world: &mut World) {
+    if let Err(e) = write_checkpoint(world) {
+        world.resource_mut::<Health>().raise(Fault::Output(e));
+    }
+}
+
 /// Writes every table's buffered rows as a new part file.
 pub fn flush_tables(mut tables: ResMut<Tables>, mut health: ResMut<Health>) {
     if let Err(e) = tables.flush_all() {
@@ -599,6 +665,9 @@ pub enum SetupError {
     /// The output directory is unusable.
     #[error(transparent)]
     Output(#[from] OutputError),
+    /// A run cannot be resumed.
+    #[error("{0}: cannot resume: {1}")]
+    Resume(PathBuf, String),
     /// The run directory already holds a run.
     #[error(
         "{0}: the directory already holds a run (manifest.json); choose another --out or pass --overwrite"
@@ -626,6 +695,8 @@ pub enum Status {
     Completed,
     /// Stopped by a fault.
     Failed,
+    /// Stopped on request (SIGINT/SIGTERM) after writing a checkpoint.
+    Interrupted,
 }
 
 /// What a finished run reports.
@@ -635,8 +706,10 @@ pub struct RunReport {
     pub status: Status,
     /// The fault, when it failed.
     pub fault: Option<Fault>,
-    /// Steps taken.
+    /// Steps taken in this call.
     pub steps: u64,
+    /// Global step at the end.
+    pub final_step: u64,
     /// Beads in the tissue.
     pub beads: usize,
     /// Wall time of the stepping loop.
@@ -696,6 +769,19 @@ pub struct Simulation {
     scene: Option<LoadedScene>,
     meta: RunMeta,
     started: Option<chrono::DateTime<chrono::Utc>>,
+    stop: Option<Arc<std::sync::atomic::AtomicBool>>,
+    resumes: Vec<u64>,
+}
+
+/// How [`Simulation::build`] treats the run directory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum OpenMode {
+    /// A new run; refuse a directory that holds one.
+    New,
+    /// A new run replacing the one in the directory.
+    Overwrite,
+    /// Continue the run in the directory.
+    Resume,
 }
 
 impl Simulation {
@@ -709,6 +795,15 @@ impl Simulation {
         out: Option<&Path>,
         overwrite: bool,
     ) -> Result<Self, SetupError> {
+        let mode = if overwrite {
+            OpenMode::Overwrite
+        } else {
+            OpenMode::New
+        };
+        Self::build(loaded, out, mode)
+    }
+
+    fn build(loaded: &LoadedScene, out: Option<&Path>, mode: OpenMode) -> Result<Self, SetupError> {
         let scene = &loaded.scene;
         let p = loaded.params;
         let side = scene.domain.side();
@@ -732,18 +827,20 @@ impl Simulation {
                 *jitter,
             )?,
             CellsSpec::FromRun { run, step } => {
-                let base = loaded.file.parent().unwrap_or(Path::new("."));
-                init::from_run(&mut place_rng, &base.join(run), *step)?
+                init::from_run(&mut place_rng, &loaded.base_dir.join(run), *step)?
             }
         };
         let tables = match out {
             Some(dir) => {
                 if dir.join("manifest.json").exists() {
-                    if !overwrite {
-                        return Err(SetupError::Exists(dir.to_path_buf()));
-                    }
-                    for t in ["frames", "cells", "observables"] {
-                        let _ = std::fs::remove_dir_all(dir.join(t));
+                    match mode {
+                        OpenMode::New => return Err(SetupError::Exists(dir.to_path_buf())),
+                        OpenMode::Overwrite => {
+                            for t in ["frames", "cells", "observables", "checkpoints"] {
+                                let _ = std::fs::remove_dir_all(dir.join(t));
+                            }
+                        }
+                        OpenMode::Resume => {}
                     }
                 }
                 std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
@@ -794,6 +891,16 @@ impl Simulation {
             },
             FlushProbe,
         ));
+        sim.world.spawn((
+            Probe {
+                name: "checkpoint".into(),
+                trigger: scene.output.checkpoint.clone(),
+            },
+            CheckpointProbe,
+        ));
+        sim.world
+            .insert_resource(SceneCrc(crc32fast::hash(loaded.text.as_bytes())));
+        sim.world.resource_mut::<Integrator>().max_step = scene.safety.max_step;
         sim.stages = scene.stages.clone();
         sim.scene = Some(loaded.clone());
         Ok(sim)
@@ -888,6 +995,7 @@ impl Simulation {
         world.insert_resource(SampleOnly(false));
         world.insert_resource(SetTimers::default());
         world.insert_resource(FramePrecision(Precision::F64));
+        world.insert_resource(SceneCrc::default());
         tables.register("observables", observables_schema())?;
         tables.register("cells", cells_schema())?;
         world.insert_resource(tables);
@@ -949,6 +1057,7 @@ impl Simulation {
                 write_frames.run_if(probe_due::<FramesProbe>),
                 write_cells.run_if(probe_due::<CellsProbe>),
                 flush_tables.run_if(probe_due::<FlushProbe>),
+                checkpoint_system.run_if(probe_due::<CheckpointProbe>),
             )
                 .chain()
                 .in_set(StepSet::Write),
@@ -960,6 +1069,8 @@ impl Simulation {
             scene: None,
             meta: RunMeta::default(),
             started: None,
+            stop: None,
+            resumes: Vec::new(),
         })
     }
 
@@ -1071,7 +1182,7 @@ impl Simulation {
     /// # Errors
     /// Writing the manifest failed; a fault inside the run is reported in the [`RunReport`].
     pub fn run(&mut self, observe: &mut dyn FnMut(&Progress)) -> Result<RunReport, OutputError> {
-        self.started = Some(chrono::Utc::now());
+        self.started.get_or_insert_with(chrono::Utc::now);
         self.write_manifest("running", None, None)?;
         let total: u64 = self.stages.iter().map(Stage::steps).sum();
         let n_beads = self.world.resource::<Beads>().len();
@@ -1081,20 +1192,51 @@ impl Simulation {
         let stages = self.stages.clone();
         self.world.resource_mut::<SetTimers>().totals = [Duration::ZERO; 6];
         let mut fault = None;
-        if let Some(first) = stages.first() {
-            self.enter_stage(0, first.is_active());
+        let mut interrupted = false;
+        if steps_before == 0 && self.resumes.is_empty() {
+            if let Some(first) = stages.first() {
+                self.enter_stage(0, first.is_active());
+            }
+            self.sample_now();
+            fault = self.world.resource::<Health>().fault.clone();
+            if fault.is_none()
+                && self.world.resource::<Tables>().dir().is_some()
+                && let Err(e) = write_checkpoint(&mut self.world)
+            {
+                fault = Some(Fault::Output(e));
+            }
         }
-        self.sample_now();
-        fault = fault.or_else(|| self.world.resource::<Health>().fault.clone());
+        let mut stage_end = 0u64;
         'stages: for (k, stage) in stages.iter().enumerate() {
+            let stage_first = stage_end;
+            stage_end += stage.steps();
             if fault.is_some() {
                 break;
             }
-            self.enter_stage(k, stage.is_active());
-            for _ in 0..stage.steps() {
+            let now = self.world.resource::<Clock>().step;
+            if now >= stage_end {
+                continue; // done before a resume
+            }
+            if now == stage_first {
+                self.enter_stage(k, stage.is_active());
+            }
+            while self.world.resource::<Clock>().step < stage_end {
                 self.schedule.run(&mut self.world);
                 if let Some(f) = &self.world.resource::<Health>().fault {
                     fault = Some(f.clone());
+                    break 'stages;
+                }
+                if self
+                    .stop
+                    .as_ref()
+                    .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
+                {
+                    interrupted = true;
+                    if self.world.resource::<Tables>().dir().is_some()
+                        && let Err(e) = write_checkpoint(&mut self.world)
+                    {
+                        fault = Some(Fault::Output(e));
+                    }
                     break 'stages;
                 }
                 if last_report.elapsed() >= Duration::from_millis(500) {
@@ -1114,14 +1256,16 @@ impl Simulation {
             fault = Some(Fault::Output(e.to_string()));
         }
         let clock = *self.world.resource::<Clock>();
+        let status = match (&fault, interrupted) {
+            (Some(_), _) => Status::Failed,
+            (None, true) => Status::Interrupted,
+            (None, false) => Status::Completed,
+        };
         let report = RunReport {
-            status: if fault.is_some() {
-                Status::Failed
-            } else {
-                Status::Completed
-            },
+            status,
             fault: fault.clone(),
             steps: clock.step - steps_before,
+            final_step: clock.step,
             beads: n_beads,
             wall,
             set_times: self.world.resource::<SetTimers>().totals,
@@ -1131,13 +1275,132 @@ impl Simulation {
             tables: self.world.resource::<Tables>().summary(),
             dir: self.world.resource::<Tables>().dir().map(Path::to_path_buf),
         };
-        let status = if fault.is_some() {
-            "failed"
-        } else {
-            "completed"
+        let name = match status {
+            Status::Failed => "failed",
+            Status::Interrupted => "interrupted",
+            Status::Completed => "completed",
         };
-        self.write_manifest(status, fault.as_ref(), Some(&report))?;
+        self.write_manifest(name, fault.as_ref(), Some(&report))?;
         Ok(report)
+    }
+
+    /// Stops the run gracefully (checkpoint, `interrupted`) at the end of the step in which `flag`
+    /// becomes true; the command line sets it from SIGINT and SIGTERM.
+    pub fn set_stop_flag(&mut self, flag: Arc<std::sync::atomic::AtomicBool>) {
+        self.stop = Some(flag);
+    }
+
+    /// Reopens the run in `dir` at its newest intact checkpoint: the scene is rebuilt from the
+    /// manifest, the state restored, and every table cut back to the rows of that checkpoint, so
+    /// that [`Self::run`] continues exactly where the checkpoint was taken. Returns the simulation
+    /// and one message per newer checkpoint that was refused (damaged, or of another scene).
+    ///
+    /// # Errors
+    /// No manifest, a manifest without its scene, no intact checkpoint, or unusable files.
+    pub fn resume(dir: &Path) -> Result<(Self, Vec<String>), SetupError> {
+        let resume_err = |m: String| SetupError::Resume(dir.to_path_buf(), m);
+        let text = std::fs::read_to_string(dir.join("manifest.json"))
+            .map_err(|e| resume_err(format!("cannot read manifest.json: {e}")))?;
+        let manifest: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| resume_err(format!("manifest.json is not valid JSON: {e}")))?;
+        let field = |k: &str| manifest[k].as_str().map(str::to_string);
+        let scene_text = field("scene_text")
+            .ok_or_else(|| resume_err("the manifest has no scene_text".into()))?;
+        let scene_file = field("scene_file").unwrap_or_else(|| "scene.ron".into());
+        let mut loaded = LoadedScene::from_text(PathBuf::from(&scene_file), &scene_text, &[])
+            .map_err(|e| resume_err(format!("the recorded scene no longer loads: {e}")))?;
+        if let Some(base) = field("scene_dir") {
+            loaded.base_dir = PathBuf::from(base);
+        }
+        let beads_expected = manifest["beads"].as_u64().unwrap_or(0) as usize;
+        let (ckpt, refused) =
+            checkpoint::latest_valid(dir, crc32fast::hash(scene_text.as_bytes()), beads_expected);
+        let ckpt = ckpt.ok_or_else(|| {
+            resume_err(format!(
+                "no intact checkpoint in {}{}",
+                checkpoint::dir_of(dir).display(),
+                if refused.is_empty() {
+                    String::new()
+                } else {
+                    format!(" ({})", refused.join("; "))
+                }
+            ))
+        })?;
+        let mut sim = Self::build(&loaded, Some(dir), OpenMode::Resume)?;
+        sim.started = field("start_time")
+            .and_then(|t| chrono::DateTime::parse_from_rfc3339(&t).ok())
+            .map(|t| t.with_timezone(&chrono::Utc));
+        sim.resumes = manifest["resumed_from_steps"]
+            .as_array()
+            .map(|v| v.iter().filter_map(serde_json::Value::as_u64).collect())
+            .unwrap_or_default();
+        sim.resumes.push(ckpt.header.step);
+        sim.restore(&ckpt).map_err(resume_err)?;
+        Ok((sim, refused))
+    }
+
+    /// Puts the state of a checkpoint into the world and cuts the tables back to it.
+    fn restore(&mut self, c: &Checkpoint) -> Result<(), String> {
+        let h = &c.header;
+        {
+            let mut beads = self.world.resource_mut::<Beads>();
+            if beads.len() != c.x.len() || beads.cells() != c.theta.len() {
+                return Err("the checkpoint's tissue size differs from the scene's".into());
+            }
+            beads.x.clone_from(&c.x);
+            beads.y.clone_from(&c.y);
+        }
+        let mut q = self.world.query::<(&CellId, &mut Polarity)>();
+        for (id, mut p) in q.iter_mut(&mut self.world) {
+            p.theta = c.theta[id.0 as usize];
+        }
+        {
+            let mut clock = self.world.resource_mut::<Clock>();
+            clock.step = h.step;
+            clock.stage = h.stage;
+            clock.stage_start = h.stage_start;
+            clock.active = h.active;
+        }
+        let seed: [u8; 32] = h
+            .rng_seed
+            .as_slice()
+            .try_into()
+            .map_err(|_| "the checkpoint's generator seed is not 32 bytes".to_string())?;
+        let mut rng = ChaCha8Rng::from_seed(seed);
+        rng.set_stream(h.rng_stream);
+        rng.set_word_pos(
+            h.rng_word_pos
+                .parse::<u128>()
+                .map_err(|_| "the checkpoint's generator position is unreadable".to_string())?,
+        );
+        self.world.insert_resource(NoiseRng(rng));
+        let side = self.world.resource::<SimBox>().side;
+        let radius = self.world.resource::<InterCell>().0.rc_adh;
+        let cell_of = self.world.resource::<Beads>().cell.clone();
+        let mut ws = self.world.resource_mut::<Workspace>();
+        let ws = &mut *ws;
+        if c.ref_x.is_empty() {
+            ws.list = crate::neighbour::NeighbourList::default();
+        } else {
+            // The list is a deterministic function of the positions it was built from: rebuilding
+            // from them gives the same entries in the same order as the run that never stopped.
+            build_verlet_list(
+                &mut ws.list,
+                &mut ws.bins,
+                &c.ref_x,
+                &c.ref_y,
+                &cell_of,
+                side,
+                radius + ws.skin,
+            );
+        }
+        ws.list.builds = h.list_builds;
+        ws.max_drift_squared = f64::from_bits(h.max_drift_squared_bits);
+        ws.last_max_step = f64::from_bits(h.last_max_step_bits);
+        self.world
+            .resource_mut::<Tables>()
+            .restore(&h.tables)
+            .map_err(|e| e.to_string())
     }
 
     /// The scene's stages.
@@ -1181,6 +1444,8 @@ impl Simulation {
             "scene_file": scene.map(|s| s.file.display().to_string()),
             "scene_text": scene.map(|s| s.text.clone()),
             "sets": scene.map(|s| s.sets.clone()),
+            "scene_dir": scene.map(|s| s.base_dir.display().to_string()),
+            "resumed_from_steps": self.resumes,
             "scene": scene.and_then(|s| serde_json::to_value(&s.scene).ok()),
             "seed": scene.map(|s| s.scene.seed),
             "params": scene.map(|s| s.params),
