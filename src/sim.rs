@@ -643,7 +643,11 @@ pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, String> {
 }
 
 /// The checkpoint writer as a system (exclusive: it reads the whole state).
+/// Without a run directory (output off) there is nothing to write.
 pub fn checkpoint_system(world: &mut World) {
+    if world.resource::<Tables>().dir().is_none() {
+        return;
+    }
     if let Err(e) = write_checkpoint(world) {
         world.resource_mut::<Health>().raise(Fault::Output(e));
     }
