@@ -212,7 +212,10 @@ fn child<'n>(node: &'n Node, seg: &Segment) -> Option<&'n Node> {
 /// 1-based line and column (in characters) of byte `offset` in `text`.
 #[must_use]
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
-    let offset = offset.min(text.len());
+    let mut offset = offset.min(text.len());
+    while !text.is_char_boundary(offset) {
+        offset -= 1;
+    }
     let before = &text[..offset];
     let line = before.matches('\n').count() + 1;
     let col = before.rsplit('\n').next().map_or(0, |l| l.chars().count()) + 1;
@@ -294,22 +297,27 @@ impl Parser<'_> {
         self.s.get(self.i).copied()
     }
 
+    /// The unread text (empty past the end: escapes may step over it).
+    fn rest(&self) -> &[u8] {
+        &self.s[self.i.min(self.s.len())..]
+    }
+
     fn skip_ws(&mut self) {
         loop {
             while self.peek().is_some_and(|c| c.is_ascii_whitespace()) {
                 self.i += 1;
             }
-            if self.s[self.i..].starts_with(b"//") {
+            if self.rest().starts_with(b"//") {
                 while self.peek().is_some_and(|c| c != b'\n') {
                     self.i += 1;
                 }
-            } else if self.s[self.i..].starts_with(b"/*") {
+            } else if self.rest().starts_with(b"/*") {
                 let mut depth = 0usize;
                 while self.i < self.s.len() {
-                    if self.s[self.i..].starts_with(b"/*") {
+                    if self.rest().starts_with(b"/*") {
                         depth += 1;
                         self.i += 2;
-                    } else if self.s[self.i..].starts_with(b"*/") {
+                    } else if self.rest().starts_with(b"*/") {
                         depth -= 1;
                         self.i += 2;
                         if depth == 0 {
@@ -328,7 +336,7 @@ impl Parser<'_> {
     fn skip_ws_and_attributes(&mut self) {
         loop {
             self.skip_ws();
-            if self.s[self.i..].starts_with(b"#!") {
+            if self.rest().starts_with(b"#!") {
                 while self.peek().is_some_and(|c| c != b']') {
                     self.i += 1;
                 }
@@ -341,7 +349,7 @@ impl Parser<'_> {
 
     fn ident(&mut self) -> Option<Span> {
         let start = self.i;
-        if self.s[self.i..].starts_with(b"r#") {
+        if self.rest().starts_with(b"r#") {
             self.i += 2;
         }
         while self
@@ -431,7 +439,7 @@ impl Parser<'_> {
                 Ok(self.scalar(start))
             }
             Some(_) => {
-                if self.s[self.i..].starts_with(b"r\"") || self.s[self.i..].starts_with(b"r#\"") {
+                if self.rest().starts_with(b"r\"") || self.rest().starts_with(b"r#\"") {
                     self.raw_string()?;
                     return Ok(self.scalar(start));
                 }
@@ -484,7 +492,7 @@ impl Parser<'_> {
             .chain(std::iter::repeat_n(b'#', hashes))
             .collect();
         while self.i < self.s.len() {
-            if self.s[self.i..].starts_with(&close) {
+            if self.rest().starts_with(&close) {
                 self.i += close.len();
                 return Ok(());
             }
