@@ -54,6 +54,8 @@ pub struct Header {
     pub tables: Vec<(String, u32, u64)>,
     /// CRC-32 of the scene text the run was started with.
     pub scene_crc: u32,
+    /// Ring layout: `ring_start[a] .. ring_start[a + 1]` are the beads of cell `a`.
+    pub ring_start: Vec<u32>,
 }
 
 /// A complete checkpoint.
@@ -161,6 +163,13 @@ impl Checkpoint {
         let refs = u64::from_le_bytes(body[at..at + 8].try_into().unwrap_or_default()) as usize;
         at += 8;
         let (n, m) = (header.beads as usize, header.cells as usize);
+        let rings_ok = header.ring_start.len() == m + 1
+            && header.ring_start.first() == Some(&0)
+            && header.ring_start.last().map(|&v| v as usize) == Some(n)
+            && header.ring_start.windows(2).all(|w| w[1] >= w[0] + 3);
+        if !rings_ok {
+            return Err(damaged("inconsistent ring layout".into()));
+        }
         if refs != 0 && refs != n {
             return Err(damaged("inconsistent array lengths".into()));
         }

@@ -31,6 +31,7 @@ pub mod init;
 pub mod kernels;
 pub mod neighbour;
 pub mod output;
+pub mod overlap;
 pub mod params;
 pub mod ronpath;
 pub mod scene;

@@ -108,6 +108,9 @@ fn print_check(scene: &LoadedScene) -> bool {
                 s.domain.side()
             );
         }
+        CellsSpec::FromCheckpoint { file } => {
+            println!("  cells: from checkpoint {file}, box {}", s.domain.side());
+        }
         CellsSpec::FromRun { run, step } => println!(
             "  cells: from run {run} at {}, box {}",
             step.map_or("the last frame".to_string(), |s| format!("step {s}")),

@@ -96,6 +96,11 @@ pub enum CellsSpec {
         #[serde(default)]
         step: Option<u64>,
     },
+    /// Bead positions and polarities of a checkpoint file (`checkpoints/ckpt-*.bin` of any run).
+    FromCheckpoint {
+        /// The checkpoint file (relative paths are relative to the scene file).
+        file: String,
+    },
 }
 
 fn default_radius() -> f64 {
@@ -243,14 +248,27 @@ pub struct SafetySpec {
     /// room for that and still catches an unstable integration within a few steps.
     #[serde(default = "default_max_step")]
     pub max_step: f64,
+    /// When to look for interpenetrating cells.
+    #[serde(default = "default_overlap_check")]
+    pub overlap_check: Trigger,
+    /// A bead counts as inside another cell when it is inside that cell's polygon by more than
+    /// this (length); defaults to rc_rep, so beads rattling across an edge are not flagged.
+    #[serde(default)]
+    pub overlap_margin: Option<f64>,
 }
 
 impl Default for SafetySpec {
     fn default() -> Self {
         Self {
             max_step: default_max_step(),
+            overlap_check: default_overlap_check(),
+            overlap_margin: None,
         }
     }
+}
+
+fn default_overlap_check() -> Trigger {
+    Trigger::every(1000)
 }
 
 fn default_max_step() -> f64 {
@@ -743,10 +761,17 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
                 "must name a run directory".into(),
             );
         }
+        CellsSpec::FromCheckpoint { file } => {
+            need(
+                !file.is_empty(),
+                "cells.file",
+                "must name a checkpoint file".into(),
+            );
+        }
     }
     let cell_count = match &scene.cells {
         CellsSpec::Random { count, .. } => Some(*count),
-        CellsSpec::FromRun { .. } => None,
+        CellsSpec::FromRun { .. } | CellsSpec::FromCheckpoint { .. } => None,
     };
     for (k, o) in scene.overrides.iter().enumerate() {
         let base = format!("overrides[{k}]");
@@ -803,12 +828,20 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
         "safety.max_step",
         format!("must be a finite number > 0, got {max_step}"),
     );
+    if let Some(m) = scene.safety.overlap_margin {
+        need(
+            m.is_finite() && m >= 0.0,
+            "safety.overlap_margin",
+            format!("must be a finite number >= 0, got {m}"),
+        );
+    }
     let o = &scene.output;
     let mut triggers = vec![
         ("output.frames.trigger", &o.frames.trigger),
         ("output.observables", &o.observables),
         ("output.flush", &o.flush),
         ("output.checkpoint", &o.checkpoint),
+        ("safety.overlap_check", &scene.safety.overlap_check),
     ];
     if let Some(c) = &o.cells {
         triggers.push(("output.cells", c));

@@ -11,7 +11,8 @@
 //!                     rotate_polarity           theta += sqrt(2 D_r dt) xi   (active stages)
 //!                     advance_clock             t += 1
 //! StepSet::Constrain  (rigid walls: a later issue)
-//! StepSet::Observe    record_observables, user probes         on their triggers, at the new t
+//! StepSet::Observe    check_overlap, record_observables,      on their triggers, at the new t
+//!                     user probes
 //! StepSet::Write      write_frames, write_cells, flush_tables on their triggers
 //! ```
 //!
@@ -584,6 +585,33 @@ pub fn write_cells(
     push_batch(&mut tables, &mut health, "cells", cells_schema(), cols);
 }
 
+/// Marker of the interpenetration check.
+#[derive(Component)]
+pub struct OverlapProbe;
+
+/// Margin of the interpenetration check (length).
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct OverlapMargin(pub f64);
+
+/// Stops the run when a bead is inside another cell (see [`crate::overlap`]).
+pub fn check_overlap(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    margin: Res<OverlapMargin>,
+    mut health: ResMut<Health>,
+) {
+    if let Some(o) = crate::overlap::first_overlap(&beads, sbox.side, margin.0) {
+        health.raise(Fault::Overlap {
+            step: clock.step,
+            bead: o.bead,
+            cell: o.cell,
+            other: o.other,
+            depth: o.depth,
+        });
+    }
+}
+
 /// Marker of the checkpoint writer.
 #[derive(Component)]
 pub struct CheckpointProbe;
@@ -632,6 +660,7 @@ pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, String> {
             last_max_step_bits: ws.last_max_step.to_bits(),
             tables: world.resource::<Tables>().summary(),
             scene_crc: world.resource::<SceneCrc>().0,
+            ring_start: beads.ring_start.clone(),
         },
         x: beads.x.clone(),
         y: beads.y.clone(),
@@ -833,6 +862,19 @@ impl Simulation {
             CellsSpec::FromRun { run, step } => {
                 init::from_run(&mut place_rng, &loaded.base_dir.join(run), *step)?
             }
+            CellsSpec::FromCheckpoint { file } => {
+                let path = loaded.base_dir.join(file);
+                let c = checkpoint::read(&path).map_err(|e| InitError::FromRun {
+                    run: path.clone(),
+                    message: e.to_string(),
+                })?;
+                Configuration {
+                    x: c.x,
+                    y: c.y,
+                    ring_start: c.header.ring_start,
+                    theta: c.theta,
+                }
+            }
         };
         let tables = match out {
             Some(dir) => {
@@ -905,6 +947,16 @@ impl Simulation {
         sim.world
             .insert_resource(SceneCrc(crc32fast::hash(loaded.text.as_bytes())));
         sim.world.resource_mut::<Integrator>().max_step = scene.safety.max_step;
+        sim.world.spawn((
+            Probe {
+                name: "overlap_check".into(),
+                trigger: scene.safety.overlap_check.clone(),
+            },
+            OverlapProbe,
+        ));
+        sim.world.insert_resource(OverlapMargin(
+            scene.safety.overlap_margin.unwrap_or(p.rc_rep),
+        ));
         sim.stages = scene.stages.clone();
         sim.scene = Some(loaded.clone());
         Ok(sim)
@@ -1000,6 +1052,7 @@ impl Simulation {
         world.insert_resource(SetTimers::default());
         world.insert_resource(FramePrecision(Precision::F64));
         world.insert_resource(SceneCrc::default());
+        world.insert_resource(OverlapMargin(p.rc_rep));
         tables.register("observables", observables_schema())?;
         tables.register("cells", cells_schema())?;
         world.insert_resource(tables);
@@ -1052,8 +1105,11 @@ impl Simulation {
                 .in_set(StepSet::Integrate),
         );
         schedule.add_systems(
-            record_observables
-                .run_if(probe_due::<ObservablesProbe>)
+            (
+                check_overlap.run_if(probe_due::<OverlapProbe>),
+                record_observables.run_if(probe_due::<ObservablesProbe>),
+            )
+                .chain()
                 .in_set(StepSet::Observe),
         );
         schedule.add_systems(

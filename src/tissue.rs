@@ -197,6 +197,19 @@ pub enum Fault {
         /// The bound.
         bound: f64,
     },
+    /// A bead lies inside another cell's polygon.
+    Overlap {
+        /// Step.
+        step: u64,
+        /// The bead.
+        bead: usize,
+        /// Its cell.
+        cell: u32,
+        /// The cell it is inside.
+        other: u32,
+        /// How far inside (distance to the other cell's boundary).
+        depth: f64,
+    },
     /// Writing output failed.
     Output(String),
 }
@@ -217,6 +230,16 @@ impl std::fmt::Display for Fault {
             } => write!(
                 f,
                 "step {step}: bead {bead} of cell {cell} moved {distance:.4} in one step, beyond the bound {bound} (the integration is unstable)"
+            ),
+            Self::Overlap {
+                step,
+                bead,
+                cell,
+                other,
+                depth,
+            } => write!(
+                f,
+                "step {step}: bead {bead} of cell {cell} is inside cell {other} ({depth:.4} from its boundary): the cells interpenetrate"
             ),
             Self::Output(m) => write!(f, "output failed: {m}"),
         }

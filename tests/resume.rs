@@ -231,6 +231,7 @@ fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
             last_max_step_bits: 0.004f64.to_bits(),
             tables: vec![("frames".into(), 2, 60)],
             scene_crc: 99,
+            ring_start: vec![0, 3],
         },
         x: vec![1.0, -2.5, 1e300],
         y: vec![0.1, 0.2, f64::MIN_POSITIVE],
