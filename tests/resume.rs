@@ -16,7 +16,7 @@ const SCENE: &str = "Scene(
     box: Periodic(side: 11.5),
     cells: Random(count: 16, beads: 20, radius: 0.6),
     params: (k_adh: 30.0),
-    stages: [Passive(steps: 3000), Active(steps: 30000)],
+    stages: [Passive(steps: 3000), Active(steps: 60000)],
     output: (
         frames: (trigger: Periodic(period: 100)),
         observables: Periodic(period: 50),
@@ -89,8 +89,9 @@ fn resume(run: &Path) -> std::process::Output {
 fn sigkill_at_random_moments_then_resume_gives_identical_tables() {
     let (dir, scene, reference) = setup();
     let expected = tables(&reference);
-    assert_eq!(expected[0].len(), 331 * 320, "frames at 0, 100, ..., 33000");
+    assert_eq!(expected[0].len(), 631 * 320, "frames at 0, 100, ..., 63000");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(2026);
+    let mut resumed = 0;
     for round in 0..4 {
         let run = dir.path().join(format!("killed{round}"));
         let mut child = Command::new(BIN)
