@@ -34,6 +34,30 @@ enum Command {
     Check(CheckArgs),
     /// Continue a killed or interrupted run from its newest intact checkpoint.
     Resume(ResumeArgs),
+    /// Measure throughput on a paper-density tissue of a given size (bead-steps/s, memory).
+    Bench(BenchArgs),
+}
+
+#[derive(Args)]
+struct BenchArgs {
+    /// Cells (the box grows with sqrt(cells) to keep the paper's density, side 46 at 256).
+    #[arg(long, default_value_t = 256)]
+    cells: u32,
+    /// Beads per cell.
+    #[arg(long, default_value_t = 50)]
+    beads: u32,
+    /// Worker threads (default: all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Passive relaxation steps before timing.
+    #[arg(long, default_value_t = 5000)]
+    relax: u64,
+    /// Timed active steps (frames every 5000 steps are written, as in the paper's runs).
+    #[arg(long, default_value_t = 10000)]
+    steps: u64,
+    /// Adhesion stiffness K_adh.
+    #[arg(long, default_value_t = 0.01)]
+    k_adh: f64,
 }
 
 #[derive(Args)]
@@ -78,6 +102,7 @@ fn main() -> ExitCode {
         Command::Scene(a) => run_scene(&a),
         Command::Check(a) => check(&a),
         Command::Resume(a) => resume(&a),
+        Command::Bench(a) => bench(&a),
     };
     match result {
         Ok(code) => code,
@@ -356,4 +381,67 @@ fn drive(
             Ok(ExitCode::FAILURE)
         }
     }
+}
+
+/// Peak resident memory of this process in bytes (Linux `VmHWM`), if known.
+fn peak_memory() -> Option<u64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// The published FORTRAN code on the paper system, one core of the development machine.
+const FORTRAN_BEAD_STEPS_PER_SECOND: f64 = 2.1e6;
+
+fn bench(a: &BenchArgs) -> Result<ExitCode> {
+    anyhow::ensure!(
+        a.cells >= 1 && a.beads >= 3,
+        "--cells >= 1 and --beads >= 3"
+    );
+    let side = 46.0 * (f64::from(a.cells) / 256.0).sqrt();
+    let text = format!(
+        "Scene(seed: 1, box: Periodic(side: {side}), cells: Random(count: {}, beads: {}),
+           params: (k_adh: {}), stages: [Active(steps: {})],
+           output: (frames: (trigger: Periodic(period: 5000)), observables: Periodic(period: 1000),
+                    checkpoint: Never, flush: Periodic(period: 50000)))",
+        a.cells, a.beads, a.k_adh, a.steps
+    );
+    let scene = LoadedScene::from_text(PathBuf::from("(bench)"), &text, &[])?;
+    let (pool, threads) = worker_pool(a.threads)?;
+    let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
+    let result = pool.install(|| -> Result<(f64, usize)> {
+        let mut sim = Simulation::new(&scene, Some(&dir), true)?;
+        if let Some(f) = sim.advance(a.relax, false) {
+            anyhow::bail!("relaxation failed: {f}");
+        }
+        let t0 = Instant::now();
+        if let Some(f) = sim.advance(a.steps, true) {
+            anyhow::bail!("timed run failed: {f}");
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        Ok((
+            wall,
+            sim.world.resource::<tissue_ecs::tissue::Beads>().len(),
+        ))
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    let (wall, beads) = result?;
+    let rate = a.steps as f64 / wall;
+    let bead_rate = rate * beads as f64;
+    let peak = peak_memory();
+    println!(
+        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}",
+        a.cells,
+        rate,
+        bead_rate,
+        bead_rate / FORTRAN_BEAD_STEPS_PER_SECOND,
+        FORTRAN_BEAD_STEPS_PER_SECOND,
+        peak.map_or("unknown".into(), |p| format!(
+            "{:.1} MiB ({:.0} B per bead)",
+            p as f64 / (1024.0 * 1024.0),
+            p as f64 / beads as f64
+        )),
+    );
+    Ok(ExitCode::SUCCESS)
 }
