@@ -81,6 +81,18 @@ fn setup() -> (tempfile::TempDir, PathBuf, PathBuf) {
     (dir, scene, reference)
 }
 
+/// Starts `tissue-ecs scene SCENE --out RUN` in the background.
+fn spawn_scene(scene: &Path, run: &Path) -> std::process::Child {
+    Command::new(BIN)
+        .arg("scene")
+        .arg(scene)
+        .arg("--out")
+        .arg(run)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap()
+}
+
 fn resume(run: &Path) -> std::process::Output {
     Command::new(BIN).arg("resume").arg(run).output().unwrap()
 }
@@ -94,14 +106,7 @@ fn sigkill_at_random_moments_then_resume_gives_identical_tables() {
     let mut resumed = 0;
     for round in 0..4 {
         let run = dir.path().join(format!("killed{round}"));
-        let mut child = Command::new(BIN)
-            .arg("scene")
-            .arg(&scene)
-            .arg("--out")
-            .arg(&run)
-            .stderr(Stdio::null())
-            .spawn()
-            .unwrap();
+        let mut child = spawn_scene(&scene, &run);
         std::thread::sleep(Duration::from_millis(rng.random_range(150..900)));
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
@@ -180,14 +185,7 @@ fn sigterm_checkpoints_marks_interrupted_and_resumes_cleanly() {
 fn damaged_checkpoints_are_refused_and_the_previous_one_is_used() {
     let (dir, scene, reference) = setup();
     let run = dir.path().join("damaged");
-    let mut child = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
+    let mut child = spawn_scene(&scene, &run);
     // Wait for three checkpoints, then kill.
     while checkpoint::list(&run).len() < 3 {
         std::thread::sleep(Duration::from_millis(5));
