@@ -133,12 +133,14 @@ fn sigkill_at_random_moments_then_resume_gives_identical_tables() {
             err.contains("resuming") || err.contains("nothing to resume"),
             "{err}"
         );
+        resumed += usize::from(err.contains("resuming"));
         assert_eq!(status(&run), "completed");
         assert!(
             tables(&run) == expected,
             "round {round}: tables differ from the uninterrupted run"
         );
     }
+    assert!(resumed >= 3, "only {resumed} of 4 kills hit a running simulation");
 }
 
 #[test]
