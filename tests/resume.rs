@@ -107,7 +107,12 @@ fn sigkill_at_random_moments_then_resume_gives_identical_tables() {
     for round in 0..4 {
         let run = dir.path().join(format!("killed{round}"));
         let mut child = spawn_scene(&scene, &run);
-        std::thread::sleep(Duration::from_millis(rng.random_range(150..900)));
+        // From the first checkpoint (step 0) on, a kill can be resumed; wait for it, then kill at
+        // a random moment.
+        while checkpoint::list(&run).is_empty() {
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        std::thread::sleep(Duration::from_millis(rng.random_range(100..900)));
         child.kill().unwrap(); // SIGKILL
         child.wait().unwrap();
         // Every file stays readable after the kill.
