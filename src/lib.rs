@@ -25,6 +25,7 @@
 //! assert_eq!(report.steps, 200);
 //! ```
 
+pub mod analysis;
 pub mod checkpoint;
 pub mod geometry;
 pub mod init;

@@ -145,7 +145,10 @@ fn sigkill_at_random_moments_then_resume_gives_identical_tables() {
             "round {round}: tables differ from the uninterrupted run"
         );
     }
-    assert!(resumed >= 3, "only {resumed} of 4 kills hit a running simulation");
+    assert!(
+        resumed >= 3,
+        "only {resumed} of 4 kills hit a running simulation"
+    );
 }
 
 #[test]
