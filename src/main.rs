@@ -36,6 +36,23 @@ enum Command {
     Resume(ResumeArgs),
     /// Measure throughput on a paper-density tissue of a given size (bead-steps/s, memory).
     Bench(BenchArgs),
+    /// Analyse a run's tables: MSD, alpha2, D_eff, MSD exponent, phase (into RUN_DIR/analysis/).
+    Analyze(AnalyzeArgs),
+}
+
+#[derive(Args)]
+struct AnalyzeArgs {
+    /// The run directory (finished or killed).
+    dir: PathBuf,
+    /// Reference step t0 (default: 1e5 steps into the last active stage).
+    #[arg(long)]
+    from: Option<i64>,
+    /// Last step used.
+    #[arg(long)]
+    to: Option<i64>,
+    /// D_eff above which the tissue is called fluid.
+    #[arg(long, default_value_t = 0.001)]
+    fluid_threshold: f64,
 }
 
 #[derive(Args)]
@@ -103,6 +120,7 @@ fn main() -> ExitCode {
         Command::Check(a) => check(&a),
         Command::Resume(a) => resume(&a),
         Command::Bench(a) => bench(&a),
+        Command::Analyze(a) => analyze(&a),
     };
     match result {
         Ok(code) => code,
@@ -443,5 +461,30 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
             p as f64 / beads as f64
         )),
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
+    let s = tissue_ecs::analysis::run::analyze(&a.dir, a.from, a.to, a.fluid_threshold)?;
+    let opt = |v: Option<f64>| {
+        v.map_or("n/a".to_string(), |v| {
+            if (1e-3..1e4).contains(&v.abs()) {
+                format!("{v:.4}")
+            } else {
+                format!("{v:.3e}")
+            }
+        })
+    };
+    println!(
+        "{}: {} frames from step {}: D_eff {}, MSD exponent {}, phase {}, alpha2 peak at {} steps",
+        a.dir.display(),
+        s.frames,
+        s.t0.unwrap_or(0),
+        opt(s.d_eff),
+        s.beta.map_or("n/a".to_string(), |v| format!("{v:.3}")),
+        s.phase.unwrap_or("n/a"),
+        s.dt_star.map_or("n/a".to_string(), |v| v.to_string()),
+    );
+    println!("tables: {}", a.dir.join("analysis").display());
     Ok(ExitCode::SUCCESS)
 }

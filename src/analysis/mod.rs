@@ -2,3 +2,4 @@
 //! arrays so that in-run probes and `tissue-ecs analyze` on Parquet frames share one code path.
 
 pub mod msd;
+pub mod run;

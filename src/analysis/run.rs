@@ -1,0 +1,260 @@
+//! `tissue-ecs analyze`: the analyses of a run directory's Parquet tables, written back as tables
+//! under `RUN_DIR/analysis/` through the same [`Tables`] writer the simulation uses.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, Field};
+
+use super::msd;
+use crate::output::{self, OutputError, Tables, read_table};
+
+/// Why an analysis could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum AnalyzeError {
+    /// Reading or writing tables failed.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The run directory lacks what the analysis needs.
+    #[error("{dir}: {message}")]
+    Run {
+        /// The run directory.
+        dir: PathBuf,
+        /// What is missing or inconsistent.
+        message: String,
+    },
+}
+
+/// Cell centres of a run: frame steps and, per frame, every cell's centre.
+#[derive(Clone, Debug, Default)]
+pub struct CentreTrack {
+    /// Global step of each frame.
+    pub steps: Vec<i64>,
+    /// Stage of each frame.
+    pub stages: Vec<i32>,
+    /// `centres[frame][cell]`, unwrapped.
+    pub centres: Vec<Vec<(f64, f64)>>,
+}
+
+fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+    b.column_by_name(name)
+        .ok_or_else(|| format!("column `{name}` is missing"))?
+        .as_any()
+        .downcast_ref::<T>()
+        .ok_or_else(|| format!("column `{name}` has an unexpected type"))
+}
+
+/// Reads the `cells` table of a run into a track over steps `from ..= to`.
+///
+/// # Errors
+/// Missing or malformed table, or frames with differing cell counts.
+pub fn read_centres(
+    dir: &Path,
+    from: Option<i64>,
+    to: Option<i64>,
+) -> Result<CentreTrack, AnalyzeError> {
+    let fail = |message: String| AnalyzeError::Run {
+        dir: dir.to_path_buf(),
+        message,
+    };
+    let mut rows: Vec<(i64, i32, i32, f64, f64)> = Vec::new();
+    for b in read_table(&dir.join("cells"))? {
+        let s = column::<Int64Array>(&b, "step").map_err(fail)?;
+        let g = column::<Int32Array>(&b, "stage").map_err(fail)?;
+        let c = column::<Int32Array>(&b, "cell").map_err(fail)?;
+        let x = column::<Float64Array>(&b, "x").map_err(fail)?;
+        let y = column::<Float64Array>(&b, "y").map_err(fail)?;
+        for r in 0..b.num_rows() {
+            let step = s.value(r);
+            if from.is_some_and(|f| step < f) || to.is_some_and(|t| step > t) {
+                continue;
+            }
+            rows.push((step, g.value(r), c.value(r), x.value(r), y.value(r)));
+        }
+    }
+    rows.sort_by_key(|r| (r.0, r.2));
+    let mut track = CentreTrack::default();
+    for r in rows {
+        if track.steps.last() != Some(&r.0) {
+            track.steps.push(r.0);
+            track.stages.push(r.1);
+            track.centres.push(Vec::new());
+        }
+        if let Some(frame) = track.centres.last_mut() {
+            frame.push((r.3, r.4));
+        }
+    }
+    if let Some(n) = track.centres.first().map(Vec::len)
+        && let Some(k) = track.centres.iter().position(|f| f.len() != n)
+    {
+        return Err(fail(format!(
+            "frame at step {} has {} cells, the first has {n}",
+            track.steps[k],
+            track.centres[k].len()
+        )));
+    }
+    Ok(track)
+}
+
+/// What `analyze` found, for the printed summary.
+#[derive(Clone, Debug, Default)]
+pub struct Summary {
+    /// Effective diffusivity.
+    pub d_eff: Option<f64>,
+    /// MSD exponent.
+    pub beta: Option<f64>,
+    /// `fluid` or `solid`.
+    pub phase: Option<&'static str>,
+    /// Lag of the alpha2 peak, in steps.
+    pub dt_star: Option<i64>,
+    /// Frames analysed and the reference step.
+    pub frames: usize,
+    /// Reference step t0.
+    pub t0: Option<i64>,
+}
+
+/// Runs the `msd` and `diffusivity` analyses on a run directory and writes
+/// `analysis/msd/` and `analysis/diffusivity/`.
+///
+/// `from`: the reference step t0 (default: 1e5 steps into the last active stage when the run
+/// has frames there, else its first frame); `to`: the last step used; `fluid_threshold`: D_eff
+/// above which the tissue is called fluid (the paper: 0.001).
+///
+/// # Errors
+/// Missing tables or manifest, too few frames, unequal frame spacing, or failed writes.
+pub fn analyze(
+    dir: &Path,
+    from: Option<i64>,
+    to: Option<i64>,
+    fluid_threshold: f64,
+) -> Result<Summary, AnalyzeError> {
+    let fail = |message: String| AnalyzeError::Run {
+        dir: dir.to_path_buf(),
+        message,
+    };
+    let manifest: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| fail("no readable manifest.json".into()))?;
+    let p = &manifest["params"];
+    let num = |k: &str| {
+        p[k].as_f64()
+            .ok_or_else(|| fail(format!("manifest lacks params.{k}")))
+    };
+    let (dt, f_mot, drag, d_r) = (num("dt")?, num("f_mot")?, num("drag")?, num("d_r")?);
+    let d0 = (f_mot / drag).powi(2) / (2.0 * d_r);
+    let from = from.or_else(|| {
+        let stages = manifest["stages"].as_array()?;
+        let last_active = stages.iter().rev().find(|s| s["kind"] == "active")?;
+        let first = last_active["first_step"].as_i64()? - 1;
+        Some(first + 100_000)
+    });
+    let mut track = read_centres(dir, from, to)?;
+    if track.steps.len() < 3 && from.is_some() {
+        // Too short for the steady-state default: use everything.
+        track = read_centres(dir, None, to)?;
+    }
+    if track.steps.len() < 3 {
+        return Err(fail(format!(
+            "{} frame(s) in range; the MSD needs at least 3",
+            track.steps.len()
+        )));
+    }
+    let spacing = track.steps[1] - track.steps[0];
+    if let Some(w) = track.steps.windows(2).find(|w| w[1] - w[0] != spacing) {
+        return Err(fail(format!(
+            "frames are not equally spaced ({} to {} after a spacing of {spacing})",
+            w[0], w[1]
+        )));
+    }
+    let dt_frame = spacing as f64 * dt;
+    let single = msd::from_reference(&track.centres, 0);
+    let averaged = msd::time_averaged(&track.centres, 0);
+    let mut tables = Tables::new(Some(dir.join("analysis")));
+    let msd_schema = output::schema(vec![
+        Field::new("lag_steps", DataType::Int64, false),
+        Field::new("lag_time", DataType::Float64, false),
+        Field::new("msd_t0", DataType::Float64, false),
+        Field::new("alpha2_t0", DataType::Float64, false),
+        Field::new("msd", DataType::Float64, false),
+        Field::new("alpha2", DataType::Float64, false),
+        Field::new("samples", DataType::Int64, false),
+    ]);
+    tables.register("msd", msd_schema.clone())?;
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from_iter_values(
+            averaged.iter().map(|s| s.lag as i64 * spacing),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            averaged.iter().map(|s| s.lag as f64 * dt_frame),
+        )),
+        Arc::new(Float64Array::from_iter_values(single.iter().map(|s| s.msd))),
+        Arc::new(Float64Array::from_iter_values(
+            single.iter().map(|s| s.alpha2),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            averaged.iter().map(|s| s.msd),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            averaged.iter().map(|s| s.alpha2),
+        )),
+        Arc::new(Int64Array::from_iter_values(
+            averaged.iter().map(|s| s.samples as i64),
+        )),
+    ];
+    let batch = RecordBatch::try_new(msd_schema, cols).map_err(|e| fail(e.to_string()))?;
+    tables.append("msd", batch)?;
+    // Fit window: the paper's 5e6 - 1e7 steps when the lags reach that far, else the last half.
+    let max_lag = averaged.last().map_or(0.0, |s| s.lag as f64 * dt_frame);
+    let paper = (5e6 * dt, 1e7 * dt);
+    let window = if max_lag >= paper.1 {
+        paper
+    } else {
+        (0.5 * max_lag, max_lag)
+    };
+    let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
+    let beta = msd::msd_exponent(&averaged, dt_frame, window);
+    let phase = d_eff.map(|d| {
+        if d > fluid_threshold {
+            "fluid"
+        } else {
+            "solid"
+        }
+    });
+    let dt_star = msd::alpha2_peak(&single).map(|k| k as i64 * spacing);
+    let diff_schema = output::schema(vec![
+        Field::new("t0_step", DataType::Int64, false),
+        Field::new("window_from_time", DataType::Float64, false),
+        Field::new("window_to_time", DataType::Float64, false),
+        Field::new("d0", DataType::Float64, false),
+        Field::new("d_eff", DataType::Float64, true),
+        Field::new("beta", DataType::Float64, true),
+        Field::new("phase", DataType::Utf8, true),
+        Field::new("fluid_threshold", DataType::Float64, false),
+        Field::new("dt_star_steps", DataType::Int64, true),
+    ]);
+    tables.register("diffusivity", diff_schema.clone())?;
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![track.steps[0]])),
+        Arc::new(Float64Array::from(vec![window.0])),
+        Arc::new(Float64Array::from(vec![window.1])),
+        Arc::new(Float64Array::from(vec![d0])),
+        Arc::new(Float64Array::from(vec![d_eff])),
+        Arc::new(Float64Array::from(vec![beta])),
+        Arc::new(StringArray::from(vec![phase])),
+        Arc::new(Float64Array::from(vec![fluid_threshold])),
+        Arc::new(Int64Array::from(vec![dt_star])),
+    ];
+    let batch = RecordBatch::try_new(diff_schema, cols).map_err(|e| fail(e.to_string()))?;
+    tables.append("diffusivity", batch)?;
+    tables.flush_all()?;
+    Ok(Summary {
+        d_eff,
+        beta,
+        phase,
+        dt_star,
+        frames: track.steps.len(),
+        t0: track.steps.first().copied(),
+    })
+}
