@@ -485,6 +485,12 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
         s.phase.unwrap_or("n/a"),
         s.dt_star.map_or("n/a".to_string(), |v| v.to_string()),
     );
+    println!(
+        "  mean shape index {}, area fraction {}, mean Z {}",
+        opt(s.mean_shape_index),
+        opt(s.area_fraction),
+        opt(s.mean_z)
+    );
     println!("tables: {}", a.dir.join("analysis").display());
     Ok(ExitCode::SUCCESS)
 }

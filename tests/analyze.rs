@@ -93,3 +93,78 @@ fn analyze_refuses_a_directory_without_a_run() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("manifest.json"));
 }
+
+/// `analyze` on the frames computes the tissue observables through the same code as the in-run
+/// observables probe: identical numbers at the common steps.
+#[test]
+fn analyze_reproduces_the_in_run_observables_exactly() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("small.ron");
+    std::fs::write(
+        &scene,
+        "Scene(seed: 5, box: Periodic(side: 11.5), cells: Random(count: 16, beads: 20, radius: 0.6),
+           params: (k_adh: 30.0), stages: [Passive(steps: 600), Active(steps: 600)],
+           output: (frames: (trigger: Periodic(period: 200)), observables: Periodic(period: 100)))",
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let o = Command::new(BIN)
+        .arg("scene")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(BIN)
+        .arg("analyze")
+        .arg(&run)
+        .args(["--from", "0"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{out}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        out.contains("mean shape index") && out.contains("mean Z"),
+        "{out}"
+    );
+    use arrow_array::{Array, Float64Array, Int64Array};
+    let by_step = |table: &str, col: &str| -> Vec<(i64, u64)> {
+        let mut v = Vec::new();
+        for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
+            let s = b
+                .column_by_name("step")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Int64Array>()
+                .unwrap();
+            let c = b
+                .column_by_name(col)
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .unwrap();
+            for r in 0..b.num_rows() {
+                v.push((s.value(r), c.value(r).to_bits()));
+            }
+            assert!(!s.is_empty());
+        }
+        v
+    };
+    for col in ["area_fraction", "mean_shape_index", "mean_tension"] {
+        let analysed = by_step("analysis/tissue", col);
+        let in_run = by_step("observables", col);
+        assert_eq!(analysed.len(), 7, "frames 0, 200, ..., 1200");
+        for (step, bits) in &analysed {
+            let same = in_run
+                .iter()
+                .find(|(s, _)| s == step)
+                .expect("observable at a frame step");
+            assert_eq!(same.1, *bits, "{col} at step {step}");
+        }
+    }
+}

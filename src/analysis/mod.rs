@@ -3,3 +3,4 @@
 
 pub mod msd;
 pub mod run;
+pub mod tissue;

@@ -97,6 +97,115 @@ pub fn read_centres(
     Ok(track)
 }
 
+/// Calls `each` with every frame of the run's `frames` table with `from <= step <= to`, in step
+/// order, as (step, stage, time, beads), reading one part at a time.
+///
+/// # Errors
+/// Unreadable parts, missing columns, or broken rings.
+pub fn for_each_frame(
+    dir: &Path,
+    from: Option<i64>,
+    to: Option<i64>,
+    mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads),
+) -> Result<usize, AnalyzeError> {
+    let fail = |message: String| AnalyzeError::Run {
+        dir: dir.to_path_buf(),
+        message,
+    };
+    let frames_dir = dir.join("frames");
+    let mut parts: Vec<PathBuf> = std::fs::read_dir(&frames_dir)
+        .map_err(|e| fail(format!("{}: {e}", frames_dir.display())))?
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .filter(|p| {
+            p.file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("part-") && n.ends_with(".parquet"))
+        })
+        .collect();
+    parts.sort();
+    let mut count = 0;
+    let mut current: Option<(i64, i32, f64)> = None;
+    let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
+    let mut flush =
+        |key: (i64, i32, f64), rows: &mut Vec<(i32, i32, f64, f64)>| -> Result<(), AnalyzeError> {
+            rows.sort_by_key(|r| (r.0, r.1));
+            let mut b = crate::tissue::Beads {
+                ring_start: vec![0],
+                ..Default::default()
+            };
+            for (k, r) in rows.iter().enumerate() {
+                if k > 0 && rows[k - 1].0 != r.0 {
+                    b.ring_start.push(k as u32);
+                }
+                b.x.push(r.2);
+                b.y.push(r.3);
+                b.cell.push(b.ring_start.len() as u32 - 1);
+            }
+            b.ring_start.push(rows.len() as u32);
+            if b.ring_start.windows(2).any(|w| w[1] < w[0] + 3) {
+                return Err(fail(format!(
+                    "frame at step {} has a ring with fewer than 3 beads",
+                    key.0
+                )));
+            }
+            each(key.0, key.1, key.2, &b);
+            count += 1;
+            rows.clear();
+            Ok(())
+        };
+    for part in parts {
+        for b in read_table_file(&part)? {
+            let s = column::<Int64Array>(&b, "step").map_err(fail)?;
+            let g = column::<Int32Array>(&b, "stage").map_err(fail)?;
+            let t = column::<Float64Array>(&b, "time").map_err(fail)?;
+            let c = column::<Int32Array>(&b, "cell").map_err(fail)?;
+            let k = column::<Int32Array>(&b, "bead").map_err(fail)?;
+            let x = column::<Float64Array>(&b, "x")
+                .map_err(|_| fail("frames must be float64 for analysis".into()))?;
+            let y = column::<Float64Array>(&b, "y").map_err(fail)?;
+            for r in 0..b.num_rows() {
+                let step = s.value(r);
+                if from.is_some_and(|f| step < f) || to.is_some_and(|t| step > t) {
+                    continue;
+                }
+                if let Some(key) = current.filter(|cur| cur.0 != step) {
+                    flush(key, &mut rows)?;
+                }
+                current = Some((step, g.value(r), t.value(r)));
+                rows.push((c.value(r), k.value(r), x.value(r), y.value(r)));
+            }
+        }
+    }
+    if let Some(key) = current {
+        flush(key, &mut rows)?;
+    }
+    Ok(count)
+}
+
+fn read_table_file(part: &Path) -> Result<Vec<RecordBatch>, AnalyzeError> {
+    let file = std::fs::File::open(part).map_err(|source| OutputError::Io {
+        path: part.to_path_buf(),
+        source,
+    })?;
+    let perr = |source| OutputError::Parquet {
+        path: part.to_path_buf(),
+        source,
+    };
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(perr)?
+        .build()
+        .map_err(perr)?;
+    let mut out = Vec::new();
+    for b in reader {
+        out.push(b.map_err(|e| OutputError::Parquet {
+            path: part.to_path_buf(),
+            source: e.into(),
+        })?);
+    }
+    Ok(out)
+}
+
 /// What `analyze` found, for the printed summary.
 #[derive(Clone, Debug, Default)]
 pub struct Summary {
@@ -112,6 +221,12 @@ pub struct Summary {
     pub frames: usize,
     /// Reference step t0.
     pub t0: Option<i64>,
+    /// Time-mean over the analysed frames of the mean shape index.
+    pub mean_shape_index: Option<f64>,
+    /// Time-mean area fraction.
+    pub area_fraction: Option<f64>,
+    /// Time-mean coordination number.
+    pub mean_z: Option<f64>,
 }
 
 /// Runs the `msd` and `diffusivity` analyses on a run directory and writes
@@ -248,7 +363,69 @@ pub fn analyze(
     ];
     let batch = RecordBatch::try_new(diff_schema, cols).map_err(|e| fail(e.to_string()))?;
     tables.append("diffusivity", batch)?;
+    // Structure of every bead frame in range.
+    let side = manifest["box_side"]
+        .as_f64()
+        .ok_or_else(|| fail("manifest lacks box_side".into()))?;
+    let (l0, rc_adh, rc_rep) = (num("l0")?, num("rc_adh")?, num("rc_rep")?);
+    let cells = track.centres[0].len();
+    let mut rest = vec![l0; cells];
+    for o in manifest["scene"]["overrides"]
+        .as_array()
+        .into_iter()
+        .flatten()
+    {
+        if let (Some(first), Some(count), Some(v)) =
+            (o["first"].as_u64(), o["count"].as_u64(), o["l0"].as_f64())
+        {
+            for r in rest.iter_mut().skip(first as usize).take(count as usize) {
+                *r = v;
+            }
+        }
+    }
+    let mut rows: Vec<(i64, i32, f64, super::tissue::TissueRow)> = Vec::new();
+    for_each_frame(dir, Some(track.steps[0]), to, |step, stage, time, beads| {
+        if beads.cells() == rest.len() {
+            rows.push((
+                step,
+                stage,
+                time,
+                super::tissue::tissue_row(beads, &rest, side, rc_adh, rc_rep),
+            ));
+        }
+    })?;
+    let tissue_schema = output::schema(vec![
+        Field::new("step", DataType::Int64, false),
+        Field::new("stage", DataType::Int32, false),
+        Field::new("time", DataType::Float64, false),
+        Field::new("area_fraction", DataType::Float64, false),
+        Field::new("area_fraction_prime", DataType::Float64, false),
+        Field::new("mean_shape_index", DataType::Float64, false),
+        Field::new("sigma_shape_index", DataType::Float64, false),
+        Field::new("mean_tension", DataType::Float64, false),
+        Field::new("mean_z", DataType::Float64, false),
+    ]);
+    tables.register("tissue", tissue_schema.clone())?;
+    let col = |f: fn(&super::tissue::TissueRow) -> f64| -> ArrayRef {
+        Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| f(&r.3))))
+    };
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from_iter_values(rows.iter().map(|r| r.0))),
+        Arc::new(Int32Array::from_iter_values(rows.iter().map(|r| r.1))),
+        Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| r.2))),
+        col(|r| r.phi),
+        col(|r| r.phi_prime),
+        col(|r| r.mean_shape_index),
+        col(|r| r.sigma_shape_index),
+        col(|r| r.mean_tension),
+        col(|r| r.mean_z),
+    ];
+    let batch = RecordBatch::try_new(tissue_schema, cols).map_err(|e| fail(e.to_string()))?;
+    tables.append("tissue", batch)?;
     tables.flush_all()?;
+    let mean = |f: fn(&super::tissue::TissueRow) -> f64| {
+        (!rows.is_empty()).then(|| rows.iter().map(|r| f(&r.3)).sum::<f64>() / rows.len() as f64)
+    };
     Ok(Summary {
         d_eff,
         beta,
@@ -256,5 +433,8 @@ pub fn analyze(
         dt_star,
         frames: track.steps.len(),
         t0: track.steps.first().copied(),
+        mean_shape_index: mean(|r| r.mean_shape_index),
+        area_fraction: mean(|r| r.phi),
+        mean_z: mean(|r| r.mean_z),
     })
 }
