@@ -82,6 +82,65 @@ fn isolated_active_cells_have_unit_effective_diffusivity_and_are_fluid() {
     );
 }
 
+/// Half the cells without motility (scene override): their per-cell D_a is about 0, the others'
+/// about 1, and the tissue's D_eff about 1/2.
+#[test]
+fn per_cell_diffusivity_separates_motile_from_passive_cells() {
+    let dir = tempfile::tempdir().unwrap();
+    let scene = dir.path().join("mixed.ron");
+    std::fs::write(
+        &scene,
+        ISOLATED.replace(
+            "frame: Lab,",
+            "frame: Lab, overrides: [(first: 0, count: 800, f_mot: 0.0)],",
+        ),
+    )
+    .unwrap();
+    let run = dir.path().join("run");
+    let o = Command::new(BIN)
+        .arg("scene")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&run)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new(BIN)
+        .arg("analyze")
+        .arg(&run)
+        .args(["--from", "1000"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let t = tissue_ecs::output::read_table(&run.join("analysis/cell_diffusivity")).unwrap();
+    let d: Vec<f64> = t
+        .iter()
+        .flat_map(|b| {
+            b.column_by_name("d_a")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap()
+                .values()
+                .to_vec()
+        })
+        .collect();
+    assert_eq!(d.len(), 1600);
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    let (passive, motile) = d.split_at(800);
+    assert!(
+        mean(passive).abs() < 0.01,
+        "passive cells: {}",
+        mean(passive)
+    );
+    assert!(
+        (mean(motile) - 1.0).abs() < 0.2,
+        "motile cells: {}",
+        mean(motile)
+    );
+    assert!(passive.iter().all(|v| v.abs() < 0.05));
+}
+
 #[test]
 fn analyze_refuses_a_directory_without_a_run() {
     let dir = tempfile::tempdir().unwrap();

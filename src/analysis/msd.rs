@@ -75,6 +75,39 @@ pub fn time_averaged(track: &[Vec<(f64, f64)>], t0: usize) -> Vec<LagStats> {
         .collect()
 }
 
+/// Per-cell diffusivity `D_a = slope / (4 D0)` of each cell's time-averaged MSD over lags with
+/// `window.0 <= time <= window.1` (all time origins from `t0` = frame 0 on).
+#[must_use]
+pub fn per_cell_diffusivity(
+    track: &[Vec<(f64, f64)>],
+    dt_frame: f64,
+    window: (f64, f64),
+    d0: f64,
+) -> Vec<f64> {
+    let frames = track.len();
+    let cells = track.first().map_or(0, Vec::len);
+    let lags: Vec<usize> = (1..frames)
+        .filter(|&k| {
+            let t = k as f64 * dt_frame;
+            t >= window.0 && t <= window.1
+        })
+        .collect();
+    (0..cells)
+        .map(|a| {
+            let (t, m): (Vec<f64>, Vec<f64>) = lags
+                .iter()
+                .map(|&k| {
+                    let sum: f64 = (0..frames - k)
+                        .map(|o| displacement2(track[o][a], track[o + k][a]))
+                        .sum();
+                    (k as f64 * dt_frame, sum / (frames - k) as f64)
+                })
+                .unzip();
+            linear_fit(&t, &m).map_or(f64::NAN, |(slope, _)| slope / (4.0 * d0))
+        })
+        .collect()
+}
+
 /// The lag with the largest alpha2 (the paper's dt*), if any.
 #[must_use]
 pub fn alpha2_peak(stats: &[LagStats]) -> Option<usize> {

@@ -363,6 +363,18 @@ pub fn analyze(
     ];
     let batch = RecordBatch::try_new(diff_schema, cols).map_err(|e| fail(e.to_string()))?;
     tables.append("diffusivity", batch)?;
+    let d_a = msd::per_cell_diffusivity(&track.centres, dt_frame, window, d0);
+    let cell_schema = output::schema(vec![
+        Field::new("cell", DataType::Int32, false),
+        Field::new("d_a", DataType::Float64, false),
+    ]);
+    tables.register("cell_diffusivity", cell_schema.clone())?;
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int32Array::from_iter_values(0..d_a.len() as i32)),
+        Arc::new(Float64Array::from(d_a)),
+    ];
+    let batch = RecordBatch::try_new(cell_schema, cols).map_err(|e| fail(e.to_string()))?;
+    tables.append("cell_diffusivity", batch)?;
     // Structure of every bead frame in range.
     let side = manifest["box_side"]
         .as_f64()
