@@ -486,10 +486,11 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
         s.dt_star.map_or("n/a".to_string(), |v| v.to_string()),
     );
     println!(
-        "  mean shape index {}, area fraction {}, mean Z {}",
+        "  mean shape index {}, area fraction {}, mean Z {}, k-gamma k of A/<A> {}",
         opt(s.mean_shape_index),
         opt(s.area_fraction),
-        opt(s.mean_z)
+        opt(s.mean_z),
+        opt(s.k_gamma)
     );
     println!("tables: {}", a.dir.join("analysis").display());
     Ok(ExitCode::SUCCESS)

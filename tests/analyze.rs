@@ -214,6 +214,63 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
         }
         v
     };
+    // analysis/shape: the mean over all (cell, frame) rows of the cells table's shape index.
+    let cells_s: Vec<f64> = tissue_ecs::output::read_table(&run.join("cells"))
+        .unwrap()
+        .iter()
+        .flat_map(|b| {
+            b.column_by_name("shape_index")
+                .unwrap()
+                .as_any()
+                .downcast_ref::<Float64Array>()
+                .unwrap()
+                .values()
+                .to_vec()
+        })
+        .collect();
+    let shape = tissue_ecs::output::read_table(&run.join("analysis/shape")).unwrap();
+    let get = |name: &str| {
+        shape[0]
+            .column_by_name(name)
+            .unwrap()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .unwrap()
+            .value(0)
+    };
+    let mean = cells_s.iter().sum::<f64>() / cells_s.len() as f64;
+    assert!((get("mean_shape_index") - mean).abs() < 1e-12);
+    // These 16 cells never touch, so every area is the same and no k-gamma k exists: null.
+    assert!(shape[0].column_by_name("k_gamma").unwrap().is_null(0));
+    let hist = tissue_ecs::output::read_table(&run.join("analysis/histograms")).unwrap();
+    let mut total = 0.0;
+    for b in &hist {
+        let lo = b
+            .column_by_name("low")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .unwrap();
+        let hi = b
+            .column_by_name("high")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .unwrap();
+        let d = b
+            .column_by_name("density")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<Float64Array>()
+            .unwrap();
+        for r in 0..b.num_rows() {
+            total += d.value(r) * (hi.value(r) - lo.value(r));
+        }
+    }
+    assert!(
+        total > 1.9 && total <= 2.0 + 1e-9,
+        "two densities, each integrating to at most 1: {total}"
+    );
     for col in ["area_fraction", "mean_shape_index", "mean_tension"] {
         let analysed = by_step("analysis/tissue", col);
         let in_run = by_step("observables", col);

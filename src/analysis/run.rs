@@ -35,6 +35,10 @@ pub struct CentreTrack {
     pub stages: Vec<i32>,
     /// `centres[frame][cell]`, unwrapped.
     pub centres: Vec<Vec<(f64, f64)>>,
+    /// `areas[frame][cell]`.
+    pub areas: Vec<Vec<f64>>,
+    /// `shapes[frame][cell]`: shape index.
+    pub shapes: Vec<Vec<f64>>,
 }
 
 fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
@@ -58,19 +62,30 @@ pub fn read_centres(
         dir: dir.to_path_buf(),
         message,
     };
-    let mut rows: Vec<(i64, i32, i32, f64, f64)> = Vec::new();
+    type Row = (i64, i32, i32, f64, f64, f64, f64);
+    let mut rows: Vec<Row> = Vec::new();
     for b in read_table(&dir.join("cells"))? {
         let s = column::<Int64Array>(&b, "step").map_err(fail)?;
         let g = column::<Int32Array>(&b, "stage").map_err(fail)?;
         let c = column::<Int32Array>(&b, "cell").map_err(fail)?;
         let x = column::<Float64Array>(&b, "x").map_err(fail)?;
         let y = column::<Float64Array>(&b, "y").map_err(fail)?;
+        let area = column::<Float64Array>(&b, "area").map_err(fail)?;
+        let shape = column::<Float64Array>(&b, "shape_index").map_err(fail)?;
         for r in 0..b.num_rows() {
             let step = s.value(r);
             if from.is_some_and(|f| step < f) || to.is_some_and(|t| step > t) {
                 continue;
             }
-            rows.push((step, g.value(r), c.value(r), x.value(r), y.value(r)));
+            rows.push((
+                step,
+                g.value(r),
+                c.value(r),
+                x.value(r),
+                y.value(r),
+                area.value(r),
+                shape.value(r),
+            ));
         }
     }
     rows.sort_by_key(|r| (r.0, r.2));
@@ -80,9 +95,17 @@ pub fn read_centres(
             track.steps.push(r.0);
             track.stages.push(r.1);
             track.centres.push(Vec::new());
+            track.areas.push(Vec::new());
+            track.shapes.push(Vec::new());
         }
-        if let Some(frame) = track.centres.last_mut() {
-            frame.push((r.3, r.4));
+        if let (Some(c), Some(a), Some(s)) = (
+            track.centres.last_mut(),
+            track.areas.last_mut(),
+            track.shapes.last_mut(),
+        ) {
+            c.push((r.3, r.4));
+            a.push(r.5);
+            s.push(r.6);
         }
     }
     if let Some(n) = track.centres.first().map(Vec::len)
@@ -227,6 +250,8 @@ pub struct Summary {
     pub area_fraction: Option<f64>,
     /// Time-mean coordination number.
     pub mean_z: Option<f64>,
+    /// k of the k-gamma fit of the normalised cell areas.
+    pub k_gamma: Option<f64>,
 }
 
 /// Runs the `msd` and `diffusivity` analyses on a run directory and writes
@@ -375,6 +400,63 @@ pub fn analyze(
     ];
     let batch = RecordBatch::try_new(cell_schema, cols).map_err(|e| fail(e.to_string()))?;
     tables.append("cell_diffusivity", batch)?;
+    // Shape index and area distributions over the window of frames.
+    let shapes: Vec<f64> = track.shapes.iter().flatten().copied().collect();
+    let normalised_areas: Vec<f64> = track
+        .areas
+        .iter()
+        .flat_map(|f| {
+            let mean = f.iter().sum::<f64>() / f.len() as f64;
+            f.iter().map(move |a| a / mean)
+        })
+        .collect();
+    let k_gamma = super::distributions::fit_k_gamma(&normalised_areas);
+    let s_mean = shapes.iter().sum::<f64>() / shapes.len() as f64;
+    let s_sigma =
+        (shapes.iter().map(|v| (v - s_mean).powi(2)).sum::<f64>() / shapes.len() as f64).sqrt();
+    let shape_schema = output::schema(vec![
+        Field::new("frames", DataType::Int64, false),
+        Field::new("mean_shape_index", DataType::Float64, false),
+        Field::new("sigma_shape_index", DataType::Float64, false),
+        Field::new("k_gamma", DataType::Float64, true),
+    ]);
+    tables.register("shape", shape_schema.clone())?;
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![track.steps.len() as i64])),
+        Arc::new(Float64Array::from(vec![s_mean])),
+        Arc::new(Float64Array::from(vec![s_sigma])),
+        Arc::new(Float64Array::from(vec![k_gamma])),
+    ];
+    let batch = RecordBatch::try_new(shape_schema, cols).map_err(|e| fail(e.to_string()))?;
+    tables.append("shape", batch)?;
+    let (lo, hi, bins) = (3.4, 5.0, 80usize);
+    let hist_schema = output::schema(vec![
+        Field::new("quantity", DataType::Utf8, false),
+        Field::new("low", DataType::Float64, false),
+        Field::new("high", DataType::Float64, false),
+        Field::new("density", DataType::Float64, false),
+    ]);
+    tables.register("histograms", hist_schema.clone())?;
+    for (name, values, lo, hi) in [
+        ("shape_index", &shapes, lo, hi),
+        ("area_over_mean", &normalised_areas, 0.0, 3.0),
+    ] {
+        let d = super::distributions::density(values, lo, hi, bins);
+        let w = (hi - lo) / bins as f64;
+        let cols: Vec<ArrayRef> = vec![
+            Arc::new(StringArray::from(vec![name; bins])),
+            Arc::new(Float64Array::from_iter_values(
+                (0..bins).map(|k| lo + k as f64 * w),
+            )),
+            Arc::new(Float64Array::from_iter_values(
+                (0..bins).map(|k| lo + (k + 1) as f64 * w),
+            )),
+            Arc::new(Float64Array::from(d)),
+        ];
+        let batch =
+            RecordBatch::try_new(hist_schema.clone(), cols).map_err(|e| fail(e.to_string()))?;
+        tables.append("histograms", batch)?;
+    }
     // Structure of every bead frame in range.
     let side = manifest["box_side"]
         .as_f64()
@@ -448,5 +530,6 @@ pub fn analyze(
         mean_shape_index: mean(|r| r.mean_shape_index),
         area_fraction: mean(|r| r.phi),
         mean_z: mean(|r| r.mean_z),
+        k_gamma,
     })
 }
