@@ -3,10 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-use arrow_array::{Array, Float64Array, Int32Array, Int64Array, RecordBatch};
+use arrow_array::{Array, Float64Array, Int32Array, Int64Array};
 use rand::{Rng, RngExt};
 
-use crate::output::read_table;
+use crate::output::{column, read_table};
 
 /// Bead positions and polarities of every cell, before the ECS world exists.
 #[derive(Clone, Debug, Default)]
@@ -147,14 +147,6 @@ pub fn random_circles<R: Rng>(
         conf.theta.push(rng.random::<f64>() * std::f64::consts::TAU);
     }
     Ok(conf)
-}
-
-fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
-    b.column_by_name(name)
-        .ok_or_else(|| format!("column `{name}` is missing"))?
-        .as_any()
-        .downcast_ref::<T>()
-        .ok_or_else(|| format!("column `{name}` has an unexpected type"))
 }
 
 /// Loads the frame at `step` (the last frame when `None`) of the run in `run`, with the

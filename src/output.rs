@@ -294,11 +294,12 @@ impl Tables {
     }
 }
 
-/// Reads every part of a table directory, in part order.
+/// The part files of a table directory (`part-*.parquet`), in part order; hidden temporaries
+/// are skipped.
 ///
 /// # Errors
-/// A part that cannot be opened or decoded.
-pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
+/// The directory cannot be listed.
+pub fn table_parts(dir: &Path) -> Result<Vec<PathBuf>, OutputError> {
     let mut parts: Vec<PathBuf> = fs::read_dir(dir)
         .map_err(io(dir))?
         .filter_map(Result::ok)
@@ -310,25 +311,55 @@ pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
         })
         .collect();
     parts.sort();
-    let mut out = Vec::new();
-    for p in parts {
-        let file = File::open(&p).map_err(io(&p))?;
-        let perr = |source| OutputError::Parquet {
-            path: p.clone(),
-            source,
-        };
-        let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-            .map_err(perr)?
-            .build()
-            .map_err(perr)?;
-        for b in reader {
-            out.push(b.map_err(|e| OutputError::Parquet {
-                path: p.clone(),
+    Ok(parts)
+}
+
+/// Reads one Parquet part file.
+///
+/// # Errors
+/// The file cannot be opened or decoded.
+pub fn read_part(path: &Path) -> Result<Vec<RecordBatch>, OutputError> {
+    let file = File::open(path).map_err(io(path))?;
+    let perr = |source| OutputError::Parquet {
+        path: path.to_path_buf(),
+        source,
+    };
+    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
+        .map_err(perr)?
+        .build()
+        .map_err(perr)?;
+    reader
+        .map(|b| {
+            b.map_err(|e| OutputError::Parquet {
+                path: path.to_path_buf(),
                 source: e.into(),
-            })?);
-        }
+            })
+        })
+        .collect()
+}
+
+/// Reads every part of a table directory, in part order.
+///
+/// # Errors
+/// A part that cannot be opened or decoded.
+pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
+    let mut out = Vec::new();
+    for p in table_parts(dir)? {
+        out.extend(read_part(&p)?);
     }
     Ok(out)
+}
+
+/// A column of a batch by name, downcast to its array type; the message names what is wrong.
+///
+/// # Errors
+/// The column is missing or of another type.
+pub fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+    b.column_by_name(name)
+        .ok_or_else(|| format!("column `{name}` is missing"))?
+        .as_any()
+        .downcast_ref::<T>()
+        .ok_or_else(|| format!("column `{name}` has an unexpected type"))
 }
 
 /// Writes `value` as pretty JSON to `path` atomically (temporary file, sync, rename).

@@ -8,7 +8,7 @@ use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array, RecordBatch, S
 use arrow_schema::{DataType, Field};
 
 use super::msd;
-use crate::output::{self, OutputError, Tables, read_table};
+use crate::output::{self, OutputError, Tables, column, read_table};
 
 /// Why an analysis could not run.
 #[derive(Debug, thiserror::Error)]
@@ -39,14 +39,6 @@ pub struct CentreTrack {
     pub areas: Vec<Vec<f64>>,
     /// `shapes[frame][cell]`: shape index.
     pub shapes: Vec<Vec<f64>>,
-}
-
-fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
-    b.column_by_name(name)
-        .ok_or_else(|| format!("column `{name}` is missing"))?
-        .as_any()
-        .downcast_ref::<T>()
-        .ok_or_else(|| format!("column `{name}` has an unexpected type"))
 }
 
 /// Reads the `cells` table of a run into a track over steps `from ..= to`.
@@ -135,18 +127,7 @@ pub fn for_each_frame(
         dir: dir.to_path_buf(),
         message,
     };
-    let frames_dir = dir.join("frames");
-    let mut parts: Vec<PathBuf> = std::fs::read_dir(&frames_dir)
-        .map_err(|e| fail(format!("{}: {e}", frames_dir.display())))?
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("part-") && n.ends_with(".parquet"))
-        })
-        .collect();
-    parts.sort();
+    let parts = output::table_parts(&dir.join("frames"))?;
     let mut count = 0;
     let mut current: Option<(i64, i32, f64)> = None;
     let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
@@ -178,7 +159,7 @@ pub fn for_each_frame(
             Ok(())
         };
     for part in parts {
-        for b in read_table_file(&part)? {
+        for b in output::read_part(&part)? {
             let s = column::<Int64Array>(&b, "step").map_err(fail)?;
             let g = column::<Int32Array>(&b, "stage").map_err(fail)?;
             let t = column::<Float64Array>(&b, "time").map_err(fail)?;
@@ -204,29 +185,6 @@ pub fn for_each_frame(
         flush(key, &mut rows)?;
     }
     Ok(count)
-}
-
-fn read_table_file(part: &Path) -> Result<Vec<RecordBatch>, AnalyzeError> {
-    let file = std::fs::File::open(part).map_err(|source| OutputError::Io {
-        path: part.to_path_buf(),
-        source,
-    })?;
-    let perr = |source| OutputError::Parquet {
-        path: part.to_path_buf(),
-        source,
-    };
-    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(perr)?
-        .build()
-        .map_err(perr)?;
-    let mut out = Vec::new();
-    for b in reader {
-        out.push(b.map_err(|e| OutputError::Parquet {
-            path: part.to_path_buf(),
-            source: e.into(),
-        })?);
-    }
-    Ok(out)
 }
 
 /// What `analyze` found, for the printed summary.
