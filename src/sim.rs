@@ -703,7 +703,7 @@ pub enum SetupError {
     Resume(PathBuf, String),
     /// The run directory already holds a run.
     #[error(
-        "{0}: the directory already holds a run (manifest.json); choose another --out or pass --overwrite"
+        "{0}: the directory already holds a run (manifest.json); choose another --out, pass --overwrite to replace it, or continue it with `tissue-ecs resume {0}`"
     )]
     Exists(PathBuf),
 }
