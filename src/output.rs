@@ -226,6 +226,25 @@ impl Tables {
         Ok(())
     }
 
+    /// Builds a batch of `schema` from `columns` and buffers it for table `name`, registering the
+    /// table on first use.
+    ///
+    /// # Errors
+    /// Columns that do not fit the schema, a schema clash, or a failed write.
+    pub fn append_columns(
+        &mut self,
+        name: &str,
+        schema: SchemaRef,
+        columns: Vec<arrow_array::ArrayRef>,
+    ) -> Result<(), OutputError> {
+        self.register(name, schema.clone())?;
+        let batch = RecordBatch::try_new(schema, columns).map_err(|e| OutputError::Table {
+            table: name.into(),
+            message: e.to_string(),
+        })?;
+        self.append(name, batch)
+    }
+
     /// Writes every table's buffered rows as a new part.
     ///
     /// # Errors

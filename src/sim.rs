@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use arrow_array::{ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch};
+use arrow_array::{ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array};
 use arrow_schema::{DataType, Field, SchemaRef};
 use bevy_ecs::prelude::*;
 use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
@@ -455,13 +455,7 @@ fn push_batch(
     schema: SchemaRef,
     cols: Vec<ArrayRef>,
 ) {
-    let result = RecordBatch::try_new(schema, cols)
-        .map_err(|e| OutputError::Table {
-            table: name.into(),
-            message: e.to_string(),
-        })
-        .and_then(|b| tables.append(name, b));
-    if let Err(e) = result {
+    if let Err(e) = tables.append_columns(name, schema, cols) {
         health.raise(Fault::Output(e.to_string()));
     }
 }
@@ -1159,7 +1153,7 @@ impl Simulation {
     ///
     /// ```
     /// use std::sync::Arc;
-    /// use arrow_array::{Float64Array, Int64Array, RecordBatch};
+    /// use arrow_array::{Float64Array, Int64Array};
     /// use arrow_schema::{DataType, Field};
     /// use bevy_ecs::prelude::*;
     /// use tissue_ecs::{geometry, output, scene::LoadedScene, trigger::Trigger};
@@ -1177,11 +1171,9 @@ impl Simulation {
     ///     }).fold(0.0, f64::max);
     ///     let schema = output::schema(vec![Field::new("step", DataType::Int64, false),
     ///                                      Field::new("largest_area", DataType::Float64, false)]);
-    ///     tables.register("largest_cell", schema.clone()).unwrap();
-    ///     let batch = RecordBatch::try_new(schema, vec![
+    ///     tables.append_columns("largest_cell", schema, vec![
     ///         Arc::new(Int64Array::from(vec![clock.step as i64])),
     ///         Arc::new(Float64Array::from(vec![biggest]))]).unwrap();
-    ///     tables.append("largest_cell", batch).unwrap();
     /// }
     ///
     /// let text = "(seed: 2, box: Periodic(side: 12.0), cells: Random(count: 2, beads: 30),

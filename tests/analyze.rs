@@ -20,11 +20,12 @@ const ISOLATED: &str = "Scene(
     output: (frames: (trigger: Never), cells: Periodic(period: 100), observables: Periodic(period: 1000)),
 )";
 
-#[test]
-fn isolated_active_cells_have_unit_effective_diffusivity_and_are_fluid() {
+/// Runs the scene `text` into a temporary run directory, then `analyze --from FROM` on it;
+/// returns the directory (kept alive), the run path and analyze's standard output.
+fn run_and_analyze(text: &str, from: &str) -> (tempfile::TempDir, std::path::PathBuf, String) {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("isolated.ron");
-    std::fs::write(&scene, ISOLATED).unwrap();
+    let scene = dir.path().join("scene.ron");
+    std::fs::write(&scene, text).unwrap();
     let run = dir.path().join("run");
     let o = Command::new(BIN)
         .arg("scene")
@@ -37,24 +38,40 @@ fn isolated_active_cells_have_unit_effective_diffusivity_and_are_fluid() {
     let o = Command::new(BIN)
         .arg("analyze")
         .arg(&run)
-        .args(["--from", "1000"])
+        .args(["--from", from])
         .output()
         .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
+    let out = String::from_utf8_lossy(&o.stdout).into_owned();
     assert!(
         o.status.success(),
         "{out}{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    (dir, run, out)
+}
+
+/// Every value of a float64 column of a table directory, in row order.
+fn f64_column(table: &std::path::Path, name: &str) -> Vec<f64> {
+    tissue_ecs::output::read_table(table)
+        .unwrap()
+        .iter()
+        .flat_map(|b| {
+            b.column_by_name(name)
+                .unwrap()
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap()
+                .values()
+                .to_vec()
+        })
+        .collect()
+}
+
+#[test]
+fn isolated_active_cells_have_unit_effective_diffusivity_and_are_fluid() {
+    let (_dir, run, out) = run_and_analyze(ISOLATED, "1000");
     assert!(out.contains("phase fluid"), "{out}");
-    let diff = tissue_ecs::output::read_table(&run.join("analysis/diffusivity")).unwrap();
-    let d_eff = diff[0]
-        .column_by_name("d_eff")
-        .unwrap()
-        .as_any()
-        .downcast_ref::<arrow_array::Float64Array>()
-        .unwrap()
-        .value(0);
+    let d_eff = f64_column(&run.join("analysis/diffusivity"), "d_eff")[0];
     assert!((d_eff - 1.0).abs() < 0.20, "D_eff = {d_eff}");
     let msd = tissue_ecs::output::read_table(&run.join("analysis/msd")).unwrap();
     let names: Vec<String> = msd[0]
@@ -86,45 +103,12 @@ fn isolated_active_cells_have_unit_effective_diffusivity_and_are_fluid() {
 /// about 1, and the tissue's D_eff about 1/2.
 #[test]
 fn per_cell_diffusivity_separates_motile_from_passive_cells() {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("mixed.ron");
-    std::fs::write(
-        &scene,
-        ISOLATED.replace(
-            "frame: Lab,",
-            "frame: Lab, overrides: [(first: 0, count: 800, f_mot: 0.0)],",
-        ),
-    )
-    .unwrap();
-    let run = dir.path().join("run");
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = Command::new(BIN)
-        .arg("analyze")
-        .arg(&run)
-        .args(["--from", "1000"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let t = tissue_ecs::output::read_table(&run.join("analysis/cell_diffusivity")).unwrap();
-    let d: Vec<f64> = t
-        .iter()
-        .flat_map(|b| {
-            b.column_by_name("d_a")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<arrow_array::Float64Array>()
-                .unwrap()
-                .values()
-                .to_vec()
-        })
-        .collect();
+    let mixed = ISOLATED.replace(
+        "frame: Lab,",
+        "frame: Lab, overrides: [(first: 0, count: 800, f_mot: 0.0)],",
+    );
+    let (_dir, run, _) = run_and_analyze(&mixed, "1000");
+    let d = f64_column(&run.join("analysis/cell_diffusivity"), "d_a");
     assert_eq!(d.len(), 1600);
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
     let (passive, motile) = d.split_at(800);
@@ -157,35 +141,11 @@ fn analyze_refuses_a_directory_without_a_run() {
 /// observables probe: identical numbers at the common steps.
 #[test]
 fn analyze_reproduces_the_in_run_observables_exactly() {
-    let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("small.ron");
-    std::fs::write(
-        &scene,
+    let (_dir, run, out) = run_and_analyze(
         "Scene(seed: 5, box: Periodic(side: 11.5), cells: Random(count: 16, beads: 20, radius: 0.6),
            params: (k_adh: 30.0), stages: [Passive(steps: 600), Active(steps: 600)],
            output: (frames: (trigger: Periodic(period: 200)), observables: Periodic(period: 100)))",
-    )
-    .unwrap();
-    let run = dir.path().join("run");
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let o = Command::new(BIN)
-        .arg("analyze")
-        .arg(&run)
-        .args(["--from", "0"])
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{out}{}",
-        String::from_utf8_lossy(&o.stderr)
+        "0",
     );
     assert!(
         out.contains("mean shape index") && out.contains("mean Z"),
@@ -215,19 +175,7 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
         v
     };
     // analysis/shape: the mean over all (cell, frame) rows of the cells table's shape index.
-    let cells_s: Vec<f64> = tissue_ecs::output::read_table(&run.join("cells"))
-        .unwrap()
-        .iter()
-        .flat_map(|b| {
-            b.column_by_name("shape_index")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .unwrap()
-                .values()
-                .to_vec()
-        })
-        .collect();
+    let cells_s = f64_column(&run.join("cells"), "shape_index");
     let shape = tissue_ecs::output::read_table(&run.join("analysis/shape")).unwrap();
     let get = |name: &str| {
         shape[0]

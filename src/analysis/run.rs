@@ -4,7 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array, RecordBatch, StringArray};
+use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array, StringArray};
 use arrow_schema::{DataType, Field};
 
 use super::msd;
@@ -279,7 +279,6 @@ pub fn analyze(
         Field::new("alpha2", DataType::Float64, false),
         Field::new("samples", DataType::Int64, false),
     ]);
-    tables.register("msd", msd_schema.clone())?;
     let cols: Vec<ArrayRef> = vec![
         Arc::new(Int64Array::from_iter_values(
             averaged.iter().map(|s| s.lag as i64 * spacing),
@@ -301,8 +300,7 @@ pub fn analyze(
             averaged.iter().map(|s| s.samples as i64),
         )),
     ];
-    let batch = RecordBatch::try_new(msd_schema, cols).map_err(|e| fail(e.to_string()))?;
-    tables.append("msd", batch)?;
+    tables.append_columns("msd", msd_schema, cols)?;
     // Fit window: the paper's 5e6 - 1e7 steps when the lags reach that far, else the last half.
     let max_lag = averaged.last().map_or(0.0, |s| s.lag as f64 * dt_frame);
     let paper = (5e6 * dt, 1e7 * dt);
@@ -332,7 +330,6 @@ pub fn analyze(
         Field::new("fluid_threshold", DataType::Float64, false),
         Field::new("dt_star_steps", DataType::Int64, true),
     ]);
-    tables.register("diffusivity", diff_schema.clone())?;
     let cols: Vec<ArrayRef> = vec![
         Arc::new(Int64Array::from(vec![track.steps[0]])),
         Arc::new(Float64Array::from(vec![window.0])),
@@ -344,20 +341,17 @@ pub fn analyze(
         Arc::new(Float64Array::from(vec![fluid_threshold])),
         Arc::new(Int64Array::from(vec![dt_star])),
     ];
-    let batch = RecordBatch::try_new(diff_schema, cols).map_err(|e| fail(e.to_string()))?;
-    tables.append("diffusivity", batch)?;
+    tables.append_columns("diffusivity", diff_schema, cols)?;
     let d_a = msd::per_cell_diffusivity(&track.centres, dt_frame, window, d0);
     let cell_schema = output::schema(vec![
         Field::new("cell", DataType::Int32, false),
         Field::new("d_a", DataType::Float64, false),
     ]);
-    tables.register("cell_diffusivity", cell_schema.clone())?;
     let cols: Vec<ArrayRef> = vec![
         Arc::new(Int32Array::from_iter_values(0..d_a.len() as i32)),
         Arc::new(Float64Array::from(d_a)),
     ];
-    let batch = RecordBatch::try_new(cell_schema, cols).map_err(|e| fail(e.to_string()))?;
-    tables.append("cell_diffusivity", batch)?;
+    tables.append_columns("cell_diffusivity", cell_schema, cols)?;
     // Shape index and area distributions over the window of frames.
     let shapes: Vec<f64> = track.shapes.iter().flatten().copied().collect();
     let normalised_areas: Vec<f64> = track
@@ -378,15 +372,13 @@ pub fn analyze(
         Field::new("sigma_shape_index", DataType::Float64, false),
         Field::new("k_gamma", DataType::Float64, true),
     ]);
-    tables.register("shape", shape_schema.clone())?;
     let cols: Vec<ArrayRef> = vec![
         Arc::new(Int64Array::from(vec![track.steps.len() as i64])),
         Arc::new(Float64Array::from(vec![s_mean])),
         Arc::new(Float64Array::from(vec![s_sigma])),
         Arc::new(Float64Array::from(vec![k_gamma])),
     ];
-    let batch = RecordBatch::try_new(shape_schema, cols).map_err(|e| fail(e.to_string()))?;
-    tables.append("shape", batch)?;
+    tables.append_columns("shape", shape_schema, cols)?;
     let (lo, hi, bins) = (3.4, 5.0, 80usize);
     let hist_schema = output::schema(vec![
         Field::new("quantity", DataType::Utf8, false),
@@ -394,7 +386,6 @@ pub fn analyze(
         Field::new("high", DataType::Float64, false),
         Field::new("density", DataType::Float64, false),
     ]);
-    tables.register("histograms", hist_schema.clone())?;
     for (name, values, lo, hi) in [
         ("shape_index", &shapes, lo, hi),
         ("area_over_mean", &normalised_areas, 0.0, 3.0),
@@ -411,9 +402,7 @@ pub fn analyze(
             )),
             Arc::new(Float64Array::from(d)),
         ];
-        let batch =
-            RecordBatch::try_new(hist_schema.clone(), cols).map_err(|e| fail(e.to_string()))?;
-        tables.append("histograms", batch)?;
+        tables.append_columns("histograms", hist_schema.clone(), cols)?;
     }
     // Structure of every bead frame in range.
     let side = manifest["box_side"]
@@ -457,7 +446,6 @@ pub fn analyze(
         Field::new("mean_tension", DataType::Float64, false),
         Field::new("mean_z", DataType::Float64, false),
     ]);
-    tables.register("tissue", tissue_schema.clone())?;
     let col = |f: fn(&super::tissue::TissueRow) -> f64| -> ArrayRef {
         Arc::new(Float64Array::from_iter_values(rows.iter().map(|r| f(&r.3))))
     };
@@ -472,8 +460,7 @@ pub fn analyze(
         col(|r| r.mean_tension),
         col(|r| r.mean_z),
     ];
-    let batch = RecordBatch::try_new(tissue_schema, cols).map_err(|e| fail(e.to_string()))?;
-    tables.append("tissue", batch)?;
+    tables.append_columns("tissue", tissue_schema, cols)?;
     tables.flush_all()?;
     let mean = |f: fn(&super::tissue::TissueRow) -> f64| {
         (!rows.is_empty()).then(|| rows.iter().map(|r| f(&r.3)).sum::<f64>() / rows.len() as f64)
