@@ -36,7 +36,7 @@ enum Command {
     Resume(ResumeArgs),
     /// Measure throughput on a paper-density tissue of a given size (bead-steps/s, memory).
     Bench(BenchArgs),
-    /// Analyse a run's tables: MSD, alpha2, D_eff, MSD exponent, phase (into RUN_DIR/analysis/).
+    /// Analyse a run's tables: MSD, D_eff, phase, shapes, contacts, T1, Voronoi, psi6, mobility.
     Analyze(AnalyzeArgs),
 }
 
@@ -53,6 +53,18 @@ struct AnalyzeArgs {
     /// D_eff above which the tissue is called fluid.
     #[arg(long, default_value_t = 0.001)]
     fluid_threshold: f64,
+    /// Analyses to run (repeat the flag; default: all).
+    #[arg(long, value_enum)]
+    probe: Vec<tissue_ecs::analysis::pipeline::ProbeKind>,
+    /// Frames a contact change must persist to count for T1 events.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(usize))]
+    t1_persist: usize,
+    /// Lag of the displacement distributions, in steps (default: dt*, the alpha2 peak).
+    #[arg(long)]
+    displacement_lag: Option<i64>,
+    /// Where the tables go (default: RUN_DIR/analysis, replaced).
+    #[arg(long)]
+    out: Option<PathBuf>,
 }
 
 #[derive(Args)]
@@ -378,6 +390,11 @@ fn drive(
     for (name, parts, rows) in &report.tables {
         eprintln!("  {name}: {rows} rows in {parts} part(s)");
     }
+    match &report.analysis {
+        Some(Ok(summary)) => eprintln!("analysis: {summary}"),
+        Some(Err(e)) => eprintln!("analysis: not completed: {e}"),
+        None => {}
+    }
     eprintln!("output: {}", out.display());
     match report.status {
         Status::Completed => Ok(ExitCode::SUCCESS),
@@ -465,33 +482,16 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
 }
 
 fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
-    let s = tissue_ecs::analysis::run::analyze(&a.dir, a.from, a.to, a.fluid_threshold)?;
-    let opt = |v: Option<f64>| {
-        v.map_or("n/a".to_string(), |v| {
-            if (1e-3..1e4).contains(&v.abs()) {
-                format!("{v:.4}")
-            } else {
-                format!("{v:.3e}")
-            }
-        })
+    let config = tissue_ecs::analysis::pipeline::AnalysisConfig {
+        from: a.from,
+        to: a.to,
+        probes: a.probe.clone(),
+        fluid_threshold: a.fluid_threshold,
+        t1_persist: a.t1_persist,
+        displacement_lag: a.displacement_lag,
+        ..Default::default()
     };
-    println!(
-        "{}: {} frames from step {}: D_eff {}, MSD exponent {}, phase {}, alpha2 peak at {} steps",
-        a.dir.display(),
-        s.frames,
-        s.t0.unwrap_or(0),
-        opt(s.d_eff),
-        s.beta.map_or("n/a".to_string(), |v| format!("{v:.3}")),
-        s.phase.unwrap_or("n/a"),
-        s.dt_star.map_or("n/a".to_string(), |v| v.to_string()),
-    );
-    println!(
-        "  mean shape index {}, area fraction {}, mean Z {}, k-gamma k of A/<A> {}",
-        opt(s.mean_shape_index),
-        opt(s.area_fraction),
-        opt(s.mean_z),
-        opt(s.k_gamma)
-    );
-    println!("tables: {}", a.dir.join("analysis").display());
+    let s = tissue_ecs::analysis::run::analyze(&a.dir, config, a.out.clone())?;
+    println!("{}: {s}", a.dir.display());
     Ok(ExitCode::SUCCESS)
 }

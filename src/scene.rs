@@ -44,6 +44,9 @@ pub struct Scene {
     /// Blow-up detection.
     #[serde(default)]
     pub safety: SafetySpec,
+    /// In-run analysis probes (`docs/output.md`, analysis tables); none by default.
+    #[serde(default)]
+    pub analysis: Option<crate::analysis::pipeline::AnalysisConfig>,
 }
 
 /// The simulation box.
@@ -679,6 +682,23 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             p.rc_adh, p.rc_rep
         ),
     );
+    if let Some(a) = &scene.analysis {
+        need(
+            a.t1_persist >= 1,
+            "analysis.t1_persist",
+            format!("must be at least 1 frame, got {}", a.t1_persist),
+        );
+        need(
+            a.fluid_threshold.is_finite() && a.fluid_threshold >= 0.0,
+            "analysis.fluid_threshold",
+            format!("must be a finite number >= 0, got {}", a.fluid_threshold),
+        );
+        need(
+            a.displacement_lag.is_none_or(|l| l > 0),
+            "analysis.displacement_lag",
+            "must be a positive number of steps".into(),
+        );
+    }
     let side = scene.domain.side();
     let skin = scene.neighbour.skin;
     need(

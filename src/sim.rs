@@ -32,6 +32,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
+use crate::analysis::pipeline::{Analyzer, RunInfo, Summary, default_from};
 use crate::checkpoint::{self, Checkpoint};
 use crate::geometry;
 use crate::init::{self, Configuration, InitError};
@@ -606,6 +607,53 @@ pub fn check_overlap(
     }
 }
 
+/// Marker of the in-run analysis probe.
+#[derive(Component)]
+pub struct AnalysisProbe;
+
+/// The in-run analysis: the [`Analyzer`] the probe feeds, and the first error it met (after
+/// which it stops sampling; the run goes on).
+#[derive(Resource, Debug, Default)]
+pub struct InRunAnalysis {
+    /// The analyzer, until the run finishes it.
+    pub analyzer: Option<Analyzer>,
+    /// Why sampling stopped early.
+    pub error: Option<String>,
+}
+
+/// Feeds the current configuration to the in-run [`Analyzer`]: the cells (centres, areas,
+/// shape indices, as the `cells` table has them) and the bead frame.
+pub fn analysis_probe(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    cells: Query<(&CellId, &Mechanics)>,
+    mut analysis: ResMut<InRunAnalysis>,
+) {
+    let InRunAnalysis { analyzer, error } = &mut *analysis;
+    let Some(a) = analyzer.as_mut().filter(|_| error.is_none()) else {
+        return;
+    };
+    let step = clock.step as i64;
+    if !a.in_window(step) {
+        return;
+    }
+    let l0 = rest_lengths(&cells, beads.cells());
+    let geo = cell_geometry(&beads, &l0);
+    let pushed = a
+        .push_cells(
+            step,
+            geo.iter().map(|g| g.centre).collect(),
+            geo.iter().map(|g| g.area).collect(),
+            geo.iter()
+                .map(|g| g.perimeter / g.area.abs().sqrt())
+                .collect(),
+        )
+        .and_then(|()| a.push_frame(step, clock.stage as i32, clock.time(), &beads));
+    if let Err(e) = pushed {
+        *error = Some(format!("step {step}: {e}"));
+    }
+}
+
 /// Marker of the checkpoint writer.
 #[derive(Component)]
 pub struct CheckpointProbe;
@@ -700,6 +748,9 @@ pub enum SetupError {
         "{0}: the directory already holds a run (manifest.json); choose another --out, pass --overwrite to replace it, or continue it with `tissue-ecs resume {0}`"
     )]
     Exists(PathBuf),
+    /// The in-run analysis cannot start.
+    #[error("analysis: {0}")]
+    Analysis(String),
 }
 
 /// Progress of a running simulation, passed to the observer callback.
@@ -751,6 +802,8 @@ pub struct RunReport {
     pub tables: Vec<(String, u32, u64)>,
     /// The run directory, when output is on.
     pub dir: Option<PathBuf>,
+    /// The in-run analysis, when the scene has one: its summary or why it failed.
+    pub analysis: Option<Result<Summary, String>>,
 }
 
 impl RunReport {
@@ -876,7 +929,7 @@ impl Simulation {
                     match mode {
                         OpenMode::New => return Err(SetupError::Exists(dir.to_path_buf())),
                         OpenMode::Overwrite => {
-                            for t in ["frames", "cells", "observables", "checkpoints"] {
+                            for t in ["frames", "cells", "observables", "checkpoints", "analysis"] {
                                 let _ = std::fs::remove_dir_all(dir.join(t));
                             }
                         }
@@ -951,6 +1004,56 @@ impl Simulation {
         sim.world.insert_resource(OverlapMargin(
             scene.safety.overlap_margin.unwrap_or(p.rc_rep),
         ));
+        if let Some(config) = &scene.analysis {
+            if matches!(mode, OpenMode::Resume) {
+                sim.world.resource_mut::<InRunAnalysis>().error = Some(
+                    "the in-run analysis does not carry over a resume; run `tissue-ecs analyze` \
+                     on the run directory for the whole run"
+                        .into(),
+                );
+            } else {
+                let mut first = 0i64;
+                let stages: Vec<(bool, i64, i64)> = scene
+                    .stages
+                    .iter()
+                    .map(|s| {
+                        let row = (s.is_active(), first, s.steps() as i64);
+                        first += s.steps() as i64;
+                        row
+                    })
+                    .collect();
+                let l0 = {
+                    let mut q = sim.world.query::<(&CellId, &Mechanics)>();
+                    let mut l0 = vec![p.l0; sim.world.resource::<Beads>().cells()];
+                    for (id, m) in q.iter(&sim.world) {
+                        l0[id.0 as usize] = m.l0;
+                    }
+                    l0
+                };
+                let info = RunInfo {
+                    dt: p.dt,
+                    d0: (p.f_mot / p.drag).powi(2) / (2.0 * p.d_r),
+                    side,
+                    rc_adh: p.rc_adh,
+                    rc_rep: p.rc_rep,
+                    l0,
+                };
+                let dir = out.map(|d| d.join("analysis"));
+                let analyzer = Analyzer::new(config.clone(), info, default_from(&stages), dir)
+                    .map_err(|e| SetupError::Analysis(e.to_string()))?;
+                sim.world.resource_mut::<InRunAnalysis>().analyzer = Some(analyzer);
+                sim.world.spawn((
+                    Probe {
+                        name: "analysis".into(),
+                        trigger: config
+                            .trigger
+                            .clone()
+                            .unwrap_or_else(|| scene.output.frames.trigger.clone()),
+                    },
+                    AnalysisProbe,
+                ));
+            }
+        }
         sim.stages = scene.stages.clone();
         sim.scene = Some(loaded.clone());
         Ok(sim)
@@ -1043,6 +1146,7 @@ impl Simulation {
         world.insert_resource(NoiseRng(ChaCha8Rng::seed_from_u64(0)));
         world.insert_resource(Health::default());
         world.insert_resource(SampleOnly(false));
+        world.insert_resource(InRunAnalysis::default());
         world.insert_resource(SetTimers::default());
         world.insert_resource(FramePrecision(Precision::F64));
         world.insert_resource(SceneCrc::default());
@@ -1102,6 +1206,7 @@ impl Simulation {
             (
                 check_overlap.run_if(probe_due::<OverlapProbe>),
                 record_observables.run_if(probe_due::<ObservablesProbe>),
+                analysis_probe.run_if(probe_due::<AnalysisProbe>),
             )
                 .chain()
                 .in_set(StepSet::Observe),
@@ -1303,6 +1408,14 @@ impl Simulation {
             }
         }
         let wall = t0.elapsed();
+        let analysis = {
+            let mut a = self.world.resource_mut::<InRunAnalysis>();
+            match (a.analyzer.take(), a.error.take()) {
+                (_, Some(e)) => Some(Err(e)),
+                (Some(analyzer), None) => Some(analyzer.finish().map_err(|e| e.to_string())),
+                (None, None) => None,
+            }
+        };
         let flush = self.world.resource_mut::<Tables>().flush_all();
         if let (Err(e), None) = (&flush, &fault) {
             fault = Some(Fault::Output(e.to_string()));
@@ -1326,6 +1439,7 @@ impl Simulation {
                 / n_beads.max(1) as f64,
             tables: self.world.resource::<Tables>().summary(),
             dir: self.world.resource::<Tables>().dir().map(Path::to_path_buf),
+            analysis,
         };
         let name = match status {
             Status::Failed => "failed",

@@ -211,8 +211,16 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
             .as_any()
             .downcast_ref::<Float64Array>()
             .unwrap();
+        let q = b
+            .column_by_name("quantity")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::StringArray>()
+            .unwrap();
         for r in 0..b.num_rows() {
-            total += d.value(r) * (hi.value(r) - lo.value(r));
+            if ["shape_index", "area_over_mean"].contains(&q.value(r)) {
+                total += d.value(r) * (hi.value(r) - lo.value(r));
+            }
         }
     }
     assert!(

@@ -1,0 +1,311 @@
+//! The contact graph of a configuration and T1 (neighbour exchange) events over a sequence of
+//! graphs.
+//!
+//! Two cells are in contact when any bead of one is within `rc_adh` of a bead of the other
+//! (minimum image), the definition of the coordination number Z.
+//!
+//! # The T1 rule
+//! Contacts flicker: a pair of touching cells can lose and regain its closest bead pair from
+//! one frame to the next without anything happening to the tissue. The detector therefore works
+//! on a *debounced* graph: a pair's debounced state changes only after its raw state has
+//! differed from the debounced one for `persist` consecutive frames, and the change is dated at
+//! the first of those frames. A T1 event is a debounced loss of contact `(a, b)` and a debounced
+//! gain of contact `(c, d)`, dated at most `persist` frames apart, such that
+//! - `c` and `d` both touch `a` and `b` (debounced graph when the loss is confirmed), and
+//! - `a` and `b` both touch `c` and `d` (debounced graph when the gain is confirmed),
+//!
+//! i.e. the four cells form the quadrilateral in which the shared edge switched from `a-b` to
+//! `c-d`. Every loss and every gain takes part in at most one event.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use crate::neighbour::{CellList, NeighbourList, build_verlet_list};
+use crate::tissue::Beads;
+
+/// Pairs `(a, b)`, `a < b`, of cells in contact, sorted.
+#[must_use]
+pub fn contact_pairs(beads: &Beads, side: f64, rc_adh: f64) -> Vec<(u32, u32)> {
+    let mut list = NeighbourList::default();
+    let mut bins = CellList::default();
+    build_verlet_list(
+        &mut list,
+        &mut bins,
+        &beads.x,
+        &beads.y,
+        &beads.cell,
+        side,
+        rc_adh,
+    );
+    let mut pairs: Vec<(u32, u32)> = (0..beads.len())
+        .flat_map(|i| {
+            let a = beads.cell[i];
+            let list = &list;
+            list.entries(i).filter_map(move |e| {
+                let b = beads.cell[list.partner[e] as usize];
+                (a < b).then_some((a, b))
+            })
+        })
+        .collect();
+    pairs.sort_unstable();
+    pairs.dedup();
+    pairs
+}
+
+/// Coordination number of every one of `cells` cells from its contact pairs.
+#[must_use]
+pub fn coordination_from_pairs(pairs: &[(u32, u32)], cells: usize) -> Vec<u32> {
+    let mut z = vec![0; cells];
+    for &(a, b) in pairs {
+        z[a as usize] += 1;
+        z[b as usize] += 1;
+    }
+    z
+}
+
+/// One neighbour exchange.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct T1Event {
+    /// Step at which the lost contact was first seen missing.
+    pub step: i64,
+    /// Step at which the gained contact was first seen.
+    pub gain_step: i64,
+    /// The pair that lost contact.
+    pub lost: (u32, u32),
+    /// The pair that gained contact.
+    pub gained: (u32, u32),
+}
+
+#[derive(Clone, Debug)]
+struct Change {
+    frame: usize,
+    step: i64,
+    pair: (u32, u32),
+    /// Cells touching both members of `pair` when the change was confirmed.
+    flank: BTreeSet<u32>,
+}
+
+/// Streams contact graphs frame by frame and collects T1 events (see the module docs).
+#[derive(Clone, Debug)]
+pub struct T1Detector {
+    persist: usize,
+    frame: usize,
+    steps: Vec<i64>,
+    stable: BTreeSet<(u32, u32)>,
+    /// Pairs whose raw state differs from the debounced one: frames in a row and the first.
+    pending: BTreeMap<(u32, u32), (usize, usize)>,
+    losses: Vec<Change>,
+    gains: Vec<Change>,
+    events: Vec<T1Event>,
+}
+
+impl T1Detector {
+    /// A detector confirming changes after `persist` (at least 1) frames.
+    #[must_use]
+    pub fn new(persist: usize) -> Self {
+        Self {
+            persist: persist.max(1),
+            frame: 0,
+            steps: Vec::new(),
+            stable: BTreeSet::new(),
+            pending: BTreeMap::new(),
+            losses: Vec::new(),
+            gains: Vec::new(),
+            events: Vec::new(),
+        }
+    }
+
+    fn neighbours(&self, a: u32) -> BTreeSet<u32> {
+        self.stable
+            .iter()
+            .filter_map(|&(p, q)| {
+                if p == a {
+                    Some(q)
+                } else if q == a {
+                    Some(p)
+                } else {
+                    None
+                }
+            })
+            .collect()
+    }
+
+    fn flank(&self, (a, b): (u32, u32)) -> BTreeSet<u32> {
+        let na = self.neighbours(a);
+        self.neighbours(b)
+            .into_iter()
+            .filter(|c| na.contains(c))
+            .collect()
+    }
+
+    /// Feeds the sorted contact pairs of the next frame, at `step`.
+    pub fn push(&mut self, step: i64, pairs: &[(u32, u32)]) {
+        self.steps.push(step);
+        let now: BTreeSet<(u32, u32)> = pairs.iter().copied().collect();
+        if self.frame == 0 {
+            self.stable = now;
+            self.frame = 1;
+            return;
+        }
+        let f = self.frame;
+        self.frame += 1;
+        // Pairs differing from the debounced graph now.
+        let differing: BTreeSet<(u32, u32)> =
+            now.symmetric_difference(&self.stable).copied().collect();
+        self.pending.retain(|p, _| differing.contains(p));
+        let mut confirmed = Vec::new();
+        for &p in &differing {
+            let entry = self.pending.entry(p).or_insert((0, f));
+            entry.0 += 1;
+            if entry.0 >= self.persist {
+                confirmed.push((p, entry.1));
+            }
+        }
+        // Apply every confirmed change, then take the flanks on the updated graph.
+        for &(p, _) in &confirmed {
+            self.pending.remove(&p);
+            if now.contains(&p) {
+                self.stable.insert(p);
+            } else {
+                self.stable.remove(&p);
+            }
+        }
+        for (p, first) in confirmed {
+            let change = Change {
+                frame: first,
+                step: self.steps[first],
+                pair: p,
+                flank: self.flank(p),
+            };
+            if self.stable.contains(&p) {
+                self.gains.push(change);
+            } else {
+                self.losses.push(change);
+            }
+        }
+        self.match_changes();
+        // Changes too old to be matched by anything confirmed later.
+        let horizon = f.saturating_sub(2 * self.persist);
+        self.losses.retain(|c| c.frame >= horizon);
+        self.gains.retain(|c| c.frame >= horizon);
+    }
+
+    fn match_changes(&mut self) {
+        let mut k = 0;
+        while k < self.losses.len() {
+            let loss = &self.losses[k];
+            let (a, b) = loss.pair;
+            let found = self.gains.iter().position(|g| {
+                let (c, d) = g.pair;
+                g.frame.abs_diff(loss.frame) <= self.persist
+                    && loss.flank.contains(&c)
+                    && loss.flank.contains(&d)
+                    && g.flank.contains(&a)
+                    && g.flank.contains(&b)
+            });
+            if let Some(j) = found {
+                let gain = self.gains.remove(j);
+                let loss = self.losses.remove(k);
+                self.events.push(T1Event {
+                    step: loss.step,
+                    gain_step: gain.step,
+                    lost: loss.pair,
+                    gained: gain.pair,
+                });
+            } else {
+                k += 1;
+            }
+        }
+    }
+
+    /// The events found so far, in the order they were confirmed.
+    #[must_use]
+    pub fn events(&self) -> &[T1Event] {
+        &self.events
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Cells 0 and 1 share an edge, flanked by 2 and 3; cells 4 and 5 are bystanders touching
+    /// 2 and 3.
+    fn before() -> Vec<(u32, u32)> {
+        vec![(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 4), (3, 5)]
+    }
+
+    fn after() -> Vec<(u32, u32)> {
+        vec![(0, 2), (0, 3), (1, 2), (1, 3), (2, 3), (2, 4), (3, 5)]
+    }
+
+    fn run(frames: &[Vec<(u32, u32)>], persist: usize) -> Vec<T1Event> {
+        let mut d = T1Detector::new(persist);
+        for (k, f) in frames.iter().enumerate() {
+            let mut f = f.clone();
+            f.sort_unstable();
+            d.push(100 * k as i64, &f);
+        }
+        d.events().to_vec()
+    }
+
+    #[test]
+    fn a_scripted_neighbour_swap_is_one_event_with_the_right_cells() {
+        let mut frames = vec![before(); 5];
+        frames.extend(vec![after(); 6]);
+        let e = run(&frames, 3);
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert_eq!(e[0].lost, (0, 1));
+        assert_eq!(e[0].gained, (2, 3));
+        assert_eq!((e[0].step, e[0].gain_step), (500, 500));
+    }
+
+    /// The swap with an intermediate frame where neither edge is there (a four-fold vertex):
+    /// still one event, the loss and the gain one frame apart.
+    #[test]
+    fn a_swap_through_a_four_fold_vertex_is_one_event() {
+        let mut frames = vec![before(); 5];
+        let mut vertex = before();
+        vertex.retain(|&p| p != (0, 1));
+        frames.push(vertex);
+        frames.extend(vec![after(); 6]);
+        let e = run(&frames, 3);
+        assert_eq!(e.len(), 1, "{e:?}");
+        assert_eq!((e[0].step, e[0].gain_step), (500, 600));
+    }
+
+    #[test]
+    fn flickering_contacts_are_not_events() {
+        let mut frames = vec![before(); 5];
+        // The swap appears for two frames and reverts: shorter than persist = 3.
+        frames.extend(vec![after(); 2]);
+        frames.extend(vec![before(); 4]);
+        // The shared edge flickers off for one frame, the flank pair on for one.
+        let mut off = before();
+        off.retain(|&p| p != (0, 1));
+        frames.push(off);
+        frames.extend(vec![before(); 4]);
+        assert!(run(&frames, 3).is_empty());
+        // With persist = 1 the same sequence has a swap and its reversal (the one-frame gap in
+        // the shared edge loses and regains the same pair: no swap).
+        assert_eq!(run(&frames, 1).len(), 2, "swap, swap back");
+    }
+
+    /// A lost contact whose new contact is between cells that do not flank it is not a T1.
+    #[test]
+    fn unrelated_loss_and_gain_are_not_an_event() {
+        let mut frames = vec![before(); 4];
+        let mut changed = before();
+        changed.retain(|&p| p != (0, 1));
+        changed.push((4, 5));
+        frames.extend(vec![changed; 6]);
+        assert!(run(&frames, 3).is_empty());
+    }
+
+    #[test]
+    fn coordination_counts_both_ends() {
+        assert_eq!(
+            coordination_from_pairs(&before(), 6),
+            vec![3, 3, 3, 3, 1, 1]
+        );
+    }
+}

@@ -1,0 +1,1055 @@
+//! The analysis pipeline shared by in-run probes and `tissue-ecs analyze`.
+//!
+//! An [`Analyzer`] is fed samples in step order — cell centres, areas and shape indices
+//! ([`Analyzer::push_cells`]) and whole bead configurations ([`Analyzer::push_frame`]) — and
+//! writes its tables under one directory (by default `RUN_DIR/analysis/`) through the same
+//! [`Tables`] writer the simulation uses. `tissue-ecs analyze` feeds it from a run's `cells` and
+//! `frames` tables; the in-run `analysis` probe of a scene feeds it from the live world on its
+//! trigger. Same samples, same numbers.
+//!
+//! Per-frame results (tissue rows, per-cell structure, contact graphs, P(S) per frame) are
+//! written as the frames arrive; results over the whole window (MSD, D_eff, displacement
+//! distributions, mobility, distributions over the window, the bonds of the last frame) at
+//! [`Analyzer::finish`].
+
+use std::fmt;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array, StringArray};
+use arrow_schema::{DataType, Field, SchemaRef};
+use serde::{Deserialize, Serialize};
+
+use super::contacts::{T1Detector, contact_pairs, coordination_from_pairs};
+use super::distributions::{Histogram, exponential_tail, fit_k_gamma};
+use super::msd;
+use super::voronoi::{hexatic_order, periodic_voronoi};
+use crate::output::{self, OutputError, Tables};
+use crate::sim::{cell_geometry, tissue_observables};
+use crate::tissue::Beads;
+
+/// The analyses a user can ask for (all by default).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    PartialOrd,
+    Ord,
+    Hash,
+    Serialize,
+    Deserialize,
+    clap::ValueEnum,
+)]
+#[serde(rename_all = "snake_case")]
+pub enum ProbeKind {
+    /// MSD and alpha2 from t0 and averaged over origins (`analysis/msd`).
+    Msd,
+    /// D_eff, MSD exponent, phase, dt*, per-cell D_a (`diffusivity`, `cell_diffusivity`).
+    Diffusivity,
+    /// P(dx) at dt*, raw and scaled, with fits (`displacements`, `displacement_fit`).
+    Displacements,
+    /// Shape index and area statistics, P(S) per frame and over the window.
+    Shape,
+    /// Area fraction phi and phi'.
+    Packing,
+    /// Bond tensions: per bond (last frame), per cell, distribution of l - l0.
+    Tension,
+    /// Coordination number, contact graph per frame, T1 events.
+    Contacts,
+    /// Periodic Voronoi tessellation of the centres: sides, Voronoi shape index.
+    Voronoi,
+    /// psi6 per cell from Voronoi neighbours; mean modulus and global order.
+    Hexatic,
+    /// Path length per cell normalised by the sum over cells, displacement field.
+    Mobility,
+}
+
+impl ProbeKind {
+    /// Every analysis.
+    pub const ALL: [ProbeKind; 10] = [
+        ProbeKind::Msd,
+        ProbeKind::Diffusivity,
+        ProbeKind::Displacements,
+        ProbeKind::Shape,
+        ProbeKind::Packing,
+        ProbeKind::Tension,
+        ProbeKind::Contacts,
+        ProbeKind::Voronoi,
+        ProbeKind::Hexatic,
+        ProbeKind::Mobility,
+    ];
+}
+
+/// What to analyse and how; the `analysis` section of a scene and the flags of `analyze`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AnalysisConfig {
+    /// When the in-run probe samples (scenes only; default: the frames trigger). Ignored by
+    /// `tissue-ecs analyze`, which uses the samples the run wrote.
+    pub trigger: Option<crate::trigger::Trigger>,
+    /// First step used, the reference t0 (`None`: [`default_from`]).
+    pub from: Option<i64>,
+    /// Last step used.
+    pub to: Option<i64>,
+    /// Analyses to run; empty means all.
+    pub probes: Vec<ProbeKind>,
+    /// D_eff above which the tissue is called fluid (the paper: 0.001).
+    pub fluid_threshold: f64,
+    /// Frames a contact change must persist to count for T1 events.
+    pub t1_persist: usize,
+    /// Lag of the displacement distributions in steps (`None`: dt*, the alpha2 peak).
+    pub displacement_lag: Option<i64>,
+}
+
+impl Default for AnalysisConfig {
+    fn default() -> Self {
+        Self {
+            trigger: None,
+            from: None,
+            to: None,
+            probes: Vec::new(),
+            fluid_threshold: 0.001,
+            t1_persist: 3,
+            displacement_lag: None,
+        }
+    }
+}
+
+impl AnalysisConfig {
+    /// Whether analysis `k` runs.
+    #[must_use]
+    pub fn wants(&self, k: ProbeKind) -> bool {
+        self.probes.is_empty() || self.probes.contains(&k)
+    }
+}
+
+/// The default t0: 1e5 steps into the last active stage when that stage is longer than 2e5
+/// steps, else its first step; the first step of the run without an active stage.
+/// `stages` are `(active, first_step, steps)`.
+#[must_use]
+pub fn default_from(stages: &[(bool, i64, i64)]) -> i64 {
+    match stages.iter().rev().find(|s| s.0) {
+        Some(&(_, first, steps)) if steps > 200_000 => first + 100_000,
+        Some(&(_, first, _)) => first,
+        None => 0,
+    }
+}
+
+/// What the analyses need to know about the run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunInfo {
+    /// Time step.
+    pub dt: f64,
+    /// Free diffusivity `D0 = v0^2 / (2 D_r)` (the normalisation of D_eff).
+    pub d0: f64,
+    /// Box side.
+    pub side: f64,
+    /// Adhesion cut-off (contacts).
+    pub rc_adh: f64,
+    /// Repulsion cut-off (phi').
+    pub rc_rep: f64,
+    /// Rest length of every cell's bonds.
+    pub l0: Vec<f64>,
+}
+
+/// What the analysis found, printed at the end.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Summary {
+    /// Effective diffusivity.
+    pub d_eff: Option<f64>,
+    /// MSD exponent.
+    pub beta: Option<f64>,
+    /// `fluid` or `solid`.
+    pub phase: Option<&'static str>,
+    /// Lag of the alpha2 peak, in steps.
+    pub dt_star: Option<i64>,
+    /// Cell samples analysed.
+    pub frames: usize,
+    /// Bead frames analysed.
+    pub bead_frames: usize,
+    /// Reference step t0.
+    pub t0: Option<i64>,
+    /// Time-mean over the bead frames of the mean shape index.
+    pub mean_shape_index: Option<f64>,
+    /// Time-mean area fraction.
+    pub area_fraction: Option<f64>,
+    /// Time-mean coordination number.
+    pub mean_z: Option<f64>,
+    /// k of the k-gamma fit of the normalised cell areas.
+    pub k_gamma: Option<f64>,
+    /// T1 events found.
+    pub t1_events: Option<usize>,
+    /// Time-mean of the mean |psi6|.
+    pub psi6: Option<f64>,
+    /// Where the tables went.
+    pub dir: Option<PathBuf>,
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or("n/a".to_string(), |v| {
+        if (1e-3..1e4).contains(&v.abs()) {
+            format!("{v:.4}")
+        } else {
+            format!("{v:.3e}")
+        }
+    })
+}
+
+impl fmt::Display for Summary {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        writeln!(
+            f,
+            "{} cell samples and {} bead frames from step {}: D_eff {}, MSD exponent {}, \
+             phase {}, alpha2 peak at {} steps",
+            self.frames,
+            self.bead_frames,
+            self.t0.unwrap_or(0),
+            fmt_opt(self.d_eff),
+            self.beta.map_or("n/a".to_string(), |v| format!("{v:.3}")),
+            self.phase.unwrap_or("n/a"),
+            self.dt_star.map_or("n/a".to_string(), |v| v.to_string()),
+        )?;
+        write!(
+            f,
+            "  mean shape index {}, area fraction {}, mean Z {}, T1 events {}, mean |psi6| {}, \
+             k-gamma k of A/<A> {}",
+            fmt_opt(self.mean_shape_index),
+            fmt_opt(self.area_fraction),
+            fmt_opt(self.mean_z),
+            self.t1_events.map_or("n/a".to_string(), |v| v.to_string()),
+            fmt_opt(self.psi6),
+            fmt_opt(self.k_gamma),
+        )?;
+        if let Some(d) = &self.dir {
+            write!(f, "\ntables: {}", d.display())?;
+        }
+        Ok(())
+    }
+}
+
+/// Per-frame tissue row.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct FrameRow {
+    step: i64,
+    stage: i32,
+    time: f64,
+    phi: f64,
+    phi_prime: f64,
+    mean_s: f64,
+    sigma_s: f64,
+    mean_tension: f64,
+    mean_z: Option<f64>,
+    voronoi_s: Option<f64>,
+    psi6: Option<f64>,
+    psi6_global: Option<f64>,
+}
+
+/// Why analysis failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PipelineError {
+    /// Writing a table failed.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The samples do not allow the analysis.
+    #[error("{0}")]
+    Samples(String),
+}
+
+/// The streaming analysis (see the module docs).
+#[derive(Debug)]
+pub struct Analyzer {
+    config: AnalysisConfig,
+    info: RunInfo,
+    from: i64,
+    tables: Tables,
+    steps: Vec<i64>,
+    centres: Vec<Vec<(f64, f64)>>,
+    areas: Vec<Vec<f64>>,
+    shapes: Vec<Vec<f64>>,
+    rows: Vec<FrameRow>,
+    t1: T1Detector,
+    t1_events_written: usize,
+    stretch: Histogram,
+    voronoi_s: Histogram,
+    sides: Histogram,
+    last: Option<(i64, i32, f64, Beads)>,
+}
+
+const S_RANGE: (f64, f64, usize) = (3.4, 5.0, 80);
+
+fn f64_col(v: impl IntoIterator<Item = f64>) -> ArrayRef {
+    Arc::new(Float64Array::from_iter_values(v))
+}
+
+fn opt_col(v: impl IntoIterator<Item = Option<f64>>) -> ArrayRef {
+    Arc::new(v.into_iter().collect::<Float64Array>())
+}
+
+fn i64_col(v: impl IntoIterator<Item = i64>) -> ArrayRef {
+    Arc::new(Int64Array::from_iter_values(v))
+}
+
+fn i32_col(v: impl IntoIterator<Item = i32>) -> ArrayRef {
+    Arc::new(Int32Array::from_iter_values(v))
+}
+
+fn field(name: &str, t: DataType, nullable: bool) -> Field {
+    Field::new(name, t, nullable)
+}
+
+fn histogram_schema() -> SchemaRef {
+    output::schema(vec![
+        field("quantity", DataType::Utf8, false),
+        field("low", DataType::Float64, false),
+        field("high", DataType::Float64, false),
+        field("density", DataType::Float64, false),
+    ])
+}
+
+impl Analyzer {
+    /// An analyzer writing into `dir` (its old contents are removed) or nowhere (`None`).
+    ///
+    /// # Errors
+    /// The directory cannot be cleared.
+    pub fn new(
+        config: AnalysisConfig,
+        info: RunInfo,
+        default_t0: i64,
+        dir: Option<PathBuf>,
+    ) -> Result<Self, PipelineError> {
+        if let Some(d) = &dir
+            && d.exists()
+        {
+            std::fs::remove_dir_all(d).map_err(|source| OutputError::Io {
+                path: d.clone(),
+                source,
+            })?;
+        }
+        let from = config.from.unwrap_or(default_t0);
+        let persist = config.t1_persist;
+        let l0 = info.l0.first().copied().unwrap_or(0.1);
+        Ok(Self {
+            config,
+            info,
+            from,
+            tables: Tables::new(dir),
+            steps: Vec::new(),
+            centres: Vec::new(),
+            areas: Vec::new(),
+            shapes: Vec::new(),
+            rows: Vec::new(),
+            t1: T1Detector::new(persist),
+            t1_events_written: 0,
+            stretch: Histogram::new(-l0, 3.0 * l0, 100),
+            voronoi_s: Histogram::new(S_RANGE.0, S_RANGE.1, S_RANGE.2),
+            sides: Histogram::new(2.5, 12.5, 10),
+            last: None,
+        })
+    }
+
+    /// The configuration.
+    #[must_use]
+    pub fn config(&self) -> &AnalysisConfig {
+        &self.config
+    }
+
+    /// The reference step t0 in use.
+    #[must_use]
+    pub fn from(&self) -> i64 {
+        self.from
+    }
+
+    /// Whether a sample at `step` is inside the analysis window.
+    #[must_use]
+    pub fn in_window(&self, step: i64) -> bool {
+        step >= self.from && self.config.to.is_none_or(|t| step <= t)
+    }
+
+    /// Feeds the cells of one sample: unwrapped centres, areas and shape indices, in cell order.
+    /// Samples outside the window are ignored.
+    ///
+    /// # Errors
+    /// A sample with a different number of cells, or out of step order.
+    pub fn push_cells(
+        &mut self,
+        step: i64,
+        centres: Vec<(f64, f64)>,
+        areas: Vec<f64>,
+        shapes: Vec<f64>,
+    ) -> Result<(), PipelineError> {
+        if !self.in_window(step) {
+            return Ok(());
+        }
+        if let Some(&last) = self.steps.last()
+            && step <= last
+        {
+            return Err(PipelineError::Samples(format!(
+                "cell sample at step {step} after step {last}"
+            )));
+        }
+        if let Some(first) = self.centres.first()
+            && first.len() != centres.len()
+        {
+            return Err(PipelineError::Samples(format!(
+                "cell sample at step {step} has {} cells, the first has {}",
+                centres.len(),
+                first.len()
+            )));
+        }
+        self.steps.push(step);
+        self.centres.push(centres);
+        self.areas.push(areas);
+        self.shapes.push(shapes);
+        Ok(())
+    }
+
+    /// Feeds one bead configuration (unwrapped rings, cells in order). Frames outside the
+    /// window are ignored.
+    ///
+    /// # Errors
+    /// A frame whose cells do not match the run, a failed Voronoi tessellation, or a failed
+    /// table write.
+    pub fn push_frame(
+        &mut self,
+        step: i64,
+        stage: i32,
+        time: f64,
+        beads: &Beads,
+    ) -> Result<(), PipelineError> {
+        if !self.in_window(step) {
+            return Ok(());
+        }
+        let n = beads.cells();
+        if n != self.info.l0.len() {
+            return Err(PipelineError::Samples(format!(
+                "frame at step {step} has {n} cells, the run has {}",
+                self.info.l0.len()
+            )));
+        }
+        let side = self.info.side;
+        let geo = cell_geometry(beads, &self.info.l0);
+        let o = tissue_observables(&geo, beads.len(), side);
+        let s: Vec<f64> = geo
+            .iter()
+            .map(|g| g.perimeter / g.area.abs().sqrt())
+            .collect();
+        let var = s
+            .iter()
+            .map(|v| (v - o.mean_shape_index).powi(2))
+            .sum::<f64>()
+            / n as f64;
+        let mut row = FrameRow {
+            step,
+            stage,
+            time,
+            phi: o.area_fraction,
+            phi_prime: o.area_fraction
+                + beads.len() as f64 * std::f64::consts::PI * self.info.rc_rep.powi(2)
+                    / (8.0 * side * side),
+            mean_s: o.mean_shape_index,
+            sigma_s: var.sqrt(),
+            mean_tension: o.mean_tension,
+            ..FrameRow::default()
+        };
+        let c = self.config.clone();
+        let mut z: Option<Vec<u32>> = None;
+        if c.wants(ProbeKind::Contacts) {
+            let pairs = contact_pairs(beads, side, self.info.rc_adh);
+            let zz = coordination_from_pairs(&pairs, n);
+            row.mean_z = Some(zz.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64);
+            z = Some(zz);
+            self.t1.push(step, &pairs);
+            self.tables.append_columns(
+                "contacts",
+                output::schema(vec![
+                    field("step", DataType::Int64, false),
+                    field("cell_a", DataType::Int32, false),
+                    field("cell_b", DataType::Int32, false),
+                ]),
+                vec![
+                    i64_col(pairs.iter().map(|_| step)),
+                    i32_col(pairs.iter().map(|p| p.0 as i32)),
+                    i32_col(pairs.iter().map(|p| p.1 as i32)),
+                ],
+            )?;
+            self.write_new_t1_events()?;
+        }
+        let mut vor = None;
+        if c.wants(ProbeKind::Voronoi) || c.wants(ProbeKind::Hexatic) {
+            let centres: Vec<(f64, f64)> = geo.iter().map(|g| g.centre).collect();
+            let cells = periodic_voronoi(&centres, side, side)
+                .map_err(|e| PipelineError::Samples(format!("step {step}: Voronoi: {e}")))?;
+            let mean_s = cells.iter().map(|v| v.shape_index()).sum::<f64>() / n as f64;
+            for v in &cells {
+                self.voronoi_s.add(v.shape_index());
+                self.sides.add(f64::from(v.sides));
+            }
+            row.voronoi_s = Some(mean_s);
+            if c.wants(ProbeKind::Hexatic) {
+                let (m, g) = hexatic_order(&cells);
+                row.psi6 = Some(m);
+                row.psi6_global = Some(g);
+            }
+            vor = Some(cells);
+        }
+        let want_tension = c.wants(ProbeKind::Tension);
+        let mut cell_tension = vec![0.0; n];
+        if want_tension {
+            for (a, t) in cell_tension.iter_mut().enumerate() {
+                let (x, y) = beads.ring(a);
+                let m = x.len();
+                let l0 = self.info.l0[a];
+                for i in 0..m {
+                    let j = (i + 1) % m;
+                    let l = (x[j] - x[i]).hypot(y[j] - y[i]);
+                    self.stretch.add(l - l0);
+                    *t += (l - l0).abs();
+                }
+                *t /= m as f64;
+            }
+        }
+        if c.wants(ProbeKind::Shape) {
+            let h = {
+                let mut h = Histogram::new(S_RANGE.0, S_RANGE.1, S_RANGE.2);
+                s.iter().for_each(|&v| h.add(v));
+                h
+            };
+            let edges = h.edges();
+            self.tables.append_columns(
+                "shape_histograms",
+                output::schema(vec![
+                    field("step", DataType::Int64, false),
+                    field("low", DataType::Float64, false),
+                    field("high", DataType::Float64, false),
+                    field("density", DataType::Float64, false),
+                ]),
+                vec![
+                    i64_col(edges.iter().map(|_| step)),
+                    f64_col(edges.iter().map(|e| e.0)),
+                    f64_col(edges.iter().map(|e| e.1)),
+                    f64_col(h.density()),
+                ],
+            )?;
+        }
+        let cols: Vec<ArrayRef> = vec![
+            i64_col((0..n).map(|_| step)),
+            i32_col(0..n as i32),
+            f64_col(geo.iter().map(|g| g.area)),
+            f64_col(geo.iter().map(|g| g.perimeter)),
+            f64_col(s.iter().copied()),
+            opt_col(cell_tension.iter().map(|&t| want_tension.then_some(t))),
+            Arc::new(
+                (0..n)
+                    .map(|a| z.as_ref().map(|z| z[a] as i32))
+                    .collect::<Int32Array>(),
+            ),
+            Arc::new(
+                (0..n)
+                    .map(|a| vor.as_ref().map(|v| v[a].sides as i32))
+                    .collect::<Int32Array>(),
+            ),
+            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].area))),
+            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].shape_index()))),
+            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.0))),
+            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.1))),
+        ];
+        self.tables.append_columns(
+            "cell_structure",
+            output::schema(vec![
+                field("step", DataType::Int64, false),
+                field("cell", DataType::Int32, false),
+                field("area", DataType::Float64, false),
+                field("perimeter", DataType::Float64, false),
+                field("shape_index", DataType::Float64, false),
+                field("tension", DataType::Float64, true),
+                field("z", DataType::Int32, true),
+                field("voronoi_sides", DataType::Int32, true),
+                field("voronoi_area", DataType::Float64, true),
+                field("voronoi_shape_index", DataType::Float64, true),
+                field("psi6_re", DataType::Float64, true),
+                field("psi6_im", DataType::Float64, true),
+            ]),
+            cols,
+        )?;
+        self.rows.push(row);
+        if want_tension {
+            self.last = Some((step, stage, time, beads.clone()));
+        }
+        Ok(())
+    }
+
+    fn write_new_t1_events(&mut self) -> Result<(), PipelineError> {
+        let new = &self.t1.events()[self.t1_events_written..];
+        if new.is_empty() {
+            return Ok(());
+        }
+        let cols: Vec<ArrayRef> = vec![
+            i64_col(new.iter().map(|e| e.step)),
+            i64_col(new.iter().map(|e| e.gain_step)),
+            i32_col(new.iter().map(|e| e.lost.0 as i32)),
+            i32_col(new.iter().map(|e| e.lost.1 as i32)),
+            i32_col(new.iter().map(|e| e.gained.0 as i32)),
+            i32_col(new.iter().map(|e| e.gained.1 as i32)),
+        ];
+        self.t1_events_written += new.len();
+        self.tables.append_columns("t1_events", t1_schema(), cols)?;
+        Ok(())
+    }
+
+    /// Computes the window results, writes every table and returns the summary.
+    ///
+    /// # Errors
+    /// Fewer than three cell samples (with the window in the message), unequal sample spacing,
+    /// or a failed write.
+    pub fn finish(mut self) -> Result<Summary, PipelineError> {
+        let mut summary = Summary {
+            frames: self.steps.len(),
+            bead_frames: self.rows.len(),
+            t0: self.steps.first().copied(),
+            dir: self.tables.dir().map(PathBuf::from),
+            ..Summary::default()
+        };
+        let mean = |f: fn(&FrameRow) -> Option<f64>, rows: &[FrameRow]| {
+            let v: Vec<f64> = rows.iter().filter_map(f).collect();
+            (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+        };
+        summary.mean_shape_index = mean(|r| Some(r.mean_s), &self.rows);
+        summary.area_fraction = mean(|r| Some(r.phi), &self.rows);
+        summary.mean_z = mean(|r| r.mean_z, &self.rows);
+        summary.psi6 = mean(|r| r.psi6, &self.rows);
+        if self.config.wants(ProbeKind::Contacts) && !self.rows.is_empty() {
+            summary.t1_events = Some(self.t1.events().len());
+            // An empty events table is still a table: register it.
+            self.tables.register("t1_events", t1_schema())?;
+        }
+        self.write_tissue()?;
+        self.write_window_histograms()?;
+        self.write_bonds()?;
+        if self.steps.len() >= 3 {
+            self.write_dynamics(&mut summary)?;
+        } else if self.config.wants(ProbeKind::Msd)
+            || self.config.wants(ProbeKind::Diffusivity)
+            || self.config.wants(ProbeKind::Mobility)
+        {
+            self.tables.flush_all()?;
+            return Err(PipelineError::Samples(format!(
+                "{} cell sample(s) at or after step {}{}; the MSD needs at least 3 (set the \
+                 reference step t0 with --from, or analysis.from in the scene)",
+                self.steps.len(),
+                self.from,
+                self.config
+                    .to
+                    .map_or(String::new(), |t| format!(" up to step {t}"))
+            )));
+        }
+        self.tables.flush_all()?;
+        Ok(summary)
+    }
+
+    fn write_tissue(&mut self) -> Result<(), PipelineError> {
+        if self.rows.is_empty() {
+            return Ok(());
+        }
+        let r = &self.rows;
+        let cols: Vec<ArrayRef> = vec![
+            i64_col(r.iter().map(|r| r.step)),
+            i32_col(r.iter().map(|r| r.stage)),
+            f64_col(r.iter().map(|r| r.time)),
+            f64_col(r.iter().map(|r| r.phi)),
+            f64_col(r.iter().map(|r| r.phi_prime)),
+            f64_col(r.iter().map(|r| r.mean_s)),
+            f64_col(r.iter().map(|r| r.sigma_s)),
+            f64_col(r.iter().map(|r| r.mean_tension)),
+            opt_col(r.iter().map(|r| r.mean_z)),
+            opt_col(r.iter().map(|r| r.voronoi_s)),
+            opt_col(r.iter().map(|r| r.psi6)),
+            opt_col(r.iter().map(|r| r.psi6_global)),
+        ];
+        self.tables.append_columns(
+            "tissue",
+            output::schema(vec![
+                field("step", DataType::Int64, false),
+                field("stage", DataType::Int32, false),
+                field("time", DataType::Float64, false),
+                field("area_fraction", DataType::Float64, false),
+                field("area_fraction_prime", DataType::Float64, false),
+                field("mean_shape_index", DataType::Float64, false),
+                field("sigma_shape_index", DataType::Float64, false),
+                field("mean_tension", DataType::Float64, false),
+                field("mean_z", DataType::Float64, true),
+                field("mean_voronoi_shape_index", DataType::Float64, true),
+                field("mean_psi6_modulus", DataType::Float64, true),
+                field("psi6_global", DataType::Float64, true),
+            ]),
+            cols,
+        )?;
+        Ok(())
+    }
+
+    fn append_histogram(&mut self, name: &str, h: &Histogram) -> Result<(), PipelineError> {
+        let edges = h.edges();
+        let cols: Vec<ArrayRef> = vec![
+            Arc::new(StringArray::from(vec![name; edges.len()])),
+            f64_col(edges.iter().map(|e| e.0)),
+            f64_col(edges.iter().map(|e| e.1)),
+            f64_col(h.density()),
+        ];
+        self.tables
+            .append_columns("histograms", histogram_schema(), cols)?;
+        Ok(())
+    }
+
+    fn write_window_histograms(&mut self) -> Result<(), PipelineError> {
+        if self.config.wants(ProbeKind::Tension) && self.stretch.total() > 0 {
+            let h = self.stretch.clone();
+            self.append_histogram("bond_stretch", &h)?;
+        }
+        if self.voronoi_s.total() > 0 {
+            let (a, b) = (self.voronoi_s.clone(), self.sides.clone());
+            self.append_histogram("voronoi_shape_index", &a)?;
+            self.append_histogram("voronoi_sides", &b)?;
+        }
+        Ok(())
+    }
+
+    fn write_bonds(&mut self) -> Result<(), PipelineError> {
+        let Some((step, _, _, beads)) = self.last.take() else {
+            return Ok(());
+        };
+        let (mut cell, mut bond, mut len, mut l0s) = (vec![], vec![], vec![], vec![]);
+        for a in 0..beads.cells() {
+            let (x, y) = beads.ring(a);
+            let m = x.len();
+            for i in 0..m {
+                let j = (i + 1) % m;
+                cell.push(a as i32);
+                bond.push(i as i32);
+                len.push((x[j] - x[i]).hypot(y[j] - y[i]));
+                l0s.push(self.info.l0[a]);
+            }
+        }
+        let cols: Vec<ArrayRef> = vec![
+            i64_col(cell.iter().map(|_| step)),
+            i32_col(cell.iter().copied()),
+            i32_col(bond.iter().copied()),
+            f64_col(len.iter().copied()),
+            f64_col(len.iter().zip(&l0s).map(|(l, l0)| l - l0)),
+            f64_col(len.iter().zip(&l0s).map(|(l, l0)| (l - l0).abs())),
+        ];
+        self.tables.append_columns(
+            "bonds",
+            output::schema(vec![
+                field("step", DataType::Int64, false),
+                field("cell", DataType::Int32, false),
+                field("bond", DataType::Int32, false),
+                field("length", DataType::Float64, false),
+                field("stretch", DataType::Float64, false),
+                field("tension", DataType::Float64, false),
+            ]),
+            cols,
+        )?;
+        Ok(())
+    }
+
+    #[allow(clippy::too_many_lines)]
+    fn write_dynamics(&mut self, summary: &mut Summary) -> Result<(), PipelineError> {
+        let spacing = self.steps[1] - self.steps[0];
+        if let Some(w) = self.steps.windows(2).find(|w| w[1] - w[0] != spacing) {
+            return Err(PipelineError::Samples(format!(
+                "cell samples are not equally spaced ({} to {} after a spacing of {spacing})",
+                w[0], w[1]
+            )));
+        }
+        let (dt, d0) = (self.info.dt, self.info.d0);
+        let dt_frame = spacing as f64 * dt;
+        let track = &self.centres;
+        let single = msd::from_reference(track, 0);
+        let averaged = msd::time_averaged(track, 0);
+        let dt_star = msd::alpha2_peak(&single).map(|k| k as i64 * spacing);
+        summary.dt_star = dt_star;
+        if self.config.wants(ProbeKind::Msd) {
+            let cols: Vec<ArrayRef> = vec![
+                i64_col(averaged.iter().map(|s| s.lag as i64 * spacing)),
+                f64_col(averaged.iter().map(|s| s.lag as f64 * dt_frame)),
+                f64_col(single.iter().map(|s| s.msd)),
+                f64_col(single.iter().map(|s| s.alpha2)),
+                f64_col(averaged.iter().map(|s| s.msd)),
+                f64_col(averaged.iter().map(|s| s.alpha2)),
+                i64_col(averaged.iter().map(|s| s.samples as i64)),
+            ];
+            self.tables.append_columns(
+                "msd",
+                output::schema(vec![
+                    field("lag_steps", DataType::Int64, false),
+                    field("lag_time", DataType::Float64, false),
+                    field("msd_t0", DataType::Float64, false),
+                    field("alpha2_t0", DataType::Float64, false),
+                    field("msd", DataType::Float64, false),
+                    field("alpha2", DataType::Float64, false),
+                    field("samples", DataType::Int64, false),
+                ]),
+                cols,
+            )?;
+        }
+        // Fit window: the paper's 5e6 - 1e7 steps when the lags reach that far, else the last
+        // half of the lags.
+        let max_lag = averaged.last().map_or(0.0, |s| s.lag as f64 * dt_frame);
+        let paper = (5e6 * dt, 1e7 * dt);
+        let window = if max_lag >= paper.1 {
+            paper
+        } else {
+            (0.5 * max_lag, max_lag)
+        };
+        let d_a = msd::per_cell_diffusivity(track, dt_frame, window, d0);
+        if self.config.wants(ProbeKind::Diffusivity) {
+            let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
+            let beta = msd::msd_exponent(&averaged, dt_frame, window);
+            let threshold = self.config.fluid_threshold;
+            let phase = d_eff.map(|d| if d > threshold { "fluid" } else { "solid" });
+            summary.d_eff = d_eff;
+            summary.beta = beta;
+            summary.phase = phase;
+            let cols: Vec<ArrayRef> = vec![
+                i64_col([self.steps[0]]),
+                f64_col([window.0]),
+                f64_col([window.1]),
+                f64_col([d0]),
+                opt_col([d_eff]),
+                opt_col([beta]),
+                Arc::new(StringArray::from(vec![phase])),
+                f64_col([threshold]),
+                Arc::new(Int64Array::from(vec![dt_star])),
+            ];
+            self.tables.append_columns(
+                "diffusivity",
+                output::schema(vec![
+                    field("t0_step", DataType::Int64, false),
+                    field("window_from_time", DataType::Float64, false),
+                    field("window_to_time", DataType::Float64, false),
+                    field("d0", DataType::Float64, false),
+                    field("d_eff", DataType::Float64, true),
+                    field("beta", DataType::Float64, true),
+                    field("phase", DataType::Utf8, true),
+                    field("fluid_threshold", DataType::Float64, false),
+                    field("dt_star_steps", DataType::Int64, true),
+                ]),
+                cols,
+            )?;
+            let cols: Vec<ArrayRef> =
+                vec![i32_col(0..d_a.len() as i32), f64_col(d_a.iter().copied())];
+            self.tables.append_columns(
+                "cell_diffusivity",
+                output::schema(vec![
+                    field("cell", DataType::Int32, false),
+                    field("d_a", DataType::Float64, false),
+                ]),
+                cols,
+            )?;
+            let finite: Vec<f64> = d_a.iter().copied().filter(|v| v.is_finite()).collect();
+            let hi = finite.iter().copied().fold(0.0f64, f64::max).max(1e-12) * 1.0001;
+            let mut h = Histogram::new(0.0, hi, 40);
+            finite.iter().for_each(|&v| h.add(v));
+            self.append_histogram("d_a", &h)?;
+        }
+        if self.config.wants(ProbeKind::Displacements) {
+            let lag_steps = self.config.displacement_lag.or(dt_star);
+            if let Some(lag_steps) = lag_steps.filter(|l| *l > 0 && l % spacing == 0) {
+                let k = (lag_steps / spacing) as usize;
+                let finite: Vec<f64> = d_a.iter().copied().filter(|v| v.is_finite()).collect();
+                // Mean per-cell diffusivity in physical units (D_a is in units of D0).
+                let d_bar = d0 * finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+                self.write_displacements(k, spacing, d_bar)?;
+            }
+        }
+        if self.config.wants(ProbeKind::Shape) {
+            self.write_shape(summary)?;
+        }
+        if self.config.wants(ProbeKind::Mobility) {
+            self.write_mobility()?;
+        }
+        Ok(())
+    }
+
+    fn write_displacements(
+        &mut self,
+        k: usize,
+        spacing: i64,
+        d_bar: f64,
+    ) -> Result<(), PipelineError> {
+        let track = &self.centres;
+        if k >= track.len() {
+            return Ok(());
+        }
+        let mut dx = Vec::new();
+        for o in 0..track.len() - k {
+            for (a, b) in track[o].iter().zip(&track[o + k]) {
+                dx.push(b.0 - a.0);
+                dx.push(b.1 - a.1);
+            }
+        }
+        let lag_time = k as f64 * spacing as f64 * self.info.dt;
+        let sigma = (dx.iter().map(|v| v * v).sum::<f64>() / dx.len() as f64).sqrt();
+        let scale = (2.0 * d_bar * lag_time).sqrt();
+        let r = dx.iter().fold(0.0f64, |m, v| m.max(v.abs())).max(1e-12) * 1.0001;
+        let mut kinds: Vec<(&str, f64)> = vec![("raw", 1.0)];
+        if scale > 0.0 && scale.is_finite() {
+            kinds.push(("scaled", 1.0 / scale));
+        }
+        let mut fit_rows = Vec::new();
+        for (kind, factor) in kinds {
+            let mut h = Histogram::new(-r * factor, r * factor, 101);
+            dx.iter().for_each(|v| h.add(v * factor));
+            let s = sigma * factor;
+            let tail = exponential_tail(&h, s, 10);
+            let edges = h.edges();
+            let centre = |e: &(f64, f64)| 0.5 * (e.0 + e.1);
+            let gauss =
+                |x: f64| (-x * x / (2.0 * s * s)).exp() / (s * std::f64::consts::TAU.sqrt());
+            let cols: Vec<ArrayRef> = vec![
+                i64_col(edges.iter().map(|_| k as i64 * spacing)),
+                Arc::new(StringArray::from(vec![kind; edges.len()])),
+                f64_col(edges.iter().map(|e| e.0)),
+                f64_col(edges.iter().map(|e| e.1)),
+                f64_col(h.density()),
+                f64_col(edges.iter().map(|e| gauss(centre(e)))),
+                opt_col(edges.iter().map(|e| {
+                    let x = centre(e).abs();
+                    tail.filter(|_| x >= s).map(|(len, c)| c * (-x / len).exp())
+                })),
+            ];
+            self.tables.append_columns(
+                "displacements",
+                output::schema(vec![
+                    field("lag_steps", DataType::Int64, false),
+                    field("kind", DataType::Utf8, false),
+                    field("low", DataType::Float64, false),
+                    field("high", DataType::Float64, false),
+                    field("density", DataType::Float64, false),
+                    field("gaussian", DataType::Float64, false),
+                    field("exponential_tail", DataType::Float64, true),
+                ]),
+                cols,
+            )?;
+            fit_rows.push((kind, s, tail));
+        }
+        let cols: Vec<ArrayRef> = vec![
+            i64_col(fit_rows.iter().map(|_| k as i64 * spacing)),
+            Arc::new(StringArray::from_iter_values(fit_rows.iter().map(|r| r.0))),
+            i64_col(fit_rows.iter().map(|_| dx.len() as i64)),
+            f64_col(fit_rows.iter().map(|_| d_bar)),
+            f64_col(fit_rows.iter().map(|_| scale)),
+            f64_col(fit_rows.iter().map(|r| r.1)),
+            opt_col(fit_rows.iter().map(|r| r.2.map(|t| t.0))),
+        ];
+        self.tables.append_columns(
+            "displacement_fit",
+            output::schema(vec![
+                field("lag_steps", DataType::Int64, false),
+                field("kind", DataType::Utf8, false),
+                field("samples", DataType::Int64, false),
+                field("d_bar", DataType::Float64, false),
+                field("diffusion_length", DataType::Float64, false),
+                field("gaussian_sigma", DataType::Float64, false),
+                field("tail_length", DataType::Float64, true),
+            ]),
+            cols,
+        )?;
+        Ok(())
+    }
+
+    fn write_shape(&mut self, summary: &mut Summary) -> Result<(), PipelineError> {
+        let shapes: Vec<f64> = self.shapes.iter().flatten().copied().collect();
+        let normalised: Vec<f64> = self
+            .areas
+            .iter()
+            .flat_map(|f| {
+                let mean = f.iter().sum::<f64>() / f.len() as f64;
+                f.iter().map(move |a| a / mean)
+            })
+            .collect();
+        let k_gamma = fit_k_gamma(&normalised);
+        summary.k_gamma = k_gamma;
+        let n = shapes.len() as f64;
+        let s_mean = shapes.iter().sum::<f64>() / n;
+        let s_sigma = (shapes.iter().map(|v| (v - s_mean).powi(2)).sum::<f64>() / n).sqrt();
+        let cols: Vec<ArrayRef> = vec![
+            i64_col([self.steps.len() as i64]),
+            f64_col([s_mean]),
+            f64_col([s_sigma]),
+            opt_col([k_gamma]),
+        ];
+        self.tables.append_columns(
+            "shape",
+            output::schema(vec![
+                field("frames", DataType::Int64, false),
+                field("mean_shape_index", DataType::Float64, false),
+                field("sigma_shape_index", DataType::Float64, false),
+                field("k_gamma", DataType::Float64, true),
+            ]),
+            cols,
+        )?;
+        for (name, values, lo, hi) in [
+            ("shape_index", &shapes, S_RANGE.0, S_RANGE.1),
+            ("area_over_mean", &normalised, 0.0, 3.0),
+        ] {
+            let mut h = Histogram::new(lo, hi, S_RANGE.2);
+            values.iter().for_each(|&v| h.add(v));
+            self.append_histogram(name, &h)?;
+        }
+        Ok(())
+    }
+
+    fn write_mobility(&mut self) -> Result<(), PipelineError> {
+        let track = &self.centres;
+        let n = track[0].len();
+        let mut path = vec![0.0; n];
+        for w in track.windows(2) {
+            for (a, p) in path.iter_mut().enumerate() {
+                *p += (w[1][a].0 - w[0][a].0).hypot(w[1][a].1 - w[0][a].1);
+            }
+        }
+        let total: f64 = path.iter().sum();
+        let (first, last) = (&track[0], &track[track.len() - 1]);
+        let moving = total > 0.0;
+        let cols: Vec<ArrayRef> = vec![
+            i32_col(0..n as i32),
+            i64_col((0..n).map(|_| self.steps[0])),
+            i64_col((0..n).map(|_| self.steps[self.steps.len() - 1])),
+            f64_col(first.iter().map(|c| c.0)),
+            f64_col(first.iter().map(|c| c.1)),
+            f64_col(first.iter().zip(last).map(|(a, b)| b.0 - a.0)),
+            f64_col(first.iter().zip(last).map(|(a, b)| b.1 - a.1)),
+            f64_col(path.iter().copied()),
+            opt_col(path.iter().map(|p| moving.then(|| p / total))),
+        ];
+        self.tables.append_columns(
+            "mobility",
+            output::schema(vec![
+                field("cell", DataType::Int32, false),
+                field("from_step", DataType::Int64, false),
+                field("to_step", DataType::Int64, false),
+                field("x0", DataType::Float64, false),
+                field("y0", DataType::Float64, false),
+                field("dx", DataType::Float64, false),
+                field("dy", DataType::Float64, false),
+                field("path_length", DataType::Float64, false),
+                field("mobility", DataType::Float64, true),
+            ]),
+            cols,
+        )?;
+        Ok(())
+    }
+}
+
+fn t1_schema() -> SchemaRef {
+    output::schema(vec![
+        field("step", DataType::Int64, false),
+        field("gain_step", DataType::Int64, false),
+        field("lost_a", DataType::Int32, false),
+        field("lost_b", DataType::Int32, false),
+        field("gained_a", DataType::Int32, false),
+        field("gained_b", DataType::Int32, false),
+    ])
+}
