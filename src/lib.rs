@@ -34,6 +34,7 @@ pub mod neighbour;
 pub mod output;
 pub mod overlap;
 pub mod params;
+pub mod render;
 pub mod ronpath;
 pub mod scene;
 pub mod sim;

@@ -38,6 +38,35 @@ enum Command {
     Bench(BenchArgs),
     /// Analyse a run's tables: MSD, D_eff, phase, shapes, contacts, T1, Voronoi, psi6, mobility.
     Analyze(AnalyzeArgs),
+    /// Draw a frame of a run as a PNG: cells coloured by tension, shape, mobility or Z.
+    Render(RenderArgs),
+}
+
+#[derive(Args)]
+struct RenderArgs {
+    /// The run directory (finished or killed).
+    dir: PathBuf,
+    /// The frame's step (default: the last frame).
+    #[arg(long)]
+    step: Option<i64>,
+    /// What colours the cells (tension colours the bonds).
+    #[arg(long, value_enum, default_value = "shape")]
+    color: tissue_ecs::render::ColorBy,
+    /// The PNG to write (default: RUN_DIR/render/<step>-<color>.png).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Image width in pixels.
+    #[arg(long, default_value_t = 1000)]
+    size: u32,
+    /// Draw the centre trajectories from --from to the frame.
+    #[arg(long)]
+    trajectories: bool,
+    /// Draw the displacement field from --from to the frame as arrows.
+    #[arg(long)]
+    arrows: bool,
+    /// Start of the window for mobility, trajectories and arrows (default: the first sample).
+    #[arg(long)]
+    from: Option<i64>,
 }
 
 #[derive(Args)]
@@ -133,6 +162,7 @@ fn main() -> ExitCode {
         Command::Resume(a) => resume(&a),
         Command::Bench(a) => bench(&a),
         Command::Analyze(a) => analyze(&a),
+        Command::Render(a) => render(&a),
     };
     match result {
         Ok(code) => code,
@@ -493,5 +523,23 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
     };
     let s = tissue_ecs::analysis::run::analyze(&a.dir, config, a.out.clone())?;
     println!("{}: {s}", a.dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn render(a: &RenderArgs) -> Result<ExitCode> {
+    let opts = tissue_ecs::render::RenderOptions {
+        step: a.step,
+        color: a.color,
+        size: a.size,
+        trajectories: a.trajectories,
+        arrows: a.arrows,
+        from: a.from,
+    };
+    let out = a
+        .out
+        .clone()
+        .unwrap_or_else(|| tissue_ecs::render::default_output(&a.dir, a.step, a.color));
+    let step = tissue_ecs::render::render(&a.dir, &opts, &out)?;
+    println!("step {step}: {}", out.display());
     Ok(ExitCode::SUCCESS)
 }

@@ -240,3 +240,85 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
         }
     }
 }
+
+/// Every table of a directory of tables, by name, as record batches.
+fn tables_of(dir: &std::path::Path) -> Vec<(String, Vec<arrow_array::RecordBatch>)> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+        .into_iter()
+        .map(|n| {
+            let t = tissue_ecs::output::read_table(&dir.join(&n)).unwrap();
+            (n, t)
+        })
+        .collect()
+}
+
+/// The in-run analysis probe and `analyze` on the written tables feed the same samples to the
+/// same pipeline: every analysis table is identical, bit for bit.
+#[test]
+fn in_run_analysis_and_analyze_write_identical_tables() {
+    let (_dir, run, _) = run_and_analyze(
+        "Scene(seed: 7, box: Periodic(side: 9.0), cells: Random(count: 25, beads: 16, radius: 0.6),
+           params: (k_adh: 0.01, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: 2000)],
+           output: (frames: (trigger: Periodic(period: 100))),
+           analysis: (from: 0, t1_persist: 2))",
+        "0",
+    );
+    // run_and_analyze replaced RUN_DIR/analysis with analyze's; redo the in-run one elsewhere.
+    let o = Command::new(BIN)
+        .arg("analyze")
+        .arg(&run)
+        .args(["--from", "0", "--t1-persist", "2", "--out"])
+        .arg(run.join("analyze_again"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let scene = run.parent().unwrap().join("scene.ron");
+    let in_run = run.parent().unwrap().join("in_run");
+    let o = Command::new(BIN)
+        .arg("scene")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&in_run)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("analysis:") && err.contains("T1 events"),
+        "{err}"
+    );
+    let a = tables_of(&in_run.join("analysis"));
+    let b = tables_of(&run.join("analyze_again"));
+    let names: Vec<&str> = a.iter().map(|t| t.0.as_str()).collect();
+    for expected in [
+        "bonds",
+        "cell_diffusivity",
+        "cell_structure",
+        "contacts",
+        "diffusivity",
+        "displacement_fit",
+        "displacements",
+        "histograms",
+        "mobility",
+        "msd",
+        "shape",
+        "shape_histograms",
+        "t1_events",
+        "tissue",
+    ] {
+        assert!(
+            names.contains(&expected),
+            "{expected} missing from {names:?}"
+        );
+    }
+    assert_eq!(a.len(), b.len());
+    for ((na, ta), (nb, tb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert_eq!(ta, tb, "table {na} differs");
+    }
+}

@@ -1,6 +1,8 @@
 //! The command line end to end: `scene`, `check`, crash-safe output, loading a previous run,
 //! and the Parquet output read by polars and pandas.
 
+mod pyenv;
+
 use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::time::{Duration, Instant};
@@ -252,40 +254,6 @@ fn a_new_scene_starts_from_the_final_frame_of_a_previous_run() {
     assert!(err.contains("no frame at step 7"), "{err}");
 }
 
-/// The interpreter with polars, pyarrow and pandas: `TISSUE_ECS_PYTHON`, else a venv under
-/// `target/pyenv`, created (pip install -r tools/requirements.txt) when missing.
-fn python() -> PathBuf {
-    if let Ok(p) = std::env::var("TISSUE_ECS_PYTHON") {
-        return p.into();
-    }
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let venv = root.join("target").join("pyenv");
-    let py = venv.join("bin").join("python");
-    let ready = py.exists()
-        && Command::new(&py)
-            .args(["-c", "import polars, pyarrow, pandas"])
-            .status()
-            .is_ok_and(|s| s.success());
-    if !ready {
-        let ok = Command::new("python3")
-            .arg("-m")
-            .arg("venv")
-            .arg(&venv)
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok, "cannot create a venv at {}", venv.display());
-        let ok = Command::new(&py)
-            .args(["-m", "pip", "install", "-q", "-r"])
-            .arg(root.join("tools").join("requirements.txt"))
-            .status()
-            .unwrap()
-            .success();
-        assert!(ok, "pip install -r tools/requirements.txt failed");
-    }
-    py
-}
-
 #[test]
 fn output_reads_in_polars_and_pandas_with_the_documented_schema() {
     let dir = tempfile::tempdir().unwrap();
@@ -295,7 +263,7 @@ fn output_reads_in_polars_and_pandas_with_the_documented_schema() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     // Frames at 0, 200, ..., 1200; observables every 100 from 0.
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_output.py");
-    let r = Command::new(python())
+    let r = Command::new(pyenv::python())
         .arg(script)
         .arg(&out)
         .args(["7", "16", "320", "13"])

@@ -121,13 +121,27 @@ pub fn for_each_frame(
     dir: &Path,
     from: Option<i64>,
     to: Option<i64>,
+    each: impl FnMut(i64, i32, f64, &crate::tissue::Beads),
+) -> Result<usize, AnalyzeError> {
+    let parts = output::table_parts(&dir.join("frames"))?;
+    for_each_frame_in(dir, &parts, from, to, each)
+}
+
+/// [`for_each_frame`] over some of the `frames` parts only (each step's rows are in one part).
+///
+/// # Errors
+/// Unreadable parts, missing columns, or broken rings.
+pub fn for_each_frame_in(
+    dir: &Path,
+    parts: &[PathBuf],
+    from: Option<i64>,
+    to: Option<i64>,
     mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads),
 ) -> Result<usize, AnalyzeError> {
     let fail = |message: String| AnalyzeError::Run {
         dir: dir.to_path_buf(),
         message,
     };
-    let parts = output::table_parts(&dir.join("frames"))?;
     let mut count = 0;
     let mut current: Option<(i64, i32, f64)> = None;
     let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
@@ -159,7 +173,7 @@ pub fn for_each_frame(
             Ok(())
         };
     for part in parts {
-        for b in output::read_part(&part)? {
+        for b in output::read_part(part)? {
             let s = column::<Int64Array>(&b, "step").map_err(fail)?;
             let g = column::<Int32Array>(&b, "stage").map_err(fail)?;
             let t = column::<Float64Array>(&b, "time").map_err(fail)?;

@@ -1,0 +1,436 @@
+//! `tissue-ecs render`: a PNG of one frame of a run, cells drawn as polygons coloured by a
+//! per-cell or per-bond quantity, with a colour bar, and optionally the centre trajectories or
+//! the displacement field as arrows.
+//!
+//! Cells are drawn wrapped into the box by their centre, with the periodic copies of any cell
+//! that crosses an edge, so the picture is the box as the periodic tissue fills it. Text (the
+//! colour bar's labels) uses the public-domain 8x8 bitmap font of [`font8x8`]: no system fonts.
+
+use std::path::{Path, PathBuf};
+
+use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
+
+use crate::analysis::contacts::{contact_pairs, coordination_from_pairs};
+use crate::analysis::run::{AnalyzeError, for_each_cells_sample, for_each_frame_in, run_info};
+use crate::output;
+use crate::tissue::Beads;
+
+/// What colours the cells.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ColorBy {
+    /// Per bond: `|l - l0|`, the bonds drawn in colour over grey cells.
+    Tension,
+    /// Per cell: shape index `P / sqrt(A)`.
+    Shape,
+    /// Per cell: path length of the centre from `from` to the frame, over the sum over cells.
+    Mobility,
+    /// Per cell: coordination number.
+    Z,
+    /// Plain cells.
+    None,
+}
+
+/// What to draw.
+#[derive(Clone, Debug)]
+pub struct RenderOptions {
+    /// The frame (`None`: the last).
+    pub step: Option<i64>,
+    /// The colouring.
+    pub color: ColorBy,
+    /// Image width in pixels (the height follows, with the colour bar).
+    pub size: u32,
+    /// Draw each centre's trajectory from `from` to the frame.
+    pub trajectories: bool,
+    /// Draw each centre's displacement from `from` to the frame as an arrow.
+    pub arrows: bool,
+    /// Start of the window of mobility, trajectories and arrows (`None`: the first sample).
+    pub from: Option<i64>,
+}
+
+/// The viridis colour map at `t` in `[0, 1]` (piecewise linear through nine control points).
+#[must_use]
+pub fn viridis(t: f64) -> [u8; 3] {
+    const C: [[f64; 3]; 9] = [
+        [68.0, 1.0, 84.0],
+        [71.0, 44.0, 122.0],
+        [59.0, 81.0, 139.0],
+        [44.0, 113.0, 142.0],
+        [33.0, 144.0, 141.0],
+        [39.0, 173.0, 129.0],
+        [92.0, 200.0, 99.0],
+        [170.0, 220.0, 50.0],
+        [253.0, 231.0, 37.0],
+    ];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let x = t * 8.0;
+    let k = (x as usize).min(7);
+    let f = x - k as f64;
+    let mut out = [0u8; 3];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = (C[k][i] + f * (C[k + 1][i] - C[k][i])).round() as u8;
+    }
+    out
+}
+
+fn paint(rgb: [u8; 3], alpha: u8) -> Paint<'static> {
+    let mut p = Paint::default();
+    p.set_color_rgba8(rgb[0], rgb[1], rgb[2], alpha);
+    p.anti_alias = true;
+    p
+}
+
+/// Draws `text` with the 8x8 font, each font pixel `scale` image pixels, top-left at (x, y).
+fn draw_text(pix: &mut Pixmap, text: &str, x: f32, y: f32, scale: f32) {
+    let black = paint([0, 0, 0], 255);
+    for (k, ch) in text.chars().enumerate() {
+        let glyph = font8x8::legacy::BASIC_LEGACY
+            .get(ch as usize)
+            .copied()
+            .unwrap_or([0; 8]);
+        for (row, bits) in glyph.iter().enumerate() {
+            for col in 0..8 {
+                if bits >> col & 1 == 1
+                    && let Some(r) = Rect::from_xywh(
+                        x + (k as f32 * 8.0 + col as f32) * scale,
+                        y + row as f32 * scale,
+                        scale,
+                        scale,
+                    )
+                {
+                    pix.fill_rect(r, &black, Transform::identity(), None);
+                }
+            }
+        }
+    }
+}
+
+fn label(v: f64) -> String {
+    if v != 0.0 && !(1e-2..1e4).contains(&v.abs()) {
+        format!("{v:.2e}")
+    } else {
+        format!("{v:.3}")
+    }
+}
+
+/// Reads the frame at `step` (or the last) of a run: (step, beads).
+fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, Beads), AnalyzeError> {
+    let parts = output::table_parts(&dir.join("frames"))?;
+    for part in parts.iter().rev() {
+        let mut found: Option<(i64, Beads)> = None;
+        for_each_frame_in(dir, std::slice::from_ref(part), step, step, |s, _, _, b| {
+            found = Some((s, b.clone()));
+        })?;
+        if found.is_some() {
+            return Ok(found.unwrap_or_default());
+        }
+    }
+    Err(AnalyzeError::Run {
+        dir: dir.to_path_buf(),
+        message: match step {
+            Some(s) => format!("no frame at step {s} in frames/"),
+            None => "no frames in frames/".into(),
+        },
+    })
+}
+
+/// Renders a frame of the run in `dir` into the PNG `out`; returns the step drawn.
+///
+/// # Errors
+/// Missing run files, no such frame, or a failed write.
+pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, AnalyzeError> {
+    let fail = |message: String| AnalyzeError::Run {
+        dir: dir.to_path_buf(),
+        message,
+    };
+    let (info, _) = run_info(dir)?;
+    let (step, beads) = read_frame(dir, opts.step)?;
+    let n = beads.cells();
+    if n != info.l0.len() {
+        return Err(fail(format!(
+            "frame at step {step} has {n} cells, the run {}",
+            info.l0.len()
+        )));
+    }
+    let side = info.side;
+    // Centre samples over the window, for mobility, trajectories and arrows.
+    let needs_track = opts.trajectories || opts.arrows || opts.color == ColorBy::Mobility;
+    let mut track: Vec<Vec<(f64, f64)>> = Vec::new();
+    if needs_track {
+        for_each_cells_sample(dir, opts.from, Some(step), |_, c, _, _| {
+            track.push(c);
+            Ok(())
+        })?;
+        if track.len() < 2 {
+            return Err(fail(format!(
+                "trajectories, arrows and mobility need at least two cell samples up to step \
+                 {step} (found {})",
+                track.len()
+            )));
+        }
+    }
+    // Per-cell or per-bond values.
+    let per_cell: Option<(Vec<f64>, &str)> = match opts.color {
+        ColorBy::Shape => Some((
+            (0..n)
+                .map(|a| {
+                    let (x, y) = beads.ring(a);
+                    crate::geometry::shape_index(x, y)
+                })
+                .collect(),
+            "shape index",
+        )),
+        ColorBy::Z => Some((
+            coordination_from_pairs(&contact_pairs(&beads, side, info.rc_adh), n)
+                .iter()
+                .map(|&z| f64::from(z))
+                .collect(),
+            "Z",
+        )),
+        ColorBy::Mobility => {
+            let mut path = vec![0.0; n];
+            for w in track.windows(2) {
+                for (a, p) in path.iter_mut().enumerate() {
+                    *p += (w[1][a].0 - w[0][a].0).hypot(w[1][a].1 - w[0][a].1);
+                }
+            }
+            let total: f64 = path.iter().sum::<f64>().max(1e-300);
+            Some((path.iter().map(|p| p / total).collect(), "mobility"))
+        }
+        ColorBy::Tension | ColorBy::None => None,
+    };
+    let bond_tension: Option<Vec<f64>> = (opts.color == ColorBy::Tension).then(|| {
+        (0..n)
+            .flat_map(|a| {
+                let (x, y) = beads.ring(a);
+                let m = x.len();
+                let l0 = info.l0[a];
+                (0..m).map(move |i| {
+                    let j = (i + 1) % m;
+                    ((x[j] - x[i]).hypot(y[j] - y[i]) - l0).abs()
+                })
+            })
+            .collect()
+    });
+    let values: Option<&[f64]> = per_cell
+        .as_ref()
+        .map(|v| v.0.as_slice())
+        .or(bond_tension.as_deref());
+    let range = values.map(|v| {
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lo, if hi > lo { hi } else { lo + 1.0 })
+    });
+    let unit = |v: f64| range.map_or(0.0, |(lo, hi)| (v - lo) / (hi - lo));
+
+    let size = opts.size.max(200);
+    let bar_h = if range.is_some() { 90 } else { 0 };
+    let mut pix = Pixmap::new(size, size + bar_h)
+        .ok_or_else(|| fail(format!("cannot make a {size} x {size} image")))?;
+    pix.fill(Color::WHITE);
+    let scale = f64::from(size) / side;
+    // Box coordinates to pixels, y up.
+    let to_px = |x: f64, y: f64| ((x * scale) as f32, (f64::from(size) - y * scale) as f32);
+    let clip = {
+        let mut m = tiny_skia::Mask::new(pix.width(), pix.height())
+            .ok_or_else(|| fail("cannot make a mask".into()))?;
+        if let Some(r) = Rect::from_xywh(0.0, 0.0, size as f32, size as f32) {
+            m.fill_path(
+                &PathBuilder::from_rect(r),
+                FillRule::Winding,
+                false,
+                Transform::identity(),
+            );
+        }
+        m
+    };
+    let outline = paint([40, 40, 40], 255);
+    let thin = Stroke {
+        width: (0.02 * scale).clamp(0.6, 2.0) as f32,
+        ..Stroke::default()
+    };
+    let thick = Stroke {
+        width: (0.05 * scale).clamp(1.0, 4.0) as f32,
+        ..Stroke::default()
+    };
+    let mut bond = 0usize;
+    for a in 0..n {
+        let (x, y) = beads.ring(a);
+        let (cx, cy) = crate::geometry::centre(x, y);
+        let (ox, oy) = (cx.rem_euclid(side) - cx, cy.rem_euclid(side) - cy);
+        let (rx, ry) = x.iter().zip(y).fold((0.0f64, 0.0f64), |m, (px, py)| {
+            (m.0.max((px - cx).abs()), m.1.max((py - cy).abs()))
+        });
+        let fill = match per_cell.as_ref() {
+            Some((v, _)) => paint(viridis(unit(v[a])), 255),
+            None => paint([205, 205, 205], 255),
+        };
+        for sx in [-1.0, 0.0, 1.0] {
+            for sy in [-1.0, 0.0, 1.0] {
+                let (dx, dy) = (ox + sx * side, oy + sy * side);
+                let (wx, wy) = (cx + dx, cy + dy);
+                if wx + rx < 0.0 || wx - rx > side || wy + ry < 0.0 || wy - ry > side {
+                    continue;
+                }
+                let mut pb = PathBuilder::new();
+                for (k, (px, py)) in x.iter().zip(y).enumerate() {
+                    let (u, v) = to_px(px + dx, py + dy);
+                    if k == 0 {
+                        pb.move_to(u, v);
+                    } else {
+                        pb.line_to(u, v);
+                    }
+                }
+                pb.close();
+                let Some(path) = pb.finish() else { continue };
+                pix.fill_path(
+                    &path,
+                    &fill,
+                    FillRule::EvenOdd,
+                    Transform::identity(),
+                    Some(&clip),
+                );
+                match bond_tension.as_ref() {
+                    Some(t) => {
+                        let m = x.len();
+                        for i in 0..m {
+                            let j = (i + 1) % m;
+                            let mut pb = PathBuilder::new();
+                            let (u0, v0) = to_px(x[i] + dx, y[i] + dy);
+                            let (u1, v1) = to_px(x[j] + dx, y[j] + dy);
+                            pb.move_to(u0, v0);
+                            pb.line_to(u1, v1);
+                            if let Some(seg) = pb.finish() {
+                                let p = paint(viridis(unit(t[bond + i])), 255);
+                                pix.stroke_path(
+                                    &seg,
+                                    &p,
+                                    &thick,
+                                    Transform::identity(),
+                                    Some(&clip),
+                                );
+                            }
+                        }
+                    }
+                    None => {
+                        pix.stroke_path(&path, &outline, &thin, Transform::identity(), Some(&clip));
+                    }
+                }
+            }
+        }
+        bond += x.len();
+    }
+    if needs_track && (opts.trajectories || opts.arrows) {
+        let red = paint([200, 30, 30], 255);
+        let last = track.len() - 1;
+        for a in 0..n {
+            // Shift so that the centre at the frame is inside the box.
+            let (ex, ey) = track[last][a];
+            let (dx, dy) = (ex.rem_euclid(side) - ex, ey.rem_euclid(side) - ey);
+            if opts.trajectories {
+                let mut pb = PathBuilder::new();
+                for (k, f) in track.iter().enumerate() {
+                    let (u, v) = to_px(f[a].0 + dx, f[a].1 + dy);
+                    if k == 0 {
+                        pb.move_to(u, v);
+                    } else {
+                        pb.line_to(u, v);
+                    }
+                }
+                if let Some(p) = pb.finish() {
+                    pix.stroke_path(&p, &red, &thin, Transform::identity(), Some(&clip));
+                }
+            }
+            if opts.arrows {
+                let (sx, sy) = track[0][a];
+                let (u0, v0) = to_px(sx + dx, sy + dy);
+                let (u1, v1) = to_px(ex + dx, ey + dy);
+                let (ddx, ddy) = (u1 - u0, v1 - v0);
+                let len = ddx.hypot(ddy);
+                if len < 0.5 {
+                    continue;
+                }
+                let head = (0.3 * len).min(0.25 * scale as f32).max(2.0);
+                let (ux, uy) = (ddx / len, ddy / len);
+                let mut pb = PathBuilder::new();
+                pb.move_to(u0, v0);
+                pb.line_to(u1, v1);
+                pb.move_to(u1 - head * (ux - 0.5 * uy), v1 - head * (uy + 0.5 * ux));
+                pb.line_to(u1, v1);
+                pb.line_to(u1 - head * (ux + 0.5 * uy), v1 - head * (uy - 0.5 * ux));
+                if let Some(p) = pb.finish() {
+                    pix.stroke_path(&p, &red, &thick, Transform::identity(), Some(&clip));
+                }
+            }
+        }
+    }
+    if let Some((lo, hi)) = range {
+        let name = per_cell.as_ref().map_or("bond tension |l - l0|", |v| v.1);
+        let (x0, y0) = (40.0f32, size as f32 + 12.0);
+        let w = size as f32 - 80.0;
+        let steps = 256;
+        for k in 0..steps {
+            let t = k as f64 / f64::from(steps - 1);
+            if let Some(r) = Rect::from_xywh(
+                x0 + w * k as f32 / steps as f32,
+                y0,
+                w / steps as f32 + 1.0,
+                24.0,
+            ) {
+                pix.fill_rect(r, &paint(viridis(t), 255), Transform::identity(), None);
+            }
+        }
+        draw_text(&mut pix, &label(lo), x0, y0 + 32.0, 2.0);
+        let hl = label(hi);
+        draw_text(
+            &mut pix,
+            &hl,
+            x0 + w - 16.0 * hl.len() as f32,
+            y0 + 32.0,
+            2.0,
+        );
+        let title = format!("{name}, step {step}");
+        let ts = (w / (8.0 * title.len() as f32)).clamp(1.0, 2.0);
+        draw_text(
+            &mut pix,
+            &title,
+            x0 + 0.5 * w - 4.0 * ts * title.len() as f32,
+            y0 + 56.0,
+            ts,
+        );
+    }
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| fail(format!("{}: {e}", parent.display())))?;
+    }
+    pix.save_png(out)
+        .map_err(|e| fail(format!("{}: {e}", out.display())))?;
+    Ok(step)
+}
+
+/// Default image path: `RUN_DIR/render/step-S-COLOR.png`.
+#[must_use]
+pub fn default_output(dir: &Path, step: Option<i64>, color: ColorBy) -> PathBuf {
+    let name = format!("{color:?}").to_lowercase();
+    dir.join("render").join(match step {
+        Some(s) => format!("step-{s}-{name}.png"),
+        None => format!("last-{name}.png"),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn viridis_runs_from_purple_to_yellow() {
+        assert_eq!(viridis(0.0), [68, 1, 84]);
+        assert_eq!(viridis(1.0), [253, 231, 37]);
+        assert_eq!(viridis(f64::NAN), [68, 1, 84]);
+        // Monotone brightness (green channel) along the map.
+        let g: Vec<u8> = (0..=20).map(|k| viridis(f64::from(k) / 20.0)[1]).collect();
+        assert!(g.windows(2).all(|w| w[1] >= w[0]), "{g:?}");
+    }
+}
