@@ -65,8 +65,17 @@ pub fn random_circles<R: Rng>(
     radius: f64,
     gap: f64,
     jitter: f64,
+    walls: bool,
 ) -> Result<Configuration, InitError> {
     let min_d = 2.0 * radius + gap;
+    // With rigid walls every circle stays `gap` clear of them (so no bead starts frozen). The
+    // minimum-image test below is then exact: two centres near opposite walls are at least
+    // 2 (radius + gap) > min_d apart through the boundary.
+    let (lo, span) = if walls {
+        (radius + gap, side - 2.0 * (radius + gap))
+    } else {
+        (0.0, side)
+    };
     let bins = ((side / min_d).floor() as usize).max(1);
     let width = side / bins as f64;
     let mut grid: Vec<Vec<usize>> = vec![Vec::new(); bins * bins];
@@ -85,8 +94,8 @@ pub fn random_circles<R: Rng>(
             });
         }
         attempts += 1;
-        let cx = rng.random::<f64>() * side;
-        let cy = rng.random::<f64>() * side;
+        let cx = lo + rng.random::<f64>() * span;
+        let cy = lo + rng.random::<f64>() * span;
         let (bx, by) = (bin(cx) as isize, bin(cy) as isize);
         let n = bins as isize;
         let mut ok = true;

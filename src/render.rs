@@ -184,10 +184,17 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             "shape index",
         )),
         ColorBy::Z => Some((
-            coordination_from_pairs(&contact_pairs(&beads, side, info.rc_adh), n)
-                .iter()
-                .map(|&z| f64::from(z))
-                .collect(),
+            coordination_from_pairs(
+                &contact_pairs(
+                    &beads,
+                    crate::tissue::search_side(side, info.rigid, info.rc_adh),
+                    info.rc_adh,
+                ),
+                n,
+            )
+            .iter()
+            .map(|&z| f64::from(z))
+            .collect(),
             "Z",
         )),
         ColorBy::Mobility => {
@@ -260,7 +267,17 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
     for a in 0..n {
         let (x, y) = beads.ring(a);
         let (cx, cy) = crate::geometry::centre(x, y);
-        let (ox, oy) = (cx.rem_euclid(side) - cx, cy.rem_euclid(side) - cy);
+        // Periodic: wrap by the centre and draw the copies across edges; walls: as is.
+        let (ox, oy) = if info.rigid {
+            (0.0, 0.0)
+        } else {
+            (cx.rem_euclid(side) - cx, cy.rem_euclid(side) - cy)
+        };
+        let copies: &[f64] = if info.rigid {
+            &[0.0]
+        } else {
+            &[-1.0, 0.0, 1.0]
+        };
         let (rx, ry) = x.iter().zip(y).fold((0.0f64, 0.0f64), |m, (px, py)| {
             (m.0.max((px - cx).abs()), m.1.max((py - cy).abs()))
         });
@@ -268,8 +285,8 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             Some((v, _)) => paint(viridis(unit(v[a])), 255),
             None => paint([205, 205, 205], 255),
         };
-        for sx in [-1.0, 0.0, 1.0] {
-            for sy in [-1.0, 0.0, 1.0] {
+        for &sx in copies {
+            for &sy in copies {
                 let (dx, dy) = (ox + sx * side, oy + sy * side);
                 let (wx, wy) = (cx + dx, cy + dy);
                 if wx + rx < 0.0 || wx - rx > side || wy + ry < 0.0 || wy - ry > side {
@@ -329,7 +346,11 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
         for a in 0..n {
             // Shift so that the centre at the frame is inside the box.
             let (ex, ey) = track[last][a];
-            let (dx, dy) = (ex.rem_euclid(side) - ex, ey.rem_euclid(side) - ey);
+            let (dx, dy) = if info.rigid {
+                (0.0, 0.0)
+            } else {
+                (ex.rem_euclid(side) - ex, ey.rem_euclid(side) - ey)
+            };
             if opts.trajectories {
                 let mut pb = PathBuilder::new();
                 for (k, f) in track.iter().enumerate() {

@@ -38,15 +38,29 @@ pub struct Scene {
     /// Neighbour-list settings.
     #[serde(default)]
     pub neighbour: NeighbourSpec,
-    /// Reference frame of the integration.
+    /// Reference frame of the integration (default: `CentreOfMass` in a periodic box, `Lab`
+    /// with rigid walls); see [`Scene::frame`].
     #[serde(default)]
-    pub frame: Frame,
+    pub frame: Option<Frame>,
     /// Blow-up detection.
     #[serde(default)]
     pub safety: SafetySpec,
     /// In-run analysis probes (`docs/output.md`, analysis tables); none by default.
     #[serde(default)]
     pub analysis: Option<crate::analysis::pipeline::AnalysisConfig>,
+}
+
+impl Scene {
+    /// The reference frame in effect: as given, else `CentreOfMass` in a periodic box and `Lab`
+    /// with rigid walls (the centre-of-mass shift would move beads frozen at a wall).
+    #[must_use]
+    pub fn frame(&self) -> Frame {
+        self.frame.unwrap_or(if self.domain.is_rigid() {
+            Frame::Lab
+        } else {
+            Frame::CentreOfMass
+        })
+    }
 }
 
 /// The simulation box.
@@ -58,6 +72,12 @@ pub enum Domain {
         /// Box side `L` (length).
         side: f64,
     },
+    /// Square box with rigid walls at 0 and `side` on both axes: a bead closer than rc_rep to
+    /// a wall is not moved in that step.
+    Rigid {
+        /// Box side `L` (length).
+        side: f64,
+    },
 }
 
 impl Domain {
@@ -65,8 +85,14 @@ impl Domain {
     #[must_use]
     pub fn side(&self) -> f64 {
         match self {
-            Self::Periodic { side } => *side,
+            Self::Periodic { side } | Self::Rigid { side } => *side,
         }
+    }
+
+    /// Whether the box has rigid walls.
+    #[must_use]
+    pub fn is_rigid(&self) -> bool {
+        matches!(self, Self::Rigid { .. })
     }
 }
 
@@ -682,6 +708,13 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             p.rc_adh, p.rc_rep
         ),
     );
+    need(
+        !(scene.domain.is_rigid() && scene.frame == Some(Frame::CentreOfMass)),
+        "frame",
+        "CentreOfMass shifts every bead each step, including the beads a rigid wall holds \
+         still; use Lab (the default with Rigid walls)"
+            .into(),
+    );
     if let Some(a) = &scene.analysis {
         need(
             a.t1_persist >= 1,
@@ -754,8 +787,14 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             );
             if side.is_finite() && side > 0.0 && radius.is_finite() && *radius > 0.0 {
                 let disk = radius + 0.5 * gap_v.max(0.0);
+                // With walls the disks (radius + gap/2) must lie in a box of side L - gap.
+                let free = if scene.domain.is_rigid() {
+                    side - gap_v.max(0.0)
+                } else {
+                    side
+                };
                 let coverage =
-                    f64::from(*count) * std::f64::consts::PI * disk * disk / (side * side);
+                    f64::from(*count) * std::f64::consts::PI * disk * disk / (free * free);
                 need(
                     coverage <= RSA_JAMMING_COVERAGE,
                     "cells.count",

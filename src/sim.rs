@@ -146,9 +146,59 @@ pub fn maintain_neighbour_list(
             &beads.x,
             &beads.y,
             &beads.cell,
-            sbox.side,
+            sbox.search_side(law.0.rc_adh + ws.skin),
             law.0.rc_adh + ws.skin,
         );
+    }
+}
+
+/// Rigid walls, part 1 (MODEL.md 3): a bead closer than rc_rep to a wall is not moved in this
+/// step, so its force is zeroed before the Euler step (the frame is `Lab` with walls, so a zero
+/// force is a zero move).
+pub fn freeze_wall_beads(
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    law: Res<InterCell>,
+    mut ws: ResMut<Workspace>,
+) {
+    if !sbox.rigid {
+        return;
+    }
+    let (side, rc) = (sbox.side, law.0.rc_rep);
+    let ws = &mut *ws;
+    for (i, (x, y)) in beads.x.iter().zip(&beads.y).enumerate() {
+        if x.min(side - x).min(y.min(side - y)) < rc {
+            ws.fx[i] = 0.0;
+            ws.fy[i] = 0.0;
+        }
+    }
+}
+
+/// Rigid walls, part 2: a bead that left the box (a step longer than rc_rep towards a wall)
+/// stops the run with the step, cell and bead.
+pub fn check_walls(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    mut health: ResMut<Health>,
+) {
+    if !sbox.rigid {
+        return;
+    }
+    let side = sbox.side;
+    if let Some(i) = beads
+        .x
+        .iter()
+        .zip(&beads.y)
+        .position(|(x, y)| !(0.0..=side).contains(x) || !(0.0..=side).contains(y))
+    {
+        health.raise(Fault::Escaped {
+            step: clock.step,
+            bead: i,
+            cell: beads.cell[i],
+            x: beads.x[i],
+            y: beads.y[i],
+        });
     }
 }
 
@@ -596,7 +646,7 @@ pub fn check_overlap(
     margin: Res<OverlapMargin>,
     mut health: ResMut<Health>,
 ) {
-    if let Some(o) = crate::overlap::first_overlap(&beads, sbox.side, margin.0) {
+    if let Some(o) = crate::overlap::first_overlap(&beads, sbox.search_side(margin.0), margin.0) {
         health.raise(Fault::Overlap {
             step: clock.step,
             bead: o.bead,
@@ -905,6 +955,7 @@ impl Simulation {
                 *radius,
                 gap.unwrap_or(p.rc_rep),
                 *jitter,
+                scene.domain.is_rigid(),
             )?,
             CellsSpec::FromRun { run, step } => {
                 init::from_run(&mut place_rng, &loaded.base_dir.join(run), *step)?
@@ -947,7 +998,8 @@ impl Simulation {
         let mut sim = Self::from_configuration(conf, &p, side, scene.neighbour.skin, tables)?;
         sim.apply_overrides(loaded);
         sim.world.insert_resource(NoiseRng(noise_rng));
-        sim.world.resource_mut::<Integrator>().frame = scene.frame;
+        sim.world.resource_mut::<SimBox>().rigid = scene.domain.is_rigid();
+        sim.world.resource_mut::<Integrator>().frame = scene.frame();
         let precision = scene.output.frames.precision;
         sim.world.insert_resource(FramePrecision(precision));
         {
@@ -1037,6 +1089,7 @@ impl Simulation {
                     rc_adh: p.rc_adh,
                     rc_rep: p.rc_rep,
                     l0,
+                    rigid: scene.domain.is_rigid(),
                 };
                 let dir = out.map(|d| d.join("analysis"));
                 let analyzer = Analyzer::new(config.clone(), info, default_from(&stages), dir)
@@ -1126,7 +1179,7 @@ impl Simulation {
             ..Workspace::default()
         });
         world.insert_resource(beads);
-        world.insert_resource(SimBox { side });
+        world.insert_resource(SimBox { side, rigid: false });
         world.insert_resource(InterCell(PairLaw {
             k_rep: p.k_rep,
             rc_rep: p.rc_rep,
@@ -1193,10 +1246,11 @@ impl Simulation {
         ));
         schedule.add_systems(maintain_neighbour_list.in_set(StepSet::Bin));
         schedule.add_systems(
-            (gather_cells, compute_forces)
+            (gather_cells, compute_forces, freeze_wall_beads)
                 .chain()
                 .in_set(StepSet::Forces),
         );
+        schedule.add_systems(check_walls.in_set(StepSet::Constrain));
         schedule.add_systems(
             (euler_step, rotate_polarity, advance_clock)
                 .chain()
@@ -1540,8 +1594,9 @@ impl Simulation {
                 .map_err(|_| "the checkpoint's generator position is unreadable".to_string())?,
         );
         self.world.insert_resource(NoiseRng(rng));
-        let side = self.world.resource::<SimBox>().side;
         let radius = self.world.resource::<InterCell>().0.rc_adh;
+        let skin = self.world.resource::<Workspace>().skin;
+        let side = self.world.resource::<SimBox>().search_side(radius + skin);
         let cell_of = self.world.resource::<Beads>().cell.clone();
         let mut ws = self.world.resource_mut::<Workspace>();
         let ws = &mut *ws;
@@ -1616,6 +1671,7 @@ impl Simulation {
             "seed": scene.map(|s| s.scene.seed),
             "params": scene.map(|s| s.params),
             "box_side": self.world.resource::<SimBox>().side,
+            "box_kind": if self.world.resource::<SimBox>().rigid { "rigid" } else { "periodic" },
             "cells": beads.cells(),
             "beads": beads.len(),
             "stages": stages,

@@ -111,6 +111,28 @@ impl Beads {
 pub struct SimBox {
     /// Side `L`.
     pub side: f64,
+    /// Rigid walls at 0 and L (else periodic).
+    pub rigid: bool,
+}
+
+impl SimBox {
+    /// The side neighbour searches use for a cut-off `cutoff`: `L` when periodic; for rigid
+    /// walls a box padded by more than the cut-off, so that the minimum-image search never
+    /// pairs beads across a wall.
+    #[must_use]
+    pub fn search_side(&self, cutoff: f64) -> f64 {
+        search_side(self.side, self.rigid, cutoff)
+    }
+}
+
+/// [`SimBox::search_side`] for a box given by its side and kind.
+#[must_use]
+pub fn search_side(side: f64, rigid: bool, cutoff: f64) -> f64 {
+    if rigid {
+        side + 2.0 * cutoff + 1.0
+    } else {
+        side
+    }
 }
 
 /// The inter-cell law (Eq. 2), tissue-wide.
@@ -210,6 +232,19 @@ pub enum Fault {
         /// How far inside (distance to the other cell's boundary).
         depth: f64,
     },
+    /// A bead left a rigid box.
+    Escaped {
+        /// Step.
+        step: u64,
+        /// The bead.
+        bead: usize,
+        /// Its cell.
+        cell: u32,
+        /// Its position.
+        x: f64,
+        /// Its position.
+        y: f64,
+    },
     /// Writing output failed.
     Output(String),
 }
@@ -240,6 +275,16 @@ impl std::fmt::Display for Fault {
             } => write!(
                 f,
                 "step {step}: bead {bead} of cell {cell} is inside cell {other} ({depth:.4} from its boundary): the cells interpenetrate"
+            ),
+            Self::Escaped {
+                step,
+                bead,
+                cell,
+                x,
+                y,
+            } => write!(
+                f,
+                "step {step}: bead {bead} of cell {cell} left the rigid box at ({x:.4}, {y:.4}) (a step longer than rc_rep towards a wall)"
             ),
             Self::Output(m) => write!(f, "output failed: {m}"),
         }

@@ -23,7 +23,7 @@ use serde::{Deserialize, Serialize};
 use super::contacts::{T1Detector, contact_pairs, coordination_from_pairs};
 use super::distributions::{Histogram, exponential_tail, fit_k_gamma};
 use super::msd;
-use super::voronoi::{hexatic_order, periodic_voronoi};
+use super::voronoi::{bounded_voronoi, hexatic_order, periodic_voronoi};
 use crate::output::{self, OutputError, Tables};
 use crate::sim::{cell_geometry, tissue_observables};
 use crate::tissue::Beads;
@@ -101,6 +101,9 @@ pub struct AnalysisConfig {
     pub t1_persist: usize,
     /// Lag of the displacement distributions in steps (`None`: dt*, the alpha2 peak).
     pub displacement_lag: Option<i64>,
+    /// With rigid walls, a cell is in the bulk when none of its beads is closer than this to a
+    /// wall (`None`: rc_rep, the distance at which a wall holds a bead still).
+    pub bulk_margin: Option<f64>,
 }
 
 impl Default for AnalysisConfig {
@@ -113,6 +116,7 @@ impl Default for AnalysisConfig {
             fluid_threshold: 0.001,
             t1_persist: 3,
             displacement_lag: None,
+            bulk_margin: None,
         }
     }
 }
@@ -152,6 +156,8 @@ pub struct RunInfo {
     pub rc_rep: f64,
     /// Rest length of every cell's bonds.
     pub l0: Vec<f64>,
+    /// Rigid walls (else periodic).
+    pub rigid: bool,
 }
 
 /// What the analysis found, printed at the end.
@@ -244,6 +250,10 @@ struct FrameRow {
     voronoi_s: Option<f64>,
     psi6: Option<f64>,
     psi6_global: Option<f64>,
+    bulk_cells: i64,
+    bulk_phi: Option<f64>,
+    bulk_s: Option<f64>,
+    bulk_z: Option<f64>,
 }
 
 /// Why analysis failed.
@@ -456,7 +466,8 @@ impl Analyzer {
         let c = self.config.clone();
         let mut z: Option<Vec<u32>> = None;
         if c.wants(ProbeKind::Contacts) {
-            let pairs = contact_pairs(beads, side, self.info.rc_adh);
+            let search = crate::tissue::search_side(side, self.info.rigid, self.info.rc_adh);
+            let pairs = contact_pairs(beads, search, self.info.rc_adh);
             let zz = coordination_from_pairs(&pairs, n);
             row.mean_z = Some(zz.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64);
             z = Some(zz);
@@ -477,10 +488,15 @@ impl Analyzer {
             self.write_new_t1_events()?;
         }
         let mut vor = None;
-        if c.wants(ProbeKind::Voronoi) || c.wants(ProbeKind::Hexatic) {
+        if c.wants(ProbeKind::Voronoi) || c.wants(ProbeKind::Hexatic) || c.wants(ProbeKind::Packing)
+        {
             let centres: Vec<(f64, f64)> = geo.iter().map(|g| g.centre).collect();
-            let cells = periodic_voronoi(&centres, side, side)
-                .map_err(|e| PipelineError::Samples(format!("step {step}: Voronoi: {e}")))?;
+            let cells = if self.info.rigid {
+                bounded_voronoi(&centres, side)
+            } else {
+                periodic_voronoi(&centres, side, side)
+            }
+            .map_err(|e| PipelineError::Samples(format!("step {step}: Voronoi: {e}")))?;
             let mean_s = cells.iter().map(|v| v.shape_index()).sum::<f64>() / n as f64;
             for v in &cells {
                 self.voronoi_s.add(v.shape_index());
@@ -509,6 +525,36 @@ impl Analyzer {
                 }
                 *t /= m as f64;
             }
+        }
+        // Bulk cells: with walls, those with no bead within the margin of a wall; all otherwise.
+        let margin = c.bulk_margin.unwrap_or(self.info.rc_rep);
+        let bulk: Vec<bool> = (0..n)
+            .map(|a| {
+                !self.info.rigid || {
+                    let (x, y) = beads.ring(a);
+                    x.iter()
+                        .zip(y)
+                        .all(|(x, y)| x.min(side - x).min(y.min(side - y)) >= margin)
+                }
+            })
+            .collect();
+        let nb = bulk.iter().filter(|&&b| b).count();
+        row.bulk_cells = nb as i64;
+        if nb > 0 {
+            let over_bulk =
+                |f: &dyn Fn(usize) -> f64| (0..n).filter(|&a| bulk[a]).map(f).sum::<f64>();
+            row.bulk_s = Some(over_bulk(&|a| s[a]) / nb as f64);
+            row.bulk_z = z
+                .as_ref()
+                .map(|z| over_bulk(&|a| f64::from(z[a])) / nb as f64);
+            if c.wants(ProbeKind::Packing) {
+                row.bulk_phi = vor
+                    .as_ref()
+                    .map(|v| over_bulk(&|a| geo[a].area) / over_bulk(&|a| v[a].area));
+            }
+        }
+        if !(c.wants(ProbeKind::Voronoi) || c.wants(ProbeKind::Hexatic)) {
+            vor = None;
         }
         if c.wants(ProbeKind::Shape) {
             let h = {
@@ -554,6 +600,7 @@ impl Analyzer {
             opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].shape_index()))),
             opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.0))),
             opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.1))),
+            Arc::new(arrow_array::BooleanArray::from(bulk.clone())),
         ];
         self.tables.append_columns(
             "cell_structure",
@@ -570,6 +617,7 @@ impl Analyzer {
                 field("voronoi_shape_index", DataType::Float64, true),
                 field("psi6_re", DataType::Float64, true),
                 field("psi6_im", DataType::Float64, true),
+                field("bulk", DataType::Boolean, false),
             ]),
             cols,
         )?;
@@ -666,6 +714,10 @@ impl Analyzer {
             opt_col(r.iter().map(|r| r.voronoi_s)),
             opt_col(r.iter().map(|r| r.psi6)),
             opt_col(r.iter().map(|r| r.psi6_global)),
+            i64_col(r.iter().map(|r| r.bulk_cells)),
+            opt_col(r.iter().map(|r| r.bulk_phi)),
+            opt_col(r.iter().map(|r| r.bulk_s)),
+            opt_col(r.iter().map(|r| r.bulk_z)),
         ];
         self.tables.append_columns(
             "tissue",
@@ -682,6 +734,10 @@ impl Analyzer {
                 field("mean_voronoi_shape_index", DataType::Float64, true),
                 field("mean_psi6_modulus", DataType::Float64, true),
                 field("psi6_global", DataType::Float64, true),
+                field("bulk_cells", DataType::Int64, false),
+                field("bulk_area_fraction", DataType::Float64, true),
+                field("bulk_mean_shape_index", DataType::Float64, true),
+                field("bulk_mean_z", DataType::Float64, true),
             ]),
             cols,
         )?;

@@ -258,6 +258,7 @@ pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
         rc_adh: num("rc_adh")?,
         rc_rep: num("rc_rep")?,
         l0,
+        rigid: manifest["box_kind"] == "rigid",
     };
     Ok((info, default_from(&stages)))
 }

@@ -11,7 +11,8 @@
 
 use spade::{DelaunayTriangulation, Point2, Triangulation};
 
-/// The Voronoi cell of one centre.
+/// The Voronoi cell of one centre. With walls ([`bounded_voronoi`]) the sides along a wall
+/// count in `sides` but not among the neighbours.
 #[derive(Clone, Debug, PartialEq)]
 pub struct VoronoiCell {
     /// Number of sides (= Voronoi neighbours).
@@ -58,10 +59,6 @@ pub fn periodic_voronoi(
         .iter()
         .map(|&(x, y)| (x.rem_euclid(lx), y.rem_euclid(ly)))
         .collect();
-    let mut tri: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
-    // owner[vertex index] = the original centre it is an image of; originals first.
-    let mut owner: Vec<u32> = Vec::with_capacity(4 * n);
-    let mut originals = Vec::with_capacity(n);
     let shifts = [
         (0.0, 0.0),
         (-1.0, -1.0),
@@ -73,27 +70,96 @@ pub fn periodic_voronoi(
         (0.0, 1.0),
         (1.0, 1.0),
     ];
+    let mut points = Vec::with_capacity(4 * n);
     for (s, &(sx, sy)) in shifts.iter().enumerate() {
         for (a, &(x, y)) in wrapped.iter().enumerate() {
             let (px, py) = (x + sx * lx, y + sy * ly);
             if s > 0 && (px < -mx || px > lx + mx || py < -my || py > ly + my) {
                 continue;
             }
-            let before = tri.num_vertices();
-            let h = tri
-                .insert(Point2::new(px, py))
-                .map_err(|e| format!("centre of cell {a} at ({x}, {y}): {e:?}"))?;
-            if tri.num_vertices() == before {
-                return Err(format!(
-                    "cell {a} has its centre at the same point as cell {}",
-                    owner[h.index()]
-                ));
-            }
-            debug_assert_eq!(h.index(), owner.len());
-            owner.push(a as u32);
-            if s == 0 {
-                originals.push(h);
-            }
+            points.push((px, py, a as u32));
+        }
+    }
+    tessellate(&points, n, (lx * ly / n as f64).sqrt())
+}
+
+/// Voronoi cells of `centres` inside the box `[0, l] x [0, l]` with walls: every centre is
+/// mirrored across the four walls (and the four corners), so the cells are clipped exactly at
+/// the walls and their areas sum to `l^2`. Neighbours are other cells only (not mirror images).
+///
+/// # Errors
+/// A centre outside the box, or two centres at the same point.
+pub fn bounded_voronoi(centres: &[(f64, f64)], l: f64) -> Result<Vec<VoronoiCell>, String> {
+    let n = centres.len();
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    if let Some(a) = centres
+        .iter()
+        .position(|&(x, y)| !(0.0..=l).contains(&x) || !(0.0..=l).contains(&y))
+    {
+        return Err(format!("the centre of cell {a} is outside the box"));
+    }
+    let mut points = Vec::with_capacity(9 * n);
+    let mirror = |v: f64, k: i32| match k {
+        -1 => -v,
+        1 => 2.0 * l - v,
+        _ => v,
+    };
+    for (kx, ky) in [
+        (0, 0),
+        (-1, 0),
+        (1, 0),
+        (0, -1),
+        (0, 1),
+        (-1, -1),
+        (1, -1),
+        (-1, 1),
+        (1, 1),
+    ] {
+        for (a, &(x, y)) in centres.iter().enumerate() {
+            let owner = if (kx, ky) == (0, 0) {
+                a as u32
+            } else {
+                u32::MAX
+            };
+            points.push((mirror(x, kx), mirror(y, ky), owner));
+        }
+    }
+    tessellate(&points, n, l / (n as f64).sqrt())
+}
+
+/// Delaunay triangulation of `points` (x, y, owner; the first `n` are the originals, in order;
+/// owner `u32::MAX` marks a mirror image that is no cell's neighbour) and the Voronoi cells of
+/// the originals. `spacing` sets the tolerance of zero-length edges.
+fn tessellate(
+    points: &[(f64, f64, u32)],
+    n: usize,
+    spacing: f64,
+) -> Result<Vec<VoronoiCell>, String> {
+    let mut tri: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
+    let mut owner: Vec<u32> = Vec::with_capacity(points.len());
+    let mut originals = Vec::with_capacity(n);
+    for (k, &(px, py, a)) in points.iter().enumerate() {
+        let before = tri.num_vertices();
+        let h = tri
+            .insert(Point2::new(px, py))
+            .map_err(|e| format!("centre of cell {a} at ({px}, {py}): {e:?}"))?;
+        if tri.num_vertices() == before {
+            return Err(format!(
+                "cell {} has its centre at the same point as cell {}",
+                if a == u32::MAX {
+                    k % n.max(1)
+                } else {
+                    a as usize
+                },
+                owner[h.index()]
+            ));
+        }
+        debug_assert_eq!(h.index(), owner.len());
+        owner.push(a);
+        if k < n {
+            originals.push(h);
         }
     }
     let mut cells = Vec::with_capacity(n);
@@ -118,7 +184,7 @@ pub fn periodic_voronoi(
         // neighbour counts only if that edge has positive length (four cocircular centres, as
         // on a square lattice, give a diagonal Delaunay edge with a zero-length dual).
         let k = corners.len();
-        let eps = 1e-9 * (lx * ly / n as f64).sqrt();
+        let eps = 1e-9 * spacing;
         let (mut area, mut perimeter) = (0.0, 0.0);
         let mut neighbours = Vec::new();
         let (mut re, mut im) = (0.0, 0.0);
@@ -130,14 +196,23 @@ pub fn periodic_voronoi(
             perimeter += len;
             if len > eps {
                 let (b, theta) = across[i];
-                neighbours.push(b);
-                re += (6.0 * theta).cos();
-                im += (6.0 * theta).sin();
+                if b != u32::MAX {
+                    neighbours.push(b);
+                    re += (6.0 * theta).cos();
+                    im += (6.0 * theta).sin();
+                }
             }
         }
-        let nk = neighbours.len() as f64;
+        let nk = (neighbours.len() as f64).max(1.0);
+        let sides = (0..k)
+            .filter(|&i| {
+                let (x0, y0) = corners[(i + k - 1) % k];
+                let (x1, y1) = corners[i];
+                (x1 - x0).hypot(y1 - y0) > eps
+            })
+            .count();
         cells.push(VoronoiCell {
-            sides: neighbours.len() as u32,
+            sides: sides as u32,
             area: 0.5 * area.abs(),
             perimeter,
             neighbours,
@@ -213,6 +288,38 @@ mod tests {
             assert!((c.area - 1.0).abs() < 1e-9);
             assert!((c.perimeter - 4.0).abs() < 1e-9);
         }
+    }
+
+    /// A square lattice in a walled box: every cell is a square of side 1 (the walls clip the
+    /// outer ones exactly), areas sum to the box; a corner cell has 2 neighbours, an edge cell 3,
+    /// an inner cell 4.
+    #[test]
+    fn bounded_voronoi_clips_at_the_walls() {
+        let n = 6;
+        let centres: Vec<(f64, f64)> = (0..n * n)
+            .map(|k| ((k % n) as f64 + 0.5, (k / n) as f64 + 0.5))
+            .collect();
+        let cells = bounded_voronoi(&centres, n as f64).unwrap();
+        for (k, c) in cells.iter().enumerate() {
+            assert!((c.area - 1.0).abs() < 1e-9, "{k}: {}", c.area);
+            assert_eq!(c.sides, 4);
+            let (i, j) = (k % n, k / n);
+            let edges = usize::from(i == 0 || i == n - 1) + usize::from(j == 0 || j == n - 1);
+            assert_eq!(c.neighbours.len(), 4 - edges, "{k}");
+        }
+        // Random centres: the cells tile the box.
+        use rand::{RngExt, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+        let centres: Vec<(f64, f64)> = (0..200)
+            .map(|_| (rng.random::<f64>() * 15.0, rng.random::<f64>() * 15.0))
+            .collect();
+        let total: f64 = bounded_voronoi(&centres, 15.0)
+            .unwrap()
+            .iter()
+            .map(|c| c.area)
+            .sum();
+        assert!((total - 225.0).abs() < 1e-6, "{total}");
+        assert!(bounded_voronoi(&[(1.0, 16.0)], 15.0).is_err());
     }
 
     #[test]
