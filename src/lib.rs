@@ -38,5 +38,6 @@ pub mod render;
 pub mod ronpath;
 pub mod scene;
 pub mod sim;
+pub mod sweep;
 pub mod tissue;
 pub mod trigger;

@@ -140,9 +140,15 @@ struct SceneArgs {
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     threads: Option<usize>,
-    /// Replace a run already in the output directory.
+    /// Replace a run already in the output directory (a sweep: re-run completed runs too).
     #[arg(long)]
     overwrite: bool,
+    /// Sweep scenes: run only the run with this index (see --list-points), e.g. from a job array.
+    #[arg(long)]
+    point: Option<usize>,
+    /// Sweep scenes: list the runs (index, directory, parameters, status) and exit.
+    #[arg(long)]
+    list_points: bool,
 }
 
 #[derive(Args)]
@@ -289,6 +295,14 @@ fn stop_flag() -> Result<Arc<AtomicBool>> {
 
 fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     let scene = LoadedScene::from_file(&a.file, &a.sets)?;
+    if scene.scene.sweep.is_some() {
+        return run_sweep(a, &scene);
+    }
+    anyhow::ensure!(
+        a.point.is_none() && !a.list_points,
+        "{}: --point and --list-points are for scenes with a `sweep`",
+        a.file.display()
+    );
     for r in stability(&scene.params) {
         match r.severity {
             Severity::Ok => {}
@@ -542,4 +556,189 @@ fn render(a: &RenderArgs) -> Result<ExitCode> {
     let step = tissue_ecs::render::render(&a.dir, &opts, &out)?;
     println!("step {step}: {}", out.display());
     Ok(ExitCode::SUCCESS)
+}
+
+/// Runs (or lists) the runs of a sweep scene, several at once, with one progress bar.
+fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
+    use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+    use tissue_ecs::sweep;
+    let spec = base.scene.sweep.clone().context("not a sweep")?;
+    let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
+    let runs = sweep::runs(&spec, base.scene.seed).map_err(|m| anyhow::anyhow!("{m}"))?;
+    if a.list_points {
+        use std::io::Write;
+        let mut stdout = std::io::stdout().lock();
+        for r in &runs {
+            // A closed pipe (`| head`) ends the listing quietly.
+            let _ = writeln!(
+                stdout,
+                "{}\t{}\t{}\tseed={}\t{}",
+                r.index,
+                out.join(&r.dir).display(),
+                r.label(),
+                r.seed,
+                sweep::status(&out.join(&r.dir))
+            );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    // Every run's scene is built (and validated) before anything runs.
+    let mut scenes = Vec::with_capacity(runs.len());
+    for r in &runs {
+        scenes.push(
+            sweep::run_scene(base, &a.sets, r)
+                .with_context(|| format!("sweep run {} ({})", r.index, r.label()))?,
+        );
+    }
+    let chosen: Vec<usize> = match a.point {
+        Some(k) => {
+            anyhow::ensure!(
+                k < runs.len(),
+                "--point {k}: the sweep has {} runs (0 to {})",
+                runs.len(),
+                runs.len() - 1
+            );
+            vec![k]
+        }
+        None => (0..runs.len()).collect(),
+    };
+    let (todo, done): (Vec<usize>, Vec<usize>) = chosen
+        .into_iter()
+        .partition(|&k| a.overwrite || sweep::status(&out.join(&runs[k].dir)) != "completed");
+    if !done.is_empty() {
+        eprintln!(
+            "{}: skipping {} run(s) already completed (--overwrite re-runs them)",
+            out.display(),
+            done.len()
+        );
+    }
+    let threads = a
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    anyhow::ensure!(threads >= 1, "--threads must be at least 1");
+    let workers = threads.min(todo.len()).max(1);
+    let per_run = (threads / workers).max(1);
+    let steps_per_run: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
+    let total = steps_per_run * todo.len() as u64;
+    eprintln!(
+        "sweep {} -> {}: {} run(s) to do, {workers} at a time x {per_run} thread(s)",
+        a.file.display(),
+        out.display(),
+        todo.len()
+    );
+    let stop = stop_flag()?;
+    let progress = AtomicU64::new(0);
+    let next = AtomicUsize::new(0);
+    let bar = std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps of all runs, {msg}, ETA {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    });
+    let started = Instant::now();
+    let failures = std::sync::Mutex::new(Vec::<String>::new());
+    let finished = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(per_run).build() else {
+                    return;
+                };
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= todo.len() || stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let r = &runs[todo[k]];
+                    let dir = out.join(&r.dir);
+                    let result = pool.install(|| -> Result<String> {
+                        let mut sim = Simulation::new(&scenes[r.index], Some(&dir), true)?;
+                        sim.set_meta(RunMeta {
+                            command_line: std::env::args().collect(),
+                            threads: per_run,
+                        });
+                        sim.set_stop_flag(Arc::clone(&stop));
+                        let mut last = 0u64;
+                        let report = sim.run(&mut |p: &Progress| {
+                            progress.fetch_add(p.step - last, Ordering::Relaxed);
+                            last = p.step;
+                            if let Some(bar) = &bar {
+                                bar.set_position(progress.load(Ordering::Relaxed));
+                                bar.set_message(format!(
+                                    "{} of {} runs done",
+                                    finished.load(Ordering::Relaxed),
+                                    todo.len()
+                                ));
+                            }
+                        })?;
+                        progress
+                            .fetch_add(report.final_step.saturating_sub(last), Ordering::Relaxed);
+                        Ok(match report.status {
+                            Status::Completed => {
+                                format!("completed in {:.1} s", report.wall.as_secs_f64())
+                            }
+                            Status::Interrupted => "interrupted".into(),
+                            Status::Failed => format!(
+                                "FAILED: {}",
+                                report.fault.map_or_else(String::new, |f| f.to_string())
+                            ),
+                        })
+                    });
+                    let line = match result {
+                        Ok(s) => s,
+                        Err(e) => format!("FAILED: {e:#}"),
+                    };
+                    if line.starts_with("FAILED") {
+                        if let Ok(mut f) = failures.lock() {
+                            f.push(format!("run {} ({}): {line}", r.index, r.label()));
+                        }
+                    }
+                    let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+                    let msg = format!(
+                        "run {} ({}) {line} [{n}/{}]",
+                        r.index,
+                        r.label(),
+                        todo.len()
+                    );
+                    match &bar {
+                        Some(bar) => bar.println(msg),
+                        None => {
+                            eprintln!("{msg}; {:.0} s elapsed", started.elapsed().as_secs_f64())
+                        }
+                    }
+                }
+            });
+        }
+    });
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    let failures = failures.into_inner().unwrap_or_default();
+    if stop.load(Ordering::Relaxed) {
+        eprintln!(
+            "interrupted: the finished runs are kept; run the same command again to do the rest"
+        );
+        return Ok(ExitCode::from(130));
+    }
+    if a.point.is_none() {
+        let summary = sweep::write_summary(&out, &runs)?;
+        eprintln!(
+            "sweep done in {:.1} s: {} run(s), summary {}",
+            started.elapsed().as_secs_f64(),
+            runs.len(),
+            summary.display()
+        );
+    }
+    for f in &failures {
+        eprintln!("error: {f}");
+    }
+    Ok(if failures.is_empty() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
 }

@@ -48,6 +48,9 @@ pub struct Scene {
     /// In-run analysis probes (`docs/output.md`, analysis tables); none by default.
     #[serde(default)]
     pub analysis: Option<crate::analysis::pipeline::AnalysisConfig>,
+    /// Many runs of this scene over a grid or list of parameter values (`crate::sweep`).
+    #[serde(default)]
+    pub sweep: Option<crate::sweep::SweepSpec>,
 }
 
 impl Scene {
@@ -715,6 +718,11 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
          still; use Lab (the default with Rigid walls)"
             .into(),
     );
+    if let Some(sw) = &scene.sweep
+        && let Err(m) = crate::sweep::runs(sw, scene.seed)
+    {
+        need(false, "sweep", m);
+    }
     if let Some(a) = &scene.analysis {
         need(
             a.t1_persist >= 1,

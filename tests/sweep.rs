@@ -1,0 +1,145 @@
+//! Sweeps: a grid times repeats runs into hive-style directories with a summary table, re-runs
+//! skip completed runs, `--list-points` and `--point` serve job arrays, and polars reads the
+//! whole sweep with hive partitioning.
+
+mod pyenv;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+
+/// Two pressures x two repeats of a small rigid-box passive tissue.
+const SWEEP: &str =
+    "Scene(seed: 5, box: Rigid(side: 10.0), cells: Random(count: 16, beads: 16, radius: 0.7),
+    params: (k_adh: 0.0, f_mot: 0.0, d_r: 0.0), stages: [Passive(steps: 1500)],
+    output: (frames: (trigger: Periodic(period: 500))),
+    analysis: (from: 1000, probes: [shape, packing, contacts]),
+    sweep: (grid: [(\"params.p_tilde\", [0.1, 0.4])], repeats: 2))";
+
+fn scene(dir: &Path, out: &Path, args: &[&str]) -> Output {
+    let file = dir.join("sweep.ron");
+    std::fs::write(&file, SWEEP).unwrap();
+    Command::new(BIN)
+        .arg("scene")
+        .arg(&file)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn a_sweep_runs_every_point_and_repeat_into_hive_directories() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let o = scene(dir.path(), &out, &["--threads", "2"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("4 run(s) to do"), "{err}");
+    for p in ["p_tilde=0.1", "p_tilde=0.4"] {
+        for r in ["repeat=0", "repeat=1"] {
+            let m = std::fs::read_to_string(out.join(p).join(r).join("manifest.json")).unwrap();
+            assert!(m.contains("\"completed\""), "{p}/{r}");
+        }
+    }
+    // Repeats differ (their own seeds), the same repeat at two pressures starts alike.
+    let seed = |p: &str, r: &str| {
+        let m: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(p).join(r).join("manifest.json")).unwrap(),
+        )
+        .unwrap();
+        m["scene"]["seed"].as_u64().unwrap()
+    };
+    assert_ne!(
+        seed("p_tilde=0.1", "repeat=0"),
+        seed("p_tilde=0.1", "repeat=1")
+    );
+    assert_eq!(
+        seed("p_tilde=0.1", "repeat=1"),
+        seed("p_tilde=0.4", "repeat=1")
+    );
+    let r = Command::new(pyenv::python())
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_sweep.py"))
+        .arg(&out)
+        .args(["4", "0.1", "0.4"])
+        .output()
+        .unwrap();
+    assert!(
+        r.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&r.stdout),
+        String::from_utf8_lossy(&r.stderr)
+    );
+    // Again: nothing to do, and it says so.
+    let o = scene(dir.path(), &out, &[]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("skipping 4 run(s) already completed"), "{err}");
+    assert!(err.contains("0 run(s) to do"), "{err}");
+    // The jamming plot script works on it.
+    let png = dir.path().join("jamming.png");
+    let r = Command::new(pyenv::python())
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/plot_jamming.py"))
+        .arg(&out)
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
+    assert!(out.join("jamming.csv").exists());
+}
+
+#[test]
+fn list_points_and_point_serve_a_job_array() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let o = scene(dir.path(), &out, &["--list-points"]);
+    assert!(o.status.success());
+    let list = String::from_utf8_lossy(&o.stdout);
+    let lines: Vec<&str> = list.lines().collect();
+    assert_eq!(lines.len(), 4, "{list}");
+    assert!(lines[3].starts_with("3\t") && lines[3].contains("p_tilde=0.4 repeat=1"));
+    assert!(lines.iter().all(|l| l.ends_with("missing")));
+    let o = scene(dir.path(), &out, &["--point", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.join("p_tilde=0.4/repeat=0/manifest.json").exists());
+    assert!(!out.join("p_tilde=0.1/repeat=0").exists());
+    assert!(
+        !out.join("summary").exists(),
+        "a single point writes no summary"
+    );
+    let o = scene(dir.path(), &out, &["--list-points"]);
+    let list = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        list.lines().nth(2).unwrap().ends_with("completed"),
+        "{list}"
+    );
+    let o = scene(dir.path(), &out, &["--point", "4"]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("the sweep has 4 runs"));
+}
+
+#[test]
+fn a_sweep_over_a_missing_field_is_refused_before_anything_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let file = dir.path().join("bad.ron");
+    std::fs::write(&file, SWEEP.replace("params.p_tilde", "params.no_such")).unwrap();
+    let o = Command::new(BIN)
+        .arg("scene")
+        .arg(&file)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("no_such") && err.contains("sweep run 0"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}

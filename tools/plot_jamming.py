@@ -1,0 +1,80 @@
+"""Fig. S8 D-E from a passive jamming sweep (scenes/passive_jamming.ron): for every pressure,
+the bulk area fraction phi, phi / phi_max (phi_max: the largest mean over pressures), the bulk
+mean shape index <S> and coordination number Z, with standard errors over repeats. Writes the
+table as OUT/jamming.csv (and prints it as Markdown) and the plot phi/phi_max and Z against <S>.
+
+Usage: plot_jamming.py SWEEP_DIR [--out FILE.png]   (default SWEEP_DIR/plots/jamming.png)
+"""
+import argparse
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import polars as pl  # noqa: E402
+
+p = argparse.ArgumentParser(description=__doc__)
+p.add_argument("sweep", type=Path)
+p.add_argument("--out", type=Path)
+a = p.parse_args()
+out = a.out or a.sweep / "plots" / "jamming.png"
+parts = sorted((a.sweep / "summary").glob("part-*.parquet"))
+if not parts:
+    sys.exit(f"{a.sweep}: no summary/ table; run the sweep (tissue-ecs scene SCENE) to the end first")
+s = pl.read_parquet(parts).filter(pl.col("status") == "completed")
+if s.height == 0:
+    sys.exit(f"{a.sweep}: no completed runs in the summary")
+
+
+def sem(c):
+    return (pl.col(c).std() / pl.col(c).count().sqrt()).alias(c + "_se")
+
+
+t = (
+    s.group_by("p_tilde")
+    .agg(
+        pl.len().alias("repeats"),
+        pl.col("bulk_area_fraction").mean().alias("phi"),
+        sem("bulk_area_fraction").alias("phi_se"),
+        pl.col("bulk_mean_shape_index").mean().alias("S"),
+        sem("bulk_mean_shape_index").alias("S_se"),
+        pl.col("bulk_mean_z").mean().alias("Z"),
+        sem("bulk_mean_z").alias("Z_se"),
+        pl.col("bulk_cells").mean().alias("bulk_cells"),
+    )
+    .sort("p_tilde")
+)
+phi_max = t["phi"].max()
+t = t.with_columns(
+    (pl.col("phi") / phi_max).alias("phi_over_phi_max"),
+    (pl.col("phi_se") / phi_max).alias("phi_over_phi_max_se"),
+)
+out.parent.mkdir(parents=True, exist_ok=True)
+t.write_csv(a.sweep / "jamming.csv")
+print(f"phi_max = {phi_max:.4f} (the paper: 0.883)")
+print("| P~ | repeats | bulk cells | phi | phi/phi_max | <S> | Z |")
+print("|---|---|---|---|---|---|---|")
+for r in t.iter_rows(named=True):
+    print(
+        f"| {r['p_tilde']:g} | {r['repeats']} | {r['bulk_cells']:.0f} | {r['phi']:.4f} ± {r['phi_se'] or 0:.4f} "
+        f"| {r['phi_over_phi_max']:.4f} | {r['S']:.4f} ± {r['S_se'] or 0:.4f} | {r['Z']:.3f} ± {r['Z_se'] or 0:.3f} |"
+    )
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.8))
+ax1.errorbar(t["S"], t["phi_over_phi_max"], xerr=t["S_se"], yerr=t["phi_over_phi_max_se"], fmt="o-")
+ax1.axvline(3.81, ls="--", color="grey", label="<S> = 3.81")
+ax1.axhline(1.0, ls=":", color="grey")
+ax1.set_xlabel("<S> (bulk cells)")
+ax1.set_ylabel("phi / phi_max")
+ax1.set_title(f"phi_max = {phi_max:.3f}", fontsize=9)
+ax1.legend(fontsize=7)
+ax2.errorbar(t["S"], t["Z"], xerr=t["S_se"], yerr=t["Z_se"], fmt="s-")
+ax2.axvline(3.81, ls="--", color="grey")
+ax2.axhline(5.7, ls=":", color="grey", label="Z = 5.7 (paper)")
+ax2.set_xlabel("<S> (bulk cells)")
+ax2.set_ylabel("Z")
+ax2.legend(fontsize=7)
+fig.tight_layout()
+fig.savefig(out, dpi=120)
+print(out)
