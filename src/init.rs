@@ -50,6 +50,23 @@ pub enum InitError {
     },
 }
 
+/// What [`random_circles`] places.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Circles {
+    /// Number of circles.
+    pub count: usize,
+    /// Beads per circle.
+    pub beads: usize,
+    /// Radius.
+    pub radius: f64,
+    /// Smallest distance between two circles (and, with walls, between a circle and a wall).
+    pub gap: f64,
+    /// Angular jitter of the beads, a fraction of their spacing.
+    pub jitter: f64,
+    /// Rigid walls (else a periodic box).
+    pub walls: bool,
+}
+
 /// Places `count` circles of radius `radius`, centres at least `2 radius + gap` apart (minimum
 /// image), `beads` beads each, evenly spaced counter-clockwise, angular jitter `jitter` times the
 /// spacing. Polarity angles are uniform. Cells are numbered in strips of rows so that cells close
@@ -60,13 +77,16 @@ pub enum InitError {
 pub fn random_circles<R: Rng>(
     rng: &mut R,
     side: f64,
-    count: usize,
-    beads: usize,
-    radius: f64,
-    gap: f64,
-    jitter: f64,
-    walls: bool,
+    c: &Circles,
 ) -> Result<Configuration, InitError> {
+    let Circles {
+        count,
+        beads,
+        radius,
+        gap,
+        jitter,
+        walls,
+    } = *c;
     let min_d = 2.0 * radius + gap;
     // With rigid walls every circle stays `gap` clear of them (so no bead starts frozen). The
     // minimum-image test below is then exact: two centres near opposite walls are at least

@@ -692,10 +692,10 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                         Ok(s) => s,
                         Err(e) => format!("FAILED: {e:#}"),
                     };
-                    if line.starts_with("FAILED") {
-                        if let Ok(mut f) = failures.lock() {
-                            f.push(format!("run {} ({}): {line}", r.index, r.label()));
-                        }
+                    if line.starts_with("FAILED")
+                        && let Ok(mut f) = failures.lock()
+                    {
+                        f.push(format!("run {} ({}): {line}", r.index, r.label()));
                     }
                     let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
                     let msg = format!(

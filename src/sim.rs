@@ -950,12 +950,14 @@ impl Simulation {
             } => init::random_circles(
                 &mut place_rng,
                 side,
-                *count as usize,
-                *beads as usize,
-                *radius,
-                gap.unwrap_or(p.rc_rep),
-                *jitter,
-                scene.domain.is_rigid(),
+                &init::Circles {
+                    count: *count as usize,
+                    beads: *beads as usize,
+                    radius: *radius,
+                    gap: gap.unwrap_or(p.rc_rep),
+                    jitter: *jitter,
+                    walls: scene.domain.is_rigid(),
+                },
             )?,
             CellsSpec::FromRun { run, step } => {
                 init::from_run(&mut place_rng, &loaded.base_dir.join(run), *step)?

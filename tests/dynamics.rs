@@ -242,8 +242,19 @@ fn per_cell_pressure_override_gives_each_cell_its_own_young_laplace_size() {
 #[test]
 fn crowded_placement_is_a_clear_error() {
     let mut r = common::rng(1);
-    let e =
-        tissue_ecs::init::random_circles(&mut r, 10.0, 40, 10, 1.0, 0.1, 0.0, false).unwrap_err();
+    let e = tissue_ecs::init::random_circles(
+        &mut r,
+        10.0,
+        &tissue_ecs::init::Circles {
+            count: 40,
+            beads: 10,
+            radius: 1.0,
+            gap: 0.1,
+            jitter: 0.0,
+            walls: false,
+        },
+    )
+    .unwrap_err();
     let m = e.to_string();
     assert!(
         m.contains("could place only") && m.contains("of 40 cells"),

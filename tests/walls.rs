@@ -159,3 +159,32 @@ fn a_centre_of_mass_frame_with_walls_is_refused() {
     let e = tissue_ecs::scene::LoadedScene::from_text("w.ron".into(), text, &[]).unwrap_err();
     assert!(e.to_string().contains("field `frame`"), "{e}");
 }
+
+/// Random placement in a walled box keeps every circle `gap` clear of the walls, so no bead
+/// starts frozen.
+#[test]
+fn placement_with_walls_keeps_the_circles_off_the_walls() {
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let c = tissue_ecs::init::random_circles(
+        &mut rng,
+        12.0,
+        &tissue_ecs::init::Circles {
+            count: 30,
+            beads: 20,
+            radius: 0.8,
+            gap: 0.18,
+            jitter: 0.0,
+            walls: true,
+        },
+    )
+    .unwrap();
+    let closest = c
+        .x
+        .iter()
+        .zip(&c.y)
+        .map(|(x, y)| x.min(12.0 - x).min(y.min(12.0 - y)))
+        .fold(f64::INFINITY, f64::min);
+    assert!(closest >= 0.18 - 1e-12, "{closest}");
+    assert_eq!(c.ring_start.len(), 31);
+}
