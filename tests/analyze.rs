@@ -3,7 +3,9 @@
 
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+mod runner;
+
+use runner::BIN;
 
 /// 1600 practically non-interacting cells (K_rep tiny, no adhesion, no overlap check), lab frame,
 /// D_r = 10 (persistence time 0.1): over lags of 5 to 10 time units (50 to 100 persistence
@@ -24,17 +26,7 @@ const ISOLATED: &str = "Scene(
 /// returns the directory (kept alive), the run path and analyze's standard output.
 fn run_and_analyze(text: &str, from: &str) -> (tempfile::TempDir, std::path::PathBuf, String) {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("scene.ron");
-    std::fs::write(&scene, text).unwrap();
-    let run = dir.path().join("run");
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (run, _) = runner::run_scene_text(dir.path(), "run", text, &[]);
     let o = Command::new(BIN)
         .arg("analyze")
         .arg(&run)
@@ -277,7 +269,7 @@ fn in_run_analysis_and_analyze_write_identical_tables() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let scene = run.parent().unwrap().join("scene.ron");
+    let scene = run.parent().unwrap().join("run.ron");
     let in_run = run.parent().unwrap().join("in_run");
     let o = Command::new(BIN)
         .arg("scene")

@@ -2,34 +2,21 @@
 //! tiny run analysed in-run.
 
 mod pyenv;
+mod runner;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+use runner::BIN;
 
 /// 25 cells, 1000 passive + 2000 active steps, frames and cells every 100, analysed in-run.
 fn tiny_analysed_run(dir: &Path, k_adh: f64) -> PathBuf {
-    let scene = dir.join(format!("scene-{k_adh}.ron"));
-    std::fs::write(
-        &scene,
-        format!(
-            "Scene(seed: 7, box: Periodic(side: 9.0), cells: Random(count: 25, beads: 16, radius: 0.6),
-               params: (k_adh: {k_adh}, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: 2000)],
-               output: (frames: (trigger: Periodic(period: 100))), analysis: (from: 0))"
-        ),
-    )
-    .unwrap();
-    let run = dir.join(format!("run-{k_adh}"));
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    run
+    let text = format!(
+        "Scene(seed: 7, box: Periodic(side: 9.0), cells: Random(count: 25, beads: 16, radius: 0.6),
+           params: (k_adh: {k_adh}, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: 2000)],
+           output: (frames: (trigger: Periodic(period: 100))), analysis: (from: 0))"
+    );
+    runner::run_scene_text(dir, &format!("run-{k_adh}"), &text, &[]).0
 }
 
 fn is_png(path: &Path) -> bool {

@@ -1,7 +1,7 @@
 //! Rigid walls (MODEL.md 3): no bead ever leaves the box, a bead closer than rc_rep to a wall is
 //! not moved in that step (exactly), and a cell pushed against a wall stays a sensible ring.
 
-use std::process::Command;
+mod runner;
 
 use tissue_ecs::init::Configuration;
 use tissue_ecs::output::Tables;
@@ -9,8 +9,6 @@ use tissue_ecs::params::Params;
 use tissue_ecs::scene::Frame;
 use tissue_ecs::sim::Simulation;
 use tissue_ecs::tissue::{Beads, Integrator, SimBox};
-
-const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
 
 /// One ring of `m` beads of radius `r` centred at (cx, cy), polarity `theta`.
 fn ring(m: usize, r: f64, cx: f64, cy: f64, theta: f64) -> Configuration {
@@ -123,23 +121,14 @@ fn a_cell_pushed_against_a_wall_keeps_a_sensible_shape() {
 #[test]
 fn no_bead_crosses_a_wall_in_a_long_active_run() {
     let dir = tempfile::tempdir().unwrap();
-    let scene = dir.path().join("walls.ron");
-    std::fs::write(
-        &scene,
+    let (run, _) = runner::run_scene_text(
+        dir.path(),
+        "walls",
         "Scene(seed: 4, box: Rigid(side: 12.0), cells: Random(count: 24, beads: 20, radius: 0.7),
            params: (k_adh: 3.0, f_mot: 0.5, d_r: 1.0), stages: [Passive(steps: 2000), Active(steps: 20000)],
            output: (frames: (trigger: Periodic(period: 500))))",
-    )
-    .unwrap();
-    let run = dir.path().join("run");
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        &[],
+    );
     let mut frames = 0;
     tissue_ecs::analysis::run::for_each_frame(&run, None, None, |_, _, _, b| {
         frames += 1;
@@ -179,12 +168,11 @@ fn placement_with_walls_keeps_the_circles_off_the_walls() {
         },
     )
     .unwrap();
-    let closest = c
-        .x
-        .iter()
-        .zip(&c.y)
-        .map(|(x, y)| x.min(12.0 - x).min(y.min(12.0 - y)))
-        .fold(f64::INFINITY, f64::min);
+    let closest =
+        c.x.iter()
+            .zip(&c.y)
+            .map(|(x, y)| x.min(12.0 - x).min(y.min(12.0 - y)))
+            .fold(f64::INFINITY, f64::min);
     assert!(closest >= 0.18 - 1e-12, "{closest}");
     assert_eq!(c.ring_start.len(), 31);
 }

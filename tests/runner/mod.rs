@@ -1,0 +1,27 @@
+//! Runs scene text through the `tissue-ecs` binary, for the integration tests.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+/// The binary under test.
+pub const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+
+/// Writes `text` to `dir/<name>.ron`, runs `tissue-ecs scene` on it into `dir/<name>` (with
+/// `args`), asserts it succeeded and returns the run directory and the standard error.
+pub fn run_scene_text(dir: &Path, name: &str, text: &str, args: &[&str]) -> (PathBuf, String) {
+    let scene = dir.join(format!("{name}.ron"));
+    std::fs::write(&scene, text).unwrap();
+    let run = dir.join(name);
+    let o = Command::new(BIN)
+        .arg("scene")
+        .arg(&scene)
+        .arg("--out")
+        .arg(&run)
+        .args(args)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(o.status.success(), "{err}");
+    (run, err)
+}
