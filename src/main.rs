@@ -656,13 +656,22 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                     let r = &runs[todo[k]];
                     let dir = out.join(&r.dir);
                     let result = pool.install(|| -> Result<String> {
-                        let mut sim = Simulation::new(&scenes[r.index], Some(&dir), true)?;
+                        // An interrupted or killed run continues from its checkpoint when it
+                        // has a usable one; anything else starts afresh.
+                        let resumable =
+                            matches!(sweep::status(&dir).as_str(), "interrupted" | "running");
+                        let (mut sim, resumed) = match resumable.then(|| Simulation::resume(&dir)) {
+                            Some(Ok((sim, _))) => (sim, true),
+                            _ => (Simulation::new(&scenes[r.index], Some(&dir), true)?, false),
+                        };
+                        let first = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
                         sim.set_meta(RunMeta {
                             command_line: std::env::args().collect(),
                             threads: per_run,
                         });
                         sim.set_stop_flag(Arc::clone(&stop));
-                        let mut last = 0u64;
+                        let mut last = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
+                        progress.fetch_add(last, Ordering::Relaxed);
                         let report = sim.run(&mut |p: &Progress| {
                             progress.fetch_add(p.step - last, Ordering::Relaxed);
                             last = p.step;
@@ -677,9 +686,14 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                         })?;
                         progress
                             .fetch_add(report.final_step.saturating_sub(last), Ordering::Relaxed);
+                        let from = if resumed {
+                            format!(" (resumed from step {first})")
+                        } else {
+                            String::new()
+                        };
                         Ok(match report.status {
                             Status::Completed => {
-                                format!("completed in {:.1} s", report.wall.as_secs_f64())
+                                format!("completed in {:.1} s{from}", report.wall.as_secs_f64())
                             }
                             Status::Interrupted => "interrupted".into(),
                             Status::Failed => format!(

@@ -5,11 +5,12 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use arrow_array::{Array, Float64Array, Int32Array, Int64Array};
 use rand::{RngExt, SeedableRng};
 use tissue_ecs::checkpoint;
 
-const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+mod runner;
+
+use runner::BIN;
 
 const SCENE: &str = "Scene(
     seed: 5,
@@ -25,37 +26,10 @@ const SCENE: &str = "Scene(
     ),
 )";
 
-/// Every value of every row of a table, as bits, in row order (part boundaries do not matter).
-fn rows(run: &Path, table: &str) -> Vec<Vec<u64>> {
-    let mut out = Vec::new();
-    for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
-        for r in 0..b.num_rows() {
-            let row = b
-                .columns()
-                .iter()
-                .map(|c| {
-                    let any = c.as_any();
-                    if let Some(a) = any.downcast_ref::<Float64Array>() {
-                        a.value(r).to_bits()
-                    } else if let Some(a) = any.downcast_ref::<Int64Array>() {
-                        a.value(r) as u64
-                    } else if let Some(a) = any.downcast_ref::<Int32Array>() {
-                        a.value(r) as u64
-                    } else {
-                        panic!("unexpected column type {:?}", c.data_type())
-                    }
-                })
-                .collect();
-            out.push(row);
-        }
-    }
-    out
-}
-
 fn tables(run: &Path) -> Vec<Vec<Vec<u64>>> {
     ["frames", "cells", "observables"]
         .iter()
-        .map(|t| rows(run, t))
+        .map(|t| runner::rows(run, t))
         .collect()
 }
 

@@ -3,11 +3,12 @@
 //! whole sweep with hive partitioning.
 
 mod pyenv;
+mod runner;
 
 use std::path::Path;
 use std::process::{Command, Output};
 
-const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+use runner::BIN;
 
 /// Two pressures x two repeats of a small rigid-box passive tissue.
 const SWEEP: &str =
@@ -142,4 +143,63 @@ fn a_sweep_over_a_missing_field_is_refused_before_anything_runs() {
         "{err}"
     );
     assert!(!out.exists());
+}
+
+/// A sweep killed mid-run (SIGKILL) continues that run from its checkpoint on the next
+/// invocation, and its tables equal those of a sweep that was never stopped.
+#[test]
+fn a_killed_sweep_resumes_its_unfinished_run_from_the_checkpoint() {
+    let text = SWEEP
+        .replace("[0.1, 0.4]", "[0.3]")
+        .replace("repeats: 2", "repeats: 1")
+        .replace("Passive(steps: 1500)", "Passive(steps: 1500), Active(steps: 30000)")
+        .replace(
+            "output: (frames: (trigger: Periodic(period: 500)))",
+            "output: (frames: (trigger: Periodic(period: 500)), checkpoint: Periodic(period: 2000))",
+        )
+        .replace("from: 1000", "from: 20000");
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("sweep.ron");
+    std::fs::write(&file, &text).unwrap();
+    let run = |out: &Path| {
+        let mut c = Command::new(BIN);
+        c.arg("scene")
+            .arg(&file)
+            .arg("--out")
+            .arg(out)
+            .arg("--threads")
+            .arg("1");
+        c
+    };
+    let clean = dir.path().join("clean");
+    assert!(run(&clean).output().unwrap().status.success());
+    let killed = dir.path().join("killed");
+    let mut child = run(&killed)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let ckpts = killed.join("p_tilde=0.3/repeat=0/checkpoints");
+    let t0 = std::time::Instant::now();
+    while std::fs::read_dir(&ckpts).map_or(0, |d| d.count()) < 3 {
+        assert!(t0.elapsed().as_secs() < 120, "no checkpoints appeared");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let o = run(&killed).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    if !err.contains("resumed from step") {
+        // The kill came after the run completed (a very fast machine): nothing to resume.
+        assert!(err.contains("skipping 1 run(s)"), "{err}");
+    }
+    for table in ["frames", "cells", "observables"] {
+        let run = |root: &Path| root.join("p_tilde=0.3/repeat=0");
+        let (a, b) = (
+            runner::rows(&run(&clean), table),
+            runner::rows(&run(&killed), table),
+        );
+        assert!(!a.is_empty());
+        assert_eq!(a, b, "{table} differs after the resume");
+    }
 }

@@ -25,3 +25,32 @@ pub fn run_scene_text(dir: &Path, name: &str, text: &str, args: &[&str]) -> (Pat
     assert!(o.status.success(), "{err}");
     (run, err)
 }
+
+/// Every value of every row of a table, as bits, in row order (part boundaries do not matter).
+pub fn rows(run: &Path, table: &str) -> Vec<Vec<u64>> {
+    let mut out = Vec::new();
+    for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
+        for r in 0..b.num_rows() {
+            let row = b
+                .columns()
+                .iter()
+                .map(|c| {
+                    let any = c.as_any();
+                    if let Some(a) = any.downcast_ref::<arrow_array::Float64Array>() {
+                        a.value(r).to_bits()
+                    } else if let Some(a) = any.downcast_ref::<arrow_array::Int64Array>() {
+                        a.value(r) as u64
+                    } else if let Some(a) = any.downcast_ref::<arrow_array::Int32Array>() {
+                        a.value(r) as u64
+                    } else if let Some(a) = any.downcast_ref::<arrow_array::Float32Array>() {
+                        u64::from(a.value(r).to_bits())
+                    } else {
+                        panic!("unexpected column type {:?}", c.data_type())
+                    }
+                })
+                .collect();
+            out.push(row);
+        }
+    }
+    out
+}
