@@ -249,13 +249,7 @@ fn an_unwritable_output_directory_fails_early_and_clearly() {
     let blocker = dir.path().join("a-file");
     std::fs::write(&blocker, "not a directory").unwrap();
     let out = blocker.join("run");
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = runner::scene_output(&scene, &out, &[]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

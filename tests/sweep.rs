@@ -21,14 +21,7 @@ const SWEEP: &str =
 fn scene(dir: &Path, out: &Path, args: &[&str]) -> Output {
     let file = dir.join("sweep.ron");
     std::fs::write(&file, SWEEP).unwrap();
-    Command::new(BIN)
-        .arg("scene")
-        .arg(&file)
-        .arg("--out")
-        .arg(out)
-        .args(args)
-        .output()
-        .unwrap()
+    runner::scene_output(&file, out, args)
 }
 
 #[test]
@@ -129,13 +122,7 @@ fn a_sweep_over_a_missing_field_is_refused_before_anything_runs() {
     let out = dir.path().join("sweep");
     let file = dir.path().join("bad.ron");
     std::fs::write(&file, SWEEP.replace("params.p_tilde", "params.no_such")).unwrap();
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&file)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let o = runner::scene_output(&file, &out, &[]);
     assert!(!o.status.success());
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(

@@ -7,20 +7,25 @@ use std::process::Command;
 /// The binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
 
+/// `tissue-ecs scene FILE --out OUT ARGS...`, whatever its outcome.
+pub fn scene_output(file: &Path, out: &Path, args: &[&str]) -> std::process::Output {
+    Command::new(BIN)
+        .arg("scene")
+        .arg(file)
+        .arg("--out")
+        .arg(out)
+        .args(args)
+        .output()
+        .unwrap()
+}
+
 /// Writes `text` to `dir/<name>.ron`, runs `tissue-ecs scene` on it into `dir/<name>` (with
 /// `args`), asserts it succeeded and returns the run directory and the standard error.
 pub fn run_scene_text(dir: &Path, name: &str, text: &str, args: &[&str]) -> (PathBuf, String) {
     let scene = dir.join(format!("{name}.ron"));
     std::fs::write(&scene, text).unwrap();
     let run = dir.join(name);
-    let o = Command::new(BIN)
-        .arg("scene")
-        .arg(&scene)
-        .arg("--out")
-        .arg(&run)
-        .args(args)
-        .output()
-        .unwrap();
+    let o = scene_output(&scene, &run, args);
     let err = String::from_utf8_lossy(&o.stderr).into_owned();
     assert!(o.status.success(), "{err}");
     (run, err)
