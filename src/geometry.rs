@@ -22,28 +22,26 @@ pub fn area(x: &[f64], y: &[f64]) -> f64 {
     0.5 * s
 }
 
+/// Length of every bond of the ring in order: bond `i` joins beads `i` and `i + 1`, the last
+/// closes the ring.
+pub fn bond_lengths<'a>(x: &'a [f64], y: &'a [f64]) -> impl Iterator<Item = f64> + 'a {
+    let n = x.len();
+    (0..n).map(move |i| {
+        let j = if i + 1 == n { 0 } else { i + 1 };
+        (x[j] - x[i]).hypot(y[j] - y[i])
+    })
+}
+
 /// Perimeter: sum of bond lengths, closing bond included.
 #[must_use]
 pub fn perimeter(x: &[f64], y: &[f64]) -> f64 {
-    let n = x.len();
-    (0..n)
-        .map(|i| {
-            let j = if i + 1 == n { 0 } else { i + 1 };
-            (x[j] - x[i]).hypot(y[j] - y[i])
-        })
-        .sum()
+    bond_lengths(x, y).sum()
 }
 
 /// Sum over bonds of the edge tension `T_i = |l_i - l0|`.
 #[must_use]
 pub fn tension_sum(x: &[f64], y: &[f64], l0: f64) -> f64 {
-    let n = x.len();
-    (0..n)
-        .map(|i| {
-            let j = if i + 1 == n { 0 } else { i + 1 };
-            ((x[j] - x[i]).hypot(y[j] - y[i]) - l0).abs()
-        })
-        .sum()
+    bond_lengths(x, y).map(|l| (l - l0).abs()).sum()
 }
 
 /// Shape index `P / sqrt(A)`.

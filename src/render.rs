@@ -123,6 +123,7 @@ fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, Beads), AnalyzeErro
         let mut found: Option<(i64, Beads)> = None;
         for_each_frame_in(dir, std::slice::from_ref(part), step, step, |s, _, _, b| {
             found = Some((s, b.clone()));
+            Ok(())
         })?;
         if found.is_some() {
             return Ok(found.unwrap_or_default());
@@ -198,12 +199,7 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             "Z",
         )),
         ColorBy::Mobility => {
-            let mut path = vec![0.0; n];
-            for w in track.windows(2) {
-                for (a, p) in path.iter_mut().enumerate() {
-                    *p += (w[1][a].0 - w[0][a].0).hypot(w[1][a].1 - w[0][a].1);
-                }
-            }
+            let path = crate::analysis::msd::path_lengths(&track);
             let total: f64 = path.iter().sum::<f64>().max(1e-300);
             Some((path.iter().map(|p| p / total).collect(), "mobility"))
         }
@@ -213,12 +209,8 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
         (0..n)
             .flat_map(|a| {
                 let (x, y) = beads.ring(a);
-                let m = x.len();
                 let l0 = info.l0[a];
-                (0..m).map(move |i| {
-                    let j = (i + 1) % m;
-                    ((x[j] - x[i]).hypot(y[j] - y[i]) - l0).abs()
-                })
+                crate::geometry::bond_lengths(x, y).map(move |l| (l - l0).abs())
             })
             .collect()
     });

@@ -167,7 +167,7 @@ pub fn freeze_wall_beads(
     let (side, rc) = (sbox.side, law.0.rc_rep);
     let ws = &mut *ws;
     for (i, (x, y)) in beads.x.iter().zip(&beads.y).enumerate() {
-        if x.min(side - x).min(y.min(side - y)) < rc {
+        if wall_distance(*x, *y, side) < rc {
             ws.fx[i] = 0.0;
             ws.fy[i] = 0.0;
         }
@@ -673,33 +673,13 @@ pub struct InRunAnalysis {
 
 /// Feeds the current configuration to the in-run [`Analyzer`]: the cells (centres, areas,
 /// shape indices, as the `cells` table has them) and the bead frame.
-pub fn analysis_probe(
-    clock: Res<Clock>,
-    beads: Res<Beads>,
-    cells: Query<(&CellId, &Mechanics)>,
-    mut analysis: ResMut<InRunAnalysis>,
-) {
+pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut<InRunAnalysis>) {
     let InRunAnalysis { analyzer, error } = &mut *analysis;
     let Some(a) = analyzer.as_mut().filter(|_| error.is_none()) else {
         return;
     };
     let step = clock.step as i64;
-    if !a.in_window(step) {
-        return;
-    }
-    let l0 = rest_lengths(&cells, beads.cells());
-    let geo = cell_geometry(&beads, &l0);
-    let pushed = a
-        .push_cells(
-            step,
-            geo.iter().map(|g| g.centre).collect(),
-            geo.iter().map(|g| g.area).collect(),
-            geo.iter()
-                .map(|g| g.perimeter / g.area.abs().sqrt())
-                .collect(),
-        )
-        .and_then(|()| a.push_frame(step, clock.stage as i32, clock.time(), &beads));
-    if let Err(e) = pushed {
+    if let Err(e) = a.push_sample(step, clock.stage as i32, clock.time(), &beads) {
         *error = Some(format!("step {step}: {e}"));
     }
 }
@@ -1086,7 +1066,7 @@ impl Simulation {
                 };
                 let info = RunInfo {
                     dt: p.dt,
-                    d0: (p.f_mot / p.drag).powi(2) / (2.0 * p.d_r),
+                    d0: p.d0(),
                     side,
                     rc_adh: p.rc_adh,
                     rc_rep: p.rc_rep,

@@ -125,6 +125,12 @@ impl SimBox {
     }
 }
 
+/// Distance of the point (x, y) to the nearest wall of the box `[0, side]^2`.
+#[must_use]
+pub fn wall_distance(x: f64, y: f64, side: f64) -> f64 {
+    x.min(side - x).min(y.min(side - y))
+}
+
 /// [`SimBox::search_side`] for a box given by its side and kind.
 #[must_use]
 pub fn search_side(side: f64, rigid: bool, cutoff: f64) -> f64 {

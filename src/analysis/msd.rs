@@ -108,6 +108,19 @@ pub fn per_cell_diffusivity(
         .collect()
 }
 
+/// Path length of every cell's centre along a track: the sum of its moves between consecutive
+/// frames.
+#[must_use]
+pub fn path_lengths(track: &[Vec<(f64, f64)>]) -> Vec<f64> {
+    let mut path = vec![0.0; track.first().map_or(0, Vec::len)];
+    for w in track.windows(2) {
+        for (a, p) in path.iter_mut().enumerate() {
+            *p += (w[1][a].0 - w[0][a].0).hypot(w[1][a].1 - w[0][a].1);
+        }
+    }
+    path
+}
+
 /// The lag with the largest alpha2 (the paper's dt*), if any.
 #[must_use]
 pub fn alpha2_peak(stats: &[LagStats]) -> Option<usize> {

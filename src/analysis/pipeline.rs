@@ -24,6 +24,7 @@ use super::contacts::{T1Detector, contact_pairs, coordination_from_pairs};
 use super::distributions::{Histogram, exponential_tail, fit_k_gamma};
 use super::msd;
 use super::voronoi::{bounded_voronoi, hexatic_order, periodic_voronoi};
+use crate::geometry;
 use crate::output::{self, OutputError, Tables};
 use crate::sim::{cell_geometry, tissue_observables};
 use crate::tissue::Beads;
@@ -438,9 +439,52 @@ impl Analyzer {
                 self.info.l0.len()
             )));
         }
-        let side = self.info.side;
         let geo = cell_geometry(beads, &self.info.l0);
-        let o = tissue_observables(&geo, beads.len(), side);
+        self.push_frame_geometry(step, stage, time, beads, &geo)
+    }
+
+    /// Feeds the live configuration as one sample of both kinds: its cells (as
+    /// [`Self::push_cells`], from the same geometry the `cells` table is written from) and its
+    /// bead frame (as [`Self::push_frame`]), computing the cell geometry once.
+    ///
+    /// # Errors
+    /// As [`Self::push_cells`] and [`Self::push_frame`].
+    pub fn push_sample(
+        &mut self,
+        step: i64,
+        stage: i32,
+        time: f64,
+        beads: &Beads,
+    ) -> Result<(), PipelineError> {
+        if !self.in_window(step) {
+            return Ok(());
+        }
+        if beads.cells() != self.info.l0.len() {
+            return self.push_frame(step, stage, time, beads);
+        }
+        let geo = cell_geometry(beads, &self.info.l0);
+        self.push_cells(
+            step,
+            geo.iter().map(|g| g.centre).collect(),
+            geo.iter().map(|g| g.area).collect(),
+            geo.iter()
+                .map(|g| g.perimeter / g.area.abs().sqrt())
+                .collect(),
+        )?;
+        self.push_frame_geometry(step, stage, time, beads, &geo)
+    }
+
+    fn push_frame_geometry(
+        &mut self,
+        step: i64,
+        stage: i32,
+        time: f64,
+        beads: &Beads,
+        geo: &[crate::sim::CellGeometry],
+    ) -> Result<(), PipelineError> {
+        let n = beads.cells();
+        let side = self.info.side;
+        let o = tissue_observables(geo, beads.len(), side);
         let s: Vec<f64> = geo
             .iter()
             .map(|g| g.perimeter / g.area.abs().sqrt())
@@ -511,21 +555,17 @@ impl Analyzer {
             vor = Some(cells);
         }
         let want_tension = c.wants(ProbeKind::Tension);
-        let mut cell_tension = vec![0.0; n];
         if want_tension {
-            for (a, t) in cell_tension.iter_mut().enumerate() {
+            for a in 0..n {
                 let (x, y) = beads.ring(a);
-                let m = x.len();
                 let l0 = self.info.l0[a];
-                for i in 0..m {
-                    let j = (i + 1) % m;
-                    let l = (x[j] - x[i]).hypot(y[j] - y[i]);
-                    self.stretch.add(l - l0);
-                    *t += (l - l0).abs();
-                }
-                *t /= m as f64;
+                geometry::bond_lengths(x, y).for_each(|l| self.stretch.add(l - l0));
             }
         }
+        // Mean |l - l0| over the cell's bonds.
+        let cell_tension: Vec<f64> = (0..n)
+            .map(|a| geo[a].tension_sum / beads.layout().range(a).len() as f64)
+            .collect();
         // Bulk cells: with walls, those with no bead within the margin of a wall; all otherwise.
         let margin = c.bulk_margin.unwrap_or(self.info.rc_rep);
         let bulk: Vec<bool> = (0..n)
@@ -534,7 +574,7 @@ impl Analyzer {
                     let (x, y) = beads.ring(a);
                     x.iter()
                         .zip(y)
-                        .all(|(x, y)| x.min(side - x).min(y.min(side - y)) >= margin)
+                        .all(|(&x, &y)| crate::tissue::wall_distance(x, y, side) >= margin)
                 }
             })
             .collect();
@@ -777,12 +817,10 @@ impl Analyzer {
         let (mut cell, mut bond, mut len, mut l0s) = (vec![], vec![], vec![], vec![]);
         for a in 0..beads.cells() {
             let (x, y) = beads.ring(a);
-            let m = x.len();
-            for i in 0..m {
-                let j = (i + 1) % m;
+            for (i, l) in geometry::bond_lengths(x, y).enumerate() {
                 cell.push(a as i32);
                 bond.push(i as i32);
-                len.push((x[j] - x[i]).hypot(y[j] - y[i]));
+                len.push(l);
                 l0s.push(self.info.l0[a]);
             }
         }
@@ -1060,12 +1098,7 @@ impl Analyzer {
     fn write_mobility(&mut self) -> Result<(), PipelineError> {
         let track = &self.centres;
         let n = track[0].len();
-        let mut path = vec![0.0; n];
-        for w in track.windows(2) {
-            for (a, p) in path.iter_mut().enumerate() {
-                *p += (w[1][a].0 - w[0][a].0).hypot(w[1][a].1 - w[0][a].1);
-            }
-        }
+        let path = msd::path_lengths(track);
         let total: f64 = path.iter().sum();
         let (first, last) = (&track[0], &track[track.len() - 1]);
         let moving = total > 0.0;

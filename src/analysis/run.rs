@@ -116,12 +116,13 @@ pub fn for_each_cells_sample(
 /// order, as (step, stage, time, beads), reading one part at a time.
 ///
 /// # Errors
-/// Unreadable parts, missing columns, or broken rings.
+/// Unreadable parts, missing columns, broken rings, or the first error `each` returns (which
+/// stops the reading).
 pub fn for_each_frame(
     dir: &Path,
     from: Option<i64>,
     to: Option<i64>,
-    each: impl FnMut(i64, i32, f64, &crate::tissue::Beads),
+    each: impl FnMut(i64, i32, f64, &crate::tissue::Beads) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
     let parts = output::table_parts(&dir.join("frames"))?;
     for_each_frame_in(dir, &parts, from, to, each)
@@ -136,7 +137,7 @@ pub fn for_each_frame_in(
     parts: &[PathBuf],
     from: Option<i64>,
     to: Option<i64>,
-    mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads),
+    mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
     let fail = |message: String| AnalyzeError::Run {
         dir: dir.to_path_buf(),
@@ -167,7 +168,7 @@ pub fn for_each_frame_in(
                     key.0
                 )));
             }
-            each(key.0, key.1, key.2, &b);
+            each(key.0, key.1, key.2, &b)?;
             count += 1;
             rows.clear();
             Ok(())
@@ -215,19 +216,15 @@ pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
         .ok_or_else(|| fail("no readable manifest.json".into()))?;
-    let p = &manifest["params"];
-    let num = |k: &str| {
-        p[k].as_f64()
-            .ok_or_else(|| fail(format!("manifest lacks params.{k}")))
-    };
-    let (dt, f_mot, drag, d_r) = (num("dt")?, num("f_mot")?, num("drag")?, num("d_r")?);
+    let p: crate::params::Params = serde_json::from_value(manifest["params"].clone())
+        .map_err(|e| fail(format!("manifest.json: params: {e}")))?;
     let side = manifest["box_side"]
         .as_f64()
         .ok_or_else(|| fail("manifest lacks box_side".into()))?;
     let cells = manifest["cells"]
         .as_u64()
         .ok_or_else(|| fail("manifest lacks cells".into()))? as usize;
-    let mut l0 = vec![num("l0")?; cells];
+    let mut l0 = vec![p.l0; cells];
     for o in manifest["scene"]["overrides"]
         .as_array()
         .into_iter()
@@ -252,11 +249,11 @@ pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
         })
         .collect();
     let info = RunInfo {
-        dt,
-        d0: (f_mot / drag).powi(2) / (2.0 * d_r),
+        dt: p.dt,
+        d0: p.d0(),
         side,
-        rc_adh: num("rc_adh")?,
-        rc_rep: num("rc_rep")?,
+        rc_adh: p.rc_adh,
+        rc_rep: p.rc_rep,
         l0,
         rigid: manifest["box_kind"] == "rigid",
     };
@@ -284,16 +281,8 @@ pub fn analyze(
     for_each_cells_sample(dir, from, to, |step, c, ar, s| {
         a.push_cells(step, c, ar, s).map_err(pipe)
     })?;
-    let mut failure = None;
     for_each_frame(dir, from, to, |step, stage, time, beads| {
-        if failure.is_none()
-            && let Err(e) = a.push_frame(step, stage, time, beads)
-        {
-            failure = Some(e);
-        }
+        a.push_frame(step, stage, time, beads).map_err(pipe)
     })?;
-    if let Some(e) = failure {
-        return Err(pipe(e));
-    }
     a.finish().map_err(pipe)
 }
