@@ -5,6 +5,8 @@ use std::process::Command;
 
 mod runner;
 
+use tissue_ecs::output::column;
+
 use runner::BIN;
 
 /// 1600 practically non-interacting cells (K_rep tiny, no adhesion, no overlap check), lab frame,
@@ -48,10 +50,7 @@ fn f64_column(table: &std::path::Path, name: &str) -> Vec<f64> {
         .unwrap()
         .iter()
         .flat_map(|b| {
-            b.column_by_name(name)
-                .unwrap()
-                .as_any()
-                .downcast_ref::<arrow_array::Float64Array>()
+            column::<arrow_array::Float64Array>(b, name)
                 .unwrap()
                 .values()
                 .to_vec()
@@ -147,18 +146,8 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
     let by_step = |table: &str, col: &str| -> Vec<(i64, u64)> {
         let mut v = Vec::new();
         for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
-            let s = b
-                .column_by_name("step")
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Int64Array>()
-                .unwrap();
-            let c = b
-                .column_by_name(col)
-                .unwrap()
-                .as_any()
-                .downcast_ref::<Float64Array>()
-                .unwrap();
+            let s = column::<Int64Array>(&b, "step").unwrap();
+            let c = column::<Float64Array>(&b, col).unwrap();
             for r in 0..b.num_rows() {
                 v.push((s.value(r), c.value(r).to_bits()));
             }
@@ -169,15 +158,7 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
     // analysis/shape: the mean over all (cell, frame) rows of the cells table's shape index.
     let cells_s = f64_column(&run.join("cells"), "shape_index");
     let shape = tissue_ecs::output::read_table(&run.join("analysis/shape")).unwrap();
-    let get = |name: &str| {
-        shape[0]
-            .column_by_name(name)
-            .unwrap()
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .unwrap()
-            .value(0)
-    };
+    let get = |name: &str| column::<Float64Array>(&shape[0], name).unwrap().value(0);
     let mean = cells_s.iter().sum::<f64>() / cells_s.len() as f64;
     assert!((get("mean_shape_index") - mean).abs() < 1e-12);
     // These 16 cells never touch, so every area is the same and no k-gamma k exists: null.
@@ -185,30 +166,10 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
     let hist = tissue_ecs::output::read_table(&run.join("analysis/histograms")).unwrap();
     let mut total = 0.0;
     for b in &hist {
-        let lo = b
-            .column_by_name("low")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .unwrap();
-        let hi = b
-            .column_by_name("high")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .unwrap();
-        let d = b
-            .column_by_name("density")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .unwrap();
-        let q = b
-            .column_by_name("quantity")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<arrow_array::StringArray>()
-            .unwrap();
+        let lo = column::<Float64Array>(b, "low").unwrap();
+        let hi = column::<Float64Array>(b, "high").unwrap();
+        let d = column::<Float64Array>(b, "density").unwrap();
+        let q = column::<arrow_array::StringArray>(b, "quantity").unwrap();
         for r in 0..b.num_rows() {
             if ["shape_index", "area_over_mean"].contains(&q.value(r)) {
                 total += d.value(r) * (hi.value(r) - lo.value(r));

@@ -220,19 +220,9 @@ fn a_new_scene_starts_from_the_final_frame_of_a_previous_run() {
     let frames = tissue_ecs::output::read_table(&first.join("frames")).unwrap();
     let mut last = Vec::new();
     for b in &frames {
-        use arrow_array::{Array, Float64Array, Int64Array};
-        let step = b
-            .column_by_name("step")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<Int64Array>()
-            .unwrap();
-        let x = b
-            .column_by_name("x")
-            .unwrap()
-            .as_any()
-            .downcast_ref::<Float64Array>()
-            .unwrap();
+        use arrow_array::{Float64Array, Int64Array};
+        let step = tissue_ecs::output::column::<Int64Array>(b, "step").unwrap();
+        let x = tissue_ecs::output::column::<Float64Array>(b, "x").unwrap();
         for r in 0..b.num_rows() {
             if step.value(r) == 1200 {
                 last.push(x.value(r));

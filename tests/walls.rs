@@ -46,7 +46,7 @@ fn beads_within_rc_rep_of_a_wall_are_not_moved() {
     let (mut frozen, mut moved) = (0, 0);
     for i in 0..before.len() {
         let (x, y) = (before.x[i], before.y[i]);
-        let d = x.min(10.0 - x).min(y.min(10.0 - y));
+        let d = tissue_ecs::tissue::wall_distance(x, y, 10.0);
         if d < p.rc_rep {
             assert_eq!(
                 (after.x[i], after.y[i]),
@@ -133,6 +133,7 @@ fn no_bead_crosses_a_wall_in_a_long_active_run() {
     tissue_ecs::analysis::run::for_each_frame(&run, None, None, |_, _, _, b| {
         frames += 1;
         assert!(b.x.iter().chain(&b.y).all(|v| (0.0..=12.0).contains(v)));
+        Ok(())
     })
     .unwrap();
     assert_eq!(frames, 45);
@@ -171,7 +172,7 @@ fn placement_with_walls_keeps_the_circles_off_the_walls() {
     let closest =
         c.x.iter()
             .zip(&c.y)
-            .map(|(x, y)| x.min(12.0 - x).min(y.min(12.0 - y)))
+            .map(|(&x, &y)| tissue_ecs::tissue::wall_distance(x, y, 12.0))
             .fold(f64::INFINITY, f64::min);
     assert!(closest >= 0.18 - 1e-12, "{closest}");
     assert_eq!(c.ring_start.len(), 31);
