@@ -39,9 +39,9 @@ fn bench(c: &mut Criterion) {
     let within = (0..beads.len())
         .flat_map(|i| ws.list.entries(i).map(move |e| (i, e)))
         .filter(|&(i, e)| {
-            let j = ws.list.partner[e] as usize;
-            let dx = beads.x[j] - beads.x[i] + ws.list.shift_x[e];
-            let dy = beads.y[j] - beads.y[i] + ws.list.shift_y[e];
+            let (j, sh) = ws.list.partner(e);
+            let dx = beads.x[j] - beads.x[i] + sh[0];
+            let dy = beads.y[j] - beads.y[i] + sh[1];
             dx * dx + dy * dy < law.rc_adh * law.rc_adh
         })
         .count();

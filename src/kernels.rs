@@ -90,19 +90,32 @@ impl RingLayout<'_> {
     }
 }
 
+/// Per-bond terms of one ring, reused from cell to cell (see [`ring_forces_range`]).
+#[derive(Clone, Debug, Default)]
+pub struct BondTerms {
+    tx: Vec<f64>,
+    ty: Vec<f64>,
+    nx: Vec<f64>,
+    ny: Vec<f64>,
+}
+
 /// Intracellular force of Eq. 1 plus the motility force, for the cells `cells`, written (not
 /// added) into `fx`, `fy`, which hold the forces of exactly those cells' beads (the slice starts at
 /// the first bead of `cells.start`).
 ///
 /// With bond `b` joining bead `b` to bead `b + 1` and `d_b = r_b - r_{b+1}`, `l_b = |d_b|`, bond `b`
 /// contributes the spring term `t_b = K_s (l_b - l0) d_b / l_b` (`-t_b` on bead `b`, `+t_b` on bead
-/// `b + 1`) and the pressure term `n_b = (P l0 / 2) (-d_b.y, d_b.x) / l_b` on both beads.
+/// `b + 1`) and the pressure term `n_b = (P l0 / 2) (-d_b.y, d_b.x) / l_b` on both beads, so
+/// `f_b = t_{b-1} - t_b + n_{b-1} + n_b + F_mot p`. Two passes per ring, each over contiguous
+/// slices of equal length so the compiler vectorises them (square root and division included):
+/// the bond terms into `bonds`, then the bead sums.
 pub fn ring_forces_range(
     x: &[f64],
     y: &[f64],
     layout: RingLayout<'_>,
     constants: &[RingConstants],
     cells: std::ops::Range<usize>,
+    bonds: &mut BondTerms,
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
@@ -110,36 +123,56 @@ pub fn ring_forces_range(
     for a in cells {
         let c = constants[a];
         let range = layout.range(a);
+        let m = range.len();
         let (xs, ys) = (&x[range.clone()], &y[range.clone()]);
         let (fxs, fys) = (
             &mut fx[range.start - base..range.end - base],
             &mut fy[range.start - base..range.end - base],
         );
+        for v in [&mut bonds.tx, &mut bonds.ty, &mut bonds.nx, &mut bonds.ny] {
+            if v.len() < m {
+                v.resize(m, 0.0);
+            }
+        }
+        let (tx, ty) = (&mut bonds.tx[..m], &mut bonds.ty[..m]);
+        let (nx, ny) = (&mut bonds.nx[..m], &mut bonds.ny[..m]);
         let half_p = 0.5 * c.pressure * c.l0;
-        // Bond terms (t, n) of the bond from (xb, yb) to (xn, yn), d = r_b - r_next.
-        let bond = |xb: f64, yb: f64, xn: f64, yn: f64| -> (f64, f64, f64, f64) {
+        let bond = |xb: f64, yb: f64, xn: f64, yn: f64| -> [f64; 4] {
             let (dx, dy) = (xb - xn, yb - yn);
             let l = (dx * dx + dy * dy).sqrt();
             let inv = 1.0 / l;
             let s = c.k_s * (l - c.l0) * inv;
-            (s * dx, s * dy, -half_p * dy * inv, half_p * dx * inv)
+            [s * dx, s * dy, -half_p * dy * inv, half_p * dx * inv]
         };
-        let m = xs.len();
-        // The bond entering the first bead is the ring's closing bond last -> first.
-        let mut prev = bond(xs[m - 1], ys[m - 1], xs[0], ys[0]);
-        let next_x = xs[1..].iter().chain(std::iter::once(&xs[0]));
-        let next_y = ys[1..].iter().chain(std::iter::once(&ys[0]));
-        for ((((&xb, &yb), (&xn, &yn)), fxb), fyb) in xs
-            .iter()
-            .zip(ys)
-            .zip(next_x.zip(next_y))
-            .zip(fxs.iter_mut())
-            .zip(fys.iter_mut())
+        // Bonds 0 .. m-2 join bead b to b + 1; bond m-1 closes the ring (last -> first).
+        let open = m - 1;
         {
-            let cur = bond(xb, yb, xn, yn);
-            *fxb = prev.0 - cur.0 + prev.2 + cur.2 + c.motility_x;
-            *fyb = prev.1 - cur.1 + prev.3 + cur.3 + c.motility_y;
-            prev = cur;
+            let (x0, x1, y0, y1) = (&xs[..open], &xs[1..], &ys[..open], &ys[1..]);
+            let (tx, ty, nx, ny) = (
+                &mut tx[..open],
+                &mut ty[..open],
+                &mut nx[..open],
+                &mut ny[..open],
+            );
+            for b in 0..open {
+                let t = bond(x0[b], y0[b], x1[b], y1[b]);
+                tx[b] = t[0];
+                ty[b] = t[1];
+                nx[b] = t[2];
+                ny[b] = t[3];
+            }
+        }
+        let t = bond(xs[open], ys[open], xs[0], ys[0]);
+        (tx[open], ty[open], nx[open], ny[open]) = (t[0], t[1], t[2], t[3]);
+        // Bead 0 takes the closing bond as its entering bond; bead b >= 1 takes bond b - 1.
+        fxs[0] = tx[open] - tx[0] + nx[open] + nx[0] + c.motility_x;
+        fys[0] = ty[open] - ty[0] + ny[open] + ny[0] + c.motility_y;
+        let (f1x, f1y) = (&mut fxs[1..], &mut fys[1..]);
+        let (tpx, tcx, tpy, tcy) = (&tx[..open], &tx[1..], &ty[..open], &ty[1..]);
+        let (npx, ncx, npy, ncy) = (&nx[..open], &nx[1..], &ny[..open], &ny[1..]);
+        for b in 0..open {
+            f1x[b] = tpx[b] - tcx[b] + npx[b] + ncx[b] + c.motility_x;
+            f1y[b] = tpy[b] - tcy[b] + npy[b] + ncy[b] + c.motility_y;
         }
     }
 }
@@ -158,12 +191,49 @@ pub fn ring_forces(
     let pieces = split_by_groups(layout, groups, fx, fy);
     pieces
         .into_par_iter()
-        .for_each(|(cells, fx, fy)| ring_forces_range(x, y, layout, constants, cells, fx, fy));
+        .for_each_init(BondTerms::default, |bonds, (cells, fx, fy)| {
+            ring_forces_range(x, y, layout, constants, cells, bonds, fx, fy)
+        });
 }
 
-/// Entries handled per block by [`pair_forces_range`] (fits in L1 with its three buffers).
+/// Entries handled per block by [`pair_forces_range`] (fits in L1 with its buffers).
 const PAIR_BLOCK: usize = 512;
 const _: () = assert!(PAIR_BLOCK.is_power_of_two());
+
+/// The compacted entries of one block of the pair kernel: separations, squared distances,
+/// coefficients and owners of the entries inside `rc_adh`.
+#[derive(Clone, Debug)]
+pub struct PairBlock {
+    d: Box<[[f64; 2]; PAIR_BLOCK]>,
+    r2: Box<[f64; PAIR_BLOCK]>,
+    s: Box<[f64; PAIR_BLOCK]>,
+    owner: Box<[u32; PAIR_BLOCK]>,
+}
+
+impl Default for PairBlock {
+    fn default() -> Self {
+        Self {
+            d: Box::new([[0.0; 2]; PAIR_BLOCK]),
+            r2: Box::new([0.0; PAIR_BLOCK]),
+            s: Box::new([0.0; PAIR_BLOCK]),
+            owner: Box::new([0; PAIR_BLOCK]),
+        }
+    }
+}
+
+/// Buffers of the force pass, kept between steps so that the step loop does not allocate: the
+/// positions of beads and ghosts packed as `[x, y]` (one load per point in the pair gather).
+/// The per-group buffers ([`PairBlock`], [`BondTerms`]) are per worker thread, so they stay in
+/// that core's cache from group to group.
+#[derive(Clone, Debug, Default)]
+pub struct ForceScratch {
+    /// Packed positions of beads and ghosts, refreshed at every call.
+    pub pos: Vec<[f64; 2]>,
+}
+
+thread_local! {
+    static GROUP_BUFFERS: std::cell::RefCell<(PairBlock, BondTerms)> = Default::default();
+}
 
 /// Every force of the step in one parallel pass over the cell groups: ring and motility forces
 /// ([`ring_forces_range`]) written, then pair forces ([`pair_forces_range`]) added, for the beads
@@ -179,16 +249,21 @@ pub fn all_forces(
     groups: &[std::ops::Range<usize>],
     list: &NeighbourList,
     law: &PairLaw,
+    scratch: &mut ForceScratch,
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> (f64, f64) {
+    list.pack_positions(x, y, &mut scratch.pos);
+    let pos = &scratch.pos;
     let pieces = split_by_groups(layout, groups, fx, fy);
     let partial: Vec<(f64, f64)> = pieces
         .into_par_iter()
         .map(|(cells, fx, fy)| {
             let beads = layout.starts[cells.start] as usize..layout.starts[cells.end] as usize;
-            ring_forces_range(x, y, layout, constants, cells, fx, fy);
-            pair_forces_range(x, y, list, law, beads, fx, fy);
+            GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
+                ring_forces_range(x, y, layout, constants, cells, bonds, fx, fy);
+                pair_forces_range(pos, list, law, beads, block, fx, fy);
+            });
             (sum4(fx), sum4(fy))
         })
         .collect();
@@ -198,7 +273,8 @@ pub fn all_forces(
 }
 
 /// Adds the inter-cell pair forces of the beads `beads` to `fx`, `fy` (which hold exactly those
-/// beads, starting at `beads.start`), using the entries of `list`.
+/// beads, starting at `beads.start`), using the entries of `list` and the packed positions `pos`
+/// of beads and ghosts ([`NeighbourList::pack_positions`]).
 ///
 /// Works in blocks of list entries, every loop with a trip count that does not depend on how many
 /// entries a bead has (a bead has a handful, so per-bead loops would mispredict their exit every
@@ -209,78 +285,64 @@ pub fn all_forces(
 /// The order of additions on a bead is fixed by the list alone, so the result is the same for any
 /// chunking of the beads and any number of threads.
 pub fn pair_forces_range(
-    x: &[f64],
-    y: &[f64],
+    pos: &[[f64; 2]],
     list: &NeighbourList,
     law: &PairLaw,
     beads: std::ops::Range<usize>,
+    block: &mut PairBlock,
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
     let base = beads.start;
     let rc2 = law.rc_adh * law.rc_adh;
-    let mut dxb = [0.0f64; PAIR_BLOCK];
-    let mut dyb = [0.0f64; PAIR_BLOCK];
-    let mut r2b = [0.0f64; PAIR_BLOCK];
-    let mut sb = [0.0f64; PAIR_BLOCK];
-    let mut ob = [0u32; PAIR_BLOCK];
     let first = list.offsets[beads.start] as usize;
     let last = list.offsets[beads.end] as usize;
+    let PairBlock { d, r2, s, owner } = block;
     let mut e0 = first;
     while e0 < last {
         let e1 = (e0 + PAIR_BLOCK).min(last);
         let mut m = 0;
-        let entries = (
-            &list.owner[e0..e1],
-            &list.partner[e0..e1],
-            &list.shift_x[e0..e1],
-            &list.shift_y[e0..e1],
-        );
-        for (((&o, &j), &shx), &shy) in entries
-            .0
-            .iter()
-            .zip(entries.1)
-            .zip(entries.2)
-            .zip(entries.3)
-        {
-            let (o, j) = (o as usize, j as usize);
-            let dx = x[j] - x[o] + shx;
-            let dy = y[j] - y[o] + shy;
-            let r2 = dx * dx + dy * dy;
+        for &[o, j] in &list.pairs[e0..e1] {
+            let (pj, po) = (pos[j as usize], pos[o as usize]);
+            let dx = pj[0] - po[0];
+            let dy = pj[1] - po[1];
+            let q = dx * dx + dy * dy;
             // m < PAIR_BLOCK always; the mask (a power of two) lets the compiler drop the checks.
             let slot = m & (PAIR_BLOCK - 1);
-            dxb[slot] = dx;
-            dyb[slot] = dy;
-            r2b[slot] = r2;
-            ob[slot] = o as u32;
-            m += usize::from(r2 < rc2 && r2 > 0.0);
+            d[slot] = [dx, dy];
+            r2[slot] = q;
+            owner[slot] = o;
+            m += usize::from(q < rc2);
         }
-        pair_coefficients(&r2b[..m], law, &mut sb[..m]);
-        for (((&o, &s), &dx), &dy) in ob[..m].iter().zip(&sb[..m]).zip(&dxb[..m]).zip(&dyb[..m]) {
+        pair_coefficients(&r2[..m], law, &mut s[..m]);
+        for ((&o, &c), dv) in owner[..m].iter().zip(&s[..m]).zip(&d[..m]) {
             let o = o as usize - base;
-            fx[o] += s * dx;
-            fy[o] += s * dy;
+            fx[o] += c * dv[0];
+            fy[o] += c * dv[1];
         }
         e0 = e1;
     }
 }
 
-/// `s = f(r) / r` for squared separations `0 < r2 < rc_adh^2`, so that the force on bead i is
-/// `s d`; the same operations as [`PairLaw::force`], without branches.
+/// `s = f(r) / r` for squared separations `0 <= r2 < rc_adh^2`, so that the force on bead i is
+/// `s d`; the same operations as [`PairLaw::force`], without branches (coincident beads, `r2 = 0`,
+/// get `s = 0` as there).
 #[inline(always)]
 fn pair_coefficients(r2: &[f64], law: &PairLaw, s: &mut [f64]) {
     let (k_rep, rc_rep, k_adh, rc_adh) = (law.k_rep, law.rc_rep, law.k_adh, law.rc_adh);
-    for t in 0..s.len() {
-        let r = r2[t].sqrt();
+    for (s, &q) in s.iter_mut().zip(r2) {
+        let r = q.sqrt();
         let rep = -k_rep * (rc_rep - r);
         let adh = k_adh * (rc_adh - r);
         let mag = if r < rc_rep { rep } else { adh };
-        s[t] = mag / r;
+        let c = mag / r;
+        *s = if q > 0.0 { c } else { 0.0 };
     }
 }
 
 /// Pair forces of all beads in parallel chunks; bit-identical to [`pair_forces_range`] over all
 /// beads, whatever the chunking, because each bead's sum is formed by one thread in list order.
+/// Allocates its buffers (the step loop uses [`all_forces`] with a kept [`ForceScratch`]).
 pub fn pair_forces(
     x: &[f64],
     y: &[f64],
@@ -290,12 +352,14 @@ pub fn pair_forces(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
+    let mut pos = Vec::new();
+    list.pack_positions(x, y, &mut pos);
     fx.par_chunks_mut(chunk)
         .zip(fy.par_chunks_mut(chunk))
         .enumerate()
-        .for_each(|(k, (fx, fy))| {
+        .for_each_init(PairBlock::default, |block, (k, (fx, fy))| {
             let start = k * chunk;
-            pair_forces_range(x, y, list, law, start..start + fx.len(), fx, fy);
+            pair_forces_range(&pos, list, law, start..start + fx.len(), block, fx, fy);
         });
 }
 

@@ -33,6 +33,7 @@ pub mod kernels;
 pub mod neighbour;
 pub mod output;
 pub mod overlap;
+pub mod par;
 pub mod params;
 pub mod render;
 pub mod ronpath;

@@ -12,20 +12,26 @@
 
 use rayon::prelude::*;
 
-/// A full Verlet list in compressed-row form.
+/// A full Verlet list in compressed-row form, with the periodic images of partners as *ghosts*.
+///
+/// An entry is `[owner, slot]`: `slot < n` is the partner bead itself, `slot = n + g` is ghost `g`,
+/// the image `r_src + shift` of bead `src = ghost_source[g]` by `shift = ghost_shift[g]` (multiples
+/// of the box side). The force kernel reads a packed position array of `n + ghosts` points
+/// ([`NeighbourList::pack_positions`]), so its loop carries no image shift at all; each distinct
+/// (bead, shift) is one ghost, numbered in entry order.
 #[derive(Clone, Debug, Default)]
 pub struct NeighbourList {
     /// `offsets[i] .. offsets[i + 1]` are the entries of bead `i`.
     pub offsets: Vec<u32>,
-    /// The partner bead of each entry.
-    pub partner: Vec<u32>,
-    /// The bead each entry belongs to (`owner[e] = i` for `e` in `entries(i)`), so kernels can
-    /// loop over entries without a loop per bead.
-    pub owner: Vec<u32>,
-    /// Image shift added to the unwrapped `x[j] - x[i]` of each entry (a multiple of the box side).
-    pub shift_x: Vec<f64>,
-    /// Image shift added to the unwrapped `y[j] - y[i]`.
-    pub shift_y: Vec<f64>,
+    /// `[owner, slot]` of each entry: the bead it belongs to (so kernels can loop over entries
+    /// without a loop per bead) and the partner's slot in the packed positions.
+    pub pairs: Vec<[u32; 2]>,
+    /// Source bead of each ghost.
+    pub ghost_source: Vec<u32>,
+    /// Image shift of each ghost.
+    pub ghost_shift: Vec<[f64; 2]>,
+    /// Number of beads the list was built for.
+    pub beads: usize,
     /// Positions at the last build, to measure drift.
     pub ref_x: Vec<f64>,
     /// Positions at the last build.
@@ -45,13 +51,36 @@ impl NeighbourList {
     /// Number of entries (twice the number of pairs).
     #[must_use]
     pub fn len(&self) -> usize {
-        self.partner.len()
+        self.pairs.len()
     }
 
     /// Whether the list holds no pair.
     #[must_use]
     pub fn is_empty(&self) -> bool {
-        self.partner.is_empty()
+        self.pairs.is_empty()
+    }
+
+    /// The partner bead of entry `e` and the image shift to add to its unwrapped position.
+    #[must_use]
+    pub fn partner(&self, e: usize) -> (usize, [f64; 2]) {
+        let slot = self.pairs[e][1] as usize;
+        match slot.checked_sub(self.beads) {
+            None => (slot, [0.0; 2]),
+            Some(g) => (self.ghost_source[g] as usize, self.ghost_shift[g]),
+        }
+    }
+
+    /// Fills `pos` with the beads' positions `[x, y]` followed by the ghosts' (source position
+    /// plus shift), the array the entries' slots index.
+    pub fn pack_positions(&self, x: &[f64], y: &[f64], pos: &mut Vec<[f64; 2]>) {
+        pos.clear();
+        pos.extend(x.iter().zip(y).map(|(&a, &b)| [a, b]));
+        pos.extend(
+            self.ghost_source
+                .iter()
+                .zip(&self.ghost_shift)
+                .map(|(&j, sh)| [x[j as usize] + sh[0], y[j as usize] + sh[1]]),
+        );
     }
 }
 
@@ -67,6 +96,10 @@ pub struct CellList {
     /// Bead indices sorted by bin (stable: increasing index within a bin).
     pub order: Vec<u32>,
     bin_of: Vec<u32>,
+    /// Positions and cells of the beads in `order`, so that a bin's beads are contiguous.
+    sorted_x: Vec<f64>,
+    sorted_y: Vec<f64>,
+    sorted_cell: Vec<u32>,
     /// The distinct bins of each bin's 3x3 neighbourhood (9, or fewer with < 3 bins a side),
     /// recomputed only when the number of bins changes.
     stencils: Vec<([u32; 9], u8)>,
@@ -107,6 +140,19 @@ impl CellList {
             self.order[*slot as usize] = i as u32;
             *slot += 1;
         }
+        self.sorted_x.clear();
+        self.sorted_x
+            .extend(self.order.iter().map(|&i| x[i as usize]));
+        self.sorted_y.clear();
+        self.sorted_y
+            .extend(self.order.iter().map(|&i| y[i as usize]));
+    }
+
+    /// Fills the sorted cell ids (only the list build needs them).
+    fn sort_cells(&mut self, cell_of: &[u32]) {
+        self.sorted_cell.clear();
+        self.sorted_cell
+            .extend(self.order.iter().map(|&i| cell_of[i as usize]));
     }
 
     /// The distinct bins of the 3x3 neighbourhood of every bin.
@@ -145,11 +191,17 @@ fn nearest_integer(v: f64) -> f64 {
 }
 
 /// One chunk's share of a list build: counts per bead, partners, shifts.
-type ChunkEntries = (Vec<u32>, Vec<u32>, Vec<f64>, Vec<f64>);
+type ChunkEntries = (Vec<u32>, Vec<u32>, Vec<[f64; 2]>);
 
 /// Rebuilds `list` with every pair of beads of different cells closer than `radius` (minimum image
 /// in the periodic box of side `side`). Requires `side >= 2 * radius` so the minimum image is
 /// unique within the radius.
+///
+/// For each bead, in index order, the candidates are the beads of its 3x3 bins, read from
+/// bin-sorted copies of the positions (contiguous per bin); every candidate is written to a
+/// scratch row and kept by advancing the row's length by the test result, without a branch (half
+/// the candidates are of the same cell and a third of the rest are in range, so branches would
+/// mispredict constantly). Entries are ordered by stencil bin, then bead index within the bin.
 pub fn build_verlet_list(
     list: &mut NeighbourList,
     cells: &mut CellList,
@@ -164,60 +216,87 @@ pub fn build_verlet_list(
         "box side {side} is below twice the list radius {radius}"
     );
     cells.build(x, y, side, radius);
+    cells.sort_cells(cell_of);
     let r2 = radius * radius;
     let inv_side = 1.0 / side;
     let n = x.len();
     const CHUNK: usize = 2048;
-    let cells_ref = &*cells;
+    let cl = &*cells;
     let per_chunk: Vec<ChunkEntries> = (0..n.div_ceil(CHUNK))
         .into_par_iter()
         .map(|c| {
             let mut counts = Vec::with_capacity(CHUNK);
-            let (mut partner, mut sx, mut sy) = (Vec::new(), Vec::new(), Vec::new());
+            let (mut partner, mut shift) = (Vec::new(), Vec::new());
+            let (mut row_j, mut row_s) = (Vec::<u32>::new(), Vec::<[f64; 2]>::new());
             for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
-                let before = partner.len();
                 let (xi, yi, ci) = (x[i], y[i], cell_of[i]);
-                for &b in cells_ref.stencil(cells_ref.bin_of[i] as usize) {
-                    let b = b as usize;
-                    let slots = cells_ref.start[b] as usize..cells_ref.start[b + 1] as usize;
-                    for &j in &cells_ref.order[slots] {
-                        let j = j as usize;
-                        if cell_of[j] == ci {
-                            continue;
-                        }
-                        let (ux, uy) = (x[j] - xi, y[j] - yi);
+                let stencil = cl.stencil(cl.bin_of[i] as usize);
+                let candidates: usize = stencil
+                    .iter()
+                    .map(|&b| (cl.start[b as usize + 1] - cl.start[b as usize]) as usize)
+                    .sum();
+                if row_j.len() < candidates + 1 {
+                    row_j.resize(candidates + 1, 0);
+                    row_s.resize(candidates + 1, [0.0; 2]);
+                }
+                let mut m = 0usize;
+                for &b in stencil {
+                    let slots = cl.start[b as usize] as usize..cl.start[b as usize + 1] as usize;
+                    for (((&xj, &yj), &cj), &j) in cl.sorted_x[slots.clone()]
+                        .iter()
+                        .zip(&cl.sorted_y[slots.clone()])
+                        .zip(&cl.sorted_cell[slots.clone()])
+                        .zip(&cl.order[slots])
+                    {
+                        let (ux, uy) = (xj - xi, yj - yi);
                         let shx = -side * nearest_integer(ux * inv_side);
                         let shy = -side * nearest_integer(uy * inv_side);
                         let (dx, dy) = (ux + shx, uy + shy);
-                        if dx * dx + dy * dy < r2 {
-                            partner.push(j as u32);
-                            sx.push(shx);
-                            sy.push(shy);
-                        }
+                        row_j[m] = j;
+                        row_s[m] = [shx, shy];
+                        m += usize::from((dx * dx + dy * dy < r2) & (cj != ci));
                     }
                 }
-                counts.push((partner.len() - before) as u32);
+                partner.extend_from_slice(&row_j[..m]);
+                shift.extend_from_slice(&row_s[..m]);
+                counts.push(m as u32);
             }
-            (counts, partner, sx, sy)
+            (counts, partner, shift)
         })
         .collect();
     list.offsets.clear();
     list.offsets.push(0);
-    list.partner.clear();
-    list.owner.clear();
-    list.shift_x.clear();
-    list.shift_y.clear();
+    list.pairs.clear();
+    list.ghost_source.clear();
+    list.ghost_shift.clear();
+    list.beads = n;
+    let mut ghosts: std::collections::HashMap<(u32, u64, u64), u32> = Default::default();
     let mut total = 0u32;
-    for (counts, partner, sx, sy) in per_chunk {
+    let mut bead = 0u32;
+    for (counts, partner, shift) in per_chunk {
+        let mut e = 0;
         for c in counts {
-            let bead = list.offsets.len() as u32 - 1;
-            list.owner.extend(std::iter::repeat_n(bead, c as usize));
+            for (&j, sh) in partner[e..e + c as usize].iter().zip(&shift[e..]) {
+                let slot = if *sh == [0.0; 2] {
+                    j
+                } else {
+                    let next = list.ghost_source.len() as u32;
+                    let g = *ghosts
+                        .entry((j, sh[0].to_bits(), sh[1].to_bits()))
+                        .or_insert_with(|| {
+                            list.ghost_source.push(j);
+                            list.ghost_shift.push(*sh);
+                            next
+                        });
+                    n as u32 + g
+                };
+                list.pairs.push([bead, slot]);
+            }
+            e += c as usize;
             total += c;
             list.offsets.push(total);
+            bead += 1;
         }
-        list.partner.extend_from_slice(&partner);
-        list.shift_x.extend_from_slice(&sx);
-        list.shift_y.extend_from_slice(&sy);
     }
     list.ref_x.clear();
     list.ref_x.extend_from_slice(x);
@@ -261,7 +340,7 @@ impl NeighbourList {
         let mut pairs = Vec::with_capacity(self.len());
         for i in 0..self.offsets.len().saturating_sub(1) {
             for e in self.entries(i) {
-                pairs.push((i as u32, self.partner[e]));
+                pairs.push((i as u32, self.partner(e).0 as u32));
             }
         }
         pairs.sort_unstable();

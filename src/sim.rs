@@ -140,15 +140,17 @@ pub fn maintain_neighbour_list(
     let half = 0.5 * ws.skin;
     if ws.list.builds == 0 || ws.max_drift_squared > half * half {
         ws.max_drift_squared = 0.0;
-        build_verlet_list(
-            &mut ws.list,
-            &mut ws.bins,
-            &beads.x,
-            &beads.y,
-            &beads.cell,
-            sbox.search_side(law.0.rc_adh + ws.skin),
-            law.0.rc_adh + ws.skin,
-        );
+        crate::par::region(|| {
+            build_verlet_list(
+                &mut ws.list,
+                &mut ws.bins,
+                &beads.x,
+                &beads.y,
+                &beads.cell,
+                sbox.search_side(law.0.rc_adh + ws.skin),
+                law.0.rc_adh + ws.skin,
+            )
+        });
     }
 }
 
@@ -229,17 +231,20 @@ pub fn compute_forces(
     mut ws: ResMut<Workspace>,
 ) {
     let ws = &mut *ws;
-    let net = kernels::all_forces(
-        &beads.x,
-        &beads.y,
-        beads.layout(),
-        &ws.constants,
-        &ws.groups,
-        &ws.list,
-        &law.0,
-        &mut ws.fx,
-        &mut ws.fy,
-    );
+    let net = crate::par::region(|| {
+        kernels::all_forces(
+            &beads.x,
+            &beads.y,
+            beads.layout(),
+            &ws.constants,
+            &ws.groups,
+            &ws.list,
+            &law.0,
+            &mut ws.scratch,
+            &mut ws.fx,
+            &mut ws.fy,
+        )
+    });
     ws.net_force = if integ.frame == crate::scene::Frame::CentreOfMass {
         net
     } else {
@@ -264,23 +269,25 @@ pub fn euler_step(
     let (rx, ry) = (&ws.list.ref_x, &ws.list.ref_y);
     // Per chunk: (largest squared step, largest squared drift since the last list build, and a
     // sum that is finite exactly when every new position is).
-    let stats: Vec<(f64, f64, f64)> = beads
-        .x
-        .par_chunks_mut(BEAD_CHUNK)
-        .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
-        .enumerate()
-        .map(|(k, (x, y))| {
-            let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
-            euler_chunk(
-                x,
-                y,
-                (&fx[r.clone()], &fy[r.clone()]),
-                (&rx[r.clone()], &ry[r]),
-                scale,
-                (mx, my),
-            )
-        })
-        .collect();
+    let stats: Vec<(f64, f64, f64)> = crate::par::region(|| {
+        beads
+            .x
+            .par_chunks_mut(BEAD_CHUNK)
+            .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
+            .enumerate()
+            .map(|(k, (x, y))| {
+                let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
+                euler_chunk(
+                    x,
+                    y,
+                    (&fx[r.clone()], &fy[r.clone()]),
+                    (&rx[r.clone()], &ry[r]),
+                    scale,
+                    (mx, my),
+                )
+            })
+            .collect()
+    });
     let (mut big, mut finite, mut drift_max) = (0.0f64, true, ws.max_drift_squared);
     for &(b, drift, sum) in &stats {
         big = big.max(b);
@@ -1141,7 +1148,7 @@ impl Simulation {
             cell: cell_of,
             ring_start: conf.ring_start,
         };
-        let groups = kernels::cell_groups(beads.layout(), BEAD_CHUNK);
+        let groups = kernels::cell_groups(beads.layout(), force_group_beads(beads.len()));
         world.insert_resource(Workspace {
             fx: vec![0.0; n_beads],
             fy: vec![0.0; n_beads],

@@ -9,7 +9,7 @@
 use bevy_ecs::prelude::*;
 use rand_chacha::ChaCha8Rng;
 
-use crate::kernels::{PairLaw, RingConstants, RingLayout};
+use crate::kernels::{ForceScratch, PairLaw, RingConstants, RingLayout};
 use crate::neighbour::{CellList, NeighbourList};
 use crate::scene::Frame;
 use crate::trigger::Trigger;
@@ -327,6 +327,8 @@ pub struct Workspace {
     pub list: NeighbourList,
     /// Bins used to build it.
     pub bins: CellList,
+    /// Buffers of the force pass.
+    pub scratch: ForceScratch,
     /// Verlet skin.
     pub skin: f64,
     /// Gaussian draws of the polarity noise, per cell.
@@ -340,6 +342,16 @@ pub struct Workspace {
     pub max_drift_squared: f64,
 }
 
-/// Bead chunk size of the parallel pair kernel and reductions (fixed: results never depend on it
-/// or on the thread count, only the work split does).
-pub const BEAD_CHUNK: usize = 2048;
+/// Bead chunk size of the parallel Euler step and reductions (fixed: results never depend on it
+/// or on the thread count, only the work split does). Small enough that two threads get equal
+/// shares of a paper-size tissue (25 chunks of 12,800 beads), large enough that a chunk's work
+/// dwarfs the cost of handing it to a thread.
+pub const BEAD_CHUNK: usize = 512;
+
+/// Beads per cell group of the force pass ([`crate::kernels::cell_groups`]): about 1/32 of the
+/// tissue, between 256 and 4096 beads, so that work stealing balances two threads to within a
+/// few percent without paying a task per handful of cells. Depends only on the bead count.
+#[must_use]
+pub fn force_group_beads(beads: usize) -> usize {
+    (beads / 32).clamp(256, 4096)
+}

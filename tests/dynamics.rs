@@ -196,9 +196,11 @@ fn same_seed_gives_identical_results_with_one_and_two_threads() {
     let (a, b) = (dir.path().join("one"), dir.path().join("two"));
     let one = run_in_pool(1, 11, Some(&a));
     let two = run_in_pool(2, 11, Some(&b));
+    let n = one.0.len();
     assert!(
-        one.0.len() > 2 * tissue_ecs::tissue::BEAD_CHUNK - 2100,
-        "several chunks"
+        n >= 4 * tissue_ecs::tissue::force_group_beads(n)
+            && n >= 4 * tissue_ecs::tissue::BEAD_CHUNK,
+        "several force groups and Euler chunks"
     );
     assert_eq!(one, two);
     let fa = tissue_ecs::output::read_table(&a.join("frames")).unwrap();

@@ -37,7 +37,16 @@ fn ring_force(x: &[f64], y: &[f64], c: RingConstants) -> (Vec<f64>, Vec<f64>) {
     let starts = [0, x.len() as u32];
     let layout = RingLayout { starts: &starts };
     let (mut fx, mut fy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    ring_forces_range(x, y, layout, &[c], 0..1, &mut fx, &mut fy);
+    ring_forces_range(
+        x,
+        y,
+        layout,
+        &[c],
+        0..1,
+        &mut Default::default(),
+        &mut fx,
+        &mut fy,
+    );
     (fx, fy)
 }
 
@@ -146,7 +155,16 @@ fn parallel_ring_kernel_is_bit_identical_to_serial() {
         })
         .collect();
     let (mut sx, mut sy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
-    ring_forces_range(&x, &y, layout, &c, 0..200, &mut sx, &mut sy);
+    ring_forces_range(
+        &x,
+        &y,
+        layout,
+        &c,
+        0..200,
+        &mut Default::default(),
+        &mut sx,
+        &mut sy,
+    );
     let groups = cell_groups(layout, 300);
     assert!(groups.len() > 5);
     let (mut px, mut py) = (vec![0.0; x.len()], vec![0.0; x.len()]);
@@ -286,8 +304,18 @@ fn fused_force_pass_equals_the_separate_kernels() {
     ring_forces(&x, &y, layout, &c, &groups, &mut ax, &mut ay);
     pair_forces(&x, &y, &list, &l, 333, &mut ax, &mut ay);
     let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
-    let net =
-        tissue_ecs::kernels::all_forces(&x, &y, layout, &c, &groups, &list, &l, &mut bx, &mut by);
+    let net = tissue_ecs::kernels::all_forces(
+        &x,
+        &y,
+        layout,
+        &c,
+        &groups,
+        &list,
+        &l,
+        &mut Default::default(),
+        &mut bx,
+        &mut by,
+    );
     assert_eq!(ax, bx);
     assert_eq!(ay, by);
     let (sx, sy) = (ax.iter().sum::<f64>(), ay.iter().sum::<f64>());
@@ -295,4 +323,84 @@ fn fused_force_pass_equals_the_separate_kernels() {
         (net.0 - sx).abs() < 1e-10 && (net.1 - sy).abs() < 1e-10,
         "{net:?} vs ({sx}, {sy})"
     );
+}
+
+/// The ghost images of the list: each is a distinct (bead, non-zero shift), its packed position
+/// is the source's plus the shift, and every entry's separation through its slot is the minimum
+/// image of the unwrapped separation (beads here are scattered over +-3 box images).
+#[test]
+fn ghost_images_are_distinct_and_give_the_minimum_image() {
+    let side = 6.1;
+    for seed in 0..4 {
+        let (x, y, cell) = common::scattered_beads(70 + seed, 1500, 30, side);
+        let mut list = NeighbourList::default();
+        let mut bins = CellList::default();
+        build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, 0.48);
+        let n = x.len();
+        assert!(list.ghost_source.len() > 100, "unwrapped beads need ghosts");
+        let mut seen = std::collections::HashSet::new();
+        for (g, (&j, sh)) in list.ghost_source.iter().zip(&list.ghost_shift).enumerate() {
+            assert!(*sh != [0.0; 2], "ghost {g} has no shift");
+            assert!(
+                seen.insert((j, sh[0].to_bits(), sh[1].to_bits())),
+                "ghost {g} repeated"
+            );
+        }
+        let mut pos = Vec::new();
+        list.pack_positions(&x, &y, &mut pos);
+        assert_eq!(pos.len(), n + list.ghost_source.len());
+        for i in 0..n {
+            for e in list.entries(i) {
+                let [owner, slot] = list.pairs[e];
+                assert_eq!(owner as usize, i);
+                let (j, sh) = list.partner(e);
+                let p = pos[slot as usize];
+                assert_eq!(p, [x[j] + sh[0], y[j] + sh[1]]);
+                let (dx, dy) = (p[0] - x[i], p[1] - y[i]);
+                let (mut mx, mut my) = (x[j] - x[i], y[j] - y[i]);
+                mx -= side * (mx / side).round();
+                my -= side * (my / side).round();
+                assert!(
+                    (dx - mx).abs() < 1e-12 && (dy - my).abs() < 1e-12,
+                    "entry {e}"
+                );
+            }
+        }
+    }
+}
+
+/// The two-pass (vectorised) ring kernel against the bead-by-bead formula of Eq. 1 written out
+/// with explicit neighbours, on rings of several sizes (3 beads up) with motility.
+#[test]
+fn ring_kernel_matches_the_bead_by_bead_formula() {
+    let p = Params::default();
+    for (seed, m) in [(1u64, 3usize), (2, 4), (3, 7), (4, 50), (5, 129)] {
+        let (x, y) = irregular_ring(seed, m);
+        let c = RingConstants {
+            motility_x: 0.13,
+            motility_y: -0.07,
+            ..constants(&p, true, true)
+        };
+        let (fx, fy) = ring_force(&x, &y, c);
+        let half_p = 0.5 * c.pressure * c.l0;
+        for b in 0..m {
+            let (prev, next) = ((b + m - 1) % m, (b + 1) % m);
+            let mut f = [c.motility_x, c.motility_y];
+            // Bond prev -> b (d = r_prev - r_b) and bond b -> next (d = r_b - r_next).
+            for (from, to, sign) in [(prev, b, 1.0), (b, next, -1.0)] {
+                let (dx, dy) = (x[from] - x[to], y[from] - y[to]);
+                let l = dx.hypot(dy);
+                let s = c.k_s * (l - c.l0) / l;
+                f[0] += sign * s * dx - half_p * dy / l;
+                f[1] += sign * s * dy + half_p * dx / l;
+            }
+            let scale = c.k_s * c.l0;
+            assert!(
+                (fx[b] - f[0]).abs() < 1e-12 * scale && (fy[b] - f[1]).abs() < 1e-12 * scale,
+                "ring of {m}, bead {b}: ({}, {}) vs {f:?}",
+                fx[b],
+                fy[b]
+            );
+        }
+    }
 }

@@ -41,7 +41,7 @@ pub fn contact_pairs(beads: &Beads, side: f64, rc_adh: f64) -> Vec<(u32, u32)> {
             let a = beads.cell[i];
             let list = &list;
             list.entries(i).filter_map(move |e| {
-                let b = beads.cell[list.partner[e] as usize];
+                let b = beads.cell[list.partner(e).0];
                 (a < b).then_some((a, b))
             })
         })
