@@ -116,6 +116,11 @@ struct BenchArgs {
     /// Adhesion stiffness K_adh.
     #[arg(long, default_value_t = 0.01)]
     k_adh: f64,
+    /// The timed steps are timed in this many equal segments; the median and the best segment
+    /// are printed beside the overall rate (on a shared machine the best segment is the one least
+    /// disturbed by other work).
+    #[arg(long, default_value_t = 5)]
+    segments: u64,
 }
 
 #[derive(Args)]
@@ -489,28 +494,40 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let scene = LoadedScene::from_text(PathBuf::from("(bench)"), &text, &[])?;
     let (pool, threads) = worker_pool(a.threads)?;
     let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
-    let result = pool.install(|| -> Result<(f64, usize)> {
+    let segments = a.segments.clamp(1, a.steps.max(1));
+    let result = pool.install(|| -> Result<(f64, Vec<f64>, usize)> {
         let mut sim = Simulation::new(&scene, Some(&dir), true)?;
         if let Some(f) = sim.advance(a.relax, false) {
             anyhow::bail!("relaxation failed: {f}");
         }
         let t0 = Instant::now();
-        if let Some(f) = sim.advance(a.steps, true) {
-            anyhow::bail!("timed run failed: {f}");
+        let mut rates = Vec::new();
+        for k in 0..segments {
+            // Segment k runs steps [k S / n, (k + 1) S / n) of the S timed steps.
+            let steps = (k + 1) * a.steps / segments - k * a.steps / segments;
+            let t = Instant::now();
+            if let Some(f) = sim.advance(steps, true) {
+                anyhow::bail!("timed run failed: {f}");
+            }
+            rates.push(steps as f64 / t.elapsed().as_secs_f64());
         }
         let wall = t0.elapsed().as_secs_f64();
         Ok((
             wall,
+            rates,
             sim.world.resource::<tissue_ecs::tissue::Beads>().len(),
         ))
     });
     let _ = std::fs::remove_dir_all(&dir);
-    let (wall, beads) = result?;
+    let (wall, mut rates, beads) = result?;
+    rates.sort_by(f64::total_cmp);
     let rate = a.steps as f64 / wall;
+    let median = rates[rates.len() / 2];
+    let best = rates[rates.len() - 1];
     let bead_rate = rate * beads as f64;
     let peak = peak_memory();
     println!(
-        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}",
+        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}; segments of {} steps: median {:.3e}, best {:.3e} bead-steps/s",
         a.cells,
         rate,
         bead_rate,
@@ -521,6 +538,9 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
             p as f64 / (1024.0 * 1024.0),
             p as f64 / beads as f64
         )),
+        a.steps / segments,
+        median * beads as f64,
+        best * beads as f64,
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -302,3 +302,43 @@ fn a_blow_up_stops_the_run_with_step_cell_and_bead_and_keeps_the_output() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("c/K_s over dt"));
 }
+
+/// `tissue-ecs bench` (the README's throughput command): a small tissue, its summary line with
+/// the bead count, rates that agree with each other, and no run directory left behind.
+#[test]
+fn bench_prints_a_consistent_throughput_line() {
+    let child = Command::new(BIN)
+        .args(["bench", "--cells", "16", "--beads", "20", "--relax", "200"])
+        .args(["--steps", "600", "--segments", "3", "--threads", "2"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let scratch = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", child.id()));
+    let o = child.wait_with_output().unwrap();
+    assert!(!scratch.exists(), "bench left {}", scratch.display());
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.starts_with("cells 16 beads 320 threads 2: "), "{out}");
+    let number = |after: &str| -> f64 {
+        let rest = &out[out
+            .find(after)
+            .unwrap_or_else(|| panic!("{after} in {out}"))
+            + after.len()..];
+        rest.split(|c: char| c.is_whitespace() || c == ',')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let steps_per_s = number("threads 2: ");
+    let bead_rate = number("steps/s, ");
+    assert!(
+        ((bead_rate / steps_per_s) - 320.0).abs() < 0.01 * 320.0,
+        "{out}"
+    );
+    let (median, best) = (number("median "), number("best "));
+    assert!(median > 0.0 && median <= best, "{out}");
+    assert!(out.contains("segments of 200 steps"), "{out}");
+    assert!(out.contains("B per bead"), "{out}");
+}
