@@ -109,6 +109,7 @@ pub struct BondTerms {
 /// `f_b = t_{b-1} - t_b + n_{b-1} + n_b + F_mot p`. Two passes per ring, each over contiguous
 /// slices of equal length so the compiler vectorises them (square root and division included):
 /// the bond terms into `bonds`, then the bead sums.
+#[allow(clippy::too_many_arguments)]
 pub fn ring_forces_range(
     x: &[f64],
     y: &[f64],
@@ -237,7 +238,7 @@ thread_local! {
 
 /// Every force of the step in one parallel pass over the cell groups: ring and motility forces
 /// ([`ring_forces_range`]) written, then pair forces ([`pair_forces_range`]) added, for the beads
-/// of each group. Returns the total force on all beads, summed per group ([`sum4`] order) and then
+/// of each group. Returns the total force on all beads, summed per group (four interleaved partial sums) and then
 /// over groups in order, so it is the same for any number of threads. One parallel region per call
 /// instead of one per kernel: waking the worker threads costs more than a small kernel does.
 #[allow(clippy::too_many_arguments)]
