@@ -1,8 +1,9 @@
 //! Force kernels: plain functions over slices, callable without a `World`.
 //!
 //! Every formula here is written out in `docs/model.md` section 2. Positions are unwrapped
-//! (see [`crate::geometry`]); the only place the periodic box enters is the per-entry image shift
-//! that the neighbour list stores for each inter-cell pair.
+//! (see [`crate::geometry`]); the only place the periodic box enters is the neighbour list's ghost
+//! images, partners shifted by whole box sides, whose positions the pair kernel reads packed
+//! after the beads' ([`crate::neighbour::NeighbourList::pack_positions`]).
 //!
 //! The kernels are *gathers*: each bead's force is summed by the thread that owns that bead, in a
 //! fixed order (ring neighbours, then the bead's neighbour-list entries in list order). That makes

@@ -6,8 +6,9 @@
 //! published time step (up to ~0.08 per step, `docs/model.md` section 7), so the skin is wide
 //! (default 0.2) and the list holds a few entries per bead.
 //!
-//! The list is *full*: a pair appears under both of its beads, with opposite image shifts, so the
-//! force kernel can gather each bead's force without writing to another bead. Entries are ordered
+//! The list is *full*: a pair appears under both of its beads (through a ghost image when the
+//! minimum image is across the box), so the force kernel can gather each bead's force without
+//! writing to another bead. Entries are ordered
 //! by bin traversal, which depends only on the positions, never on the number of threads.
 
 use rayon::prelude::*;

@@ -336,30 +336,47 @@ fn euler_chunk(
     scale: f64,
     mean: (f64, f64),
 ) -> (f64, f64, f64) {
-    let (fx, fy) = f;
-    let (rx, ry) = reference;
     let n = x.len();
+    // Equal lengths, so the chunked loop below carries no bounds checks and vectorises.
+    let (fx, fy) = (&f.0[..n], &f.1[..n]);
+    let (rx, ry) = (&reference.0[..n], &reference.1[..n]);
     let (mut big, mut drift, mut sum) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
-    let lanes = n / 4 * 4;
-    let mut step = |i: usize, l: usize| {
-        let dx = scale * (fx[i] - mean.0);
-        let dy = scale * (fy[i] - mean.1);
-        x[i] += dx;
-        y[i] += dy;
+    let mut lane = |l: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f64, f64)| {
+        let dx = scale * (f.0 - mean.0);
+        let dy = scale * (f.1 - mean.1);
+        *x += dx;
+        *y += dy;
         let d2 = dx * dx + dy * dy;
         big[l] = if d2 > big[l] { d2 } else { big[l] };
-        let (ux, uy) = (x[i] - rx[i], y[i] - ry[i]);
+        let (ux, uy) = (*x - r.0, *y - r.1);
         let u2 = ux * ux + uy * uy;
         drift[l] = if u2 > drift[l] { u2 } else { drift[l] };
-        sum[l] += x[i] + y[i];
+        sum[l] += *x + *y;
     };
-    for i in (0..lanes).step_by(4) {
+    let lanes = n / 4 * 4;
+    let (xh, xt) = x.split_at_mut(lanes);
+    let (yh, yt) = y.split_at_mut(lanes);
+    for (((((xc, yc), fxc), fyc), rxc), ryc) in xh
+        .chunks_exact_mut(4)
+        .zip(yh.chunks_exact_mut(4))
+        .zip(fx.chunks_exact(4))
+        .zip(fy.chunks_exact(4))
+        .zip(rx.chunks_exact(4))
+        .zip(ry.chunks_exact(4))
+    {
         for l in 0..4 {
-            step(i + l, l);
+            lane(
+                l,
+                &mut xc[l],
+                &mut yc[l],
+                (fxc[l], fyc[l]),
+                (rxc[l], ryc[l]),
+            );
         }
     }
-    for i in lanes..n {
-        step(i, 0);
+    for (k, (x, y)) in xt.iter_mut().zip(yt.iter_mut()).enumerate() {
+        let i = lanes + k;
+        lane(0, x, y, (fx[i], fy[i]), (rx[i], ry[i]));
     }
     let max4 = |v: [f64; 4]| v.iter().fold(0.0f64, |m, &a| if a > m { a } else { m });
     // A NaN step or drift is caught by the sum, which NaN and infinity make non-finite.
