@@ -72,16 +72,28 @@ impl NeighbourList {
     }
 
     /// Fills `pos` with the beads' positions `[x, y]` followed by the ghosts' (source position
-    /// plus shift), the array the entries' slots index.
+    /// plus shift), the array the entries' slots index. The beads' part is filled in parallel
+    /// chunks (plain copies: the result does not depend on the split).
     pub fn pack_positions(&self, x: &[f64], y: &[f64], pos: &mut Vec<[f64; 2]>) {
-        pos.clear();
-        pos.extend(x.iter().zip(y).map(|(&a, &b)| [a, b]));
-        pos.extend(
-            self.ghost_source
-                .iter()
-                .zip(&self.ghost_shift)
-                .map(|(&j, sh)| [x[j as usize] + sh[0], y[j as usize] + sh[1]]),
-        );
+        const CHUNK: usize = 4096;
+        let n = x.len();
+        pos.resize(n + self.ghost_source.len(), [0.0; 2]);
+        let (beads, ghosts) = pos.split_at_mut(n);
+        beads
+            .par_chunks_mut(CHUNK)
+            .zip(x.par_chunks(CHUNK).zip(y.par_chunks(CHUNK)))
+            .for_each(|(p, (x, y))| {
+                for ((p, &a), &b) in p.iter_mut().zip(x).zip(y) {
+                    *p = [a, b];
+                }
+            });
+        for ((p, &j), sh) in ghosts
+            .iter_mut()
+            .zip(&self.ghost_source)
+            .zip(&self.ghost_shift)
+        {
+            *p = [x[j as usize] + sh[0], y[j as usize] + sh[1]];
+        }
     }
 }
 
