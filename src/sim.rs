@@ -7,14 +7,19 @@
 //! StepSet::Bin        maintain_neighbour_list   rebuild the Verlet list if a bead drifted > skin/2
 //! StepSet::Forces     gather_cells              per-cell constants and motility from components
 //!                     compute_forces            ring (Eq. 1) + motility, then pairs (Eq. 2)
+//!                     freeze_wall_beads         rigid walls: zero the force of beads < rc_rep away
 //! StepSet::Integrate  euler_step                r += dt/c (F - <F>)   (<F> only in the CoM frame)
 //!                     rotate_polarity           theta += sqrt(2 D_r dt) xi   (active stages)
 //!                     advance_clock             t += 1
-//! StepSet::Constrain  (rigid walls: a later issue)
+//! StepSet::Constrain  check_walls               rigid walls: a bead outside the box stops the run
 //! StepSet::Observe    check_overlap, record_observables,      on their triggers, at the new t
 //!                     user probes
 //! StepSet::Write      write_frames, write_cells, flush_tables on their triggers
 //! ```
+//!
+//! The parallel systems (list build, forces, Euler step) run their rayon loops through
+//! [`crate::par::region`], which keeps idle workers awake until the next one; a user's heavy
+//! system can do the same.
 //!
 //! Before the first step the driver runs `Observe` and `Write` alone once, at `t = 0`, so the
 //! initial configuration is sampled by every trigger that fires at 0 (see [`crate::trigger`]).
