@@ -239,9 +239,10 @@ thread_local! {
 
 /// Every force of the step in one parallel pass over the cell groups: ring and motility forces
 /// ([`ring_forces_range`]) written, then pair forces ([`pair_forces_range`]) added, for the beads
-/// of each group. Returns the total force on all beads, summed per group (four interleaved partial sums) and then
-/// over groups in order, so it is the same for any number of threads. One parallel region per call
-/// instead of one per kernel: waking the worker threads costs more than a small kernel does.
+/// of each group. Returns the total force on all beads, summed per group (four interleaved
+/// partial sums) and then over groups in order, so it is the same for any number of threads. One
+/// parallel region per call instead of one per kernel: waking the worker threads costs more than a
+/// small kernel does.
 #[allow(clippy::too_many_arguments)]
 pub fn all_forces(
     x: &[f64],

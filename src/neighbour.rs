@@ -8,8 +8,8 @@
 //!
 //! The list is *full*: a pair appears under both of its beads (through a ghost image when the
 //! minimum image is across the box), so the force kernel can gather each bead's force without
-//! writing to another bead. Entries are ordered
-//! by bin traversal, which depends only on the positions, never on the number of threads.
+//! writing to another bead. Entries are ordered by bin traversal, which depends only on the
+//! positions, never on the number of threads.
 
 use rayon::prelude::*;
 
@@ -31,8 +31,6 @@ pub struct NeighbourList {
     pub ghost_source: Vec<u32>,
     /// Image shift of each ghost.
     pub ghost_shift: Vec<[f64; 2]>,
-    /// Number of beads the list was built for.
-    pub beads: usize,
     /// Positions at the last build, to measure drift.
     pub ref_x: Vec<f64>,
     /// Positions at the last build.
@@ -61,11 +59,17 @@ impl NeighbourList {
         self.pairs.is_empty()
     }
 
+    /// Number of beads the list was built for (the first ghost's slot).
+    #[must_use]
+    pub fn beads(&self) -> usize {
+        self.offsets.len().saturating_sub(1)
+    }
+
     /// The partner bead of entry `e` and the image shift to add to its unwrapped position.
     #[must_use]
     pub fn partner(&self, e: usize) -> (usize, [f64; 2]) {
         let slot = self.pairs[e][1] as usize;
-        match slot.checked_sub(self.beads) {
+        match slot.checked_sub(self.beads()) {
             None => (slot, [0.0; 2]),
             Some(g) => (self.ghost_source[g] as usize, self.ghost_shift[g]),
         }
@@ -119,10 +123,11 @@ pub struct CellList {
 }
 
 impl CellList {
-    /// Sorts the beads into bins of width at least `radius` over a box of side `side`.
+    /// Sorts the beads (positions `x`, `y`, cells `cell_of`) into bins of width at least `radius`
+    /// over a box of side `side`.
     ///
     /// Positions may be unwrapped; they are wrapped into `[0, side)` for binning only.
-    pub fn build(&mut self, x: &[f64], y: &[f64], side: f64, radius: f64) {
+    pub fn build(&mut self, x: &[f64], y: &[f64], cell_of: &[u32], side: f64, radius: f64) {
         let bins = ((side / radius).floor() as usize).max(1);
         if bins != self.bins || self.stencils.len() != bins * bins {
             self.bins = bins;
@@ -159,10 +164,6 @@ impl CellList {
         self.sorted_y.clear();
         self.sorted_y
             .extend(self.order.iter().map(|&i| y[i as usize]));
-    }
-
-    /// Fills the sorted cell ids (only the list build needs them).
-    fn sort_cells(&mut self, cell_of: &[u32]) {
         self.sorted_cell.clear();
         self.sorted_cell
             .extend(self.order.iter().map(|&i| cell_of[i as usize]));
@@ -228,8 +229,7 @@ pub fn build_verlet_list(
         side >= 2.0 * radius,
         "box side {side} is below twice the list radius {radius}"
     );
-    cells.build(x, y, side, radius);
-    cells.sort_cells(cell_of);
+    cells.build(x, y, cell_of, side, radius);
     let r2 = radius * radius;
     let inv_side = 1.0 / side;
     let n = x.len();
@@ -282,13 +282,11 @@ pub fn build_verlet_list(
     list.pairs.clear();
     list.ghost_source.clear();
     list.ghost_shift.clear();
-    list.beads = n;
     let mut ghosts: std::collections::HashMap<(u32, u64, u64), u32> = Default::default();
-    let mut total = 0u32;
-    let mut bead = 0u32;
     for (counts, partner, shift) in per_chunk {
         let mut e = 0;
         for c in counts {
+            let bead = (list.offsets.len() - 1) as u32;
             for (&j, sh) in partner[e..e + c as usize].iter().zip(&shift[e..]) {
                 let slot = if *sh == [0.0; 2] {
                     j
@@ -306,9 +304,7 @@ pub fn build_verlet_list(
                 list.pairs.push([bead, slot]);
             }
             e += c as usize;
-            total += c;
-            list.offsets.push(total);
-            bead += 1;
+            list.offsets.push(list.pairs.len() as u32);
         }
     }
     list.ref_x.clear();
@@ -351,7 +347,7 @@ impl NeighbourList {
     #[must_use]
     pub fn sorted_pairs(&self) -> Vec<(u32, u32)> {
         let mut pairs = Vec::with_capacity(self.len());
-        for i in 0..self.offsets.len().saturating_sub(1) {
+        for i in 0..self.beads() {
             for e in self.entries(i) {
                 pairs.push((i as u32, self.partner(e).0 as u32));
             }
