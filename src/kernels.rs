@@ -261,6 +261,7 @@ pub fn all_forces(
     let pieces = split_by_groups(layout, groups, fx, fy);
     let partial: Vec<(f64, f64)> = pieces
         .into_par_iter()
+        .with_max_len(crate::par::job_len(1))
         .map(|(cells, fx, fy)| {
             let beads = layout.starts[cells.start] as usize..layout.starts[cells.end] as usize;
             GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {

@@ -10,6 +10,7 @@
 //! are unaffected; with one thread nothing is spawned.
 
 use std::sync::atomic::{AtomicU64, Ordering};
+
 use std::time::{Duration, Instant};
 
 /// Counts region starts; a spinner stops when it changes.
@@ -32,6 +33,20 @@ pub fn region<R>(f: impl FnOnce() -> R) -> R {
         }
     }
     result
+}
+
+/// The most items of a region's parallel loop that one rayon job takes: `parallel` with several
+/// workers, so that a worker that runs out of work can steal small pieces (rayon otherwise splits
+/// a loop into a few large jobs per worker, and a core slowed by other work on the host holds up
+/// the whole step), and no limit with one worker, which then runs the loop without splitting it.
+/// The split never changes results: each item is computed the same way by whichever worker.
+#[must_use]
+pub fn job_len(parallel: usize) -> usize {
+    if rayon::current_num_threads() > 1 {
+        parallel
+    } else {
+        usize::MAX
+    }
 }
 
 fn spin(epoch: u64) {

@@ -280,6 +280,7 @@ pub fn euler_step(
             .par_chunks_mut(BEAD_CHUNK)
             .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
             .enumerate()
+            .with_max_len(crate::par::job_len(2))
             .map(|(k, (x, y))| {
                 let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
                 euler_chunk(
