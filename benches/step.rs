@@ -2,7 +2,7 @@
 //!
 //! The tissue is relaxed for 10^4 passive steps first (a few seconds), then each kernel is timed
 //! on that fixed configuration. Run: `cargo bench --bench step`. Throughput is reported per
-//! bead, so criterion's "elements/s" are bead-steps/s.
+//! bead, so criterion's "elements/s" are bead-steps/s (for `list_build`, beads listed per second).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -11,7 +11,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use tissue_ecs::kernels;
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{BEAD_CHUNK, Beads, InterCell, Workspace};
+use tissue_ecs::tissue::{BEAD_CHUNK, Beads, InterCell, SimBox, Workspace};
 
 fn relaxed_paper_tissue() -> Simulation {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fluid_solid.ron");
@@ -34,6 +34,7 @@ fn bench(c: &mut Criterion) {
     });
     let beads = sim.world.resource::<Beads>().clone();
     let law = sim.world.resource::<InterCell>().0;
+    let sbox = *sim.world.resource::<SimBox>();
     let ws = sim.world.resource_mut::<Workspace>().into_inner();
     let (mut fx, mut fy) = (vec![0.0; beads.len()], vec![0.0; beads.len()]);
     let within = (0..beads.len())
@@ -70,6 +71,22 @@ fn bench(c: &mut Criterion) {
                 &beads.x, &beads.y, &ws.list, &law, BEAD_CHUNK, &mut fx, &mut fy,
             );
             black_box(&fx);
+        });
+    });
+    let radius = law.rc_adh + ws.skin;
+    let side = sbox.search_side(radius);
+    g.bench_function("list_build", |b| {
+        b.iter(|| {
+            tissue_ecs::neighbour::build_verlet_list(
+                &mut ws.list,
+                &mut ws.bins,
+                &beads.x,
+                &beads.y,
+                &beads.cell,
+                side,
+                radius,
+            );
+            black_box(ws.list.len());
         });
     });
     g.finish();

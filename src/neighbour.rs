@@ -117,9 +117,15 @@ pub struct CellList {
     sorted_x: Vec<f64>,
     sorted_y: Vec<f64>,
     sorted_cell: Vec<u32>,
-    /// The distinct bins of each bin's 3x3 neighbourhood (9, or fewer with < 3 bins a side),
-    /// recomputed only when the number of bins changes.
-    stencils: Vec<([u32; 9], u8)>,
+    /// The distinct bins of each bin's 3x3 neighbourhood (9, or fewer with < 3 bins a side) as
+    /// runs of consecutive bins `[first, last]`, in stencil order: an interior bin's three rows
+    /// are three runs, whose beads are contiguous in `order`. Recomputed only when the number of
+    /// bins changes.
+    stencils: Vec<([[u32; 2]; 9], u8)>,
+    /// Build scratch, kept between builds: the per-chunk entries and the ghost slots by (bead,
+    /// shift) of the serial merge.
+    chunks: Vec<ChunkEntries>,
+    ghosts: rustc_hash::FxHashMap<(u32, u64, u64), u32>,
 }
 
 impl CellList {
@@ -169,30 +175,46 @@ impl CellList {
             .extend(self.order.iter().map(|&i| cell_of[i as usize]));
     }
 
-    /// The distinct bins of the 3x3 neighbourhood of every bin.
+    /// The distinct bins of the 3x3 neighbourhood of every bin, rows first, merged into runs of
+    /// consecutive bins.
     fn build_stencils(&mut self) {
         let n = self.bins as isize;
         self.stencils.clear();
         for b in 0..self.bins * self.bins {
             let (bx, by) = ((b % self.bins) as isize, (b / self.bins) as isize);
-            let mut s = ([0u32; 9], 0u8);
+            let (mut distinct, mut count) = ([0u32; 9], 0);
             for oy in -1..=1 {
                 for ox in -1..=1 {
                     let nb = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as u32;
-                    if !s.0[..s.1 as usize].contains(&nb) {
-                        s.0[s.1 as usize] = nb;
-                        s.1 += 1;
+                    if !distinct[..count].contains(&nb) {
+                        distinct[count] = nb;
+                        count += 1;
                     }
                 }
             }
-            self.stencils.push(s);
+            let mut runs = ([[0u32; 2]; 9], 0u8);
+            for &nb in &distinct[..count] {
+                let last = runs.1 as usize;
+                if last > 0 && runs.0[last - 1][1] + 1 == nb {
+                    runs.0[last - 1][1] = nb;
+                } else {
+                    runs.0[last] = [nb, nb];
+                    runs.1 += 1;
+                }
+            }
+            self.stencils.push(runs);
         }
     }
 
-    /// The distinct bins of the 3x3 neighbourhood of bin `b`.
-    fn stencil(&self, b: usize) -> &[u32] {
-        let (bins, count) = &self.stencils[b];
-        &bins[..*count as usize]
+    /// The 3x3 neighbourhood of bin `b` as runs of consecutive bins `[first, last]`.
+    fn stencil(&self, b: usize) -> &[[u32; 2]] {
+        let (runs, count) = &self.stencils[b];
+        &runs[..*count as usize]
+    }
+
+    /// The range of `order` holding the beads of the bins `first ..= last`.
+    fn slots(&self, [first, last]: [u32; 2]) -> std::ops::Range<usize> {
+        self.start[first as usize] as usize..self.start[last as usize + 1] as usize
     }
 }
 
@@ -204,8 +226,19 @@ fn nearest_integer(v: f64) -> f64 {
     (v + MAGIC) - MAGIC
 }
 
-/// One chunk's share of a list build: counts per bead, partners, shifts.
-type ChunkEntries = (Vec<u32>, Vec<u32>, Vec<[f64; 2]>);
+/// One chunk's share of a list build (counts per bead, partners, shifts) and its candidate row;
+/// kept from build to build so that a rebuild does not allocate.
+#[derive(Clone, Debug, Default)]
+pub struct ChunkEntries {
+    counts: Vec<u32>,
+    partner: Vec<u32>,
+    shift: Vec<[f64; 2]>,
+    row_j: Vec<u32>,
+    row_s: Vec<[f64; 2]>,
+}
+
+/// Beads per chunk of a list build (the chunking never changes the list).
+const BUILD_CHUNK: usize = 1024;
 
 /// Rebuilds `list` with every pair of beads of different cells closer than `radius` (minimum image
 /// in the periodic box of side `side`). Requires `side >= 2 * radius` so the minimum image is
@@ -233,28 +266,35 @@ pub fn build_verlet_list(
     let r2 = radius * radius;
     let inv_side = 1.0 / side;
     let n = x.len();
-    const CHUNK: usize = 2048;
+    let mut chunks = std::mem::take(&mut cells.chunks);
+    chunks.resize_with(n.div_ceil(BUILD_CHUNK), Default::default);
     let cl = &*cells;
-    let per_chunk: Vec<ChunkEntries> = (0..n.div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let mut counts = Vec::with_capacity(CHUNK);
-            let (mut partner, mut shift) = (Vec::new(), Vec::new());
-            let (mut row_j, mut row_s) = (Vec::<u32>::new(), Vec::<[f64; 2]>::new());
-            for i in c * CHUNK..((c + 1) * CHUNK).min(n) {
+    chunks
+        .par_iter_mut()
+        .enumerate()
+        .with_max_len(crate::par::job_len(1))
+        .for_each(|(c, chunk)| {
+            let ChunkEntries {
+                counts,
+                partner,
+                shift,
+                row_j,
+                row_s,
+            } = chunk;
+            counts.clear();
+            partner.clear();
+            shift.clear();
+            for i in c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n) {
                 let (xi, yi, ci) = (x[i], y[i], cell_of[i]);
                 let stencil = cl.stencil(cl.bin_of[i] as usize);
-                let candidates: usize = stencil
-                    .iter()
-                    .map(|&b| (cl.start[b as usize + 1] - cl.start[b as usize]) as usize)
-                    .sum();
+                let candidates: usize = stencil.iter().map(|&run| cl.slots(run).len()).sum();
                 if row_j.len() < candidates + 1 {
                     row_j.resize(candidates + 1, 0);
                     row_s.resize(candidates + 1, [0.0; 2]);
                 }
                 let mut m = 0usize;
-                for &b in stencil {
-                    let slots = cl.start[b as usize] as usize..cl.start[b as usize + 1] as usize;
+                for &run in stencil {
+                    let slots = cl.slots(run);
                     for (((&xj, &yj), &cj), &j) in cl.sorted_x[slots.clone()]
                         .iter()
                         .zip(&cl.sorted_y[slots.clone()])
@@ -274,18 +314,23 @@ pub fn build_verlet_list(
                 shift.extend_from_slice(&row_s[..m]);
                 counts.push(m as u32);
             }
-            (counts, partner, shift)
-        })
-        .collect();
+        });
     list.offsets.clear();
     list.offsets.push(0);
     list.pairs.clear();
     list.ghost_source.clear();
     list.ghost_shift.clear();
-    let mut ghosts: std::collections::HashMap<(u32, u64, u64), u32> = Default::default();
-    for (counts, partner, shift) in per_chunk {
+    let ghosts = &mut cells.ghosts;
+    ghosts.clear();
+    for ChunkEntries {
+        counts,
+        partner,
+        shift,
+        ..
+    } in &chunks
+    {
         let mut e = 0;
-        for c in counts {
+        for &c in counts {
             let bead = (list.offsets.len() - 1) as u32;
             for (&j, sh) in partner[e..e + c as usize].iter().zip(&shift[e..]) {
                 let slot = if *sh == [0.0; 2] {
@@ -307,6 +352,7 @@ pub fn build_verlet_list(
             list.offsets.push(list.pairs.len() as u32);
         }
     }
+    cells.chunks = chunks;
     list.ref_x.clear();
     list.ref_x.extend_from_slice(x);
     list.ref_y.clear();
