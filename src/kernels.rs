@@ -121,12 +121,32 @@ pub fn ring_forces_range(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
+    let beads = layout.starts[cells.start] as usize..layout.starts[cells.end] as usize;
+    let (x, y) = (&x[beads.clone()], &y[beads]);
+    ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+}
+
+/// [`ring_forces_range`] with `x`, `y` holding, like `fx`, `fy`, exactly the beads of `cells`.
+#[allow(clippy::too_many_arguments)]
+fn ring_forces_local(
+    x: &[f64],
+    y: &[f64],
+    layout: RingLayout<'_>,
+    constants: &[RingConstants],
+    cells: std::ops::Range<usize>,
+    bonds: &mut BondTerms,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) {
     let base = layout.starts[cells.start] as usize;
     for a in cells {
         let c = constants[a];
         let range = layout.range(a);
         let m = range.len();
-        let (xs, ys) = (&x[range.clone()], &y[range.clone()]);
+        let (xs, ys) = (
+            &x[range.start - base..range.end - base],
+            &y[range.start - base..range.end - base],
+        );
         let (fxs, fys) = (
             &mut fx[range.start - base..range.end - base],
             &mut fy[range.start - base..range.end - base],
@@ -274,6 +294,289 @@ pub fn all_forces(
     partial
         .iter()
         .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1))
+}
+
+/// The Euler half of [`forces_and_euler`]: `r += scale (F - <F>)`, `scale = dt / drag`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EulerParams {
+    /// `dt / drag`.
+    pub scale: f64,
+    /// Subtract the mean force (the centre-of-mass frame); else the lab frame.
+    pub centre_of_mass: bool,
+    /// Rigid walls `(side, rc_rep)`: a bead closer than `rc_rep` to a wall has its force zeroed
+    /// and does not move in this step (MODEL.md 3).
+    pub walls: Option<(f64, f64)>,
+}
+
+/// What one step of [`forces_and_euler`] (or of the separate force pass and Euler step) measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepStats {
+    /// Net force on all beads, summed in group order (before any wall freeze).
+    pub net: (f64, f64),
+    /// Largest squared bead step.
+    pub max_step_squared: f64,
+    /// Largest squared displacement from the neighbour list's reference positions.
+    pub max_drift_squared: f64,
+    /// Whether every step (hence every new position) is finite.
+    pub finite: bool,
+}
+
+/// One group of cells in [`forces_and_euler`]: its cells, the positions and forces of exactly
+/// their beads, and what its Euler step measured.
+struct GroupPiece<'a> {
+    cells: std::ops::Range<usize>,
+    x: &'a mut [f64],
+    y: &'a mut [f64],
+    fx: &'a mut [f64],
+    fy: &'a mut [f64],
+    stats: (f64, f64, f64),
+}
+
+/// Forces and the Euler step in one parallel region: every force of [`all_forces`], then, once
+/// all groups have their forces (the centre-of-mass frame needs their sum), the Euler step of
+/// every group, moving `x`, `y`. The same operations in the same order as [`all_forces`]
+/// followed by the Euler step over bead chunks, so the same bits; what it saves is a second
+/// hand-over of work to the threads per step and a second pass over the bead arrays (a group's
+/// forces and positions are still in the cache of the core that computed them).
+///
+/// Workers claim groups from a shared counter (any number of workers, one included, computes
+/// the same thing); a worker that runs out of force work waits for the groups still being
+/// computed (always by a running worker), then moves first the groups it computed itself. The
+/// force on a bead near a rigid wall is zeroed before its step, as `freeze_wall_beads` does.
+#[allow(clippy::too_many_arguments)]
+pub fn forces_and_euler(
+    x: &mut [f64],
+    y: &mut [f64],
+    layout: RingLayout<'_>,
+    constants: &[RingConstants],
+    groups: &[std::ops::Range<usize>],
+    list: &NeighbourList,
+    law: &PairLaw,
+    scratch: &mut ForceScratch,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    reference: (&[f64], &[f64]),
+    euler: EulerParams,
+) -> StepStats {
+    use std::sync::Mutex;
+    use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+    let n = x.len();
+    list.pack_positions(x, y, &mut scratch.pos);
+    let pos = &scratch.pos;
+    let mut pieces = Vec::with_capacity(groups.len());
+    {
+        let (mut x, mut y, mut fx, mut fy) = (x, y, &mut *fx, &mut *fy);
+        for g in groups {
+            let m = (layout.starts[g.end] - layout.starts[g.start]) as usize;
+            let (hx, tx) = std::mem::take(&mut x).split_at_mut(m);
+            let (hy, ty) = std::mem::take(&mut y).split_at_mut(m);
+            let (hfx, tfx) = std::mem::take(&mut fx).split_at_mut(m);
+            let (hfy, tfy) = std::mem::take(&mut fy).split_at_mut(m);
+            pieces.push(Mutex::new(GroupPiece {
+                cells: g.clone(),
+                x: hx,
+                y: hy,
+                fx: hfx,
+                fy: hfy,
+                stats: (0.0, 0.0, 0.0),
+            }));
+            (x, y, fx, fy) = (tx, ty, tfx, tfy);
+        }
+    }
+    let count = pieces.len();
+    let nets: Vec<[AtomicU64; 2]> = (0..count).map(|_| Default::default()).collect();
+    let computed_by: Vec<AtomicUsize> = (0..count).map(|_| AtomicUsize::new(0)).collect();
+    let moved: Vec<AtomicBool> = (0..count).map(|_| AtomicBool::new(false)).collect();
+    let workers = rayon::current_num_threads().clamp(1, count.max(1));
+    // Worker k owns the groups [k count / workers, (k + 1) count / workers) (neighbours in space,
+    // so the partners its pair gathers read are mostly its own beads), takes them from the front
+    // and, when they are gone, takes other workers' groups from the back.
+    let ranges: Vec<AtomicU64> = (0..workers)
+        .map(|k| AtomicU64::new(pack_range(k * count / workers, (k + 1) * count / workers)))
+        .collect();
+    let done = AtomicUsize::new(0);
+    let net_in_order = || {
+        nets.iter().fold((0.0, 0.0), |acc, v| {
+            let p = (
+                f64::from_bits(v[0].load(Ordering::Relaxed)),
+                f64::from_bits(v[1].load(Ordering::Relaxed)),
+            );
+            (acc.0 + p.0, acc.1 + p.1)
+        })
+    };
+    let work = |worker: usize| {
+        let victims = (0..workers).map(|v| (worker + v) % workers);
+        for (v, range) in victims.map(|v| (v, &ranges[v])) {
+            while let Some(g) = claim(range, v == worker) {
+                let mut guard = pieces[g].lock().expect("a force group panicked");
+                let p = &mut *guard;
+                let beads =
+                    layout.starts[p.cells.start] as usize..layout.starts[p.cells.end] as usize;
+                GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
+                    ring_forces_local(
+                        p.x,
+                        p.y,
+                        layout,
+                        constants,
+                        p.cells.clone(),
+                        bonds,
+                        p.fx,
+                        p.fy,
+                    );
+                    pair_forces_range(pos, list, law, beads, block, p.fx, p.fy);
+                });
+                nets[g][0].store(sum4(p.fx).to_bits(), Ordering::Relaxed);
+                nets[g][1].store(sum4(p.fy).to_bits(), Ordering::Relaxed);
+                computed_by[g].store(worker + 1, Ordering::Relaxed);
+                drop(guard);
+                // Publishes this group's forces and sums to whoever sees the count.
+                done.fetch_add(1, Ordering::Release);
+            }
+        }
+        // The remaining groups are being computed by running workers.
+        while done.load(Ordering::Acquire) < count {
+            std::hint::spin_loop();
+        }
+        let mean = if euler.centre_of_mass {
+            let net = net_in_order();
+            (net.0 / n as f64, net.1 / n as f64)
+        } else {
+            (0.0, 0.0)
+        };
+        for own_first in [true, false] {
+            for g in 0..count {
+                if own_first && computed_by[g].load(Ordering::Relaxed) != worker + 1 {
+                    continue;
+                }
+                if moved[g].swap(true, Ordering::Relaxed) {
+                    continue;
+                }
+                let mut guard = pieces[g].lock().expect("a force group panicked");
+                let p = &mut *guard;
+                let beads =
+                    layout.starts[p.cells.start] as usize..layout.starts[p.cells.end] as usize;
+                if let Some((side, rc)) = euler.walls {
+                    for (i, (x, y)) in p.x.iter().zip(p.y.iter()).enumerate() {
+                        if crate::tissue::wall_distance(*x, *y, side) < rc {
+                            p.fx[i] = 0.0;
+                            p.fy[i] = 0.0;
+                        }
+                    }
+                }
+                p.stats = euler_chunk(
+                    p.x,
+                    p.y,
+                    (p.fx, p.fy),
+                    (&reference.0[beads.clone()], &reference.1[beads]),
+                    euler.scale,
+                    mean,
+                );
+            }
+        }
+    };
+    rayon::scope(|s| {
+        for k in 1..workers {
+            let work = &work;
+            s.spawn(move |_| work(k));
+        }
+        work(0);
+    });
+    let mut stats = StepStats {
+        net: net_in_order(),
+        finite: true,
+        ..StepStats::default()
+    };
+    for piece in pieces {
+        let (big, drift, sum) = piece.into_inner().expect("a force group panicked").stats;
+        stats.max_step_squared = stats.max_step_squared.max(big);
+        stats.max_drift_squared = stats.max_drift_squared.max(drift);
+        stats.finite &= sum.is_finite();
+    }
+    stats
+}
+
+/// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
+/// the running maxima in vector registers.
+#[inline(always)]
+pub(crate) fn euler_chunk(
+    x: &mut [f64],
+    y: &mut [f64],
+    f: (&[f64], &[f64]),
+    reference: (&[f64], &[f64]),
+    scale: f64,
+    mean: (f64, f64),
+) -> (f64, f64, f64) {
+    let n = x.len();
+    // Equal lengths, so the chunked loop below carries no bounds checks and vectorises.
+    let (fx, fy) = (&f.0[..n], &f.1[..n]);
+    let (rx, ry) = (&reference.0[..n], &reference.1[..n]);
+    let (mut big, mut drift, mut sum) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
+    let mut lane = |l: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f64, f64)| {
+        let dx = scale * (f.0 - mean.0);
+        let dy = scale * (f.1 - mean.1);
+        *x += dx;
+        *y += dy;
+        let d2 = dx * dx + dy * dy;
+        big[l] = if d2 > big[l] { d2 } else { big[l] };
+        let (ux, uy) = (*x - r.0, *y - r.1);
+        let u2 = ux * ux + uy * uy;
+        drift[l] = if u2 > drift[l] { u2 } else { drift[l] };
+        sum[l] += *x + *y;
+    };
+    let lanes = n / 4 * 4;
+    let (xh, xt) = x.split_at_mut(lanes);
+    let (yh, yt) = y.split_at_mut(lanes);
+    for (((((xc, yc), fxc), fyc), rxc), ryc) in xh
+        .chunks_exact_mut(4)
+        .zip(yh.chunks_exact_mut(4))
+        .zip(fx.chunks_exact(4))
+        .zip(fy.chunks_exact(4))
+        .zip(rx.chunks_exact(4))
+        .zip(ry.chunks_exact(4))
+    {
+        for l in 0..4 {
+            lane(
+                l,
+                &mut xc[l],
+                &mut yc[l],
+                (fxc[l], fyc[l]),
+                (rxc[l], ryc[l]),
+            );
+        }
+    }
+    for (k, (x, y)) in xt.iter_mut().zip(yt.iter_mut()).enumerate() {
+        let i = lanes + k;
+        lane(0, x, y, (fx[i], fy[i]), (rx[i], ry[i]));
+    }
+    let max4 = |v: [f64; 4]| v.iter().fold(0.0f64, |m, &a| if a > m { a } else { m });
+    // A NaN step or drift is caught by the sum, which NaN and infinity make non-finite.
+    (max4(big), max4(drift), sum.iter().sum())
+}
+
+/// A range `[lo, hi)` of group indices in one atomic word.
+fn pack_range(lo: usize, hi: usize) -> u64 {
+    ((lo as u64) << 32) | hi as u64
+}
+
+/// Takes one group from `range`: the first if `front` (the owner), else the last (a thief).
+fn claim(range: &std::sync::atomic::AtomicU64, front: bool) -> Option<usize> {
+    use std::sync::atomic::Ordering;
+    let mut cur = range.load(Ordering::Relaxed);
+    loop {
+        let (lo, hi) = ((cur >> 32) as usize, (cur & 0xffff_ffff) as usize);
+        if lo >= hi {
+            return None;
+        }
+        let (next, g) = if front {
+            (pack_range(lo + 1, hi), lo)
+        } else {
+            (pack_range(lo, hi - 1), hi - 1)
+        };
+        match range.compare_exchange_weak(cur, next, Ordering::Relaxed, Ordering::Relaxed) {
+            Ok(_) => return Some(g),
+            Err(seen) => cur = seen,
+        }
+    }
 }
 
 /// Adds the inter-cell pair forces of the beads `beads` to `fx`, `fy` (which hold exactly those

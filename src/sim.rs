@@ -17,6 +17,11 @@
 //! StepSet::Write      write_frames, write_cells, flush_tables on their triggers
 //! ```
 //!
+//! By default `compute_forces` also takes the Euler step, in the same parallel pass
+//! ([`kernels::forces_and_euler`], the same bits), and `euler_step` and `freeze_wall_beads`
+//! only check what it measured; [`Simulation::add_systems`] into `Forces` or `Integrate` turns
+//! that off ([`Workspace::fused`]), so a system added there sees the forces before the move.
+//!
 //! The parallel systems (list build, forces, Euler step) run their rayon loops through
 //! [`crate::par::region`], which keeps idle workers awake until the next one; a user's heavy
 //! system can do the same.
@@ -168,7 +173,8 @@ pub fn freeze_wall_beads(
     law: Res<InterCell>,
     mut ws: ResMut<Workspace>,
 ) {
-    if !sbox.rigid {
+    // The fused pass freezes wall beads itself (and has already moved the others).
+    if !sbox.rigid || ws.moved.is_some() {
         return;
     }
     let (side, rc) = (sbox.side, law.0.rc_rep);
@@ -228,14 +234,54 @@ pub fn gather_cells(
     }
 }
 
-/// Ring + motility forces, then the inter-cell pair forces, then the net force.
+/// Ring + motility forces, then the inter-cell pair forces, then the net force. When
+/// [`Workspace::fused`] is set (the default unless systems were added to the `Forces` or
+/// `Integrate` sets), it also takes the Euler step in the same parallel pass
+/// ([`kernels::forces_and_euler`]), leaving [`euler_step`] only its checks; the result is the
+/// same to the bit.
 pub fn compute_forces(
-    beads: Res<Beads>,
+    mut beads: ResMut<Beads>,
     law: Res<InterCell>,
     integ: Res<Integrator>,
+    sbox: Res<SimBox>,
     mut ws: ResMut<Workspace>,
 ) {
     let ws = &mut *ws;
+    let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
+    if ws.fused {
+        let beads = &mut *beads;
+        let layout = kernels::RingLayout {
+            starts: &beads.ring_start,
+        };
+        let euler = kernels::EulerParams {
+            scale: integ.dt / integ.drag,
+            centre_of_mass,
+            walls: sbox.rigid.then_some((sbox.side, law.0.rc_rep)),
+        };
+        let stats = crate::par::region(|| {
+            kernels::forces_and_euler(
+                &mut beads.x,
+                &mut beads.y,
+                layout,
+                &ws.constants,
+                &ws.groups,
+                &ws.list,
+                &law.0,
+                &mut ws.scratch,
+                &mut ws.fx,
+                &mut ws.fy,
+                (&ws.list.ref_x, &ws.list.ref_y),
+                euler,
+            )
+        });
+        ws.net_force = if centre_of_mass {
+            stats.net
+        } else {
+            (0.0, 0.0)
+        };
+        ws.moved = Some(stats);
+        return;
+    }
     let net = crate::par::region(|| {
         kernels::all_forces(
             &beads.x,
@@ -250,14 +296,11 @@ pub fn compute_forces(
             &mut ws.fy,
         )
     });
-    ws.net_force = if integ.frame == crate::scene::Frame::CentreOfMass {
-        net
-    } else {
-        (0.0, 0.0)
-    };
+    ws.net_force = if centre_of_mass { net } else { (0.0, 0.0) };
 }
 
-/// Overdamped Euler step `r += dt/c (F - <F>)`; flags non-finite positions and jumps.
+/// Overdamped Euler step `r += dt/c (F - <F>)` (unless [`compute_forces`] already took it);
+/// flags non-finite positions and jumps.
 pub fn euler_step(
     mut beads: ResMut<Beads>,
     mut ws: ResMut<Workspace>,
@@ -265,41 +308,54 @@ pub fn euler_step(
     clock: Res<Clock>,
     mut health: ResMut<Health>,
 ) {
-    let beads = &mut *beads;
     let n = beads.x.len();
     let scale = integ.dt / integ.drag;
     let (mx, my) = (ws.net_force.0 / n as f64, ws.net_force.1 / n as f64);
     let ws = &mut *ws;
+    let stats = match ws.moved.take() {
+        Some(stats) => stats,
+        None => {
+            let beads = &mut *beads;
+            let (fx, fy) = (&ws.fx, &ws.fy);
+            let (rx, ry) = (&ws.list.ref_x, &ws.list.ref_y);
+            // Per chunk: (largest squared step, largest squared drift since the last list
+            // build, and a sum that is finite exactly when every new position is).
+            let chunks: Vec<(f64, f64, f64)> = crate::par::region(|| {
+                beads
+                    .x
+                    .par_chunks_mut(BEAD_CHUNK)
+                    .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
+                    .enumerate()
+                    .with_max_len(crate::par::job_len(2))
+                    .map(|(k, (x, y))| {
+                        let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
+                        kernels::euler_chunk(
+                            x,
+                            y,
+                            (&fx[r.clone()], &fy[r.clone()]),
+                            (&rx[r.clone()], &ry[r]),
+                            scale,
+                            (mx, my),
+                        )
+                    })
+                    .collect()
+            });
+            let mut stats = kernels::StepStats {
+                net: ws.net_force,
+                finite: true,
+                ..Default::default()
+            };
+            for &(b, drift, sum) in &chunks {
+                stats.max_step_squared = stats.max_step_squared.max(b);
+                stats.max_drift_squared = stats.max_drift_squared.max(drift);
+                stats.finite &= sum.is_finite();
+            }
+            stats
+        }
+    };
     let (fx, fy) = (&ws.fx, &ws.fy);
-    let (rx, ry) = (&ws.list.ref_x, &ws.list.ref_y);
-    // Per chunk: (largest squared step, largest squared drift since the last list build, and a
-    // sum that is finite exactly when every new position is).
-    let stats: Vec<(f64, f64, f64)> = crate::par::region(|| {
-        beads
-            .x
-            .par_chunks_mut(BEAD_CHUNK)
-            .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
-            .enumerate()
-            .with_max_len(crate::par::job_len(2))
-            .map(|(k, (x, y))| {
-                let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
-                euler_chunk(
-                    x,
-                    y,
-                    (&fx[r.clone()], &fy[r.clone()]),
-                    (&rx[r.clone()], &ry[r]),
-                    scale,
-                    (mx, my),
-                )
-            })
-            .collect()
-    });
-    let (mut big, mut finite, mut drift_max) = (0.0f64, true, ws.max_drift_squared);
-    for &(b, drift, sum) in &stats {
-        big = big.max(b);
-        drift_max = drift_max.max(drift);
-        finite &= sum.is_finite();
-    }
+    let (big, finite) = (stats.max_step_squared, stats.finite);
+    let drift_max = ws.max_drift_squared.max(stats.max_drift_squared);
     if !finite {
         let bad = (0..n)
             .find(|&i| !(beads.x[i].is_finite() && beads.y[i].is_finite()))
@@ -329,64 +385,6 @@ pub fn euler_step(
     }
     ws.max_drift_squared = drift_max;
     ws.last_max_step = last_max_step;
-}
-
-/// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
-/// the running maxima in vector registers.
-#[inline(always)]
-fn euler_chunk(
-    x: &mut [f64],
-    y: &mut [f64],
-    f: (&[f64], &[f64]),
-    reference: (&[f64], &[f64]),
-    scale: f64,
-    mean: (f64, f64),
-) -> (f64, f64, f64) {
-    let n = x.len();
-    // Equal lengths, so the chunked loop below carries no bounds checks and vectorises.
-    let (fx, fy) = (&f.0[..n], &f.1[..n]);
-    let (rx, ry) = (&reference.0[..n], &reference.1[..n]);
-    let (mut big, mut drift, mut sum) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
-    let mut lane = |l: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f64, f64)| {
-        let dx = scale * (f.0 - mean.0);
-        let dy = scale * (f.1 - mean.1);
-        *x += dx;
-        *y += dy;
-        let d2 = dx * dx + dy * dy;
-        big[l] = if d2 > big[l] { d2 } else { big[l] };
-        let (ux, uy) = (*x - r.0, *y - r.1);
-        let u2 = ux * ux + uy * uy;
-        drift[l] = if u2 > drift[l] { u2 } else { drift[l] };
-        sum[l] += *x + *y;
-    };
-    let lanes = n / 4 * 4;
-    let (xh, xt) = x.split_at_mut(lanes);
-    let (yh, yt) = y.split_at_mut(lanes);
-    for (((((xc, yc), fxc), fyc), rxc), ryc) in xh
-        .chunks_exact_mut(4)
-        .zip(yh.chunks_exact_mut(4))
-        .zip(fx.chunks_exact(4))
-        .zip(fy.chunks_exact(4))
-        .zip(rx.chunks_exact(4))
-        .zip(ry.chunks_exact(4))
-    {
-        for l in 0..4 {
-            lane(
-                l,
-                &mut xc[l],
-                &mut yc[l],
-                (fxc[l], fyc[l]),
-                (rxc[l], ryc[l]),
-            );
-        }
-    }
-    for (k, (x, y)) in xt.iter_mut().zip(yt.iter_mut()).enumerate() {
-        let i = lanes + k;
-        lane(0, x, y, (fx[i], fy[i]), (rx[i], ry[i]));
-    }
-    let max4 = |v: [f64; 4]| v.iter().fold(0.0f64, |m, &a| if a > m { a } else { m });
-    // A NaN step or drift is caught by the sum, which NaN and infinity make non-finite.
-    (max4(big), max4(drift), sum.iter().sum())
 }
 
 /// Rotational diffusion of the polarity, `theta += sqrt(2 D_r dt) xi`, in active stages only.
@@ -1188,6 +1186,7 @@ impl Simulation {
             groups,
             skin,
             noise: vec![0.0; n_cells],
+            fused: true,
             ..Workspace::default()
         });
         world.insert_resource(beads);
@@ -1317,7 +1316,9 @@ impl Simulation {
         }
     }
 
-    /// Adds systems to one of the step's sets, e.g. a probe gated by [`probe_due`].
+    /// Adds systems to one of the step's sets, e.g. a probe gated by [`probe_due`]. Adding to
+    /// `Forces` or `Integrate` clears [`Workspace::fused`], so that the force pass and the Euler
+    /// step run as separate systems with the added ones between them (a little slower).
     ///
     /// A custom analysis: the largest cell area every 100 steps, into a table of its own written
     /// through the same [`Tables`] resource as the built-in tables.
@@ -1362,6 +1363,10 @@ impl Simulation {
         set: StepSet,
         systems: impl IntoScheduleConfigs<bevy_ecs::system::ScheduleSystem, M>,
     ) -> &mut Self {
+        if matches!(set, StepSet::Forces | StepSet::Integrate) {
+            // A system between the forces and the step must see them apart.
+            self.world.resource_mut::<Workspace>().fused = false;
+        }
         self.schedule.add_systems(systems.in_set(set));
         self
     }

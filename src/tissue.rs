@@ -340,6 +340,14 @@ pub struct Workspace {
     /// Largest squared bead displacement since the last neighbour-list build, kept up to date by
     /// every system that moves beads (the Euler step).
     pub max_drift_squared: f64,
+    /// Take the Euler step in the force pass ([`crate::kernels::forces_and_euler`]): one
+    /// parallel pass per step instead of two, same results. Set by [`crate::sim::Simulation`];
+    /// cleared by [`crate::sim::Simulation::add_systems`] when a system is added to the `Forces`
+    /// or `Integrate` set, which must run between the two.
+    pub fused: bool,
+    /// What the fused pass measured, from [`crate::sim::compute_forces`] to
+    /// [`crate::sim::euler_step`] within a step.
+    pub moved: Option<crate::kernels::StepStats>,
 }
 
 /// Bead chunk size of the parallel Euler step and reductions (fixed: results never depend on it

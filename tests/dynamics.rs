@@ -7,8 +7,8 @@ use tissue_ecs::geometry;
 use tissue_ecs::output::Tables;
 use tissue_ecs::params::Params;
 use tissue_ecs::scene::{Frame, LoadedScene};
-use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity};
+use tissue_ecs::sim::{Simulation, StepSet};
+use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity, Workspace};
 
 fn scene(text: &str) -> LoadedScene {
     LoadedScene::from_text("test.ron".into(), text, &[]).expect("valid scene")
@@ -262,4 +262,46 @@ fn crowded_placement_is_a_clear_error() {
         m.contains("could place only") && m.contains("of 40 cells"),
         "{m}"
     );
+}
+
+/// Final bead positions of `text` run on two threads, with the force pass and the Euler step
+/// fused into one parallel pass (the default) or as separate systems.
+fn final_positions(text: &str, fused: bool) -> (Vec<f64>, Vec<f64>) {
+    let s = scene(text);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    pool.install(|| {
+        let mut sim = Simulation::new(&s, None, false).unwrap();
+        assert!(sim.world.resource::<Workspace>().fused, "fused by default");
+        sim.world.resource_mut::<Workspace>().fused = fused;
+        let r = sim.run(&mut |_| {}).unwrap();
+        assert!(r.fault.is_none(), "{:?}", r.fault);
+        let b = sim.world.resource::<Beads>();
+        (b.x.clone(), b.y.clone())
+    })
+}
+
+#[test]
+fn fused_force_and_euler_pass_matches_the_separate_systems() {
+    // Centre-of-mass frame in a periodic box (the mean force is subtracted), and the lab frame
+    // with rigid walls (beads near a wall are frozen).
+    let periodic = DENSE.replace("SEED", "5");
+    let walls = "(seed: 4, box: Rigid(side: 12.0), cells: Random(count: 24, beads: 20, radius: 0.7),
+        params: (k_adh: 3.0, f_mot: 0.5, d_r: 1.0), stages: [Passive(steps: 500), Active(steps: 3000)])";
+    for text in [periodic.as_str(), walls] {
+        let fused = final_positions(text, true);
+        let separate = final_positions(text, false);
+        assert_eq!(
+            fused, separate,
+            "fused and separate passes differ for {text}"
+        );
+    }
+    // A system between the forces and the step turns the fusion off; an observer does not.
+    let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "1")), None, false).unwrap();
+    sim.add_systems(StepSet::Observe, || {});
+    assert!(sim.world.resource::<Workspace>().fused);
+    sim.add_systems(StepSet::Forces, || {});
+    assert!(!sim.world.resource::<Workspace>().fused);
 }
