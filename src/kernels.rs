@@ -251,6 +251,12 @@ impl Default for PairBlock {
 pub struct ForceScratch {
     /// Packed positions of beads and ghosts, refreshed at every call.
     pub pos: Vec<[f64; 2]>,
+    /// The beads' packed positions after the moves of [`forces_and_euler`], written by the
+    /// worker that moved them (so the next pass need not pack them again); swapped with `pos`.
+    next: Vec<[f64; 2]>,
+    /// Whether the beads' part of `pos` holds the positions the last [`forces_and_euler`] moved
+    /// the beads to.
+    pub packed: bool,
 }
 
 thread_local! {
@@ -277,6 +283,7 @@ pub fn all_forces(
     fy: &mut [f64],
 ) -> (f64, f64) {
     list.pack_positions(x, y, &mut scratch.pos);
+    scratch.packed = false;
     let pos = &scratch.pos;
     let pieces = split_by_groups(layout, groups, fx, fy);
     let partial: Vec<(f64, f64)> = pieces
@@ -329,6 +336,8 @@ struct GroupPiece<'a> {
     y: &'a mut [f64],
     fx: &'a mut [f64],
     fy: &'a mut [f64],
+    /// The group's part of [`ForceScratch::next`].
+    next: &'a mut [[f64; 2]],
     stats: (f64, f64, f64),
 }
 
@@ -357,30 +366,39 @@ pub fn forces_and_euler(
     fy: &mut [f64],
     reference: (&[f64], &[f64]),
     euler: EulerParams,
+    packed: bool,
 ) -> StepStats {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
     let n = x.len();
-    list.pack_positions(x, y, &mut scratch.pos);
+    if packed && scratch.pos.len() >= n {
+        list.pack_ghosts(x, y, &mut scratch.pos);
+    } else {
+        list.pack_positions(x, y, &mut scratch.pos);
+    }
+    scratch.next.resize(n, [0.0; 2]);
     let pos = &scratch.pos;
     let mut pieces = Vec::with_capacity(groups.len());
     {
         let (mut x, mut y, mut fx, mut fy) = (x, y, &mut *fx, &mut *fy);
+        let mut next = &mut scratch.next[..];
         for g in groups {
             let m = (layout.starts[g.end] - layout.starts[g.start]) as usize;
             let (hx, tx) = std::mem::take(&mut x).split_at_mut(m);
             let (hy, ty) = std::mem::take(&mut y).split_at_mut(m);
             let (hfx, tfx) = std::mem::take(&mut fx).split_at_mut(m);
             let (hfy, tfy) = std::mem::take(&mut fy).split_at_mut(m);
+            let (hn, tn) = std::mem::take(&mut next).split_at_mut(m);
             pieces.push(Mutex::new(GroupPiece {
                 cells: g.clone(),
                 x: hx,
                 y: hy,
                 fx: hfx,
                 fy: hfy,
+                next: hn,
                 stats: (0.0, 0.0, 0.0),
             }));
-            (x, y, fx, fy) = (tx, ty, tfx, tfy);
+            (x, y, fx, fy, next) = (tx, ty, tfx, tfy, tn);
         }
     }
     let count = pieces.len();
@@ -471,6 +489,9 @@ pub fn forces_and_euler(
                     euler.scale,
                     mean,
                 );
+                for ((p, &x), &y) in p.next.iter_mut().zip(p.x.iter()).zip(p.y.iter()) {
+                    *p = [x, y];
+                }
             }
         }
     };
@@ -481,8 +502,9 @@ pub fn forces_and_euler(
         }
         work(0);
     });
+    let net = net_in_order();
     let mut stats = StepStats {
-        net: net_in_order(),
+        net,
         finite: true,
         ..StepStats::default()
     };
@@ -492,6 +514,8 @@ pub fn forces_and_euler(
         stats.max_drift_squared = stats.max_drift_squared.max(drift);
         stats.finite &= sum.is_finite();
     }
+    std::mem::swap(&mut scratch.pos, &mut scratch.next);
+    scratch.packed = true;
     stats
 }
 

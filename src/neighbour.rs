@@ -91,6 +91,18 @@ impl NeighbourList {
                     *p = [a, b];
                 }
             });
+        self.fill_ghosts(x, y, ghosts);
+    }
+
+    /// [`Self::pack_positions`] for the ghosts only: `pos` already holds the beads' positions in
+    /// its first `x.len()` entries; it is cut or extended to the ghosts of this list.
+    pub fn pack_ghosts(&self, x: &[f64], y: &[f64], pos: &mut Vec<[f64; 2]>) {
+        let n = x.len();
+        pos.resize(n + self.ghost_source.len(), [0.0; 2]);
+        self.fill_ghosts(x, y, &mut pos[n..]);
+    }
+
+    fn fill_ghosts(&self, x: &[f64], y: &[f64], ghosts: &mut [[f64; 2]]) {
         for ((p, &j), sh) in ghosts
             .iter_mut()
             .zip(&self.ghost_source)

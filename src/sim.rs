@@ -249,6 +249,9 @@ pub fn compute_forces(
     let ws = &mut *ws;
     let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
     if ws.fused {
+        // The beads' packed positions are where the last pass moved them unless something else
+        // changed the beads since (a user system, a restore: bevy's change detection sees it).
+        let packed = ws.scratch.packed && !beads.is_changed();
         let beads = &mut *beads;
         let layout = kernels::RingLayout {
             starts: &beads.ring_start,
@@ -272,6 +275,7 @@ pub fn compute_forces(
                 &mut ws.fy,
                 (&ws.list.ref_x, &ws.list.ref_y),
                 euler,
+                packed,
             )
         });
         ws.net_force = if centre_of_mass {

@@ -267,6 +267,13 @@ fn crowded_placement_is_a_clear_error() {
 /// Final bead positions of `text` run on two threads, with the force pass and the Euler step
 /// fused into one parallel pass (the default) or as separate systems.
 fn final_positions(text: &str, fused: bool) -> (Vec<f64>, Vec<f64>) {
+    final_positions_nudged(text, fused, 0)
+}
+
+/// [`final_positions`], with the beads moved by 0 to 0.008 in x from outside the schedule every
+/// `nudge` steps (never if 0): the fused pass keeps the packed positions it moved the beads to between
+/// steps, and must see such a change.
+fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec<f64>) {
     let s = scene(text);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -276,8 +283,18 @@ fn final_positions(text: &str, fused: bool) -> (Vec<f64>, Vec<f64>) {
         let mut sim = Simulation::new(&s, None, false).unwrap();
         assert!(sim.world.resource::<Workspace>().fused, "fused by default");
         sim.world.resource_mut::<Workspace>().fused = fused;
-        let r = sim.run(&mut |_| {}).unwrap();
-        assert!(r.fault.is_none(), "{:?}", r.fault);
+        if nudge == 0 {
+            let r = sim.run(&mut |_| {}).unwrap();
+            assert!(r.fault.is_none(), "{:?}", r.fault);
+        } else {
+            for _ in 0..10 {
+                assert!(sim.advance(nudge, true).is_none());
+                let mut beads = sim.world.resource_mut::<Beads>();
+                for (i, x) in beads.x.iter_mut().enumerate() {
+                    *x += 0.002 * (i % 5) as f64;
+                }
+            }
+        }
         let b = sim.world.resource::<Beads>();
         (b.x.clone(), b.y.clone())
     })
@@ -298,6 +315,10 @@ fn fused_force_and_euler_pass_matches_the_separate_systems() {
             "fused and separate passes differ for {text}"
         );
     }
+    // Beads moved from outside the schedule between steps: the fused pass must not reuse the
+    // positions it packed.
+    let nudged = final_positions_nudged(&periodic, true, 37);
+    assert_eq!(nudged, final_positions_nudged(&periodic, false, 37));
     // A system between the forces and the step turns the fusion off; an observer does not.
     let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "1")), None, false).unwrap();
     sim.add_systems(StepSet::Observe, || {});
