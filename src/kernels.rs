@@ -481,17 +481,15 @@ pub fn forces_and_euler(
                         }
                     }
                 }
-                p.stats = euler_chunk(
+                p.stats = euler_chunk::<true>(
                     p.x,
                     p.y,
                     (p.fx, p.fy),
                     (&reference.0[beads.clone()], &reference.1[beads]),
                     euler.scale,
                     mean,
+                    p.next,
                 );
-                for ((p, &x), &y) in p.next.iter_mut().zip(p.x.iter()).zip(p.y.iter()) {
-                    *p = [x, y];
-                }
             }
         }
     };
@@ -520,26 +518,34 @@ pub fn forces_and_euler(
 }
 
 /// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
-/// the running maxima in vector registers.
+/// the running maxima in vector registers; with `PACK`, the new positions also go into
+/// `packed` as `[x, y]` (which then holds exactly the chunk's beads).
 #[inline(always)]
-pub(crate) fn euler_chunk(
+pub(crate) fn euler_chunk<const PACK: bool>(
     x: &mut [f64],
     y: &mut [f64],
     f: (&[f64], &[f64]),
     reference: (&[f64], &[f64]),
     scale: f64,
     mean: (f64, f64),
+    packed: &mut [[f64; 2]],
 ) -> (f64, f64, f64) {
     let n = x.len();
+    if PACK {
+        assert_eq!(packed.len(), n);
+    }
     // Equal lengths, so the chunked loop below carries no bounds checks and vectorises.
     let (fx, fy) = (&f.0[..n], &f.1[..n]);
     let (rx, ry) = (&reference.0[..n], &reference.1[..n]);
     let (mut big, mut drift, mut sum) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
-    let mut lane = |l: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f64, f64)| {
+    let mut lane = |l: usize, i: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f64, f64)| {
         let dx = scale * (f.0 - mean.0);
         let dy = scale * (f.1 - mean.1);
         *x += dx;
         *y += dy;
+        if PACK {
+            packed[i] = [*x, *y];
+        }
         let d2 = dx * dx + dy * dy;
         big[l] = if d2 > big[l] { d2 } else { big[l] };
         let (ux, uy) = (*x - r.0, *y - r.1);
@@ -550,17 +556,19 @@ pub(crate) fn euler_chunk(
     let lanes = n / 4 * 4;
     let (xh, xt) = x.split_at_mut(lanes);
     let (yh, yt) = y.split_at_mut(lanes);
-    for (((((xc, yc), fxc), fyc), rxc), ryc) in xh
+    for (k, (((((xc, yc), fxc), fyc), rxc), ryc)) in xh
         .chunks_exact_mut(4)
         .zip(yh.chunks_exact_mut(4))
         .zip(fx.chunks_exact(4))
         .zip(fy.chunks_exact(4))
         .zip(rx.chunks_exact(4))
         .zip(ry.chunks_exact(4))
+        .enumerate()
     {
         for l in 0..4 {
             lane(
                 l,
+                4 * k + l,
                 &mut xc[l],
                 &mut yc[l],
                 (fxc[l], fyc[l]),
@@ -570,7 +578,7 @@ pub(crate) fn euler_chunk(
     }
     for (k, (x, y)) in xt.iter_mut().zip(yt.iter_mut()).enumerate() {
         let i = lanes + k;
-        lane(0, x, y, (fx[i], fy[i]), (rx[i], ry[i]));
+        lane(0, i, x, y, (fx[i], fy[i]), (rx[i], ry[i]));
     }
     let max4 = |v: [f64; 4]| v.iter().fold(0.0f64, |m, &a| if a > m { a } else { m });
     // A NaN step or drift is caught by the sum, which NaN and infinity make non-finite.

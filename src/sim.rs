@@ -333,13 +333,14 @@ pub fn euler_step(
                     .with_max_len(crate::par::job_len(2))
                     .map(|(k, (x, y))| {
                         let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
-                        kernels::euler_chunk(
+                        kernels::euler_chunk::<false>(
                             x,
                             y,
                             (&fx[r.clone()], &fy[r.clone()]),
                             (&rx[r.clone()], &ry[r]),
                             scale,
                             (mx, my),
+                            &mut [],
                         )
                     })
                     .collect()
