@@ -451,9 +451,17 @@ pub fn forces_and_euler(
                 done.fetch_add(1, Ordering::Release);
             }
         }
-        // The remaining groups are being computed by running workers.
+        // The remaining groups are being computed by running workers: spin briefly, then yield
+        // the core (on a machine with more runnable threads than cores, the worker finishing
+        // them may be waiting for this one's core).
+        let mut spins = 0u32;
         while done.load(Ordering::Acquire) < count {
-            std::hint::spin_loop();
+            if spins < 4096 {
+                spins += 1;
+                std::hint::spin_loop();
+            } else {
+                std::thread::yield_now();
+            }
         }
         let mean = if euler.centre_of_mass {
             let net = net_in_order();

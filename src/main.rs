@@ -121,6 +121,12 @@ struct BenchArgs {
     /// disturbed by other work).
     #[arg(long, default_value_t = 5)]
     segments: u64,
+    /// Instead of segments, time the steps in blocks of 200 alternating the fused force-and-move
+    /// pass (the default) with the separate force and Euler systems, and print the rate of each
+    /// and their ratio: both see the same drift of a shared machine, so the ratio is stable
+    /// where separate runs are not. The two give the same bits.
+    #[arg(long)]
+    compare_unfused: bool,
 }
 
 #[derive(Args)]
@@ -500,6 +506,9 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         if let Some(f) = sim.advance(a.relax, false) {
             anyhow::bail!("relaxation failed: {f}");
         }
+        if a.compare_unfused {
+            return compare_unfused(&mut sim, a.steps).map(|()| (0.0, Vec::new(), 0));
+        }
         let t0 = Instant::now();
         let mut rates = Vec::new();
         for k in 0..segments {
@@ -520,6 +529,9 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     });
     let _ = std::fs::remove_dir_all(&dir);
     let (wall, mut rates, beads) = result?;
+    if a.compare_unfused {
+        return Ok(ExitCode::SUCCESS);
+    }
     rates.sort_by(f64::total_cmp);
     let rate = a.steps as f64 / wall;
     let median = rates[rates.len() / 2];
@@ -543,6 +555,34 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         best * beads as f64,
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `bench --compare-unfused`: alternating 200-step blocks with and without the fused pass.
+fn compare_unfused(sim: &mut Simulation, steps: u64) -> Result<()> {
+    const BLOCK: u64 = 200;
+    let blocks = (steps / BLOCK).max(2) / 2 * 2;
+    let mut seconds = [0.0f64; 2];
+    for k in 0..blocks {
+        let fused = k % 2 == 0;
+        sim.world
+            .resource_mut::<tissue_ecs::tissue::Workspace>()
+            .fused = fused;
+        let t = Instant::now();
+        if let Some(f) = sim.advance(BLOCK, true) {
+            anyhow::bail!("timed run failed: {f}");
+        }
+        seconds[usize::from(!fused)] += t.elapsed().as_secs_f64();
+    }
+    let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len() as f64;
+    let bead_steps = (blocks / 2 * BLOCK) as f64 * beads;
+    println!(
+        "{} x {BLOCK} steps each: fused {:.3e}, separate {:.3e} bead-steps/s, fused/separate {:.3}",
+        blocks / 2,
+        bead_steps / seconds[0],
+        bead_steps / seconds[1],
+        seconds[1] / seconds[0]
+    );
+    Ok(())
 }
 
 fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
