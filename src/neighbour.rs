@@ -137,7 +137,7 @@ pub struct CellList {
     /// Build scratch, kept between builds: the per-chunk entries and the ghost slots by (bead,
     /// shift) of the serial merge.
     chunks: Vec<ChunkEntries>,
-    ghosts: rustc_hash::FxHashMap<(u32, u64, u64), u32>,
+    ghosts: rustc_hash::FxHashMap<(u32, i32, i32), u32>,
 }
 
 impl CellList {
@@ -238,15 +238,15 @@ fn nearest_integer(v: f64) -> f64 {
     (v + MAGIC) - MAGIC
 }
 
-/// One chunk's share of a list build (counts per bead, partners, shifts) and its candidate row;
-/// kept from build to build so that a rebuild does not allocate.
+/// One chunk's share of a list build (counts per bead, partners, shifts in whole box sides) and
+/// its candidate row; kept from build to build so that a rebuild does not allocate.
 #[derive(Clone, Debug, Default)]
 pub struct ChunkEntries {
     counts: Vec<u32>,
     partner: Vec<u32>,
-    shift: Vec<[f64; 2]>,
+    shift: Vec<[i32; 2]>,
     row_j: Vec<u32>,
-    row_s: Vec<[f64; 2]>,
+    row_s: Vec<[i32; 2]>,
 }
 
 /// Beads per chunk of a list build (the chunking never changes the list).
@@ -302,7 +302,7 @@ pub fn build_verlet_list(
                 let candidates: usize = stencil.iter().map(|&run| cl.slots(run).len()).sum();
                 if row_j.len() < candidates + 1 {
                     row_j.resize(candidates + 1, 0);
-                    row_s.resize(candidates + 1, [0.0; 2]);
+                    row_s.resize(candidates + 1, [0; 2]);
                 }
                 let mut m = 0usize;
                 for &run in stencil {
@@ -314,11 +314,15 @@ pub fn build_verlet_list(
                         .zip(&cl.order[slots])
                     {
                         let (ux, uy) = (xj - xi, yj - yi);
-                        let shx = -side * nearest_integer(ux * inv_side);
-                        let shy = -side * nearest_integer(uy * inv_side);
-                        let (dx, dy) = (ux + shx, uy + shy);
+                        let (kx, ky) = (
+                            nearest_integer(ux * inv_side),
+                            nearest_integer(uy * inv_side),
+                        );
+                        let (dx, dy) = (ux - side * kx, uy - side * ky);
                         row_j[m] = j;
-                        row_s[m] = [shx, shy];
+                        // Whole numbers of sides (4 bytes each instead of 8): the shift is
+                        // -side * k, rebuilt exactly from the integer in the merge.
+                        row_s[m] = [kx as i32, ky as i32];
                         m += usize::from((dx * dx + dy * dy < r2) & (cj != ci));
                     }
                 }
@@ -345,17 +349,16 @@ pub fn build_verlet_list(
         for &c in counts {
             let bead = (list.offsets.len() - 1) as u32;
             for (&j, sh) in partner[e..e + c as usize].iter().zip(&shift[e..]) {
-                let slot = if *sh == [0.0; 2] {
+                let slot = if *sh == [0; 2] {
                     j
                 } else {
                     let next = list.ghost_source.len() as u32;
-                    let g = *ghosts
-                        .entry((j, sh[0].to_bits(), sh[1].to_bits()))
-                        .or_insert_with(|| {
-                            list.ghost_source.push(j);
-                            list.ghost_shift.push(*sh);
-                            next
-                        });
+                    let g = *ghosts.entry((j, sh[0], sh[1])).or_insert_with(|| {
+                        list.ghost_source.push(j);
+                        list.ghost_shift
+                            .push([-side * f64::from(sh[0]), -side * f64::from(sh[1])]);
+                        next
+                    });
                     n as u32 + g
                 };
                 list.pairs.push([bead, slot]);

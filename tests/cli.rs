@@ -342,3 +342,34 @@ fn bench_prints_a_consistent_throughput_line() {
     assert!(out.contains("segments of 200 steps"), "{out}");
     assert!(out.contains("B per bead"), "{out}");
 }
+
+/// `bench --compare-unfused`: both rates and a ratio consistent with them.
+#[test]
+fn bench_compares_the_fused_and_separate_passes() {
+    let o = Command::new(BIN)
+        .args(["bench", "--cells", "16", "--beads", "20", "--relax", "200"])
+        .args(["--steps", "800", "--threads", "2", "--compare-unfused"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.starts_with("2 x 200 steps each: fused "), "{out}");
+    let number = |after: &str| -> f64 {
+        let rest = &out[out
+            .find(after)
+            .unwrap_or_else(|| panic!("{after} in {out}"))
+            + after.len()..];
+        rest.split(|c: char| c.is_whitespace() || c == ',')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap()
+    };
+    let (fused, separate) = (number("fused "), number("separate "));
+    let ratio = number("fused/separate ");
+    assert!(fused > 0.0 && separate > 0.0, "{out}");
+    assert!(
+        (ratio - fused / separate).abs() < 0.002 * ratio + 0.001,
+        "{out}"
+    );
+}
