@@ -426,6 +426,9 @@ pub fn forces_and_euler(
         let victims = (0..workers).map(|v| (worker + v) % workers);
         for (v, range) in victims.map(|v| (v, &ranges[v])) {
             while let Some(g) = claim(range, v == worker) {
+                // Counts the group as done even if its computation panics, so the other workers
+                // do not wait for it forever and the scope can hand on the panic.
+                let _done = CountOnDrop(&done);
                 let mut guard = pieces[g].lock().expect("a force group panicked");
                 let p = &mut *guard;
                 let beads =
@@ -446,9 +449,8 @@ pub fn forces_and_euler(
                 nets[g][0].store(sum4(p.fx).to_bits(), Ordering::Relaxed);
                 nets[g][1].store(sum4(p.fy).to_bits(), Ordering::Relaxed);
                 computed_by[g].store(worker + 1, Ordering::Relaxed);
+                // Unlocked before `_done` publishes the group's forces and sums.
                 drop(guard);
-                // Publishes this group's forces and sums to whoever sees the count.
-                done.fetch_add(1, Ordering::Release);
             }
         }
         // The remaining groups are being computed by running workers: spin briefly, then yield
@@ -591,6 +593,16 @@ pub(crate) fn euler_chunk<const PACK: bool>(
     let max4 = |v: [f64; 4]| v.iter().fold(0.0f64, |m, &a| if a > m { a } else { m });
     // A NaN step or drift is caught by the sum, which NaN and infinity make non-finite.
     (max4(big), max4(drift), sum.iter().sum())
+}
+
+/// Adds one to a counter when dropped (with release ordering: what the dropping thread wrote
+/// before is visible to whoever sees the new count).
+struct CountOnDrop<'a>(&'a std::sync::atomic::AtomicUsize);
+
+impl Drop for CountOnDrop<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, std::sync::atomic::Ordering::Release);
+    }
 }
 
 /// A range `[lo, hi)` of group indices in one atomic word.

@@ -305,6 +305,19 @@ fn a_blow_up_stops_the_run_with_step_cell_and_bead_and_keeps_the_output() {
 
 /// `tissue-ecs bench` (the README's throughput command): a small tissue, its summary line with
 /// the bead count, rates that agree with each other, and no run directory left behind.
+/// The number that follows `after` in `out` (up to a space or a comma).
+fn number_after(out: &str, after: &str) -> f64 {
+    let at = out
+        .find(after)
+        .unwrap_or_else(|| panic!("{after} in {out}"));
+    out[at + after.len()..]
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap_or_else(|e| panic!("number after {after} in {out}: {e}"))
+}
+
 #[test]
 fn bench_prints_a_consistent_throughput_line() {
     let child = Command::new(BIN)
@@ -320,17 +333,7 @@ fn bench_prints_a_consistent_throughput_line() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.starts_with("cells 16 beads 320 threads 2: "), "{out}");
-    let number = |after: &str| -> f64 {
-        let rest = &out[out
-            .find(after)
-            .unwrap_or_else(|| panic!("{after} in {out}"))
-            + after.len()..];
-        rest.split(|c: char| c.is_whitespace() || c == ',')
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
+    let number = |after: &str| number_after(&out, after);
     let steps_per_s = number("threads 2: ");
     let bead_rate = number("steps/s, ");
     assert!(
@@ -354,17 +357,7 @@ fn bench_compares_the_fused_and_separate_passes() {
     let out = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(out.starts_with("2 x 200 steps each: fused "), "{out}");
-    let number = |after: &str| -> f64 {
-        let rest = &out[out
-            .find(after)
-            .unwrap_or_else(|| panic!("{after} in {out}"))
-            + after.len()..];
-        rest.split(|c: char| c.is_whitespace() || c == ',')
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap()
-    };
+    let number = |after: &str| number_after(&out, after);
     let (fused, separate) = (number("fused "), number("separate "));
     let ratio = number("fused/separate ");
     assert!(fused > 0.0 && separate > 0.0, "{out}");
