@@ -328,6 +328,43 @@ pub struct StepStats {
     pub finite: bool,
 }
 
+impl StepStats {
+    /// The statistics of a step from those of its parts, each `(largest squared step, largest
+    /// squared drift, a sum finite exactly when every step is)` as [`euler_chunk`] returns them.
+    pub(crate) fn from_parts(
+        net: (f64, f64),
+        parts: impl IntoIterator<Item = (f64, f64, f64)>,
+    ) -> Self {
+        let mut stats = Self {
+            net,
+            finite: true,
+            ..Self::default()
+        };
+        for (big, drift, sum) in parts {
+            stats.max_step_squared = stats.max_step_squared.max(big);
+            stats.max_drift_squared = stats.max_drift_squared.max(drift);
+            stats.finite &= sum.is_finite();
+        }
+        stats
+    }
+}
+
+/// Rigid walls (MODEL.md 3): zeroes the force of every bead closer than `rc` to a wall of the
+/// box `[0, side]^2`, so that it does not move in this step (the frame is `Lab` with walls).
+pub(crate) fn freeze_near_walls(
+    (x, y): (&[f64], &[f64]),
+    (fx, fy): (&mut [f64], &mut [f64]),
+    side: f64,
+    rc: f64,
+) {
+    for (i, (x, y)) in x.iter().zip(y).enumerate() {
+        if crate::tissue::wall_distance(*x, *y, side) < rc {
+            fx[i] = 0.0;
+            fy[i] = 0.0;
+        }
+    }
+}
+
 /// One group of cells in [`forces_and_euler`]: its cells, the positions and forces of exactly
 /// their beads, and what its Euler step measured.
 struct GroupPiece<'a> {
@@ -348,10 +385,12 @@ struct GroupPiece<'a> {
 /// hand-over of work to the threads per step and a second pass over the bead arrays (a group's
 /// forces and positions are still in the cache of the core that computed them).
 ///
-/// Workers claim groups from a shared counter (any number of workers, one included, computes
-/// the same thing); a worker that runs out of force work waits for the groups still being
-/// computed (always by a running worker), then moves first the groups it computed itself. The
-/// force on a bead near a rigid wall is zeroed before its step, as `freeze_wall_beads` does.
+/// Each worker owns a contiguous share of the groups (neighbours in space), takes them from the
+/// front and then other shares' groups from the back (any number of workers, one included,
+/// computes the same thing); a worker that runs out of force work waits for the groups still
+/// being computed (always by a running worker), then moves first the groups it computed itself.
+/// The force on a bead near a rigid wall is zeroed before its step (`freeze_near_walls`, as
+/// `freeze_wall_beads` does in the separate systems).
 #[allow(clippy::too_many_arguments)]
 pub fn forces_and_euler(
     x: &mut [f64],
@@ -484,12 +523,7 @@ pub fn forces_and_euler(
                 let beads =
                     layout.starts[p.cells.start] as usize..layout.starts[p.cells.end] as usize;
                 if let Some((side, rc)) = euler.walls {
-                    for (i, (x, y)) in p.x.iter().zip(p.y.iter()).enumerate() {
-                        if crate::tissue::wall_distance(*x, *y, side) < rc {
-                            p.fx[i] = 0.0;
-                            p.fy[i] = 0.0;
-                        }
-                    }
+                    freeze_near_walls((p.x, p.y), (p.fx, p.fy), side, rc);
                 }
                 p.stats = euler_chunk::<true>(
                     p.x,
@@ -510,18 +544,12 @@ pub fn forces_and_euler(
         }
         work(0);
     });
-    let net = net_in_order();
-    let mut stats = StepStats {
-        net,
-        finite: true,
-        ..StepStats::default()
-    };
-    for piece in pieces {
-        let (big, drift, sum) = piece.into_inner().expect("a force group panicked").stats;
-        stats.max_step_squared = stats.max_step_squared.max(big);
-        stats.max_drift_squared = stats.max_drift_squared.max(drift);
-        stats.finite &= sum.is_finite();
-    }
+    let stats = StepStats::from_parts(
+        net_in_order(),
+        pieces
+            .into_iter()
+            .map(|p| p.into_inner().expect("a force group panicked").stats),
+    );
     std::mem::swap(&mut scratch.pos, &mut scratch.next);
     scratch.packed = true;
     stats

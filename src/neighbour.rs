@@ -241,7 +241,7 @@ fn nearest_integer(v: f64) -> f64 {
 /// One chunk's share of a list build (counts per bead, partners, shifts in whole box sides) and
 /// its candidate row; kept from build to build so that a rebuild does not allocate.
 #[derive(Clone, Debug, Default)]
-pub struct ChunkEntries {
+struct ChunkEntries {
     counts: Vec<u32>,
     partner: Vec<u32>,
     shift: Vec<[i32; 2]>,

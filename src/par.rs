@@ -10,7 +10,6 @@
 //! are unaffected; with one thread nothing is spawned.
 
 use std::sync::atomic::{AtomicU64, Ordering};
-
 use std::time::{Duration, Instant};
 
 /// Counts region starts; a spinner stops when it changes.

@@ -177,14 +177,13 @@ pub fn freeze_wall_beads(
     if !sbox.rigid || ws.moved.is_some() {
         return;
     }
-    let (side, rc) = (sbox.side, law.0.rc_rep);
     let ws = &mut *ws;
-    for (i, (x, y)) in beads.x.iter().zip(&beads.y).enumerate() {
-        if wall_distance(*x, *y, side) < rc {
-            ws.fx[i] = 0.0;
-            ws.fy[i] = 0.0;
-        }
-    }
+    kernels::freeze_near_walls(
+        (&beads.x, &beads.y),
+        (&mut ws.fx, &mut ws.fy),
+        sbox.side,
+        law.0.rc_rep,
+    );
 }
 
 /// Rigid walls, part 2: a bead that left the box (a step longer than rc_rep towards a wall)
@@ -345,17 +344,7 @@ pub fn euler_step(
                     })
                     .collect()
             });
-            let mut stats = kernels::StepStats {
-                net: ws.net_force,
-                finite: true,
-                ..Default::default()
-            };
-            for &(b, drift, sum) in &chunks {
-                stats.max_step_squared = stats.max_step_squared.max(b);
-                stats.max_drift_squared = stats.max_drift_squared.max(drift);
-                stats.finite &= sum.is_finite();
-            }
-            stats
+            kernels::StepStats::from_parts(ws.net_force, chunks)
         }
     };
     let (fx, fy) = (&ws.fx, &ws.fy);
