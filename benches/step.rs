@@ -73,6 +73,18 @@ fn bench(c: &mut Criterion) {
             black_box(&fx);
         });
     });
+    // The same kernel with the portable scalar gather (tissue_ecs::simd: the vector one runs by
+    // default where the processor has AVX-512; both give the same bits).
+    g.bench_function("pair_forces_scalar", |b| {
+        tissue_ecs::simd::set_enabled(false);
+        b.iter(|| {
+            kernels::pair_forces(
+                &beads.x, &beads.y, &ws.list, &law, BEAD_CHUNK, &mut fx, &mut fy,
+            );
+            black_box(&fx);
+        });
+        tissue_ecs::simd::set_enabled(true);
+    });
     let radius = law.rc_adh + ws.skin;
     let side = sbox.search_side(radius);
     g.bench_function("list_build", |b| {

@@ -219,26 +219,31 @@ pub fn ring_forces(
 }
 
 /// Entries handled per block by [`pair_forces_range`] (fits in L1 with its buffers).
-const PAIR_BLOCK: usize = 512;
+pub(crate) const PAIR_BLOCK: usize = 512;
 const _: () = assert!(PAIR_BLOCK.is_power_of_two());
+/// Slack at the end of each [`PairBlock`] array: a vector compaction stores whole vectors of
+/// eight lanes, of which only the kept ones count.
+const PAIR_SLACK: usize = 8;
 
 /// The compacted entries of one block of the pair kernel: separations, squared distances,
 /// coefficients and owners of the entries inside `rc_adh`.
 #[derive(Clone, Debug)]
 pub struct PairBlock {
-    d: Box<[[f64; 2]; PAIR_BLOCK]>,
-    r2: Box<[f64; PAIR_BLOCK]>,
-    s: Box<[f64; PAIR_BLOCK]>,
-    owner: Box<[u32; PAIR_BLOCK]>,
+    pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) dy: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) r2: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    s: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) owner: Box<[u32; PAIR_BLOCK + PAIR_SLACK]>,
 }
 
 impl Default for PairBlock {
     fn default() -> Self {
         Self {
-            d: Box::new([[0.0; 2]; PAIR_BLOCK]),
-            r2: Box::new([0.0; PAIR_BLOCK]),
-            s: Box::new([0.0; PAIR_BLOCK]),
-            owner: Box::new([0; PAIR_BLOCK]),
+            dx: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            dy: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            r2: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            s: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            owner: Box::new([0; PAIR_BLOCK + PAIR_SLACK]),
         }
     }
 }
@@ -671,6 +676,11 @@ fn claim(range: &std::sync::atomic::AtomicU64, front: bool) -> Option<usize> {
 /// bead, in list order. Entries beyond the cut-off contribute exactly zero in [`PairLaw::force`].
 /// The order of additions on a bead is fixed by the list alone, so the result is the same for any
 /// chunking of the beads and any number of threads.
+///
+/// On x86-64 processors with AVX-512 the gather and the coefficients run in 8-lane vectors
+/// ([`crate::simd`]); the operations are the same IEEE operations in the same order (no fused
+/// multiply-adds), so the result is bit-identical to [`pair_forces_range_scalar`], which runs
+/// everywhere else and is the reference the vector path is tested against.
 pub fn pair_forces_range(
     pos: &[[f64; 2]],
     list: &NeighbourList,
@@ -680,35 +690,82 @@ pub fn pair_forces_range(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
+    if !crate::simd::pair_forces_range(pos, list, law, beads.clone(), block, fx, fy) {
+        pair_forces_range_scalar(pos, list, law, beads, block, fx, fy);
+    }
+}
+
+/// [`pair_forces_range`] in portable scalar code, whatever the processor.
+pub fn pair_forces_range_scalar(
+    pos: &[[f64; 2]],
+    list: &NeighbourList,
+    law: &PairLaw,
+    beads: std::ops::Range<usize>,
+    block: &mut PairBlock,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) {
+    pair_blocks(pos, list, law, beads, block, fx, fy, compact_scalar);
+}
+
+/// The block loop of [`pair_forces_range`], with the gather-and-keep step `compact`, which
+/// writes the kept entries of `pairs` (those with squared separation below `rc2`, in order) to
+/// the front of the block's arrays and returns how many it kept.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn pair_blocks(
+    pos: &[[f64; 2]],
+    list: &NeighbourList,
+    law: &PairLaw,
+    beads: std::ops::Range<usize>,
+    block: &mut PairBlock,
+    fx: &mut [f64],
+    fy: &mut [f64],
+    mut compact: impl FnMut(&[[f64; 2]], &[[u32; 2]], f64, &mut PairBlock) -> usize,
+) {
     let base = beads.start;
     let rc2 = law.rc_adh * law.rc_adh;
     let first = list.offsets[beads.start] as usize;
     let last = list.offsets[beads.end] as usize;
-    let PairBlock { d, r2, s, owner } = block;
     let mut e0 = first;
     while e0 < last {
         let e1 = (e0 + PAIR_BLOCK).min(last);
-        let mut m = 0;
-        for &[o, j] in &list.pairs[e0..e1] {
-            let (pj, po) = (pos[j as usize], pos[o as usize]);
-            let dx = pj[0] - po[0];
-            let dy = pj[1] - po[1];
-            let q = dx * dx + dy * dy;
-            // m < PAIR_BLOCK always; the mask (a power of two) lets the compiler drop the checks.
-            let slot = m & (PAIR_BLOCK - 1);
-            d[slot] = [dx, dy];
-            r2[slot] = q;
-            owner[slot] = o;
-            m += usize::from(q < rc2);
-        }
+        let m = compact(pos, &list.pairs[e0..e1], rc2, block);
+        let PairBlock {
+            dx,
+            dy,
+            r2,
+            s,
+            owner,
+        } = block;
         pair_coefficients(&r2[..m], law, &mut s[..m]);
-        for ((&o, &c), dv) in owner[..m].iter().zip(&s[..m]).zip(&d[..m]) {
+        for (((&o, &c), &dx), &dy) in owner[..m].iter().zip(&s[..m]).zip(&dx[..m]).zip(&dy[..m]) {
             let o = o as usize - base;
-            fx[o] += c * dv[0];
-            fy[o] += c * dv[1];
+            fx[o] += c * dx;
+            fy[o] += c * dy;
         }
         e0 = e1;
     }
+}
+
+/// The scalar gather-and-keep step of [`pair_blocks`]: every entry's separation is stored, and
+/// the slot advances only for the kept ones (no branch).
+fn compact_scalar(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
+    let mut m = 0;
+    for &[o, j] in pairs {
+        let (pj, po) = (pos[j as usize], pos[o as usize]);
+        let dx = pj[0] - po[0];
+        let dy = pj[1] - po[1];
+        let q = dx * dx + dy * dy;
+        // m < PAIR_BLOCK always; the mask (a power of two) lets the compiler drop the checks.
+        let slot = m & (PAIR_BLOCK - 1);
+        block.dx[slot] = dx;
+        block.dy[slot] = dy;
+        block.r2[slot] = q;
+        block.owner[slot] = o;
+        m += usize::from(q < rc2);
+    }
+    m
 }
 
 /// `s = f(r) / r` for squared separations `0 <= r2 < rc_adh^2`, so that the force on bead i is

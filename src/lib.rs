@@ -39,6 +39,7 @@ pub mod render;
 pub mod ronpath;
 pub mod scene;
 pub mod sim;
+pub mod simd;
 pub mod sweep;
 pub mod tissue;
 pub mod trigger;

@@ -116,6 +116,9 @@ struct BenchArgs {
     /// Adhesion stiffness K_adh.
     #[arg(long, default_value_t = 0.01)]
     k_adh: f64,
+    /// Verlet-list skin (the scene field `neighbour.skin`).
+    #[arg(long, default_value_t = 0.2)]
+    skin: f64,
     /// The timed steps are timed in this many equal segments; the median and the best segment
     /// are printed beside the overall rate (on a shared machine the best segment is the one least
     /// disturbed by other work).
@@ -125,8 +128,12 @@ struct BenchArgs {
     /// pass (the default) with the separate force and Euler systems, and print the rate of each
     /// and their ratio: both see the same drift of a shared machine, so the ratio is stable
     /// where separate runs are not. The two give the same bits.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "compare_scalar")]
     compare_unfused: bool,
+    /// Like --compare-unfused, alternating the vector pair kernel (AVX-512, where the processor
+    /// has it) with the portable scalar one. The two give the same bits.
+    #[arg(long)]
+    compare_scalar: bool,
 }
 
 #[derive(Args)]
@@ -492,23 +499,41 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let side = 46.0 * (f64::from(a.cells) / 256.0).sqrt();
     let text = format!(
         "Scene(seed: 1, box: Periodic(side: {side}), cells: Random(count: {}, beads: {}),
-           params: (k_adh: {}), stages: [Active(steps: {})],
+           params: (k_adh: {}), neighbour: (skin: {}), stages: [Active(steps: {})],
            output: (frames: (trigger: Periodic(period: 5000)), observables: Periodic(period: 1000),
                     checkpoint: Never, flush: Periodic(period: 50000)))",
-        a.cells, a.beads, a.k_adh, a.steps
+        a.cells, a.beads, a.k_adh, a.skin, a.steps
     );
     let scene = LoadedScene::from_text(PathBuf::from("(bench)"), &text, &[])?;
     let (pool, threads) = worker_pool(a.threads)?;
     let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
     let segments = a.segments.clamp(1, a.steps.max(1));
-    let result = pool.install(|| -> Result<(f64, Vec<f64>, usize)> {
+    let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
         let mut sim = Simulation::new(&scene, Some(&dir), true)?;
         if let Some(f) = sim.advance(a.relax, false) {
             anyhow::bail!("relaxation failed: {f}");
         }
         if a.compare_unfused {
-            return compare_unfused(&mut sim, a.steps).map(|()| (0.0, Vec::new(), 0));
+            return compare(&mut sim, a.steps, ["fused", "separate"], |sim, first| {
+                sim.world
+                    .resource_mut::<tissue_ecs::tissue::Workspace>()
+                    .fused = first;
+            })
+            .map(|()| (0.0, Vec::new(), 0, 0));
         }
+        if a.compare_scalar {
+            anyhow::ensure!(
+                tissue_ecs::simd::active(),
+                "--compare-scalar: this processor has no AVX-512, so only the scalar pair kernel runs"
+            );
+            let compared = compare(&mut sim, a.steps, ["vector", "scalar"], |_, first| {
+                tissue_ecs::simd::set_enabled(first);
+            });
+            tissue_ecs::simd::set_enabled(true);
+            return compared.map(|()| (0.0, Vec::new(), 0, 0));
+        }
+        let builds = || sim_builds(&sim);
+        let builds0 = builds();
         let t0 = Instant::now();
         let mut rates = Vec::new();
         for k in 0..segments {
@@ -525,11 +550,12 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
             wall,
             rates,
             sim.world.resource::<tissue_ecs::tissue::Beads>().len(),
+            sim_builds(&sim) - builds0,
         ))
     });
     let _ = std::fs::remove_dir_all(&dir);
-    let (wall, mut rates, beads) = result?;
-    if a.compare_unfused {
+    let (wall, mut rates, beads, builds) = result?;
+    if a.compare_unfused || a.compare_scalar {
         return Ok(ExitCode::SUCCESS);
     }
     rates.sort_by(f64::total_cmp);
@@ -539,7 +565,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let bead_rate = rate * beads as f64;
     let peak = peak_memory();
     println!(
-        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}; segments of {} steps: median {:.3e}, best {:.3e} bead-steps/s",
+        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}; segments of {} steps: median {:.3e}, best {:.3e} bead-steps/s; {builds} list builds ({} pair kernel)",
         a.cells,
         rate,
         bead_rate,
@@ -553,30 +579,44 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         a.steps / segments,
         median * beads as f64,
         best * beads as f64,
+        tissue_ecs::simd::pair_kernel_name(),
     );
     Ok(ExitCode::SUCCESS)
 }
 
-/// `bench --compare-unfused`: alternating 200-step blocks with and without the fused pass.
-fn compare_unfused(sim: &mut Simulation, steps: u64) -> Result<()> {
+/// Neighbour-list builds so far.
+fn sim_builds(sim: &Simulation) -> u64 {
+    sim.world
+        .resource::<tissue_ecs::tissue::Workspace>()
+        .list
+        .builds
+}
+
+/// `bench --compare-unfused` and `--compare-scalar`: alternating 200-step blocks with two
+/// settings, `set(sim, true)` for the first of `names` and `set(sim, false)` for the second.
+fn compare(
+    sim: &mut Simulation,
+    steps: u64,
+    names: [&str; 2],
+    mut set: impl FnMut(&mut Simulation, bool),
+) -> Result<()> {
     const BLOCK: u64 = 200;
     let blocks = (steps / BLOCK).max(2) / 2 * 2;
     let mut seconds = [0.0f64; 2];
     for k in 0..blocks {
-        let fused = k % 2 == 0;
-        sim.world
-            .resource_mut::<tissue_ecs::tissue::Workspace>()
-            .fused = fused;
+        let first = k % 2 == 0;
+        set(sim, first);
         let t = Instant::now();
         if let Some(f) = sim.advance(BLOCK, true) {
             anyhow::bail!("timed run failed: {f}");
         }
-        seconds[usize::from(!fused)] += t.elapsed().as_secs_f64();
+        seconds[usize::from(!first)] += t.elapsed().as_secs_f64();
     }
     let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len() as f64;
     let bead_steps = (blocks / 2 * BLOCK) as f64 * beads;
+    let [a, b] = names;
     println!(
-        "{} x {BLOCK} steps each: fused {:.3e}, separate {:.3e} bead-steps/s, fused/separate {:.3}",
+        "{} x {BLOCK} steps each: {a} {:.3e}, {b} {:.3e} bead-steps/s, {a}/{b} {:.3}",
         blocks / 2,
         bead_steps / seconds[0],
         bead_steps / seconds[1],

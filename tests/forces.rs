@@ -4,8 +4,9 @@ mod common;
 
 use rand::RngExt;
 use tissue_ecs::kernels::{
-    PairLaw, RingConstants, RingLayout, cell_groups, pair_forces, pair_forces_brute_force,
-    ring_forces, ring_forces_range,
+    PairBlock, PairLaw, RingConstants, RingLayout, cell_groups, pair_forces,
+    pair_forces_brute_force, pair_forces_range, pair_forces_range_scalar, ring_forces,
+    ring_forces_range,
 };
 use tissue_ecs::neighbour::{CellList, NeighbourList, brute_force_pairs, build_verlet_list};
 use tissue_ecs::params::Params;
@@ -261,6 +262,86 @@ fn pair_forces_from_the_list_match_brute_force_and_sum_to_zero() {
         pair_forces(&x, &y, &list, &l, 97, &mut gx, &mut gy);
         assert_eq!(fx, gx);
         assert_eq!(fy, gy);
+    }
+}
+
+/// The vector pair kernel (AVX-512, `tissue_ecs::simd`) and the portable scalar one give the same
+/// bits: dense and sparse lists (owners of eight consecutive entries within one window of eight
+/// beads, or not), block tails that are not whole vectors, coincident beads (zero force) and a bead
+/// at NaN (its entries dropped by both), over bead ranges that start and end anywhere.
+#[test]
+fn vector_pair_kernel_gives_the_scalar_bits() {
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        assert!(
+            tissue_ecs::simd::active(),
+            "this processor has AVX-512, so the vector kernel must be the one that runs"
+        );
+    } else {
+        eprintln!("no AVX-512 here: the dispatching kernel runs the scalar code on both sides");
+    }
+    let side = 6.1;
+    let l = law();
+    let mut block = PairBlock::default();
+    let mut compared = 0;
+    for seed in 0..6 {
+        for (n, radius) in [(1200, l.rc_adh + 0.2), (150, l.rc_adh), (2500, 1.0)] {
+            let (mut x, mut y, cell) = common::scattered_beads(900 + seed, n, 30, side);
+            // Two beads on top of each other (different cells), so r = 0 occurs.
+            let twin = (0..n).find(|&j| cell[j] != cell[7]).unwrap();
+            (x[twin], y[twin]) = (x[7], y[7]);
+            let mut list = NeighbourList::default();
+            let mut bins = CellList::default();
+            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
+            if seed == 5 {
+                x[11] = f64::NAN;
+            }
+            let mut pos = Vec::new();
+            list.pack_positions(&x, &y, &mut pos);
+            let mut r = common::rng(seed);
+            for _ in 0..8 {
+                let a = r.random_range(0..n);
+                let b = r.random_range(a..=n);
+                let len = b - a;
+                let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
+                pair_forces_range(&pos, &list, &l, a..b, &mut block, &mut vx, &mut vy);
+                let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
+                pair_forces_range_scalar(&pos, &list, &l, a..b, &mut block, &mut sx, &mut sy);
+                let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+                assert_eq!(bits(&vx), bits(&sx), "seed {seed} n {n} beads {a}..{b}");
+                assert_eq!(bits(&vy), bits(&sy), "seed {seed} n {n} beads {a}..{b}");
+                compared += list.offsets[b] - list.offsets[a];
+            }
+        }
+    }
+    assert!(compared > 100_000, "only {compared} entries compared");
+}
+
+/// A list whose partner index lies beyond the packed positions panics in both kernels instead of
+/// reading outside them (the list's fields are public, so the vector code cannot trust them).
+#[test]
+fn pair_kernel_refuses_an_entry_beyond_the_positions() {
+    let side = 6.1;
+    let l = law();
+    let (x, y, cell) = common::scattered_beads(3, 400, 10, side);
+    let mut list = NeighbourList::default();
+    let mut bins = CellList::default();
+    build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, l.rc_adh + 0.2);
+    let mut pos = Vec::new();
+    list.pack_positions(&x, &y, &mut pos);
+    let e = list.offsets[100] as usize;
+    list.pairs[e][1] = pos.len() as u32 + 5;
+    for scalar in [false, true] {
+        let caught = std::panic::catch_unwind(|| {
+            let (mut fx, mut fy) = (vec![0.0; 400], vec![0.0; 400]);
+            let mut block = PairBlock::default();
+            let kernel = if scalar {
+                pair_forces_range_scalar
+            } else {
+                pair_forces_range
+            };
+            kernel(&pos, &list, &l, 0..400, &mut block, &mut fx, &mut fy);
+        });
+        assert!(caught.is_err(), "scalar {scalar}: no panic");
     }
 }
 

@@ -1,0 +1,232 @@
+//! Explicit vector code for the pair kernel's gather, on x86-64 processors with AVX-512.
+//!
+//! The pair kernel ([`crate::kernels::pair_forces_range`]) spends most of its time gathering the
+//! separations of neighbour-list entries and keeping the third of them inside the adhesion
+//! cut-off. The compiler does not vectorise that loop (it needs gathers and compaction), so this
+//! module writes it with AVX-512 intrinsics: eight entries at a time, the partners' coordinates
+//! gathered, the owners' taken from one window of eight consecutive beads (a bead has about four
+//! entries, so eight entries belong to two or three beads; gathered too where they do not fit),
+//! one compare, and the kept lanes compressed to the front of the block's arrays. The force
+//! coefficients of the kept entries are then computed by the same Rust loop as the portable path,
+//! compiled for 8-lane vectors.
+//!
+//! Every arithmetic step is the same IEEE operation as in the portable path (subtract, multiply,
+//! add, compare, square root, divide; no fused multiply-add), applied in the same order, so the
+//! forces are bit-identical with and without this module: runs agree across machines and across
+//! [`set_enabled`]. `tests/forces.rs` checks that on random configurations.
+//!
+//! The module is the crate's only `unsafe` code: the intrinsics (available on stable Rust since
+//! 1.89) and the runtime check that makes calling them sound.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use crate::kernels::{PairBlock, PairLaw};
+use crate::neighbour::NeighbourList;
+
+static ENABLED: AtomicBool = AtomicBool::new(true);
+
+/// Allows (the default) or forbids the vector pair kernel for the whole process. The forces are
+/// the same bits either way; this exists to measure the difference (`tissue-ecs bench
+/// --compare-scalar`) and to rule the vector code out when chasing a problem.
+pub fn set_enabled(enabled: bool) {
+    ENABLED.store(enabled, Ordering::Relaxed);
+}
+
+/// Whether the pair kernel runs the vector code: allowed by [`set_enabled`] and supported by this
+/// processor (AVX-512 F, detected at run time).
+#[must_use]
+pub fn active() -> bool {
+    ENABLED.load(Ordering::Relaxed) && detected()
+}
+
+#[cfg(target_arch = "x86_64")]
+fn detected() -> bool {
+    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
+}
+
+#[cfg(not(target_arch = "x86_64"))]
+fn detected() -> bool {
+    false
+}
+
+/// Name of the pair kernel that [`active`] selects, for reports.
+#[must_use]
+pub fn pair_kernel_name() -> &'static str {
+    if active() { "AVX-512" } else { "scalar" }
+}
+
+/// Runs [`crate::kernels::pair_forces_range`] with the vector gather if [`active`]; returns
+/// `false`, having done nothing, otherwise.
+#[allow(unsafe_code)]
+pub(crate) fn pair_forces_range(
+    pos: &[[f64; 2]],
+    list: &NeighbourList,
+    law: &PairLaw,
+    beads: std::ops::Range<usize>,
+    block: &mut PairBlock,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        // SAFETY: `active` has checked at run time that the processor supports AVX-512 F, the
+        // only target feature `avx512::pair_forces_range` requires.
+        unsafe { avx512::pair_forces_range(pos, list, law, beads, block, fx, fy) };
+        return true;
+    }
+    let _ = (pos, list, law, beads, block, fx, fy);
+    false
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx512 {
+    use std::arch::x86_64::{
+        __m512i, __mmask8, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64, _mm512_add_pd,
+        _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask, _mm512_cvtepi64_epi32,
+        _mm512_i64gather_pd, _mm512_loadu_pd, _mm512_maskz_compress_epi64,
+        _mm512_maskz_compress_pd, _mm512_maskz_loadu_epi64, _mm512_max_epu64, _mm512_min_epu64,
+        _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_max_epu64, _mm512_set1_epi64,
+        _mm512_set1_pd, _mm512_setzero_si512, _mm512_slli_epi64, _mm512_srli_epi64,
+        _mm512_storeu_pd, _mm512_sub_epi64, _mm512_sub_pd,
+    };
+
+    use crate::kernels::{PAIR_BLOCK, PairBlock, PairLaw, pair_blocks};
+    use crate::neighbour::NeighbourList;
+
+    /// The pair kernel's block loop with [`compact`] as its gather-and-keep step; the coefficient
+    /// loop inlined into it is compiled for AVX-512 as well.
+    #[target_feature(enable = "avx512f,popcnt")]
+    pub(super) fn pair_forces_range(
+        pos: &[[f64; 2]],
+        list: &NeighbourList,
+        law: &PairLaw,
+        beads: std::ops::Range<usize>,
+        block: &mut PairBlock,
+        fx: &mut [f64],
+        fy: &mut [f64],
+    ) {
+        // The closure inherits this function's target feature, so it may call `compact`.
+        pair_blocks(
+            pos,
+            list,
+            law,
+            beads,
+            block,
+            fx,
+            fy,
+            |pos, pairs, rc2, block| compact(pos, pairs, rc2, block),
+        );
+    }
+
+    /// The vector form of the portable gather-and-keep step: for each entry `[o, j]` of `pairs`
+    /// the separation `pos[j] - pos[o]` and its square are kept, in order at the front of the
+    /// block's arrays, if the square is below `rc2`. Returns the number kept.
+    ///
+    /// Indices are clamped to `pos` before the gathers (so no gather can read outside it), and a
+    /// list with an index outside `pos` panics, as indexing does in the portable path.
+    #[target_feature(enable = "avx512f,popcnt")]
+    fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
+        assert!(
+            pairs.len() <= PAIR_BLOCK,
+            "a block holds at most PAIR_BLOCK entries"
+        );
+        if pairs.is_empty() {
+            return 0;
+        }
+        assert!(!pos.is_empty(), "neighbour-list entries without positions");
+        let points = pos.len() as u64;
+        let base = pos.as_ptr().cast::<f64>();
+        let low = _mm512_set1_epi64(0xffff_ffff);
+        let top = _mm512_set1_epi64((points - 1) as i64);
+        let rc2 = _mm512_set1_pd(rc2);
+        let eight = _mm512_set1_epi64(8);
+        let one = _mm512_set1_epi64(1);
+        let mut widest: __m512i = _mm512_setzero_si512();
+        let mut m = 0usize;
+        let mut e = 0usize;
+        while e < pairs.len() {
+            let rest = pairs.len() - e;
+            let lanes: __mmask8 = if rest >= 8 { 0xff } else { (1u8 << rest) - 1 };
+            // SAFETY: the lanes set in `lanes` are entries e .. e + 8 that lie inside `pairs`
+            // (one `[u32; 2]` is 8 bytes, one 64-bit lane); masked-off lanes are not read.
+            let v = unsafe { _mm512_maskz_loadu_epi64(lanes, pairs.as_ptr().add(e).cast()) };
+            let o = _mm512_and_si512(v, low);
+            let j = _mm512_srli_epi64::<32>(v);
+            widest = _mm512_max_epu64(widest, _mm512_max_epu64(o, j));
+            // Offsets in f64 units of pos[o][0] and pos[j][0]: 2 * index, index <= points - 1.
+            let o2 = _mm512_slli_epi64::<1>(_mm512_min_epu64(o, top));
+            let j2 = _mm512_slli_epi64::<1>(_mm512_min_epu64(j, top));
+            // SAFETY: every offset is 2 * i (x) or 2 * i + 1 (y, from `base + 1`) with
+            // i < pos.len(), so each gathered f64 lies inside `pos`, a slice of 2 * pos.len()
+            // f64s.
+            let (xj, yj) = unsafe {
+                (
+                    _mm512_i64gather_pd::<8>(j2, base),
+                    _mm512_i64gather_pd::<8>(j2, base.add(1)),
+                )
+            };
+            // The owners of eight consecutive entries are usually two or three consecutive beads
+            // (a bead has about four entries): then their positions come from one window of
+            // eight beads loaded whole and permuted, instead of two more gathers.
+            let first = pairs[e][0] as usize;
+            let rel = _mm512_sub_epi64(o, _mm512_set1_epi64(first as i64));
+            let in_window = _mm512_cmplt_epu64_mask(rel, eight) | !lanes == 0xff;
+            let (xo, yo) = if in_window && first + 8 <= pos.len() {
+                let rel2 = _mm512_slli_epi64::<1>(rel);
+                // SAFETY: first + 8 <= pos.len(), so the 16 f64s of pos[first .. first + 8]
+                // lie inside `pos`.
+                let (w0, w1) = unsafe {
+                    (
+                        _mm512_loadu_pd(base.add(2 * first)),
+                        _mm512_loadu_pd(base.add(2 * first + 8)),
+                    )
+                };
+                (
+                    _mm512_permutex2var_pd(w0, rel2, w1),
+                    _mm512_permutex2var_pd(w0, _mm512_add_epi64(rel2, one), w1),
+                )
+            } else {
+                // SAFETY: as for the partners' gathers above.
+                unsafe {
+                    (
+                        _mm512_i64gather_pd::<8>(o2, base),
+                        _mm512_i64gather_pd::<8>(o2, base.add(1)),
+                    )
+                }
+            };
+            let dx = _mm512_sub_pd(xj, xo);
+            let dy = _mm512_sub_pd(yj, yo);
+            let q = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+            let keep = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, rc2) & lanes;
+            // Masked-off lanes (indices 0, q = 0) are cleared by `lanes`.
+            // SAFETY: m <= e < pairs.len() <= PAIR_BLOCK, so the eight lanes stored at m end at
+            // most at PAIR_BLOCK + 7, inside arrays of PAIR_BLOCK + 8.
+            unsafe {
+                _mm512_storeu_pd(
+                    block.dx.as_mut_ptr().add(m),
+                    _mm512_maskz_compress_pd(keep, dx),
+                );
+                _mm512_storeu_pd(
+                    block.dy.as_mut_ptr().add(m),
+                    _mm512_maskz_compress_pd(keep, dy),
+                );
+                _mm512_storeu_pd(
+                    block.r2.as_mut_ptr().add(m),
+                    _mm512_maskz_compress_pd(keep, q),
+                );
+                _mm256_storeu_si256(
+                    block.owner.as_mut_ptr().add(m).cast(),
+                    _mm512_cvtepi64_epi32(_mm512_maskz_compress_epi64(keep, o)),
+                );
+            }
+            m += keep.count_ones() as usize;
+            e += 8;
+        }
+        assert!(
+            _mm512_reduce_max_epu64(widest) < points,
+            "neighbour-list entry beyond the {points} packed positions"
+        );
+        m
+    }
+}
