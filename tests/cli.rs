@@ -344,25 +344,45 @@ fn bench_prints_a_consistent_throughput_line() {
     assert!(median > 0.0 && median <= best, "{out}");
     assert!(out.contains("segments of 200 steps"), "{out}");
     assert!(out.contains("B per bead"), "{out}");
+    // 600 active steps rebuild the list at least once and at most every step.
+    let builds = number_after(&out, "bead-steps/s; ");
+    assert!((1.0..=600.0).contains(&builds), "{out}");
+    assert!(out.contains(" list builds ("), "{out}");
 }
 
 /// `bench --compare-unfused`: both rates and a ratio consistent with them.
 #[test]
 fn bench_compares_the_fused_and_separate_passes() {
-    let o = Command::new(BIN)
-        .args(["bench", "--cells", "16", "--beads", "20", "--relax", "200"])
-        .args(["--steps", "800", "--threads", "2", "--compare-unfused"])
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    assert!(out.starts_with("2 x 200 steps each: fused "), "{out}");
-    let number = |after: &str| number_after(&out, after);
-    let (fused, separate) = (number("fused "), number("separate "));
-    let ratio = number("fused/separate ");
-    assert!(fused > 0.0 && separate > 0.0, "{out}");
-    assert!(
-        (ratio - fused / separate).abs() < 0.002 * ratio + 0.001,
-        "{out}"
-    );
+    let run = |flag: &str| {
+        Command::new(BIN)
+            .args(["bench", "--cells", "16", "--beads", "20", "--relax", "200"])
+            .args(["--steps", "800", "--threads", "2", flag])
+            .output()
+            .unwrap()
+    };
+    for (flag, a, b) in [
+        ("--compare-unfused", "fused", "separate"),
+        ("--compare-scalar", "vector", "scalar"),
+    ] {
+        let o = run(flag);
+        let out = String::from_utf8_lossy(&o.stdout);
+        let err = String::from_utf8_lossy(&o.stderr);
+        if flag == "--compare-scalar" && !tissue_ecs::simd::active() {
+            assert!(!o.status.success() && err.contains("no AVX-512"), "{err}");
+            continue;
+        }
+        assert!(o.status.success(), "{err}");
+        assert!(
+            out.starts_with(&format!("2 x 200 steps each: {a} ")),
+            "{out}"
+        );
+        let number = |after: &str| number_after(&out, after);
+        let (first, second) = (number(&format!("{a} ")), number(&format!("{b} ")));
+        let ratio = number(&format!("{a}/{b} "));
+        assert!(first > 0.0 && second > 0.0, "{out}");
+        assert!(
+            (ratio - first / second).abs() < 0.002 * ratio + 0.001,
+            "{out}"
+        );
+    }
 }
