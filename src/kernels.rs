@@ -128,7 +128,8 @@ pub fn ring_forces_range(
 
 /// [`ring_forces_range`] with `x`, `y` holding, like `fx`, `fy`, exactly the beads of `cells`.
 #[allow(clippy::too_many_arguments)]
-fn ring_forces_local(
+#[inline(always)]
+pub(crate) fn ring_forces_local(
     x: &[f64],
     y: &[f64],
     layout: RingLayout<'_>,
@@ -478,7 +479,7 @@ pub fn forces_and_euler(
                 let beads =
                     layout.starts[p.cells.start] as usize..layout.starts[p.cells.end] as usize;
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
-                    ring_forces_local(
+                    crate::simd::ring_forces_local(
                         p.x,
                         p.y,
                         layout,
@@ -530,7 +531,7 @@ pub fn forces_and_euler(
                 if let Some((side, rc)) = euler.walls {
                     freeze_near_walls((p.x, p.y), (p.fx, p.fy), side, rc);
                 }
-                p.stats = euler_chunk::<true>(
+                p.stats = crate::simd::euler_chunk_packed(
                     p.x,
                     p.y,
                     (p.fx, p.fy),

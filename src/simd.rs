@@ -15,12 +15,17 @@
 //! forces are bit-identical with and without this module: runs agree across machines and across
 //! [`set_enabled`]. `tests/forces.rs` checks that on random configurations.
 //!
+//! The ring kernel and the Euler step of the fused pass are compiled a second time for AVX-512
+//! too (`ring_forces_local`, `euler_chunk_packed`): the same Rust, which the compiler then
+//! vectorises eight lanes wide instead of two (the default x86-64 target has only SSE2). The
+//! compiler never fuses a multiply and an add on its own, so these give the same bits as well.
+//!
 //! The module is the crate's only `unsafe` code: the intrinsics (available on stable Rust since
 //! 1.89) and the runtime check that makes calling them sound.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::kernels::{PairBlock, PairLaw};
+use crate::kernels::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
 use crate::neighbour::NeighbourList;
 
 static ENABLED: AtomicBool = AtomicBool::new(true);
@@ -78,9 +83,79 @@ pub(crate) fn pair_forces_range(
     false
 }
 
+/// [`crate::kernels::ring_forces_local`], compiled for AVX-512 if [`active`].
+#[allow(unsafe_code, clippy::too_many_arguments)]
+pub(crate) fn ring_forces_local(
+    x: &[f64],
+    y: &[f64],
+    layout: RingLayout<'_>,
+    constants: &[RingConstants],
+    cells: std::ops::Range<usize>,
+    bonds: &mut BondTerms,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        // SAFETY: `active` has checked that the processor supports the function's features.
+        unsafe { avx512::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy) };
+        return;
+    }
+    crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+}
+
+/// [`crate::kernels::euler_chunk`] (packing), compiled for AVX-512 if [`active`].
+#[allow(unsafe_code)]
+pub(crate) fn euler_chunk_packed(
+    x: &mut [f64],
+    y: &mut [f64],
+    f: (&[f64], &[f64]),
+    reference: (&[f64], &[f64]),
+    scale: f64,
+    mean: (f64, f64),
+    packed: &mut [[f64; 2]],
+) -> (f64, f64, f64) {
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        // SAFETY: `active` has checked that the processor supports the function's features.
+        return unsafe { avx512::euler_chunk_packed(x, y, f, reference, scale, mean, packed) };
+    }
+    crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
+}
+
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx512 {
+    use crate::kernels::{BondTerms, RingConstants, RingLayout};
+
+    #[target_feature(enable = "avx512f,popcnt")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn ring_forces_local(
+        x: &[f64],
+        y: &[f64],
+        layout: RingLayout<'_>,
+        constants: &[RingConstants],
+        cells: std::ops::Range<usize>,
+        bonds: &mut BondTerms,
+        fx: &mut [f64],
+        fy: &mut [f64],
+    ) {
+        crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+    }
+
+    #[target_feature(enable = "avx512f,popcnt")]
+    pub(super) fn euler_chunk_packed(
+        x: &mut [f64],
+        y: &mut [f64],
+        f: (&[f64], &[f64]),
+        reference: (&[f64], &[f64]),
+        scale: f64,
+        mean: (f64, f64),
+        packed: &mut [[f64; 2]],
+    ) -> (f64, f64, f64) {
+        crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
+    }
+
     use std::arch::x86_64::{
         __m512i, __mmask8, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64, _mm512_add_pd,
         _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask, _mm512_cvtepi64_epi32,

@@ -265,7 +265,10 @@ fn crowded_placement_is_a_clear_error() {
 }
 
 /// Final bead positions of `text` run on two threads, with the force pass and the Euler step
-/// fused into one parallel pass (the default) or as separate systems.
+/// fused into one parallel pass (the default) or as separate systems. On a processor with
+/// AVX-512 the fused pass runs the ring kernel and the Euler step compiled for it
+/// (`tissue_ecs::simd`) and the separate systems the portable code, so equal bits also show that
+/// the vector builds compute the same thing.
 fn final_positions(text: &str, fused: bool) -> (Vec<f64>, Vec<f64>) {
     final_positions_nudged(text, fused, 0)
 }
