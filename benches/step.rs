@@ -87,20 +87,24 @@ fn bench(c: &mut Criterion) {
     });
     let radius = law.rc_adh + ws.skin;
     let side = sbox.search_side(radius);
-    g.bench_function("list_build", |b| {
-        b.iter(|| {
-            tissue_ecs::neighbour::build_verlet_list(
-                &mut ws.list,
-                &mut ws.bins,
-                &beads.x,
-                &beads.y,
-                &beads.cell,
-                side,
-                radius,
-            );
-            black_box(ws.list.len());
+    for (name, vector) in [("list_build", true), ("list_build_scalar", false)] {
+        g.bench_function(name, |b| {
+            tissue_ecs::simd::set_enabled(vector);
+            b.iter(|| {
+                tissue_ecs::neighbour::build_verlet_list(
+                    &mut ws.list,
+                    &mut ws.bins,
+                    &beads.x,
+                    &beads.y,
+                    &beads.cell,
+                    side,
+                    radius,
+                );
+                black_box(ws.list.len());
+            });
+            tissue_ecs::simd::set_enabled(true);
         });
-    });
+    }
     g.finish();
 }
 

@@ -233,15 +233,17 @@ impl CellList {
 /// Nearest integer (ties to even) for `|v| < 2^51`, without a libm call on baseline x86-64: adding
 /// and subtracting 1.5 * 2^52 rounds in the floating-point unit. Exactly odd: `-v -> -result`.
 #[inline(always)]
-fn nearest_integer(v: f64) -> f64 {
-    const MAGIC: f64 = 6_755_399_441_055_744.0;
-    (v + MAGIC) - MAGIC
+pub(crate) fn nearest_integer(v: f64) -> f64 {
+    (v + NEAREST_MAGIC) - NEAREST_MAGIC
 }
+
+/// 1.5 * 2^52, the constant of [`nearest_integer`].
+pub(crate) const NEAREST_MAGIC: f64 = 6_755_399_441_055_744.0;
 
 /// One chunk's share of a list build (counts per bead, partners, shifts in whole box sides) and
 /// its candidate row; kept from build to build so that a rebuild does not allocate.
 #[derive(Clone, Debug, Default)]
-struct ChunkEntries {
+pub(crate) struct ChunkEntries {
     counts: Vec<u32>,
     partner: Vec<u32>,
     shift: Vec<[i32; 2]>,
@@ -251,6 +253,116 @@ struct ChunkEntries {
 
 /// Beads per chunk of a list build (the chunking never changes the list).
 const BUILD_CHUNK: usize = 1024;
+
+/// The periodic box and the list radius, as a list build's candidate test uses them.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BoxGeometry {
+    pub(crate) side: f64,
+    pub(crate) inv_side: f64,
+    /// Squared list radius.
+    pub(crate) r2: f64,
+}
+
+/// The beads' positions and cells, as a list build reads them.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Bead<'a> {
+    x: &'a [f64],
+    y: &'a [f64],
+    cell: &'a [u32],
+}
+
+/// The candidates of one run of consecutive bins (bin-sorted positions, cells, bead indices).
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Candidates<'a> {
+    pub(crate) x: &'a [f64],
+    pub(crate) y: &'a [f64],
+    pub(crate) cell: &'a [u32],
+    pub(crate) bead: &'a [u32],
+}
+
+/// One chunk of a list build: for each bead of `beads`, in order, the kept candidates of its
+/// stencil runs appended to the chunk's partners and shifts. `keep(run, (xi, yi, ci), box, row_j,
+/// row_s, m)` is the candidate test for bead `(xi, yi)` of cell `ci`: it writes every candidate of
+/// `run` at `row[m]`, advancing `m` past those within the radius and of another cell, and returns
+/// the new `m`; the rows hold at least `m + run length + 8` entries.
+#[inline(always)]
+pub(crate) fn build_chunk(
+    cl: &CellList,
+    bead_of: Bead<'_>,
+    beads: std::ops::Range<usize>,
+    box_: BoxGeometry,
+    chunk: &mut ChunkEntries,
+    mut keep: impl FnMut(
+        Candidates<'_>,
+        (f64, f64, u32),
+        BoxGeometry,
+        &mut [u32],
+        &mut [[i32; 2]],
+        usize,
+    ) -> usize,
+) {
+    let ChunkEntries {
+        counts,
+        partner,
+        shift,
+        row_j,
+        row_s,
+    } = chunk;
+    counts.clear();
+    partner.clear();
+    shift.clear();
+    for i in beads {
+        let bead = (bead_of.x[i], bead_of.y[i], bead_of.cell[i]);
+        let stencil = cl.stencil(cl.bin_of[i] as usize);
+        let candidates: usize = stencil.iter().map(|&run| cl.slots(run).len()).sum();
+        // Room for a whole vector of eight lanes past the last candidate.
+        if row_j.len() < candidates + 8 {
+            row_j.resize(candidates + 8, 0);
+            row_s.resize(candidates + 8, [0; 2]);
+        }
+        let mut m = 0usize;
+        for &run in stencil {
+            let slots = cl.slots(run);
+            let run = Candidates {
+                x: &cl.sorted_x[slots.clone()],
+                y: &cl.sorted_y[slots.clone()],
+                cell: &cl.sorted_cell[slots.clone()],
+                bead: &cl.order[slots],
+            };
+            m = keep(run, bead, box_, row_j, row_s, m);
+        }
+        partner.extend_from_slice(&row_j[..m]);
+        shift.extend_from_slice(&row_s[..m]);
+        counts.push(m as u32);
+    }
+}
+
+/// The portable candidate test of [`build_chunk`], without a branch (half the candidates are of the same cell
+/// and a third of the rest are in range, so branches would mispredict constantly).
+fn keep_candidates(
+    run: Candidates<'_>,
+    (xi, yi, ci): (f64, f64, u32),
+    box_: BoxGeometry,
+    row_j: &mut [u32],
+    row_s: &mut [[i32; 2]],
+    mut m: usize,
+) -> usize {
+    let BoxGeometry { side, inv_side, r2 } = box_;
+    for (((&xj, &yj), &cj), &j) in run.x.iter().zip(run.y).zip(run.cell).zip(run.bead) {
+        let (ux, uy) = (xj - xi, yj - yi);
+        let (kx, ky) = (
+            nearest_integer(ux * inv_side),
+            nearest_integer(uy * inv_side),
+        );
+        let (dx, dy) = (ux - side * kx, uy - side * ky);
+        row_j[m] = j;
+        // Whole numbers of sides (4 bytes each instead of 8): the shift is -side * k, rebuilt
+        // exactly from the integer in the merge.
+        row_s[m] = [kx as i32, ky as i32];
+        m += usize::from((dx * dx + dy * dy < r2) & (cj != ci));
+    }
+    m
+}
 
 /// Rebuilds `list` with every pair of beads of different cells closer than `radius` (minimum image
 /// in the periodic box of side `side`). Requires `side >= 2 * radius` so the minimum image is
@@ -281,54 +393,20 @@ pub fn build_verlet_list(
     let mut chunks = std::mem::take(&mut cells.chunks);
     chunks.resize_with(n.div_ceil(BUILD_CHUNK), Default::default);
     let cl = &*cells;
+    let box_ = BoxGeometry { side, inv_side, r2 };
     chunks
         .par_iter_mut()
         .enumerate()
         .with_max_len(crate::par::job_len(1))
         .for_each(|(c, chunk)| {
-            let ChunkEntries {
-                counts,
-                partner,
-                shift,
-                row_j,
-                row_s,
-            } = chunk;
-            counts.clear();
-            partner.clear();
-            shift.clear();
-            for i in c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n) {
-                let (xi, yi, ci) = (x[i], y[i], cell_of[i]);
-                let stencil = cl.stencil(cl.bin_of[i] as usize);
-                let candidates: usize = stencil.iter().map(|&run| cl.slots(run).len()).sum();
-                if row_j.len() < candidates + 1 {
-                    row_j.resize(candidates + 1, 0);
-                    row_s.resize(candidates + 1, [0; 2]);
-                }
-                let mut m = 0usize;
-                for &run in stencil {
-                    let slots = cl.slots(run);
-                    for (((&xj, &yj), &cj), &j) in cl.sorted_x[slots.clone()]
-                        .iter()
-                        .zip(&cl.sorted_y[slots.clone()])
-                        .zip(&cl.sorted_cell[slots.clone()])
-                        .zip(&cl.order[slots])
-                    {
-                        let (ux, uy) = (xj - xi, yj - yi);
-                        let (kx, ky) = (
-                            nearest_integer(ux * inv_side),
-                            nearest_integer(uy * inv_side),
-                        );
-                        let (dx, dy) = (ux - side * kx, uy - side * ky);
-                        row_j[m] = j;
-                        // Whole numbers of sides (4 bytes each instead of 8): the shift is
-                        // -side * k, rebuilt exactly from the integer in the merge.
-                        row_s[m] = [kx as i32, ky as i32];
-                        m += usize::from((dx * dx + dy * dy < r2) & (cj != ci));
-                    }
-                }
-                partner.extend_from_slice(&row_j[..m]);
-                shift.extend_from_slice(&row_s[..m]);
-                counts.push(m as u32);
+            let beads = c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n);
+            let bead_of = Bead {
+                x,
+                y,
+                cell: cell_of,
+            };
+            if !crate::simd::build_chunk(cl, bead_of, beads.clone(), box_, chunk) {
+                build_chunk(cl, bead_of, beads, box_, chunk, keep_candidates);
             }
         });
     list.offsets.clear();

@@ -26,7 +26,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::kernels::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
-use crate::neighbour::NeighbourList;
+use crate::neighbour::{Bead, BoxGeometry, CellList, ChunkEntries, NeighbourList};
 
 static ENABLED: AtomicBool = AtomicBool::new(true);
 
@@ -123,10 +123,127 @@ pub(crate) fn euler_chunk_packed(
     crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
 
+/// One chunk of a neighbour-list build ([`crate::neighbour::build_verlet_list`]) with the vector
+/// candidate test if [`active`]; returns `false`, having done nothing, otherwise.
+#[allow(unsafe_code)]
+pub(crate) fn build_chunk(
+    cl: &CellList,
+    bead_of: Bead<'_>,
+    beads: std::ops::Range<usize>,
+    box_: BoxGeometry,
+    chunk: &mut ChunkEntries,
+) -> bool {
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        // SAFETY: `active` has checked that the processor supports the function's features.
+        unsafe { avx512::build_chunk(cl, bead_of, beads, box_, chunk) };
+        return true;
+    }
+    let _ = (cl, bead_of, beads, box_, chunk);
+    false
+}
+
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx512 {
     use crate::kernels::{BondTerms, RingConstants, RingLayout};
+    use crate::neighbour::{Bead, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC};
+
+    #[target_feature(enable = "avx512f,popcnt")]
+    pub(super) fn build_chunk(
+        cl: &CellList,
+        bead_of: Bead<'_>,
+        beads: std::ops::Range<usize>,
+        box_: BoxGeometry,
+        chunk: &mut ChunkEntries,
+    ) {
+        crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, |run, bead, b, j, s, m| {
+            keep_candidates(run, bead, b, j, s, m)
+        });
+    }
+
+    /// The vector form of the portable candidate test (`neighbour::keep_candidates`), eight
+    /// candidates at a time: the same operations (the nearest box image by the same rounding
+    /// trick), the kept lanes compressed to `row[m..]`.
+    #[target_feature(enable = "avx512f,popcnt")]
+    fn keep_candidates(
+        run: Candidates<'_>,
+        (xi, yi, ci): (f64, f64, u32),
+        box_: BoxGeometry,
+        row_j: &mut [u32],
+        row_s: &mut [[i32; 2]],
+        mut m: usize,
+    ) -> usize {
+        use std::arch::x86_64::{
+            __mmask8, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_pd, _mm512_castsi512_si256,
+            _mm512_cmp_pd_mask, _mm512_cmpneq_epi64_mask, _mm512_cvtepi64_epi32,
+            _mm512_cvtepu32_epi64, _mm512_cvtpd_epi32, _mm512_maskz_compress_epi64,
+            _mm512_maskz_loadu_epi32, _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_or_si512,
+            _mm512_set1_epi64, _mm512_set1_pd, _mm512_slli_epi64, _mm512_storeu_si512,
+            _mm512_sub_pd,
+        };
+        let n = run.x.len();
+        assert!(run.y.len() == n && run.cell.len() == n && run.bead.len() == n);
+        assert!(
+            row_j.len() >= m + n + 8 && row_s.len() >= m + n + 8,
+            "candidate rows too short"
+        );
+        let (xi, yi) = (_mm512_set1_pd(xi), _mm512_set1_pd(yi));
+        let ci = _mm512_set1_epi64(i64::from(ci));
+        let side = _mm512_set1_pd(box_.side);
+        let inv_side = _mm512_set1_pd(box_.inv_side);
+        let r2 = _mm512_set1_pd(box_.r2);
+        let magic = _mm512_set1_pd(NEAREST_MAGIC);
+        let nearest = |v| _mm512_sub_pd(_mm512_add_pd(v, magic), magic);
+        let mut e = 0;
+        while e < n {
+            let rest = n - e;
+            let lanes: __mmask8 = if rest >= 8 { 0xff } else { (1u8 << rest) - 1 };
+            // SAFETY: the lanes set in `lanes` are candidates e .. e + 8 inside the run's slices
+            // (all of length n); masked-off lanes are not read.
+            let (xj, yj, cj, j) = unsafe {
+                (
+                    _mm512_maskz_loadu_pd(lanes, run.x.as_ptr().add(e)),
+                    _mm512_maskz_loadu_pd(lanes, run.y.as_ptr().add(e)),
+                    _mm512_maskz_loadu_epi32(u16::from(lanes), run.cell.as_ptr().add(e).cast()),
+                    _mm512_maskz_loadu_epi32(u16::from(lanes), run.bead.as_ptr().add(e).cast()),
+                )
+            };
+            let cj = _mm512_cvtepu32_epi64(_mm512_castsi512_si256(cj));
+            let j = _mm512_cvtepu32_epi64(_mm512_castsi512_si256(j));
+            let ux = _mm512_sub_pd(xj, xi);
+            let uy = _mm512_sub_pd(yj, yi);
+            let kx = nearest(_mm512_mul_pd(ux, inv_side));
+            let ky = nearest(_mm512_mul_pd(uy, inv_side));
+            let dx = _mm512_sub_pd(ux, _mm512_mul_pd(side, kx));
+            let dy = _mm512_sub_pd(uy, _mm512_mul_pd(side, ky));
+            let q = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+            let keep =
+                _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, r2) & _mm512_cmpneq_epi64_mask(cj, ci) & lanes;
+            // [kx, ky] as i32 in one 64-bit lane, kx in the low half (the layout of [i32; 2]).
+            // k is a whole number far inside the i32 range for any position the run accepts
+            // (|x| < 2^31 box sides), where the conversion is exact, as `as i32` is.
+            let shift = _mm512_or_si512(
+                _mm512_cvtepu32_epi64(_mm512_cvtpd_epi32(kx)),
+                _mm512_slli_epi64::<32>(_mm512_cvtepu32_epi64(_mm512_cvtpd_epi32(ky))),
+            );
+            // SAFETY: m <= (m at entry) + e and the rows hold (m at entry) + n + 8 entries, so
+            // the eight lanes stored at m fit.
+            unsafe {
+                _mm256_storeu_si256(
+                    row_j.as_mut_ptr().add(m).cast(),
+                    _mm512_cvtepi64_epi32(_mm512_maskz_compress_epi64(keep, j)),
+                );
+                _mm512_storeu_si512(
+                    row_s.as_mut_ptr().add(m).cast(),
+                    _mm512_maskz_compress_epi64(keep, shift),
+                );
+            }
+            m += keep.count_ones() as usize;
+            e += 8;
+        }
+        m
+    }
 
     #[target_feature(enable = "avx512f,popcnt")]
     #[allow(clippy::too_many_arguments)]
