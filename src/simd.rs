@@ -270,7 +270,76 @@ mod avx512 {
         mean: (f64, f64),
         packed: &mut [[f64; 2]],
     ) -> (f64, f64, f64) {
-        crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
+        use std::arch::x86_64::{
+            _mm512_add_pd, _mm512_mask_add_pd, _mm512_mask_max_pd, _mm512_mask_storeu_pd,
+            _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_permutex2var_pd,
+            _mm512_reduce_add_pd, _mm512_reduce_max_pd, _mm512_set_epi64, _mm512_set1_pd,
+            _mm512_setzero_pd, _mm512_sub_pd,
+        };
+        let n = x.len();
+        let (fx, fy) = f;
+        let (rx, ry) = reference;
+        assert!(
+            y.len() == n && fx.len() == n && fy.len() == n && rx.len() == n && ry.len() == n,
+            "Euler chunk slices of different lengths"
+        );
+        assert_eq!(packed.len(), n, "packed positions of a different length");
+        let scale = _mm512_set1_pd(scale);
+        let (mx, my) = (_mm512_set1_pd(mean.0), _mm512_set1_pd(mean.1));
+        // Lanes 0-3 of x and y interleaved, then lanes 4-7 ([x, y] pairs, as `packed` holds).
+        let front = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0);
+        let back = _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4);
+        let (mut big, mut drift, mut sum) =
+            (_mm512_setzero_pd(), _mm512_setzero_pd(), _mm512_setzero_pd());
+        let packed = packed.as_mut_ptr().cast::<f64>();
+        let mut i = 0;
+        while i < n {
+            let rest = n - i;
+            let lanes: u8 = if rest >= 8 { 0xff } else { (1u8 << rest) - 1 };
+            // SAFETY: the lanes set in `lanes` are beads i .. i + 8 inside the slices (all of
+            // length n, checked above); masked-off lanes are neither read nor written.
+            unsafe {
+                let load = |v: &[f64]| _mm512_maskz_loadu_pd(lanes, v.as_ptr().add(i));
+                let dx = _mm512_mul_pd(scale, _mm512_sub_pd(load(fx), mx));
+                let dy = _mm512_mul_pd(scale, _mm512_sub_pd(load(fy), my));
+                let nx = _mm512_add_pd(load(x), dx);
+                let ny = _mm512_add_pd(load(y), dy);
+                _mm512_mask_storeu_pd(x.as_mut_ptr().add(i), lanes, nx);
+                _mm512_mask_storeu_pd(y.as_mut_ptr().add(i), lanes, ny);
+                // packed[i .. i + 8] as 16 f64s from 2 i: lanes 0-3 of the pairs, then 4-7.
+                let low = lanes & 0x0f;
+                let high = lanes >> 4;
+                let spread = |m: u8| {
+                    (0..4).fold(0u8, |acc, b| acc | (((m >> b) & 1) * 3) << (2 * b))
+                };
+                _mm512_mask_storeu_pd(
+                    packed.add(2 * i),
+                    spread(low),
+                    _mm512_permutex2var_pd(nx, front, ny),
+                );
+                _mm512_mask_storeu_pd(
+                    packed.add(2 * i + 8),
+                    spread(high),
+                    _mm512_permutex2var_pd(nx, back, ny),
+                );
+                // `max(d2, big)` is `d2 > big ? d2 : big`, the portable step's update.
+                let d2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
+                big = _mm512_mask_max_pd(big, lanes, d2, big);
+                let ux = _mm512_sub_pd(nx, load(rx));
+                let uy = _mm512_sub_pd(ny, load(ry));
+                let u2 = _mm512_add_pd(_mm512_mul_pd(ux, ux), _mm512_mul_pd(uy, uy));
+                drift = _mm512_mask_max_pd(drift, lanes, u2, drift);
+                sum = _mm512_mask_add_pd(sum, lanes, sum, _mm512_add_pd(nx, ny));
+            }
+            i += 8;
+        }
+        // Maxima of non-negative values: the same whatever the order (NaN steps never enter
+        // them, as in the portable step; the sum, only tested for finiteness, catches those).
+        (
+            _mm512_reduce_max_pd(big),
+            _mm512_reduce_max_pd(drift),
+            _mm512_reduce_add_pd(sum),
+        )
     }
 
     use std::arch::x86_64::{

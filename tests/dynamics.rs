@@ -269,14 +269,14 @@ fn crowded_placement_is_a_clear_error() {
 /// AVX-512 the fused pass runs the ring kernel and the Euler step compiled for it
 /// (`tissue_ecs::simd`) and the separate systems the portable code, so equal bits also show that
 /// the vector builds compute the same thing.
-fn final_positions(text: &str, fused: bool) -> (Vec<f64>, Vec<f64>) {
+fn final_positions(text: &str, fused: bool) -> (Vec<f64>, Vec<f64>, [u64; 2]) {
     final_positions_nudged(text, fused, 0)
 }
 
-/// [`final_positions`], with the beads moved by 0 to 0.008 in x from outside the schedule every
+/// [`final_positions`] (with the step statistics), with the beads moved by 0 to 0.008 in x from outside the schedule every
 /// `nudge` steps (never if 0): the fused pass keeps the packed positions it moved the beads to between
 /// steps, and must see such a change.
-fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec<f64>) {
+fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec<f64>, [u64; 2]) {
     let s = scene(text);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(2)
@@ -299,7 +299,10 @@ fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec
             }
         }
         let b = sim.world.resource::<Beads>();
-        (b.x.clone(), b.y.clone())
+        // The last step's largest move and the largest drift since the list build, as bits.
+        let ws = sim.world.resource::<Workspace>();
+        let stats = [ws.last_max_step.to_bits(), ws.max_drift_squared.to_bits()];
+        (b.x.clone(), b.y.clone(), stats)
     })
 }
 
