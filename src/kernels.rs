@@ -5,9 +5,11 @@
 //! images, partners shifted by whole box sides, whose positions the pair kernel reads packed
 //! after the beads' ([`crate::neighbour::NeighbourList::pack_positions`]).
 //!
-//! The kernels are *gathers*: each bead's force is summed by the thread that owns that bead, in a
-//! fixed order (ring neighbours, then the bead's neighbour-list entries in list order). That makes
-//! the result bit-identical for any number of threads.
+//! Each bead's force is summed by the thread that owns that bead's cell group, in a fixed order:
+//! ring neighbours, then the pair forces of its group in [`GroupPairs`] order (the pairs with both
+//! beads in the group, each computed once and added to both, then the entries whose partner is
+//! outside the group). The groups depend only on the cells, never on the threads, so the result
+//! is bit-identical for any number of threads.
 
 use rayon::prelude::*;
 
@@ -235,6 +237,7 @@ pub struct PairBlock {
     pub(crate) r2: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     s: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     pub(crate) owner: Box<[u32; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) partner: Box<[u32; PAIR_BLOCK + PAIR_SLACK]>,
 }
 
 impl Default for PairBlock {
@@ -245,6 +248,7 @@ impl Default for PairBlock {
             r2: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             s: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             owner: Box::new([0; PAIR_BLOCK + PAIR_SLACK]),
+            partner: Box::new([0; PAIR_BLOCK + PAIR_SLACK]),
         }
     }
 }
@@ -270,8 +274,9 @@ thread_local! {
 }
 
 /// Every force of the step in one parallel pass over the cell groups: ring and motility forces
-/// ([`ring_forces_range`]) written, then pair forces ([`pair_forces_range`]) added, for the beads
-/// of each group. Returns the total force on all beads, summed per group (four interleaved
+/// ([`ring_forces_range`]) written, then pair forces ([`pair_forces_group`], from `pairs`, which
+/// must be derived from `list` and `groups`: [`GroupPairs::sync`]) added, for the beads of each
+/// group. Returns the total force on all beads, summed per group (four interleaved
 /// partial sums) and then over groups in order, so it is the same for any number of threads. One
 /// parallel region per call instead of one per kernel: waking the worker threads costs more than a
 /// small kernel does.
@@ -283,23 +288,30 @@ pub fn all_forces(
     constants: &[RingConstants],
     groups: &[std::ops::Range<usize>],
     list: &NeighbourList,
+    pairs: &GroupPairs,
     law: &PairLaw,
     scratch: &mut ForceScratch,
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> (f64, f64) {
+    assert_eq!(
+        pairs.ranges.len(),
+        groups.len(),
+        "group pairs of other groups"
+    );
     list.pack_positions(x, y, &mut scratch.pos);
     scratch.packed = false;
     let pos = &scratch.pos;
     let pieces = split_by_groups(layout, groups, fx, fy);
     let partial: Vec<(f64, f64)> = pieces
         .into_par_iter()
+        .enumerate()
         .with_max_len(crate::par::job_len(1))
-        .map(|(cells, fx, fy)| {
-            let beads = layout.starts[cells.start] as usize..layout.starts[cells.end] as usize;
+        .map(|(g, (cells, fx, fy))| {
+            let base = layout.starts[cells.start] as usize;
             GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                 ring_forces_range(x, y, layout, constants, cells, bonds, fx, fy);
-                pair_forces_range(pos, list, law, beads, block, fx, fy);
+                pair_forces_group(pos, pairs, g, law, base, block, fx, fy);
             });
             (sum4(fx), sum4(fy))
         })
@@ -405,6 +417,7 @@ pub fn forces_and_euler(
     constants: &[RingConstants],
     groups: &[std::ops::Range<usize>],
     list: &NeighbourList,
+    pairs: &GroupPairs,
     law: &PairLaw,
     scratch: &mut ForceScratch,
     fx: &mut [f64],
@@ -415,6 +428,11 @@ pub fn forces_and_euler(
 ) -> StepStats {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
+    assert_eq!(
+        pairs.ranges.len(),
+        groups.len(),
+        "group pairs of other groups"
+    );
     let n = x.len();
     if packed && scratch.pos.len() >= n {
         list.pack_ghosts(x, y, &mut scratch.pos);
@@ -476,8 +494,7 @@ pub fn forces_and_euler(
                 let _done = CountOnDrop(&done);
                 let mut guard = pieces[g].lock().expect("a force group panicked");
                 let p = &mut *guard;
-                let beads =
-                    layout.starts[p.cells.start] as usize..layout.starts[p.cells.end] as usize;
+                let base = layout.starts[p.cells.start] as usize;
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                     crate::simd::ring_forces_local(
                         p.x,
@@ -489,7 +506,7 @@ pub fn forces_and_euler(
                         p.fx,
                         p.fy,
                     );
-                    pair_forces_range(pos, list, law, beads, block, p.fx, p.fy);
+                    pair_forces_group(pos, pairs, g, law, base, block, p.fx, p.fy);
                 });
                 nets[g][0].store(sum4(p.fx).to_bits(), Ordering::Relaxed);
                 nets[g][1].store(sum4(p.fy).to_bits(), Ordering::Relaxed);
@@ -691,8 +708,18 @@ pub fn pair_forces_range(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    if !crate::simd::pair_forces_range(pos, list, law, beads.clone(), block, fx, fy) {
-        pair_forces_range_scalar(pos, list, law, beads, block, fx, fy);
+    let entries = &list.pairs[list.offsets[beads.start] as usize..list.offsets[beads.end] as usize];
+    if !crate::simd::pair_entries::<false>(pos, entries, law, beads.start, block, fx, fy) {
+        pair_blocks::<false>(
+            pos,
+            entries,
+            law,
+            beads.start,
+            block,
+            fx,
+            fy,
+            compact_scalar,
+        );
     }
 }
 
@@ -706,46 +733,102 @@ pub fn pair_forces_range_scalar(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    pair_blocks(pos, list, law, beads, block, fx, fy, compact_scalar);
+    let entries = &list.pairs[list.offsets[beads.start] as usize..list.offsets[beads.end] as usize];
+    pair_blocks::<false>(
+        pos,
+        entries,
+        law,
+        beads.start,
+        block,
+        fx,
+        fy,
+        compact_scalar,
+    );
 }
 
-/// The block loop of [`pair_forces_range`], with the gather-and-keep step `compact`, which
-/// writes the kept entries of `pairs` (those with squared separation below `rc2`, in order) to
-/// the front of the block's arrays and returns how many it kept.
+/// The pair forces of cell group `g` of `pairs` (whose beads `fx`, `fy` hold exactly, the first
+/// being bead `base`): its mutual pairs, each added to both beads (`+f` to the owner, `-f` to
+/// the partner, in list order), then its one-sided entries, added to their owners. Like
+/// [`pair_forces_range`], vector code where the processor has AVX-512, with the same bits as
+/// [`pair_forces_group_scalar`].
+#[allow(clippy::too_many_arguments)]
+pub fn pair_forces_group(
+    pos: &[[f64; 2]],
+    pairs: &GroupPairs,
+    g: usize,
+    law: &PairLaw,
+    base: usize,
+    block: &mut PairBlock,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) {
+    let (mutual, one_sided) = pairs.of_group(g);
+    if !crate::simd::pair_entries::<true>(pos, mutual, law, base, block, fx, fy) {
+        pair_blocks::<true>(pos, mutual, law, base, block, fx, fy, compact_scalar);
+    }
+    if !crate::simd::pair_entries::<false>(pos, one_sided, law, base, block, fx, fy) {
+        pair_blocks::<false>(pos, one_sided, law, base, block, fx, fy, compact_scalar);
+    }
+}
+
+/// [`pair_forces_group`] in portable scalar code, whatever the processor.
+#[allow(clippy::too_many_arguments)]
+pub fn pair_forces_group_scalar(
+    pos: &[[f64; 2]],
+    pairs: &GroupPairs,
+    g: usize,
+    law: &PairLaw,
+    base: usize,
+    block: &mut PairBlock,
+    fx: &mut [f64],
+    fy: &mut [f64],
+) {
+    let (mutual, one_sided) = pairs.of_group(g);
+    pair_blocks::<true>(pos, mutual, law, base, block, fx, fy, compact_scalar);
+    pair_blocks::<false>(pos, one_sided, law, base, block, fx, fy, compact_scalar);
+}
+
+/// The block loop of the pair kernels over `entries` (`[owner, partner]`, bead `base` first in
+/// `fx`, `fy`), with the gather-and-keep step `compact`, which writes the kept entries (those
+/// with squared separation below `rc2`, in order) to the front of the block's arrays and returns
+/// how many it kept. With `MUTUAL` the force is also subtracted from the partner, which must then
+/// be one of `fx`'s beads.
 #[inline(always)]
 #[allow(clippy::too_many_arguments)]
-pub(crate) fn pair_blocks(
+pub(crate) fn pair_blocks<const MUTUAL: bool>(
     pos: &[[f64; 2]],
-    list: &NeighbourList,
+    entries: &[[u32; 2]],
     law: &PairLaw,
-    beads: std::ops::Range<usize>,
+    base: usize,
     block: &mut PairBlock,
     fx: &mut [f64],
     fy: &mut [f64],
     mut compact: impl FnMut(&[[f64; 2]], &[[u32; 2]], f64, &mut PairBlock) -> usize,
 ) {
-    let base = beads.start;
     let rc2 = law.rc_adh * law.rc_adh;
-    let first = list.offsets[beads.start] as usize;
-    let last = list.offsets[beads.end] as usize;
-    let mut e0 = first;
-    while e0 < last {
-        let e1 = (e0 + PAIR_BLOCK).min(last);
-        let m = compact(pos, &list.pairs[e0..e1], rc2, block);
+    for chunk in entries.chunks(PAIR_BLOCK) {
+        let m = compact(pos, chunk, rc2, block);
         let PairBlock {
             dx,
             dy,
             r2,
             s,
             owner,
+            partner,
         } = block;
         pair_coefficients(&r2[..m], law, &mut s[..m]);
-        for (((&o, &c), &dx), &dy) in owner[..m].iter().zip(&s[..m]).zip(&dx[..m]).zip(&dy[..m]) {
-            let o = o as usize - base;
-            fx[o] += c * dx;
-            fy[o] += c * dy;
+        let (s, dx, dy, owner, partner) = (&s[..m], &dx[..m], &dy[..m], &owner[..m], &partner[..m]);
+        for k in 0..m {
+            let (c, o) = (s[k], owner[k] as usize - base);
+            let (gx, gy) = (c * dx[k], c * dy[k]);
+            fx[o] += gx;
+            fy[o] += gy;
+            if MUTUAL {
+                let j = partner[k] as usize - base;
+                fx[j] -= gx;
+                fy[j] -= gy;
+            }
         }
-        e0 = e1;
     }
 }
 
@@ -764,6 +847,7 @@ fn compact_scalar(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut Pa
         block.dy[slot] = dy;
         block.r2[slot] = q;
         block.owner[slot] = o;
+        block.partner[slot] = j;
         m += usize::from(q < rc2);
     }
     m
@@ -854,6 +938,86 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
         groups.push(start..layout.cells());
     }
     groups
+}
+
+/// The neighbour list rearranged for the force pass, by cell group ([`cell_groups`]): first the
+/// group's *mutual* pairs, two beads of the group, each pair once (owner the lower bead index),
+/// whose force the pair kernel adds to both beads; then the group's *one-sided* entries, whose
+/// partner lies in another group or is a ghost image, added to the owner only (the partner's
+/// group has the mirror entry). Each in the full list's order, so it is a function of the list
+/// and the groups alone, and the order of additions on every bead is the same for any number of
+/// threads.
+///
+/// Computing each mutual pair once saves the gather and the force of its mirror entry: at the
+/// paper size, groups of 1/8 of the tissue hold two thirds of the entries as mutual pairs.
+#[derive(Clone, Debug, Default)]
+pub struct GroupPairs {
+    /// `[owner, partner]` entries, group after group.
+    pub pairs: Vec<[u32; 2]>,
+    /// For group `g`: `pairs[ranges[g][0]..ranges[g][1]]` are its mutual pairs,
+    /// `pairs[ranges[g][1]..ranges[g][2]]` its one-sided entries.
+    pub ranges: Vec<[usize; 3]>,
+    /// The list build and groups these entries were derived from.
+    stamp: Option<(u64, usize, Vec<std::ops::Range<usize>>)>,
+}
+
+impl GroupPairs {
+    /// The mutual pairs and one-sided entries of group `g`.
+    #[must_use]
+    pub fn of_group(&self, g: usize) -> (&[[u32; 2]], &[[u32; 2]]) {
+        let [a, b, c] = self.ranges[g];
+        (&self.pairs[a..b], &self.pairs[b..c])
+    }
+
+    /// Rederives the entries from `list` and `groups` unless they already come from this build
+    /// of the list (its build count and length) and these groups.
+    pub fn sync(
+        &mut self,
+        list: &NeighbourList,
+        layout: RingLayout<'_>,
+        groups: &[std::ops::Range<usize>],
+    ) {
+        let fresh = self.stamp.as_ref().is_some_and(|(builds, len, g)| {
+            *builds == list.builds && *len == list.len() && g.as_slice() == groups
+        });
+        if !fresh {
+            self.rebuild(list, layout, groups);
+        }
+    }
+
+    /// Derives the entries from `list` and `groups` (see [`GroupPairs`]).
+    pub fn rebuild(
+        &mut self,
+        list: &NeighbourList,
+        layout: RingLayout<'_>,
+        groups: &[std::ops::Range<usize>],
+    ) {
+        self.pairs.clear();
+        self.ranges.clear();
+        for g in groups {
+            let beads = layout.starts[g.start]..layout.starts[g.end];
+            let start = self.pairs.len();
+            for i in beads.clone() {
+                for e in list.entries(i as usize) {
+                    let [o, j] = list.pairs[e];
+                    if beads.contains(&j) && o < j {
+                        self.pairs.push([o, j]);
+                    }
+                }
+            }
+            let split = self.pairs.len();
+            for i in beads.clone() {
+                for e in list.entries(i as usize) {
+                    let [o, j] = list.pairs[e];
+                    if !beads.contains(&j) {
+                        self.pairs.push([o, j]);
+                    }
+                }
+            }
+            self.ranges.push([start, split, self.pairs.len()]);
+        }
+        self.stamp = Some((list.builds, list.len(), groups.to_vec()));
+    }
 }
 
 type Piece<'a> = (std::ops::Range<usize>, &'a mut [f64], &'a mut [f64]);

@@ -247,6 +247,7 @@ pub fn compute_forces(
 ) {
     let ws = &mut *ws;
     let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
+    ws.pairs.sync(&ws.list, beads.layout(), &ws.groups);
     if ws.fused {
         // The beads' packed positions are where the last pass moved them unless something else
         // changed the beads since (a user system, a restore: bevy's change detection sees it).
@@ -268,6 +269,7 @@ pub fn compute_forces(
                 &ws.constants,
                 &ws.groups,
                 &ws.list,
+                &ws.pairs,
                 &law.0,
                 &mut ws.scratch,
                 &mut ws.fx,
@@ -293,6 +295,7 @@ pub fn compute_forces(
             &ws.constants,
             &ws.groups,
             &ws.list,
+            &ws.pairs,
             &law.0,
             &mut ws.scratch,
             &mut ws.fx,

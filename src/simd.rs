@@ -26,7 +26,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::kernels::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
-use crate::neighbour::{Bead, BoxGeometry, CellList, ChunkEntries, NeighbourList};
+use crate::neighbour::{Bead, BoxGeometry, CellList, ChunkEntries};
 
 static ENABLED: AtomicBool = AtomicBool::new(true);
 
@@ -60,26 +60,26 @@ pub fn pair_kernel_name() -> &'static str {
     if active() { "AVX-512" } else { "scalar" }
 }
 
-/// Runs [`crate::kernels::pair_forces_range`] with the vector gather if [`active`]; returns
-/// `false`, having done nothing, otherwise.
+/// The pair kernel's block loop (`kernels::pair_blocks`) over `entries` with the vector gather
+/// if [`active`]; returns `false`, having done nothing, otherwise.
 #[allow(unsafe_code)]
-pub(crate) fn pair_forces_range(
+pub(crate) fn pair_entries<const MUTUAL: bool>(
     pos: &[[f64; 2]],
-    list: &NeighbourList,
+    entries: &[[u32; 2]],
     law: &PairLaw,
-    beads: std::ops::Range<usize>,
+    base: usize,
     block: &mut PairBlock,
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> bool {
     #[cfg(target_arch = "x86_64")]
     if active() {
-        // SAFETY: `active` has checked at run time that the processor supports AVX-512 F, the
-        // only target feature `avx512::pair_forces_range` requires.
-        unsafe { avx512::pair_forces_range(pos, list, law, beads, block, fx, fy) };
+        // SAFETY: `active` has checked at run time that the processor supports AVX-512 F and
+        // POPCNT, the target features `avx512::pair_entries` requires.
+        unsafe { avx512::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
         return true;
     }
-    let _ = (pos, list, law, beads, block, fx, fy);
+    let _ = (pos, entries, law, base, block, fx, fy);
     false
 }
 
@@ -272,9 +272,9 @@ mod avx512 {
     ) -> (f64, f64, f64) {
         use std::arch::x86_64::{
             _mm512_add_pd, _mm512_mask_add_pd, _mm512_mask_max_pd, _mm512_mask_storeu_pd,
-            _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_permutex2var_pd,
-            _mm512_reduce_add_pd, _mm512_reduce_max_pd, _mm512_set_epi64, _mm512_set1_pd,
-            _mm512_setzero_pd, _mm512_sub_pd,
+            _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_add_pd,
+            _mm512_reduce_max_pd, _mm512_set_epi64, _mm512_set1_pd, _mm512_setzero_pd,
+            _mm512_sub_pd,
         };
         let n = x.len();
         let (fx, fy) = f;
@@ -289,8 +289,11 @@ mod avx512 {
         // Lanes 0-3 of x and y interleaved, then lanes 4-7 ([x, y] pairs, as `packed` holds).
         let front = _mm512_set_epi64(11, 3, 10, 2, 9, 1, 8, 0);
         let back = _mm512_set_epi64(15, 7, 14, 6, 13, 5, 12, 4);
-        let (mut big, mut drift, mut sum) =
-            (_mm512_setzero_pd(), _mm512_setzero_pd(), _mm512_setzero_pd());
+        let (mut big, mut drift, mut sum) = (
+            _mm512_setzero_pd(),
+            _mm512_setzero_pd(),
+            _mm512_setzero_pd(),
+        );
         let packed = packed.as_mut_ptr().cast::<f64>();
         let mut i = 0;
         while i < n {
@@ -309,9 +312,8 @@ mod avx512 {
                 // packed[i .. i + 8] as 16 f64s from 2 i: lanes 0-3 of the pairs, then 4-7.
                 let low = lanes & 0x0f;
                 let high = lanes >> 4;
-                let spread = |m: u8| {
-                    (0..4).fold(0u8, |acc, b| acc | (((m >> b) & 1) * 3) << (2 * b))
-                };
+                let spread =
+                    |m: u8| (0..4).fold(0u8, |acc, b| acc | (((m >> b) & 1) * 3) << (2 * b));
                 _mm512_mask_storeu_pd(
                     packed.add(2 * i),
                     spread(low),
@@ -353,26 +355,25 @@ mod avx512 {
     };
 
     use crate::kernels::{PAIR_BLOCK, PairBlock, PairLaw, pair_blocks};
-    use crate::neighbour::NeighbourList;
 
     /// The pair kernel's block loop with [`compact`] as its gather-and-keep step; the coefficient
     /// loop inlined into it is compiled for AVX-512 as well.
     #[target_feature(enable = "avx512f,popcnt")]
-    pub(super) fn pair_forces_range(
+    pub(super) fn pair_entries<const MUTUAL: bool>(
         pos: &[[f64; 2]],
-        list: &NeighbourList,
+        entries: &[[u32; 2]],
         law: &PairLaw,
-        beads: std::ops::Range<usize>,
+        base: usize,
         block: &mut PairBlock,
         fx: &mut [f64],
         fy: &mut [f64],
     ) {
         // The closure inherits this function's target feature, so it may call `compact`.
-        pair_blocks(
+        pair_blocks::<MUTUAL>(
             pos,
-            list,
+            entries,
             law,
-            beads,
+            base,
             block,
             fx,
             fy,
@@ -479,6 +480,10 @@ mod avx512 {
                 _mm256_storeu_si256(
                     block.owner.as_mut_ptr().add(m).cast(),
                     _mm512_cvtepi64_epi32(_mm512_maskz_compress_epi64(keep, o)),
+                );
+                _mm256_storeu_si256(
+                    block.partner.as_mut_ptr().add(m).cast(),
+                    _mm512_cvtepi64_epi32(_mm512_maskz_compress_epi64(keep, j)),
                 );
             }
             m += keep.count_ones() as usize;

@@ -325,6 +325,9 @@ pub struct Workspace {
     pub groups: Vec<std::ops::Range<usize>>,
     /// Neighbour list.
     pub list: NeighbourList,
+    /// The list rearranged by group for the force pass (mutual pairs once), kept in step with
+    /// `list` and `groups` by [`crate::kernels::GroupPairs::sync`] before every force pass.
+    pub pairs: crate::kernels::GroupPairs,
     /// Bins used to build it.
     pub bins: CellList,
     /// Buffers of the force pass.
@@ -356,10 +359,13 @@ pub struct Workspace {
 /// dwarfs the cost of handing it to a thread.
 pub const BEAD_CHUNK: usize = 512;
 
-/// Beads per cell group of the force pass ([`crate::kernels::cell_groups`]): about 1/32 of the
-/// tissue, between 256 and 4096 beads, so that work stealing balances two threads to within a
-/// few percent without paying a task per handful of cells. Depends only on the bead count.
+/// Beads per cell group of the force pass ([`crate::kernels::cell_groups`]): about 1/8 of the
+/// tissue, between 256 and 4096 beads. Large groups hold most contacts inside one group, where
+/// the pair kernel computes each pair once ([`crate::kernels::GroupPairs`]: two thirds of the
+/// list at the paper size, against 30% with groups of 1/32, which was 8% slower on one thread and
+/// 4% on two); eight groups still let work stealing balance two threads. Depends only on the
+/// bead count.
 #[must_use]
 pub fn force_group_beads(beads: usize) -> usize {
-    (beads / 32).clamp(256, 4096)
+    (beads / 8).clamp(256, 4096)
 }

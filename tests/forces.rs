@@ -4,9 +4,9 @@ mod common;
 
 use rand::RngExt;
 use tissue_ecs::kernels::{
-    PairBlock, PairLaw, RingConstants, RingLayout, cell_groups, pair_forces,
-    pair_forces_brute_force, pair_forces_range, pair_forces_range_scalar, ring_forces,
-    ring_forces_range,
+    GroupPairs, PairBlock, PairLaw, RingConstants, RingLayout, cell_groups, pair_forces,
+    pair_forces_brute_force, pair_forces_group, pair_forces_group_scalar, pair_forces_range,
+    pair_forces_range_scalar, ring_forces, ring_forces_range,
 };
 use tissue_ecs::neighbour::{CellList, NeighbourList, brute_force_pairs, build_verlet_list};
 use tissue_ecs::params::Params;
@@ -345,14 +345,20 @@ fn pair_kernel_refuses_an_entry_beyond_the_positions() {
     }
 }
 
-#[test]
-fn fused_force_pass_equals_the_separate_kernels() {
+/// Sixty irregular rings of 25 beads in a box of side 9, overlapping across the periodic
+/// boundary, with their ring constants, layout prefix offsets and Verlet list (skin 0.2).
+fn overlapping_rings() -> (
+    Vec<f64>,
+    Vec<f64>,
+    Vec<u32>,
+    Vec<RingConstants>,
+    NeighbourList,
+) {
     let p = Params {
         k_adh: 30.0,
         ..Params::default()
     };
     let side = 9.0;
-    // Rings scattered over the box, overlapping enough to have contacts across the boundary.
     let mut x = Vec::new();
     let mut y = Vec::new();
     let mut starts = vec![0u32];
@@ -366,7 +372,6 @@ fn fused_force_pass_equals_the_separate_kernels() {
     let cell: Vec<u32> = (0..60u32)
         .flat_map(|a| std::iter::repeat_n(a, 25))
         .collect();
-    let layout = RingLayout { starts: &starts };
     let c: Vec<RingConstants> = (0..60)
         .map(|a| RingConstants {
             motility_x: 0.1,
@@ -374,36 +379,154 @@ fn fused_force_pass_equals_the_separate_kernels() {
             ..constants(&p, true, true)
         })
         .collect();
-    let l = law();
     let mut list = NeighbourList::default();
     let mut bins = CellList::default();
-    build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, l.rc_adh + 0.2);
+    build_verlet_list(
+        &mut list,
+        &mut bins,
+        &x,
+        &y,
+        &cell,
+        side,
+        law().rc_adh + 0.2,
+    );
     assert!(!list.is_empty());
-    let groups = cell_groups(layout, 200);
+    (x, y, starts, c, list)
+}
+
+/// The force pass over cell groups (ring kernel, then the group pairs: mutual pairs once) against
+/// the separate kernels over the full list: equal to rounding, for groups from a few cells to the
+/// whole tissue, and its net force is the sum of its forces.
+#[test]
+fn grouped_force_pass_matches_the_separate_kernels() {
+    let (x, y, starts, c, list) = overlapping_rings();
+    let layout = RingLayout { starts: &starts };
+    let l = law();
     let n = x.len();
     let (mut ax, mut ay) = (vec![0.0; n], vec![0.0; n]);
-    ring_forces(&x, &y, layout, &c, &groups, &mut ax, &mut ay);
-    pair_forces(&x, &y, &list, &l, 333, &mut ax, &mut ay);
-    let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
-    let net = tissue_ecs::kernels::all_forces(
+    ring_forces(
         &x,
         &y,
         layout,
         &c,
-        &groups,
-        &list,
-        &l,
-        &mut Default::default(),
-        &mut bx,
-        &mut by,
+        &cell_groups(layout, 200),
+        &mut ax,
+        &mut ay,
     );
-    assert_eq!(ax, bx);
-    assert_eq!(ay, by);
-    let (sx, sy) = (ax.iter().sum::<f64>(), ay.iter().sum::<f64>());
-    assert!(
-        (net.0 - sx).abs() < 1e-10 && (net.1 - sy).abs() < 1e-10,
-        "{net:?} vs ({sx}, {sy})"
+    pair_forces(&x, &y, &list, &l, 333, &mut ax, &mut ay);
+    let scale = ax.iter().chain(&ay).map(|f| f.abs()).fold(0.0, f64::max);
+    for target in [50, 200, 700, n] {
+        let groups = cell_groups(layout, target);
+        let mut pairs = GroupPairs::default();
+        pairs.sync(&list, layout, &groups);
+        let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+        let net = tissue_ecs::kernels::all_forces(
+            &x,
+            &y,
+            layout,
+            &c,
+            &groups,
+            &list,
+            &pairs,
+            &l,
+            &mut Default::default(),
+            &mut bx,
+            &mut by,
+        );
+        for i in 0..n {
+            assert!(
+                (ax[i] - bx[i]).abs() < 1e-12 * scale && (ay[i] - by[i]).abs() < 1e-12 * scale,
+                "groups of {target} beads, bead {i}: {} {} vs {} {}",
+                ax[i],
+                ay[i],
+                bx[i],
+                by[i]
+            );
+        }
+        let (sx, sy) = (bx.iter().sum::<f64>(), by.iter().sum::<f64>());
+        assert!(
+            (net.0 - sx).abs() < 1e-10 && (net.1 - sy).abs() < 1e-10,
+            "{net:?} vs ({sx}, {sy})"
+        );
+        // The vector group kernel (where the processor has AVX-512) gives the scalar bits.
+        let mut pos = Vec::new();
+        list.pack_positions(&x, &y, &mut pos);
+        let mut block = PairBlock::default();
+        for (g, cells) in groups.iter().enumerate() {
+            let base = starts[cells.start] as usize;
+            let len = starts[cells.end] as usize - base;
+            let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
+            pair_forces_group(&pos, &pairs, g, &l, base, &mut block, &mut vx, &mut vy);
+            let (mut qx, mut qy) = (vec![0.5; len], vec![-0.25; len]);
+            pair_forces_group_scalar(&pos, &pairs, g, &l, base, &mut block, &mut qx, &mut qy);
+            let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&vx), bits(&qx), "groups of {target}, group {g}");
+            assert_eq!(bits(&vy), bits(&qy), "groups of {target}, group {g}");
+        }
+    }
+}
+
+/// The group pairs hold every entry of the full list exactly once, as an entry of its owner's
+/// group or as the mirror of a mutual pair: the mutual pairs are the in-group pairs with owner
+/// below partner, the one-sided entries those whose partner is outside the group (ghosts
+/// included), each part in list order; and `sync` rederives them after a rebuild.
+#[test]
+fn group_pairs_partition_the_list() {
+    let (x, y, starts, _, mut list) = overlapping_rings();
+    let layout = RingLayout { starts: &starts };
+    let groups = cell_groups(layout, 200);
+    assert!(groups.len() > 4);
+    let mut pairs = GroupPairs::default();
+    pairs.sync(&list, layout, &groups);
+    assert_eq!(pairs.ranges.len(), groups.len());
+    let mut covered = 0;
+    for (g, cells) in groups.iter().enumerate() {
+        let beads = starts[cells.start]..starts[cells.end];
+        let (mutual, one_sided) = pairs.of_group(g);
+        let entries: Vec<[u32; 2]> = (beads.start..beads.end)
+            .flat_map(|i| list.entries(i as usize).map(|e| list.pairs[e]))
+            .collect();
+        let expect_mutual: Vec<_> = entries
+            .iter()
+            .copied()
+            .filter(|&[o, j]| beads.contains(&j) && o < j)
+            .collect();
+        let expect_one_sided: Vec<_> = entries
+            .iter()
+            .copied()
+            .filter(|&[_, j]| !beads.contains(&j))
+            .collect();
+        assert_eq!(mutual, expect_mutual.as_slice(), "group {g}");
+        assert_eq!(one_sided, expect_one_sided.as_slice(), "group {g}");
+        // Each mutual pair's mirror is in the list too, so it stands for two entries.
+        for &[o, j] in mutual {
+            assert!(list.entries(j as usize).any(|e| list.pairs[e] == [j, o]));
+        }
+        covered += 2 * mutual.len() + one_sided.len();
+    }
+    assert_eq!(covered, list.len());
+    assert!(pairs.pairs.len() < list.len() * 9 / 10, "few mutual pairs");
+    // A rebuild from moved beads is picked up.
+    let before = pairs.pairs.clone();
+    let x2: Vec<f64> = x.iter().map(|v| v + 0.05).collect();
+    let cell: Vec<u32> = (0..60u32)
+        .flat_map(|a| std::iter::repeat_n(a, 25))
+        .collect();
+    let mut bins = CellList::default();
+    build_verlet_list(
+        &mut list,
+        &mut bins,
+        &x2,
+        &y,
+        &cell,
+        9.0,
+        law().rc_adh + 0.2,
     );
+    pairs.sync(&list, layout, &groups);
+    let mut fresh = GroupPairs::default();
+    fresh.rebuild(&list, layout, &groups);
+    assert_eq!(pairs.pairs, fresh.pairs);
+    assert_ne!(pairs.pairs, before, "the rebuild changed nothing?");
 }
 
 /// The ghost images of the list: each is a distinct (bead, non-zero shift), its packed position
