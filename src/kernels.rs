@@ -294,11 +294,7 @@ pub fn all_forces(
     fx: &mut [f64],
     fy: &mut [f64],
 ) -> (f64, f64) {
-    assert_eq!(
-        pairs.ranges.len(),
-        groups.len(),
-        "group pairs of other groups"
-    );
+    assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
     list.pack_positions(x, y, &mut scratch.pos);
     scratch.packed = false;
     let pos = &scratch.pos;
@@ -428,11 +424,7 @@ pub fn forces_and_euler(
 ) -> StepStats {
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-    assert_eq!(
-        pairs.ranges.len(),
-        groups.len(),
-        "group pairs of other groups"
-    );
+    assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
     let n = x.len();
     if packed && scratch.pos.len() >= n {
         list.pack_ghosts(x, y, &mut scratch.pos);
@@ -952,11 +944,8 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
 /// paper size, groups of 1/8 of the tissue hold two thirds of the entries as mutual pairs.
 #[derive(Clone, Debug, Default)]
 pub struct GroupPairs {
-    /// `[owner, partner]` entries, group after group.
-    pub pairs: Vec<[u32; 2]>,
-    /// For group `g`: `pairs[ranges[g][0]..ranges[g][1]]` are its mutual pairs,
-    /// `pairs[ranges[g][1]..ranges[g][2]]` its one-sided entries.
-    pub ranges: Vec<[usize; 3]>,
+    /// Per group: its `[owner, partner]` entries, mutual pairs first, and where they end.
+    groups: Vec<(Vec<[u32; 2]>, usize)>,
     /// The list build and groups these entries were derived from.
     stamp: Option<(u64, usize, Vec<std::ops::Range<usize>>)>,
 }
@@ -965,8 +954,26 @@ impl GroupPairs {
     /// The mutual pairs and one-sided entries of group `g`.
     #[must_use]
     pub fn of_group(&self, g: usize) -> (&[[u32; 2]], &[[u32; 2]]) {
-        let [a, b, c] = self.ranges[g];
-        (&self.pairs[a..b], &self.pairs[b..c])
+        let (pairs, split) = &self.groups[g];
+        pairs.split_at(*split)
+    }
+
+    /// Number of groups.
+    #[must_use]
+    pub fn groups(&self) -> usize {
+        self.groups.len()
+    }
+
+    /// Number of entries over all groups (mutual pairs counted once).
+    #[must_use]
+    pub fn len(&self) -> usize {
+        self.groups.iter().map(|(p, _)| p.len()).sum()
+    }
+
+    /// Whether there are no entries.
+    #[must_use]
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
     }
 
     /// Rederives the entries from `list` and `groups` unless they already come from this build
@@ -985,37 +992,30 @@ impl GroupPairs {
         }
     }
 
-    /// Derives the entries from `list` and `groups` (see [`GroupPairs`]).
+    /// Derives the entries from `list` and `groups` (see [`GroupPairs`]), one parallel task per
+    /// group, each refilling that group's kept buffer.
     pub fn rebuild(
         &mut self,
         list: &NeighbourList,
         layout: RingLayout<'_>,
         groups: &[std::ops::Range<usize>],
     ) {
-        self.pairs.clear();
-        self.ranges.clear();
-        for g in groups {
-            let beads = layout.starts[g.start]..layout.starts[g.end];
-            let start = self.pairs.len();
-            for i in beads.clone() {
-                for e in list.entries(i as usize) {
-                    let [o, j] = list.pairs[e];
-                    if beads.contains(&j) && o < j {
-                        self.pairs.push([o, j]);
-                    }
-                }
-            }
-            let split = self.pairs.len();
-            for i in beads.clone() {
-                for e in list.entries(i as usize) {
-                    let [o, j] = list.pairs[e];
-                    if !beads.contains(&j) {
-                        self.pairs.push([o, j]);
-                    }
-                }
-            }
-            self.ranges.push([start, split, self.pairs.len()]);
-        }
+        self.groups.resize_with(groups.len(), Default::default);
+        self.groups
+            .par_iter_mut()
+            .zip(groups)
+            .with_max_len(crate::par::job_len(1))
+            .for_each(|((pairs, split), g)| {
+                let beads = layout.starts[g.start]..layout.starts[g.end];
+                let entries = || {
+                    (beads.start..beads.end)
+                        .flat_map(|i| list.pairs[list.entries(i as usize)].iter().copied())
+                };
+                pairs.clear();
+                pairs.extend(entries().filter(|&[o, j]| beads.contains(&j) && o < j));
+                *split = pairs.len();
+                pairs.extend(entries().filter(|&[_, j]| !beads.contains(&j)));
+            });
         self.stamp = Some((list.builds, list.len(), groups.to_vec()));
     }
 }

@@ -247,7 +247,7 @@ pub fn compute_forces(
 ) {
     let ws = &mut *ws;
     let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
-    ws.pairs.sync(&ws.list, beads.layout(), &ws.groups);
+    crate::par::region(|| ws.pairs.sync(&ws.list, beads.layout(), &ws.groups));
     if ws.fused {
         // The beads' packed positions are where the last pass moved them unless something else
         // changed the beads since (a user system, a restore: bevy's change detection sees it).

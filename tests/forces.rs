@@ -478,7 +478,7 @@ fn group_pairs_partition_the_list() {
     assert!(groups.len() > 4);
     let mut pairs = GroupPairs::default();
     pairs.sync(&list, layout, &groups);
-    assert_eq!(pairs.ranges.len(), groups.len());
+    assert_eq!(pairs.groups(), groups.len());
     let mut covered = 0;
     for (g, cells) in groups.iter().enumerate() {
         let beads = starts[cells.start]..starts[cells.end];
@@ -505,9 +505,17 @@ fn group_pairs_partition_the_list() {
         covered += 2 * mutual.len() + one_sided.len();
     }
     assert_eq!(covered, list.len());
-    assert!(pairs.pairs.len() < list.len() * 9 / 10, "few mutual pairs");
+    assert!(pairs.len() < list.len() * 9 / 10, "few mutual pairs");
     // A rebuild from moved beads is picked up.
-    let before = pairs.pairs.clone();
+    let all = |p: &GroupPairs| {
+        (0..p.groups())
+            .map(|g| {
+                let (m, o) = p.of_group(g);
+                (m.to_vec(), o.to_vec())
+            })
+            .collect::<Vec<_>>()
+    };
+    let before = all(&pairs);
     let x2: Vec<f64> = x.iter().map(|v| v + 0.05).collect();
     let cell: Vec<u32> = (0..60u32)
         .flat_map(|a| std::iter::repeat_n(a, 25))
@@ -525,8 +533,8 @@ fn group_pairs_partition_the_list() {
     pairs.sync(&list, layout, &groups);
     let mut fresh = GroupPairs::default();
     fresh.rebuild(&list, layout, &groups);
-    assert_eq!(pairs.pairs, fresh.pairs);
-    assert_ne!(pairs.pairs, before, "the rebuild changed nothing?");
+    assert_eq!(all(&pairs), all(&fresh));
+    assert_ne!(all(&pairs), before, "the rebuild changed nothing?");
 }
 
 /// The ghost images of the list: each is a distinct (bead, non-zero shift), its packed position
