@@ -224,6 +224,9 @@ pub fn ring_forces(
 /// Entries handled per block by [`pair_forces_range`] (fits in L1 with its buffers).
 pub(crate) const PAIR_BLOCK: usize = 512;
 const _: () = assert!(PAIR_BLOCK.is_power_of_two());
+/// Lanes of the vector pair kernel (eight f64 in an AVX-512 register).
+pub(crate) const PAIR_LANES: usize = 8;
+const _: () = assert!(PAIR_BLOCK.is_multiple_of(PAIR_LANES));
 /// Slack at the end of each [`PairBlock`] array: a vector compaction stores whole vectors of
 /// eight lanes, of which only the kept ones count.
 const PAIR_SLACK: usize = 8;
@@ -840,7 +843,8 @@ fn compact_scalar(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut Pa
         block.r2[slot] = q;
         block.owner[slot] = o;
         block.partner[slot] = j;
-        m += usize::from(q < rc2);
+        // Coincident beads (and padding, a bead with itself) have no force: not kept.
+        m += usize::from((q < rc2) & (q > 0.0));
     }
     m
 }
@@ -942,6 +946,13 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
 ///
 /// Computing each mutual pair once saves the gather and the force of its mirror entry: at the
 /// paper size, groups of 1/8 of the tissue hold two thirds of the entries as mutual pairs.
+///
+/// Each part is padded (`[w, w]`, a bead with itself: no force) so that every aligned run of
+/// eight entries has its owners within eight consecutive beads, which lets the vector kernel load
+/// them as one window instead of gathering them. In one run each, alternated, paper tissue: 4.1e7
+/// against 3.8e7 and 4.4e7 against 3.9e7 bead-steps/s on one thread, 6.8e7 against 6.4e7 and
+/// 7.1e7 against 6.3e7 on two, against the unpadded parts (whose mutual pairs, a few per contact
+/// stretch of a cell, often spanned a gap).
 #[derive(Clone, Debug, Default)]
 pub struct GroupPairs {
     /// Per group: its `[owner, partner]` entries, mutual pairs first, and where they end.
@@ -964,7 +975,7 @@ impl GroupPairs {
         self.groups.len()
     }
 
-    /// Number of entries over all groups (mutual pairs counted once).
+    /// Number of entries over all groups (mutual pairs counted once, padding included).
     #[must_use]
     pub fn len(&self) -> usize {
         self.groups.iter().map(|(p, _)| p.len()).sum()
@@ -1012,11 +1023,39 @@ impl GroupPairs {
                         .flat_map(|i| list.pairs[list.entries(i as usize)].iter().copied())
                 };
                 pairs.clear();
-                pairs.extend(entries().filter(|&[o, j]| beads.contains(&j) && o < j));
+                pad_to_windows(
+                    pairs,
+                    entries().filter(|&[o, j]| beads.contains(&j) && o < j),
+                );
                 *split = pairs.len();
-                pairs.extend(entries().filter(|&[_, j]| !beads.contains(&j)));
+                pad_to_windows(pairs, entries().filter(|&[_, j]| !beads.contains(&j)));
             });
         self.stamp = Some((list.builds, list.len(), groups.to_vec()));
+    }
+}
+
+/// Appends `entries` to `out` (whose length is a multiple of [`PAIR_LANES`]) in order, with
+/// padding entries `[w, w]` inserted so that the owners of every aligned run of [`PAIR_LANES`]
+/// entries lie within [`PAIR_LANES`] consecutive beads `w ..` from the run's first owner, and
+/// `out` ends on a whole run. The vector pair kernel then takes the owners' positions from one
+/// window of beads without a fallback; a padding entry is a bead paired with itself, at
+/// separation zero, which the pair kernels skip (no force).
+fn pad_to_windows(out: &mut Vec<[u32; 2]>, entries: impl Iterator<Item = [u32; 2]>) {
+    let lanes = PAIR_LANES as u32;
+    let mut window = 0u32;
+    for [o, j] in entries {
+        let lane = out.len() % PAIR_LANES;
+        if lane != 0 && !(window..window + lanes).contains(&o) {
+            out.resize(out.len() + PAIR_LANES - lane, [window, window]);
+        }
+        if out.len().is_multiple_of(PAIR_LANES) {
+            window = o;
+        }
+        out.push([o, j]);
+    }
+    let lane = out.len() % PAIR_LANES;
+    if lane != 0 {
+        out.resize(out.len() + PAIR_LANES - lane, [window, window]);
     }
 }
 

@@ -345,9 +345,9 @@ mod avx512 {
     }
 
     use std::arch::x86_64::{
-        __m512i, __mmask8, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64, _mm512_add_pd,
-        _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask, _mm512_cvtepi64_epi32,
-        _mm512_i64gather_pd, _mm512_loadu_pd, _mm512_maskz_compress_epi64,
+        __m512i, __mmask8, _CMP_GT_OQ, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64,
+        _mm512_add_pd, _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask,
+        _mm512_cvtepi64_epi32, _mm512_i64gather_pd, _mm512_loadu_pd, _mm512_maskz_compress_epi64,
         _mm512_maskz_compress_pd, _mm512_maskz_loadu_epi64, _mm512_max_epu64, _mm512_min_epu64,
         _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_max_epu64, _mm512_set1_epi64,
         _mm512_set1_pd, _mm512_setzero_si512, _mm512_slli_epi64, _mm512_srli_epi64,
@@ -429,8 +429,9 @@ mod avx512 {
                 )
             };
             // The owners of eight consecutive entries are usually two or three consecutive beads
-            // (a bead has about four entries): then their positions come from one window of
-            // eight beads loaded whole and permuted, instead of two more gathers.
+            // (a bead has about four entries), and always within eight in the force pass's
+            // padded group pairs (`kernels::GroupPairs`): then their positions come from one
+            // window of eight beads loaded whole and permuted, instead of two more gathers.
             let first = pairs[e][0] as usize;
             let rel = _mm512_sub_epi64(o, _mm512_set1_epi64(first as i64));
             let in_window = _mm512_cmplt_epu64_mask(rel, eight) | !lanes == 0xff;
@@ -460,7 +461,10 @@ mod avx512 {
             let dx = _mm512_sub_pd(xj, xo);
             let dy = _mm512_sub_pd(yj, yo);
             let q = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
-            let keep = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, rc2) & lanes;
+            // 0 < q < rc2: coincident beads (and padding, a bead with itself) have no force.
+            let keep = _mm512_cmp_pd_mask::<_CMP_LT_OQ>(q, rc2)
+                & _mm512_cmp_pd_mask::<_CMP_GT_OQ>(q, _mm512_set1_pd(0.0))
+                & lanes;
             // Masked-off lanes (indices 0, q = 0) are cleared by `lanes`.
             // SAFETY: m <= e < pairs.len() <= PAIR_BLOCK, so the eight lanes stored at m end at
             // most at PAIR_BLOCK + 7, inside arrays of PAIR_BLOCK + 8.

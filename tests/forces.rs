@@ -469,7 +469,8 @@ fn grouped_force_pass_matches_the_separate_kernels() {
 /// The group pairs hold every entry of the full list exactly once, as an entry of its owner's
 /// group or as the mirror of a mutual pair: the mutual pairs are the in-group pairs with owner
 /// below partner, the one-sided entries those whose partner is outside the group (ghosts
-/// included), each part in list order; and `sync` rederives them after a rebuild.
+/// included), each part in list order and padded to runs of eight whose owners fit one window of
+/// eight beads; and `sync` rederives them after a rebuild.
 #[test]
 fn group_pairs_partition_the_list() {
     let (x, y, starts, _, mut list) = overlapping_rings();
@@ -496,16 +497,42 @@ fn group_pairs_partition_the_list() {
             .copied()
             .filter(|&[_, j]| !beads.contains(&j))
             .collect();
-        assert_eq!(mutual, expect_mutual.as_slice(), "group {g}");
-        assert_eq!(one_sided, expect_one_sided.as_slice(), "group {g}");
+        for part in [mutual, one_sided] {
+            // Padding (a bead with itself) fills each run of eight entries whose owners would
+            // not fit one window of eight consecutive beads, and the end of each part.
+            assert_eq!(part.len() % 8, 0, "group {g}");
+            for run in part.chunks(8) {
+                let w = run[0][0];
+                assert!(run.iter().all(|&[o, _]| (w..w + 8).contains(&o)), "{run:?}");
+            }
+        }
+        let real = |part: &[[u32; 2]]| {
+            part.iter()
+                .copied()
+                .filter(|&[o, j]| o != j)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(real(mutual), expect_mutual, "group {g}");
+        assert_eq!(real(one_sided), expect_one_sided, "group {g}");
+        let padding = mutual.len() + one_sided.len() - expect_mutual.len() - expect_one_sided.len();
+        assert!(
+            padding < (mutual.len() + one_sided.len()) / 2,
+            "group {g}: {padding} pads"
+        );
         // Each mutual pair's mirror is in the list too, so it stands for two entries.
-        for &[o, j] in mutual {
+        for &[o, j] in &expect_mutual {
             assert!(list.entries(j as usize).any(|e| list.pairs[e] == [j, o]));
         }
-        covered += 2 * mutual.len() + one_sided.len();
+        covered += 2 * expect_mutual.len() + expect_one_sided.len();
     }
     assert_eq!(covered, list.len());
-    assert!(pairs.len() < list.len() * 9 / 10, "few mutual pairs");
+    let real: usize = (0..pairs.groups())
+        .map(|g| {
+            let (m, o) = pairs.of_group(g);
+            m.iter().chain(o).filter(|&&[o, j]| o != j).count()
+        })
+        .sum();
+    assert!(real < list.len() * 9 / 10, "few mutual pairs");
     // A rebuild from moved beads is picked up.
     let all = |p: &GroupPairs| {
         (0..p.groups())
