@@ -703,19 +703,8 @@ pub fn pair_forces_range(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    let entries = &list.pairs[list.offsets[beads.start] as usize..list.offsets[beads.end] as usize];
-    if !crate::simd::pair_entries::<false>(pos, entries, law, beads.start, block, fx, fy) {
-        pair_blocks::<false>(
-            pos,
-            entries,
-            law,
-            beads.start,
-            block,
-            fx,
-            fy,
-            compact_scalar,
-        );
-    }
+    let entries = list.entries_of(beads.clone());
+    crate::simd::pair_entries::<false>(pos, entries, law, beads.start, block, fx, fy);
 }
 
 /// [`pair_forces_range`] in portable scalar code, whatever the processor.
@@ -728,7 +717,7 @@ pub fn pair_forces_range_scalar(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    let entries = &list.pairs[list.offsets[beads.start] as usize..list.offsets[beads.end] as usize];
+    let entries = list.entries_of(beads.clone());
     pair_blocks::<false>(
         pos,
         entries,
@@ -758,12 +747,8 @@ pub fn pair_forces_group(
     fy: &mut [f64],
 ) {
     let (mutual, one_sided) = pairs.of_group(g);
-    if !crate::simd::pair_entries::<true>(pos, mutual, law, base, block, fx, fy) {
-        pair_blocks::<true>(pos, mutual, law, base, block, fx, fy, compact_scalar);
-    }
-    if !crate::simd::pair_entries::<false>(pos, one_sided, law, base, block, fx, fy) {
-        pair_blocks::<false>(pos, one_sided, law, base, block, fx, fy, compact_scalar);
-    }
+    crate::simd::pair_entries::<true>(pos, mutual, law, base, block, fx, fy);
+    crate::simd::pair_entries::<false>(pos, one_sided, law, base, block, fx, fy);
 }
 
 /// [`pair_forces_group`] in portable scalar code, whatever the processor.
@@ -829,7 +814,12 @@ pub(crate) fn pair_blocks<const MUTUAL: bool>(
 
 /// The scalar gather-and-keep step of [`pair_blocks`]: every entry's separation is stored, and
 /// the slot advances only for the kept ones (no branch).
-fn compact_scalar(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
+pub(crate) fn compact_scalar(
+    pos: &[[f64; 2]],
+    pairs: &[[u32; 2]],
+    rc2: f64,
+    block: &mut PairBlock,
+) -> usize {
     let mut m = 0;
     for &[o, j] in pairs {
         let (pj, po) = (pos[j as usize], pos[o as usize]);
@@ -987,18 +977,24 @@ impl GroupPairs {
         self.len() == 0
     }
 
-    /// Rederives the entries from `list` and `groups` unless they already come from this build
-    /// of the list (its build count and length) and these groups.
+    /// Whether the entries come from this build of `list` (its build count and length) and
+    /// these `groups`.
+    #[must_use]
+    pub fn is_current(&self, list: &NeighbourList, groups: &[std::ops::Range<usize>]) -> bool {
+        self.stamp.as_ref().is_some_and(|(builds, len, g)| {
+            *builds == list.builds && *len == list.len() && g.as_slice() == groups
+        })
+    }
+
+    /// Rederives the entries from `list` and `groups` unless they are current
+    /// ([`Self::is_current`]).
     pub fn sync(
         &mut self,
         list: &NeighbourList,
         layout: RingLayout<'_>,
         groups: &[std::ops::Range<usize>],
     ) {
-        let fresh = self.stamp.as_ref().is_some_and(|(builds, len, g)| {
-            *builds == list.builds && *len == list.len() && g.as_slice() == groups
-        });
-        if !fresh {
+        if !self.is_current(list, groups) {
             self.rebuild(list, layout, groups);
         }
     }
@@ -1018,10 +1014,8 @@ impl GroupPairs {
             .with_max_len(crate::par::job_len(1))
             .for_each(|((pairs, split), g)| {
                 let beads = layout.starts[g.start]..layout.starts[g.end];
-                let entries = || {
-                    (beads.start..beads.end)
-                        .flat_map(|i| list.pairs[list.entries(i as usize)].iter().copied())
-                };
+                let of_group = list.entries_of(beads.start as usize..beads.end as usize);
+                let entries = || of_group.iter().copied();
                 pairs.clear();
                 pad_to_windows(
                     pairs,

@@ -130,8 +130,9 @@ struct BenchArgs {
     /// where separate runs are not. The two give the same bits.
     #[arg(long, conflicts_with = "compare_scalar")]
     compare_unfused: bool,
-    /// Like --compare-unfused, alternating the vector pair kernel (AVX-512, where the processor
-    /// has it) with the portable scalar one. The two give the same bits.
+    /// Like --compare-unfused, alternating the vector code (AVX-512, where the processor has it:
+    /// pair kernel, ring kernel, Euler step, list build) with the portable scalar code. The two
+    /// give the same bits.
     #[arg(long)]
     compare_scalar: bool,
 }

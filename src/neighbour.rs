@@ -47,6 +47,12 @@ impl NeighbourList {
         self.offsets[i] as usize..self.offsets[i + 1] as usize
     }
 
+    /// The `[owner, slot]` entries of the beads `beads`, in list order (one contiguous run).
+    #[must_use]
+    pub fn entries_of(&self, beads: std::ops::Range<usize>) -> &[[u32; 2]] {
+        &self.pairs[self.offsets[beads.start] as usize..self.offsets[beads.end] as usize]
+    }
+
     /// Number of entries (twice the number of pairs).
     #[must_use]
     pub fn len(&self) -> usize {
@@ -339,7 +345,7 @@ pub(crate) fn build_chunk(
 
 /// The portable candidate test of [`build_chunk`], without a branch (half the candidates are of the same cell
 /// and a third of the rest are in range, so branches would mispredict constantly).
-fn keep_candidates(
+pub(crate) fn keep_candidates(
     run: Candidates<'_>,
     (xi, yi, ci): (f64, f64, u32),
     box_: BoxGeometry,
@@ -405,9 +411,7 @@ pub fn build_verlet_list(
                 y,
                 cell: cell_of,
             };
-            if !crate::simd::build_chunk(cl, bead_of, beads.clone(), box_, chunk) {
-                build_chunk(cl, bead_of, beads, box_, chunk, keep_candidates);
-            }
+            crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
         });
     list.offsets.clear();
     list.offsets.push(0);

@@ -247,7 +247,10 @@ pub fn compute_forces(
 ) {
     let ws = &mut *ws;
     let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
-    crate::par::region(|| ws.pairs.sync(&ws.list, beads.layout(), &ws.groups));
+    // A parallel region only after a list build (most steps have nothing to rederive).
+    if !ws.pairs.is_current(&ws.list, &ws.groups) {
+        crate::par::region(|| ws.pairs.rebuild(&ws.list, beads.layout(), &ws.groups));
+    }
     if ws.fused {
         // The beads' packed positions are where the last pass moved them unless something else
         // changed the beads since (a user system, a restore: bevy's change detection sees it).

@@ -1,4 +1,4 @@
-//! Explicit vector code for the pair kernel's gather, on x86-64 processors with AVX-512.
+//! Explicit vector code for the force pass and the list build, on x86-64 processors with AVX-512.
 //!
 //! The pair kernel ([`crate::kernels::pair_forces_range`]) spends most of its time gathering the
 //! separations of neighbour-list entries and keeping the third of them inside the adhesion
@@ -15,10 +15,14 @@
 //! forces are bit-identical with and without this module: runs agree across machines and across
 //! [`set_enabled`]. `tests/forces.rs` checks that on random configurations.
 //!
-//! The ring kernel and the Euler step of the fused pass are compiled a second time for AVX-512
-//! too (`ring_forces_local`, `euler_chunk_packed`): the same Rust, which the compiler then
-//! vectorises eight lanes wide instead of two (the default x86-64 target has only SSE2). The
-//! compiler never fuses a multiply and an add on its own, so these give the same bits as well.
+//! The Euler step of the fused pass (`euler_chunk_packed`) and the list build's candidate test
+//! (`build_chunk`) are written with the same intrinsics, by the same rule (`tests/dynamics.rs`
+//! and `tests/simd.rs` compare them with the portable code). The ring kernel is compiled a second
+//! time for AVX-512 (`ring_forces_local`): the same Rust, which the compiler then vectorises eight
+//! lanes wide instead of two (the default x86-64 target has only SSE2); the compiler never fuses a
+//! multiply and an add on its own, so it gives the same bits as well.
+//!
+//! Each entry point here runs the vector code if [`active`], else the portable code it mirrors.
 //!
 //! The module is the crate's only `unsafe` code: the intrinsics (available on stable Rust since
 //! 1.89) and the runtime check that makes calling them sound.
@@ -30,15 +34,15 @@ use crate::neighbour::{Bead, BoxGeometry, CellList, ChunkEntries};
 
 static ENABLED: AtomicBool = AtomicBool::new(true);
 
-/// Allows (the default) or forbids the vector pair kernel for the whole process. The forces are
-/// the same bits either way; this exists to measure the difference (`tissue-ecs bench
+/// Allows (the default) or forbids the vector code for the whole process. The results are the
+/// same bits either way; this exists to measure the difference (`tissue-ecs bench
 /// --compare-scalar`) and to rule the vector code out when chasing a problem.
 pub fn set_enabled(enabled: bool) {
     ENABLED.store(enabled, Ordering::Relaxed);
 }
 
-/// Whether the pair kernel runs the vector code: allowed by [`set_enabled`] and supported by this
-/// processor (AVX-512 F, detected at run time).
+/// Whether the vector code runs: allowed by [`set_enabled`] and supported by this processor
+/// (AVX-512 F and POPCNT, detected at run time).
 #[must_use]
 pub fn active() -> bool {
     ENABLED.load(Ordering::Relaxed) && detected()
@@ -60,8 +64,8 @@ pub fn pair_kernel_name() -> &'static str {
     if active() { "AVX-512" } else { "scalar" }
 }
 
-/// The pair kernel's block loop (`kernels::pair_blocks`) over `entries` with the vector gather
-/// if [`active`]; returns `false`, having done nothing, otherwise.
+/// The pair kernel's block loop (`kernels::pair_blocks`) over `entries`, with the vector
+/// gather if [`active`], else the portable one (`kernels::compact_scalar`).
 #[allow(unsafe_code)]
 pub(crate) fn pair_entries<const MUTUAL: bool>(
     pos: &[[f64; 2]],
@@ -71,16 +75,16 @@ pub(crate) fn pair_entries<const MUTUAL: bool>(
     block: &mut PairBlock,
     fx: &mut [f64],
     fy: &mut [f64],
-) -> bool {
+) {
     #[cfg(target_arch = "x86_64")]
     if active() {
         // SAFETY: `active` has checked at run time that the processor supports AVX-512 F and
         // POPCNT, the target features `avx512::pair_entries` requires.
         unsafe { avx512::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
-        return true;
+        return;
     }
-    let _ = (pos, entries, law, base, block, fx, fy);
-    false
+    let compact = crate::kernels::compact_scalar;
+    crate::kernels::pair_blocks::<MUTUAL>(pos, entries, law, base, block, fx, fy, compact);
 }
 
 /// [`crate::kernels::ring_forces_local`], compiled for AVX-512 if [`active`].
@@ -123,8 +127,8 @@ pub(crate) fn euler_chunk_packed(
     crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
 
-/// One chunk of a neighbour-list build ([`crate::neighbour::build_verlet_list`]) with the vector
-/// candidate test if [`active`]; returns `false`, having done nothing, otherwise.
+/// One chunk of a neighbour-list build ([`crate::neighbour::build_verlet_list`]), with the vector
+/// candidate test if [`active`], else the portable one (`neighbour::keep_candidates`).
 #[allow(unsafe_code)]
 pub(crate) fn build_chunk(
     cl: &CellList,
@@ -132,15 +136,15 @@ pub(crate) fn build_chunk(
     beads: std::ops::Range<usize>,
     box_: BoxGeometry,
     chunk: &mut ChunkEntries,
-) -> bool {
+) {
     #[cfg(target_arch = "x86_64")]
     if active() {
         // SAFETY: `active` has checked that the processor supports the function's features.
         unsafe { avx512::build_chunk(cl, bead_of, beads, box_, chunk) };
-        return true;
+        return;
     }
-    let _ = (cl, bead_of, beads, box_, chunk);
-    false
+    let keep = crate::neighbour::keep_candidates;
+    crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, keep);
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -148,6 +152,12 @@ pub(crate) fn build_chunk(
 mod avx512 {
     use crate::kernels::{BondTerms, RingConstants, RingLayout};
     use crate::neighbour::{Bead, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC};
+
+    /// The lanes of a vector of eight that hold one of the `rest` items still to do.
+    #[inline(always)]
+    fn tail_mask(rest: usize) -> std::arch::x86_64::__mmask8 {
+        if rest >= 8 { 0xff } else { (1u8 << rest) - 1 }
+    }
 
     #[target_feature(enable = "avx512f,popcnt")]
     pub(super) fn build_chunk(
@@ -175,7 +185,7 @@ mod avx512 {
         mut m: usize,
     ) -> usize {
         use std::arch::x86_64::{
-            __mmask8, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_pd, _mm512_castsi512_si256,
+            _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_pd, _mm512_castsi512_si256,
             _mm512_cmp_pd_mask, _mm512_cmpneq_epi64_mask, _mm512_cvtepi64_epi32,
             _mm512_cvtepu32_epi64, _mm512_cvtpd_epi32, _mm512_maskz_compress_epi64,
             _mm512_maskz_loadu_epi32, _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_or_si512,
@@ -198,7 +208,7 @@ mod avx512 {
         let mut e = 0;
         while e < n {
             let rest = n - e;
-            let lanes: __mmask8 = if rest >= 8 { 0xff } else { (1u8 << rest) - 1 };
+            let lanes = tail_mask(rest);
             // SAFETY: the lanes set in `lanes` are candidates e .. e + 8 inside the run's slices
             // (all of length n); masked-off lanes are not read.
             let (xj, yj, cj, j) = unsafe {
@@ -298,7 +308,7 @@ mod avx512 {
         let mut i = 0;
         while i < n {
             let rest = n - i;
-            let lanes: u8 = if rest >= 8 { 0xff } else { (1u8 << rest) - 1 };
+            let lanes = tail_mask(rest);
             // SAFETY: the lanes set in `lanes` are beads i .. i + 8 inside the slices (all of
             // length n, checked above); masked-off lanes are neither read nor written.
             unsafe {
@@ -345,9 +355,9 @@ mod avx512 {
     }
 
     use std::arch::x86_64::{
-        __m512i, __mmask8, _CMP_GT_OQ, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64,
-        _mm512_add_pd, _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask,
-        _mm512_cvtepi64_epi32, _mm512_i64gather_pd, _mm512_loadu_pd, _mm512_maskz_compress_epi64,
+        __m512i, _CMP_GT_OQ, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64, _mm512_add_pd,
+        _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask, _mm512_cvtepi64_epi32,
+        _mm512_i64gather_pd, _mm512_loadu_pd, _mm512_maskz_compress_epi64,
         _mm512_maskz_compress_pd, _mm512_maskz_loadu_epi64, _mm512_max_epu64, _mm512_min_epu64,
         _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_max_epu64, _mm512_set1_epi64,
         _mm512_set1_pd, _mm512_setzero_si512, _mm512_slli_epi64, _mm512_srli_epi64,
@@ -409,7 +419,7 @@ mod avx512 {
         let mut e = 0usize;
         while e < pairs.len() {
             let rest = pairs.len() - e;
-            let lanes: __mmask8 = if rest >= 8 { 0xff } else { (1u8 << rest) - 1 };
+            let lanes = tail_mask(rest);
             // SAFETY: the lanes set in `lanes` are entries e .. e + 8 that lie inside `pairs`
             // (one `[u32; 2]` is 8 bytes, one 64-bit lane); masked-off lanes are not read.
             let v = unsafe { _mm512_maskz_loadu_epi64(lanes, pairs.as_ptr().add(e).cast()) };

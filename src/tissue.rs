@@ -325,8 +325,9 @@ pub struct Workspace {
     pub groups: Vec<std::ops::Range<usize>>,
     /// Neighbour list.
     pub list: NeighbourList,
-    /// The list rearranged by group for the force pass (mutual pairs once), kept in step with
-    /// `list` and `groups` by [`crate::kernels::GroupPairs::sync`] before every force pass.
+    /// The list rearranged by group for the force pass (mutual pairs once), rederived from
+    /// `list` and `groups` by [`crate::sim::compute_forces`] whenever it is no longer current
+    /// ([`crate::kernels::GroupPairs::is_current`]).
     pub pairs: crate::kernels::GroupPairs,
     /// Bins used to build it.
     pub bins: CellList,
