@@ -24,10 +24,23 @@ pub struct RingConstants {
     pub l0: f64,
     /// Internal pressure `P`; the force per bond normal is `P l0 / 2` per bead (force / length).
     pub pressure: f64,
-    /// Motility force on every bead of the cell, x component (`F_mot cos theta`).
-    pub motility_x: f64,
-    /// Motility force on every bead of the cell, y component (`F_mot sin theta`).
-    pub motility_y: f64,
+    /// Magnitude `F_mot` of the motility force on every bead of the cell (zero in passive
+    /// stages).
+    pub motility: f64,
+    /// Polarity angle `theta` of the cell: the motility force is `F_mot (cos theta, sin theta)`.
+    /// The ring kernel takes the sine and cosine itself, once per cell, so that they are computed
+    /// by the worker threads of the force pass rather than one after another before it.
+    pub polarity: f64,
+}
+
+impl RingConstants {
+    /// The motility force `F_mot (cos theta, sin theta)` on each of the cell's beads.
+    #[inline]
+    #[must_use]
+    pub fn motility_force(&self) -> (f64, f64) {
+        let (s, c) = self.polarity.sin_cos();
+        (self.motility * c, self.motility * s)
+    }
 }
 
 /// The inter-cell pair law of Eq. 2 (`docs/model.md` 2.2).
@@ -162,6 +175,7 @@ pub(crate) fn ring_forces_local(
         let (tx, ty) = (&mut bonds.tx[..m], &mut bonds.ty[..m]);
         let (nx, ny) = (&mut bonds.nx[..m], &mut bonds.ny[..m]);
         let half_p = 0.5 * c.pressure * c.l0;
+        let (motility_x, motility_y) = c.motility_force();
         let bond = |xb: f64, yb: f64, xn: f64, yn: f64| -> [f64; 4] {
             let (dx, dy) = (xb - xn, yb - yn);
             let l = (dx * dx + dy * dy).sqrt();
@@ -190,14 +204,14 @@ pub(crate) fn ring_forces_local(
         let t = bond(xs[open], ys[open], xs[0], ys[0]);
         (tx[open], ty[open], nx[open], ny[open]) = (t[0], t[1], t[2], t[3]);
         // Bead 0 takes the closing bond as its entering bond; bead b >= 1 takes bond b - 1.
-        fxs[0] = tx[open] - tx[0] + nx[open] + nx[0] + c.motility_x;
-        fys[0] = ty[open] - ty[0] + ny[open] + ny[0] + c.motility_y;
+        fxs[0] = tx[open] - tx[0] + nx[open] + nx[0] + motility_x;
+        fys[0] = ty[open] - ty[0] + ny[open] + ny[0] + motility_y;
         let (f1x, f1y) = (&mut fxs[1..], &mut fys[1..]);
         let (tpx, tcx, tpy, tcy) = (&tx[..open], &tx[1..], &ty[..open], &ty[1..]);
         let (npx, ncx, npy, ncy) = (&nx[..open], &nx[1..], &ny[..open], &ny[1..]);
         for b in 0..open {
-            f1x[b] = tpx[b] - tcx[b] + npx[b] + ncx[b] + c.motility_x;
-            f1y[b] = tpy[b] - tcy[b] + npy[b] + ncy[b] + c.motility_y;
+            f1x[b] = tpx[b] - tcx[b] + npx[b] + ncx[b] + motility_x;
+            f1y[b] = tpy[b] - tcy[b] + npy[b] + ncy[b] + motility_y;
         }
     }
 }

@@ -214,21 +214,20 @@ pub fn check_walls(
     }
 }
 
-/// Copies per-cell mechanics and the motility force (zero in passive stages) into the workspace.
+/// Copies per-cell mechanics, the motility magnitude (zero in passive stages) and the polarity
+/// angle into the workspace (the force pass turns the angle into the motility force).
 pub fn gather_cells(
     clock: Res<Clock>,
     cells: Query<(&CellId, &Mechanics, &Motility, &Polarity)>,
     mut ws: ResMut<Workspace>,
 ) {
     for (id, m, mot, pol) in &cells {
-        let f = if clock.active { mot.f_mot } else { 0.0 };
-        let (s, c) = pol.theta.sin_cos();
         ws.constants[id.0 as usize] = RingConstants {
             k_s: m.k_s,
             l0: m.l0,
             pressure: m.pressure,
-            motility_x: f * c,
-            motility_y: f * s,
+            motility: if clock.active { mot.f_mot } else { 0.0 },
+            polarity: pol.theta,
         };
     }
 }
@@ -1178,8 +1177,8 @@ impl Simulation {
                     k_s: p.k_s,
                     l0: p.l0,
                     pressure: p.pressure,
-                    motility_x: 0.0,
-                    motility_y: 0.0,
+                    motility: 0.0,
+                    polarity: 0.0,
                 };
                 n_cells
             ],

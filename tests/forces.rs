@@ -16,8 +16,8 @@ fn constants(p: &Params, spring: bool, pressure: bool) -> RingConstants {
         k_s: if spring { p.k_s } else { 0.0 },
         l0: p.l0,
         pressure: if pressure { p.pressure } else { 0.0 },
-        motility_x: 0.0,
-        motility_y: 0.0,
+        motility: 0.0,
+        polarity: 0.0,
     }
 }
 
@@ -151,7 +151,8 @@ fn parallel_ring_kernel_is_bit_identical_to_serial() {
     let layout = RingLayout { starts: &starts };
     let c: Vec<RingConstants> = (0..200)
         .map(|a| RingConstants {
-            motility_x: 0.01 * a as f64,
+            motility: 0.01 * a as f64,
+            polarity: 0.3 * a as f64,
             ..constants(&p, true, true)
         })
         .collect();
@@ -374,8 +375,8 @@ fn overlapping_rings() -> (
         .collect();
     let c: Vec<RingConstants> = (0..60)
         .map(|a| RingConstants {
-            motility_x: 0.1,
-            motility_y: -0.02 * a as f64,
+            motility: 0.1,
+            polarity: -0.2 * a as f64,
             ..constants(&p, true, true)
         })
         .collect();
@@ -616,15 +617,15 @@ fn ring_kernel_matches_the_bead_by_bead_formula() {
     for (seed, m) in [(1u64, 3usize), (2, 4), (3, 7), (4, 50), (5, 129)] {
         let (x, y) = irregular_ring(seed, m);
         let c = RingConstants {
-            motility_x: 0.13,
-            motility_y: -0.07,
+            motility: 0.148,
+            polarity: -0.49,
             ..constants(&p, true, true)
         };
         let (fx, fy) = ring_force(&x, &y, c);
         let half_p = 0.5 * c.pressure * c.l0;
         for b in 0..m {
             let (prev, next) = ((b + m - 1) % m, (b + 1) % m);
-            let mut f = [c.motility_x, c.motility_y];
+            let mut f = [c.motility * c.polarity.cos(), c.motility * c.polarity.sin()];
             // Bond prev -> b (d = r_prev - r_b) and bond b -> next (d = r_b - r_next).
             for (from, to, sign) in [(prev, b, 1.0), (b, next, -1.0)] {
                 let (dx, dy) = (x[from] - x[to], y[from] - y[to]);
