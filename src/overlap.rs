@@ -26,32 +26,46 @@ pub struct Overlap {
 /// The first bead (in bead order) inside another cell by more than `margin`, if any.
 #[must_use]
 pub fn first_overlap(beads: &Beads, side: f64, margin: f64) -> Option<Overlap> {
+    use crate::neighbour::nearest_integer;
     let cells = beads.cells();
     if cells < 2 {
         return None;
     }
-    let wrap = |v: f64| v - side * (v / side).floor();
-    let image = |d: f64| d - side * (d / side).round();
-    let (centre, radius): (Vec<(f64, f64)>, Vec<f64>) = (0..cells)
+    let inv_side = 1.0 / side;
+    let wrap = |v: f64| v - side * (v * inv_side).floor();
+    // Minimum image of a separation (|d| well below 2^51 box sides).
+    let image = |d: f64| d - side * nearest_integer(d * inv_side);
+    let (centre, radius2): (Vec<(f64, f64)>, Vec<f64>) = (0..cells)
         .into_par_iter()
         .map(|a| {
             let (x, y) = beads.ring(a);
             let c = crate::geometry::centre(x, y);
-            let r = x
+            let r2 = x
                 .iter()
                 .zip(y)
-                .map(|(&px, &py)| (px - c.0).hypot(py - c.1))
+                .map(|(&px, &py)| (px - c.0) * (px - c.0) + (py - c.1) * (py - c.1))
                 .fold(0.0, f64::max);
-            (c, r)
+            (c, r2)
         })
         .unzip();
-    let r_max = radius.iter().copied().fold(0.0, f64::max);
+    let r_max = radius2.iter().copied().fold(0.0, f64::max).sqrt();
     let bins = ((side / r_max.max(1e-9)).floor() as usize).clamp(1, 4096);
     let width = side / bins as f64;
     let bin = |v: f64| ((wrap(v) / width) as usize).min(bins - 1);
-    let mut grid: Vec<Vec<u32>> = vec![Vec::new(); bins * bins];
-    for (a, c) in centre.iter().enumerate() {
-        grid[bin(c.1) * bins + bin(c.0)].push(a as u32);
+    // The cells by the bin of their centre, counting-sorted: `members[start[b] .. start[b + 1]]`.
+    let home: Vec<usize> = centre.iter().map(|c| bin(c.1) * bins + bin(c.0)).collect();
+    let mut start = vec![0u32; bins * bins + 1];
+    for &b in &home {
+        start[b + 1] += 1;
+    }
+    for b in 0..bins * bins {
+        start[b + 1] += start[b];
+    }
+    let mut fill = start.clone();
+    let mut members = vec![0u32; cells];
+    for (a, &b) in home.iter().enumerate() {
+        members[fill[b] as usize] = a as u32;
+        fill[b] += 1;
     }
     let n = bins as isize;
     (0..beads.len()).into_par_iter().find_map_first(|i| {
@@ -63,18 +77,31 @@ pub fn first_overlap(beads: &Beads, side: f64, margin: f64) -> Option<Overlap> {
             .flat_map(|oy| (-1..=1).map(move |ox| (ox, oy)))
             .enumerate()
         {
-            let b = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as u32;
-            if seen[..k].contains(&b) {
+            // bx + ox, by + oy lie in -1 ..= bins: one wrap, not a division.
+            let wrap_bin = |v: isize| {
+                if v < 0 {
+                    v + n
+                } else if v >= n {
+                    v - n
+                } else {
+                    v
+                }
+            };
+            let b = (wrap_bin(by + oy) * n + wrap_bin(bx + ox)) as u32;
+            // With fewer than three bins a side, the 3x3 neighbourhood repeats bins.
+            if bins < 3 && seen[..k].contains(&b) {
                 continue;
             }
             seen[k] = b;
-            for &a in &grid[b as usize] {
+            let b = b as usize;
+            for &a in &members[start[b] as usize..start[b + 1] as usize] {
                 if a == own {
                     continue;
                 }
                 let c = centre[a as usize];
                 let (dx, dy) = (image(c.0 - px), image(c.1 - py));
-                if dx.hypot(dy) > radius[a as usize] {
+                // Outside the circle through the ring's farthest bead, outside the ring.
+                if dx * dx + dy * dy > radius2[a as usize] {
                     continue;
                 }
                 // The bead's image next to cell a, in a's unwrapped coordinates.
@@ -97,21 +124,31 @@ pub fn first_overlap(beads: &Beads, side: f64, margin: f64) -> Option<Overlap> {
 }
 
 /// If `(qx, qy)` is inside the closed polygon `x, y`, its distance to the boundary.
+///
+/// The crossing test runs first, over all edges; the distance (a division per edge) only for a
+/// point found inside, which in a healthy tissue is never.
 #[must_use]
 pub fn inside_by(x: &[f64], y: &[f64], qx: f64, qy: f64) -> Option<f64> {
     let m = x.len();
+    let y = &y[..m];
+    let edges = || (0..m).map(|k| if k == 0 { (m - 1, k) } else { (k - 1, k) });
     let mut inside = false;
-    let mut d2 = f64::INFINITY;
-    for k in 0..m {
-        let j = if k == 0 { m - 1 } else { k - 1 };
+    for (j, k) in edges() {
         let (ax, ay, bx, by) = (x[j], y[j], x[k], y[k]);
         if (ay > qy) != (by > qy) && qx < (bx - ax) * (qy - ay) / (by - ay) + ax {
             inside = !inside;
         }
+    }
+    if !inside {
+        return None;
+    }
+    let mut d2 = f64::INFINITY;
+    for (j, k) in edges() {
+        let (ax, ay, bx, by) = (x[j], y[j], x[k], y[k]);
         let (ex, ey) = (bx - ax, by - ay);
         let t = (((qx - ax) * ex + (qy - ay) * ey) / (ex * ex + ey * ey)).clamp(0.0, 1.0);
         let (cx, cy) = (ax + t * ex - qx, ay + t * ey - qy);
         d2 = d2.min(cx * cx + cy * cy);
     }
-    inside.then(|| d2.sqrt())
+    Some(d2.sqrt())
 }

@@ -184,3 +184,18 @@ fn a_new_scene_can_start_from_a_checkpoint_of_another_run() {
     assert_eq!(b.x, saved.x);
     assert_eq!(b.ring_start, saved.header.ring_start);
 }
+
+/// The polygon test against a unit square: inside with the distance to the nearest edge,
+/// outside (beside it, and level with an edge) with none.
+#[test]
+fn inside_by_knows_the_unit_square() {
+    use tissue_ecs::overlap::inside_by;
+    let (x, y) = ([0.0, 1.0, 1.0, 0.0], [0.0, 0.0, 1.0, 1.0]);
+    let d = inside_by(&x, &y, 0.3, 0.55).expect("inside");
+    assert!((d - 0.3).abs() < 1e-15, "depth {d}");
+    let d = inside_by(&x, &y, 0.5, 0.9).expect("inside");
+    assert!((d - 0.1).abs() < 1e-15, "depth {d}");
+    assert_eq!(inside_by(&x, &y, 1.2, 0.5), None);
+    assert_eq!(inside_by(&x, &y, -0.5, 0.0), None);
+    assert_eq!(inside_by(&x, &y, 0.5, 1.5), None);
+}
