@@ -160,7 +160,7 @@ impl CellList {
         self.width = side / bins as f64;
         let inv = 1.0 / self.width;
         let bin_coord = |v: f64| -> usize {
-            let w = v - side * (v / side).floor();
+            let w = v - side * floor_integer(v / side);
             ((w * inv) as usize).min(bins - 1)
         };
         self.bin_of.clear();
@@ -241,6 +241,14 @@ impl CellList {
 #[inline(always)]
 pub(crate) fn nearest_integer(v: f64) -> f64 {
     (v + NEAREST_MAGIC) - NEAREST_MAGIC
+}
+
+/// `v.floor()` for `|v| < 2^51`, by [`nearest_integer`] instead of a libm call on baseline x86-64
+/// (the same value, `-0.0` aside, which no caller tells from `0.0`).
+#[inline(always)]
+pub(crate) fn floor_integer(v: f64) -> f64 {
+    let r = nearest_integer(v);
+    if r > v { r - 1.0 } else { r }
 }
 
 /// 1.5 * 2^52, the constant of [`nearest_integer`].
@@ -497,5 +505,31 @@ impl NeighbourList {
         }
         pairs.sort_unstable();
         pairs
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{floor_integer, nearest_integer};
+
+    /// The rounding trick against libm: whole numbers, halves (ties to even), values next to
+    /// whole numbers, negative and large unwrapped coordinates.
+    #[test]
+    fn the_rounding_trick_matches_libm() {
+        let mut values = vec![0.0, 0.5, 1.5, 2.5, -0.5, -1.5, 1e12 + 0.5, -3e14 - 0.25];
+        for k in -300i32..300 {
+            let k = f64::from(k) * 7.3;
+            values.extend([
+                k,
+                k.next_up(),
+                k.next_down(),
+                k.round(),
+                k.round().next_down(),
+            ]);
+        }
+        for v in values {
+            assert_eq!(floor_integer(v), v.floor(), "floor of {v}");
+            assert_eq!(nearest_integer(v), v.round_ties_even(), "nearest of {v}");
+        }
     }
 }

@@ -26,13 +26,13 @@ pub struct Overlap {
 /// The first bead (in bead order) inside another cell by more than `margin`, if any.
 #[must_use]
 pub fn first_overlap(beads: &Beads, side: f64, margin: f64) -> Option<Overlap> {
-    use crate::neighbour::nearest_integer;
+    use crate::neighbour::{floor_integer, nearest_integer};
     let cells = beads.cells();
     if cells < 2 {
         return None;
     }
     let inv_side = 1.0 / side;
-    let wrap = |v: f64| v - side * (v * inv_side).floor();
+    let wrap = |v: f64| v - side * floor_integer(v * inv_side);
     // Minimum image of a separation (|d| well below 2^51 box sides).
     let image = |d: f64| d - side * nearest_integer(d * inv_side);
     let (centre, radius2): (Vec<(f64, f64)>, Vec<f64>) = (0..cells)
