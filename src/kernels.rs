@@ -284,6 +284,9 @@ pub struct ForceScratch {
     /// Whether the beads' part of `pos` holds the positions the last [`forces_and_euler`] moved
     /// the beads to.
     pub packed: bool,
+    /// The list build whose ghosts the last [`forces_and_euler`] wrote into `pos` with the moves
+    /// (valid only with `packed`).
+    ghosts_of_build: Option<u64>,
 }
 
 thread_local! {
@@ -314,6 +317,7 @@ pub fn all_forces(
     assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
     list.pack_positions(x, y, &mut scratch.pos);
     scratch.packed = false;
+    scratch.ghosts_of_build = None;
     let pos = &scratch.pos;
     let pieces = split_by_groups(layout, groups, fx, fy);
     let partial: Vec<(f64, f64)> = pieces
@@ -406,6 +410,9 @@ struct GroupPiece<'a> {
     fy: &'a mut [f64],
     /// The group's part of [`ForceScratch::next`].
     next: &'a mut [[f64; 2]],
+    /// The ghost images of the group's beads, in [`ForceScratch::next`] after the beads, and
+    /// the indices of those ghosts in the list.
+    ghosts: (&'a mut [[f64; 2]], std::ops::Range<usize>),
     stats: (f64, f64, f64),
 }
 
@@ -443,24 +450,30 @@ pub fn forces_and_euler(
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
     assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
     let n = x.len();
-    if packed && scratch.pos.len() >= n {
-        list.pack_ghosts(x, y, &mut scratch.pos);
-    } else {
+    let ghosts = list.ghost_source.len();
+    if !packed || scratch.pos.len() < n {
         list.pack_positions(x, y, &mut scratch.pos);
+    } else if scratch.ghosts_of_build != Some(list.builds) || scratch.pos.len() != n + ghosts {
+        // The first pass after a list build: the moves of the last pass wrote the old ghosts.
+        list.pack_ghosts(x, y, &mut scratch.pos);
     }
-    scratch.next.resize(n, [0.0; 2]);
+    scratch.next.resize(n + ghosts, [0.0; 2]);
     let pos = &scratch.pos;
     let mut pieces = Vec::with_capacity(groups.len());
     {
         let (mut x, mut y, mut fx, mut fy) = (x, y, &mut *fx, &mut *fy);
-        let mut next = &mut scratch.next[..];
+        let (mut next, mut next_ghosts) = scratch.next.split_at_mut(n);
         for g in groups {
-            let m = (layout.starts[g.end] - layout.starts[g.start]) as usize;
+            let beads = layout.starts[g.start] as usize..layout.starts[g.end] as usize;
+            let m = beads.len();
             let (hx, tx) = std::mem::take(&mut x).split_at_mut(m);
             let (hy, ty) = std::mem::take(&mut y).split_at_mut(m);
             let (hfx, tfx) = std::mem::take(&mut fx).split_at_mut(m);
             let (hfy, tfy) = std::mem::take(&mut fy).split_at_mut(m);
             let (hn, tn) = std::mem::take(&mut next).split_at_mut(m);
+            // Ghosts are numbered by source bead, so the groups' ghosts are consecutive runs.
+            let own_ghosts = list.ghosts_of(beads);
+            let (hg, tg) = std::mem::take(&mut next_ghosts).split_at_mut(own_ghosts.len());
             pieces.push(Mutex::new(GroupPiece {
                 cells: g.clone(),
                 x: hx,
@@ -468,10 +481,12 @@ pub fn forces_and_euler(
                 fx: hfx,
                 fy: hfy,
                 next: hn,
+                ghosts: (hg, own_ghosts),
                 stats: (0.0, 0.0, 0.0),
             }));
-            (x, y, fx, fy, next) = (tx, ty, tfx, tfy, tn);
+            (x, y, fx, fy, next, next_ghosts) = (tx, ty, tfx, tfy, tn, tg);
         }
+        assert!(next_ghosts.is_empty(), "ghosts of beads outside the groups");
     }
     let count = pieces.len();
     let nets: Vec<[AtomicU64; 2]> = (0..count).map(|_| Default::default()).collect();
@@ -566,6 +581,14 @@ pub fn forces_and_euler(
                     mean,
                     p.next,
                 );
+                // The ghosts of the group's beads at the new positions, as `pack_ghosts` would.
+                let base = layout.starts[p.cells.start] as usize;
+                let (images, of) = (&mut *p.ghosts.0, p.ghosts.1.clone());
+                let (source, shift) = (&list.ghost_source[of.clone()], &list.ghost_shift[of]);
+                for ((image, &j), sh) in images.iter_mut().zip(source).zip(shift) {
+                    let j = j as usize - base;
+                    *image = [p.x[j] + sh[0], p.y[j] + sh[1]];
+                }
             }
         }
     };
@@ -584,6 +607,7 @@ pub fn forces_and_euler(
     );
     std::mem::swap(&mut scratch.pos, &mut scratch.next);
     scratch.packed = true;
+    scratch.ghosts_of_build = Some(list.builds);
     stats
 }
 

@@ -19,7 +19,8 @@ use rayon::prelude::*;
 /// the image `r_src + shift` of bead `src = ghost_source[g]` by `shift = ghost_shift[g]` (multiples
 /// of the box side). The force kernel reads a packed position array of `n + ghosts` points
 /// ([`NeighbourList::pack_positions`]), so its loop carries no image shift at all; each distinct
-/// (bead, shift) is one ghost, numbered in entry order.
+/// (bead, shift) is one ghost, numbered by source bead (then by first appearance in the entries),
+/// so that the ghosts of a range of beads are one run ([`NeighbourList::ghosts_of`]).
 #[derive(Clone, Debug, Default)]
 pub struct NeighbourList {
     /// `offsets[i] .. offsets[i + 1]` are the entries of bead `i`.
@@ -458,11 +459,53 @@ pub fn build_verlet_list(
         }
     }
     cells.chunks = chunks;
+    number_ghosts_by_source(list, n);
     list.ref_x.clear();
     list.ref_x.extend_from_slice(x);
     list.ref_y.clear();
     list.ref_y.extend_from_slice(y);
     list.builds += 1;
+}
+
+/// Renumbers the ghosts of a freshly merged list (numbered by first appearance) in order of
+/// their source bead, then of first appearance, and rewrites the entries' ghost slots to match:
+/// the ghosts of any range of beads are then one run of slots, which the force pass refreshes
+/// with the beads' moves. The entries and their order are unchanged.
+fn number_ghosts_by_source(list: &mut NeighbourList, n: usize) {
+    let ghosts = list.ghost_source.len();
+    if ghosts == 0 || list.ghost_source.is_sorted() {
+        return;
+    }
+    let mut order: Vec<u32> = (0..ghosts as u32).collect();
+    order.sort_by_key(|&g| (list.ghost_source[g as usize], g));
+    let mut slot_of = vec![0u32; ghosts];
+    for (new, &old) in order.iter().enumerate() {
+        slot_of[old as usize] = new as u32;
+    }
+    list.ghost_source = order
+        .iter()
+        .map(|&g| list.ghost_source[g as usize])
+        .collect();
+    list.ghost_shift = order
+        .iter()
+        .map(|&g| list.ghost_shift[g as usize])
+        .collect();
+    let first_ghost = n as u32;
+    for [_, slot] in &mut list.pairs {
+        if *slot >= first_ghost {
+            *slot = first_ghost + slot_of[(*slot - first_ghost) as usize];
+        }
+    }
+}
+
+impl NeighbourList {
+    /// The ghosts whose source beads are `beads`: one run of ghost indices, as the list numbers
+    /// ghosts by source bead.
+    #[must_use]
+    pub fn ghosts_of(&self, beads: std::ops::Range<usize>) -> std::ops::Range<usize> {
+        let at = |b: usize| self.ghost_source.partition_point(|&s| (s as usize) < b);
+        at(beads.start)..at(beads.end)
+    }
 }
 
 /// Reference: all pairs (i, j), i != j, of different cells within `radius` under the minimum image,

@@ -569,7 +569,7 @@ fn group_pairs_partition_the_list() {
 /// is the source's plus the shift, and every entry's separation through its slot is the minimum
 /// image of the unwrapped separation (beads here are scattered over +-3 box images).
 #[test]
-fn ghost_images_are_distinct_and_give_the_minimum_image() {
+fn ghost_images_are_distinct_in_source_order_and_give_the_minimum_image() {
     let side = 6.1;
     for seed in 0..4 {
         let (x, y, cell) = common::scattered_beads(70 + seed, 1500, 30, side);
@@ -584,6 +584,19 @@ fn ghost_images_are_distinct_and_give_the_minimum_image() {
             assert!(
                 seen.insert((j, sh[0].to_bits(), sh[1].to_bits())),
                 "ghost {g} repeated"
+            );
+        }
+        // Numbered by source bead, so a bead range's ghosts are one run.
+        assert!(list.ghost_source.is_sorted(), "ghosts not in source order");
+        for (lo, hi) in [(0, n), (0, 1), (17, 400), (400, 1213), (n - 3, n), (9, 9)] {
+            let run = list.ghosts_of(lo..hi);
+            let expected: Vec<usize> = (0..list.ghost_source.len())
+                .filter(|&g| (lo..hi).contains(&(list.ghost_source[g] as usize)))
+                .collect();
+            assert_eq!(
+                run.clone().collect::<Vec<_>>(),
+                expected,
+                "ghosts of {lo}..{hi}"
             );
         }
         let mut pos = Vec::new();
