@@ -164,9 +164,19 @@ impl CellList {
             let w = v - side * floor_integer(v / side);
             ((w * inv) as usize).min(bins - 1)
         };
-        self.bin_of.clear();
+        // The per-bead parts in parallel chunks (plain maps: the result does not depend on the
+        // split), the counting sort between them serial.
+        const CHUNK: usize = 4096;
+        self.bin_of.resize(x.len(), 0);
         self.bin_of
-            .extend((0..x.len()).map(|i| (bin_coord(y[i]) * bins + bin_coord(x[i])) as u32));
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .for_each(|(c, bins_of)| {
+                for (k, b) in bins_of.iter_mut().enumerate() {
+                    let i = c * CHUNK + k;
+                    *b = (bin_coord(y[i]) * bins + bin_coord(x[i])) as u32;
+                }
+            });
         self.start.clear();
         self.start.resize(bins * bins + 1, 0);
         for &b in &self.bin_of {
@@ -183,15 +193,21 @@ impl CellList {
             self.order[*slot as usize] = i as u32;
             *slot += 1;
         }
-        self.sorted_x.clear();
-        self.sorted_x
-            .extend(self.order.iter().map(|&i| x[i as usize]));
-        self.sorted_y.clear();
-        self.sorted_y
-            .extend(self.order.iter().map(|&i| y[i as usize]));
-        self.sorted_cell.clear();
-        self.sorted_cell
-            .extend(self.order.iter().map(|&i| cell_of[i as usize]));
+        let n = x.len();
+        self.sorted_x.resize(n, 0.0);
+        self.sorted_y.resize(n, 0.0);
+        self.sorted_cell.resize(n, 0);
+        self.order
+            .par_chunks(CHUNK)
+            .zip(self.sorted_x.par_chunks_mut(CHUNK))
+            .zip(self.sorted_y.par_chunks_mut(CHUNK))
+            .zip(self.sorted_cell.par_chunks_mut(CHUNK))
+            .for_each(|(((order, sx), sy), sc)| {
+                for (k, &i) in order.iter().enumerate() {
+                    let i = i as usize;
+                    (sx[k], sy[k], sc[k]) = (x[i], y[i], cell_of[i]);
+                }
+            });
     }
 
     /// The distinct bins of the 3x3 neighbourhood of every bin, rows first, merged into runs of
@@ -264,6 +280,8 @@ pub(crate) struct ChunkEntries {
     shift: Vec<[i32; 2]>,
     row_j: Vec<u32>,
     row_s: Vec<[i32; 2]>,
+    /// The chunk's entries whose partner is a periodic image (indices into `partner`).
+    ghost_entries: Vec<u32>,
 }
 
 /// Beads per chunk of a list build (the chunking never changes the list).
@@ -322,6 +340,7 @@ pub(crate) fn build_chunk(
         shift,
         row_j,
         row_s,
+        ..
     } = chunk;
     counts.clear();
     partner.clear();
@@ -422,56 +441,89 @@ pub fn build_verlet_list(
             };
             crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
         });
+    // Each chunk's entries go to their place in the list in parallel (the partner's slot, or for
+    // now the partner itself where it is a ghost); then one serial pass over the ghost entries
+    // alone, in entry order, numbers the ghosts by first appearance and points those entries at
+    // them.
+    let total: usize = chunks.iter().map(|c| c.partner.len()).sum();
     list.offsets.clear();
-    list.offsets.push(0);
+    list.offsets.resize(n + 1, 0);
     list.pairs.clear();
+    list.pairs.resize(total, [0; 2]);
+    {
+        let (mut pairs, mut offsets) = (&mut list.pairs[..], &mut list.offsets[1..]);
+        let mut work = Vec::with_capacity(chunks.len());
+        let mut base = 0u32;
+        for (c, chunk) in chunks.iter_mut().enumerate() {
+            let entries = chunk.partner.len();
+            let (p, rest_p) = std::mem::take(&mut pairs).split_at_mut(entries);
+            let (o, rest_o) = std::mem::take(&mut offsets).split_at_mut(chunk.counts.len());
+            work.push((c * BUILD_CHUNK, base, chunk, p, o));
+            base += entries as u32;
+            (pairs, offsets) = (rest_p, rest_o);
+        }
+        assert!(offsets.is_empty(), "chunks of a build cover the beads");
+        work.into_par_iter()
+            .with_max_len(crate::par::job_len(1))
+            .for_each(|(first, base, chunk, pairs, offsets)| {
+                chunk.ghost_entries.clear();
+                let mut e = 0usize;
+                for (k, &c) in chunk.counts.iter().enumerate() {
+                    let bead = (first + k) as u32;
+                    let end = e + c as usize;
+                    for (pair, (&j, sh)) in pairs[e..end]
+                        .iter_mut()
+                        .zip(chunk.partner[e..end].iter().zip(&chunk.shift[e..end]))
+                    {
+                        *pair = [bead, j];
+                        if *sh != [0; 2] {
+                            chunk.ghost_entries.push(e as u32);
+                        }
+                        e += 1;
+                    }
+                    offsets[k] = base + end as u32;
+                }
+            });
+    }
     list.ghost_source.clear();
     list.ghost_shift.clear();
     let ghosts = &mut cells.ghosts;
     ghosts.clear();
-    for ChunkEntries {
-        counts,
-        partner,
-        shift,
-        ..
-    } in &chunks
-    {
-        let mut e = 0;
-        for &c in counts {
-            let bead = (list.offsets.len() - 1) as u32;
-            for (&j, sh) in partner[e..e + c as usize].iter().zip(&shift[e..]) {
-                let slot = if *sh == [0; 2] {
-                    j
-                } else {
-                    let next = list.ghost_source.len() as u32;
-                    let g = *ghosts.entry((j, sh[0], sh[1])).or_insert_with(|| {
-                        list.ghost_source.push(j);
-                        list.ghost_shift
-                            .push([-side * f64::from(sh[0]), -side * f64::from(sh[1])]);
-                        next
-                    });
-                    n as u32 + g
-                };
-                list.pairs.push([bead, slot]);
-            }
-            e += c as usize;
-            list.offsets.push(list.pairs.len() as u32);
+    let mut ghost_entries = Vec::new();
+    let mut base = 0usize;
+    for chunk in &chunks {
+        ghost_entries.extend(chunk.ghost_entries.iter().map(|&e| base + e as usize));
+        for &e in &chunk.ghost_entries {
+            let (j, sh) = (chunk.partner[e as usize], chunk.shift[e as usize]);
+            let next = list.ghost_source.len() as u32;
+            let g = *ghosts.entry((j, sh[0], sh[1])).or_insert_with(|| {
+                list.ghost_source.push(j);
+                list.ghost_shift
+                    .push([-side * f64::from(sh[0]), -side * f64::from(sh[1])]);
+                next
+            });
+            list.pairs[base + e as usize][1] = n as u32 + g;
         }
+        base += chunk.partner.len();
     }
     cells.chunks = chunks;
-    number_ghosts_by_source(list, n);
-    list.ref_x.clear();
-    list.ref_x.extend_from_slice(x);
-    list.ref_y.clear();
-    list.ref_y.extend_from_slice(y);
+    number_ghosts_by_source(list, n, &ghost_entries);
+    for (reference, v) in [(&mut list.ref_x, x), (&mut list.ref_y, y)] {
+        reference.resize(n, 0.0);
+        reference
+            .par_chunks_mut(BUILD_CHUNK)
+            .zip(v.par_chunks(BUILD_CHUNK))
+            .for_each(|(r, v)| r.copy_from_slice(v));
+    }
     list.builds += 1;
 }
 
 /// Renumbers the ghosts of a freshly merged list (numbered by first appearance) in order of
-/// their source bead, then of first appearance, and rewrites the entries' ghost slots to match:
-/// the ghosts of any range of beads are then one run of slots, which the force pass refreshes
-/// with the beads' moves. The entries and their order are unchanged.
-fn number_ghosts_by_source(list: &mut NeighbourList, n: usize) {
+/// their source bead, then of first appearance, and rewrites the ghost slots of the entries
+/// `ghost_entries` (all those with a ghost partner) to match: the ghosts of any range of beads
+/// are then one run of slots, which the force pass refreshes with the beads' moves. The entries
+/// and their order are unchanged.
+fn number_ghosts_by_source(list: &mut NeighbourList, n: usize, ghost_entries: &[usize]) {
     let ghosts = list.ghost_source.len();
     if ghosts == 0 || list.ghost_source.is_sorted() {
         return;
@@ -491,10 +543,9 @@ fn number_ghosts_by_source(list: &mut NeighbourList, n: usize) {
         .map(|&g| list.ghost_shift[g as usize])
         .collect();
     let first_ghost = n as u32;
-    for [_, slot] in &mut list.pairs {
-        if *slot >= first_ghost {
-            *slot = first_ghost + slot_of[(*slot - first_ghost) as usize];
-        }
+    for &e in ghost_entries {
+        let slot = &mut list.pairs[e][1];
+        *slot = first_ghost + slot_of[(*slot - first_ghost) as usize];
     }
 }
 
