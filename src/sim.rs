@@ -5,8 +5,8 @@
 //!
 //! ```text
 //! StepSet::Bin        maintain_neighbour_list   rebuild the Verlet list if a bead drifted > skin/2
-//! StepSet::Forces     gather_cells              per-cell constants and motility from components
-//!                     compute_forces            ring (Eq. 1) + motility, then pairs (Eq. 2)
+//! StepSet::Forces     gather_cells              per-cell constants, F_mot and polarity angle
+//!                     compute_forces            ring (Eq. 1) + motility F_mot (cos, sin), pairs (Eq. 2)
 //!                     freeze_wall_beads         rigid walls: zero the force of beads < rc_rep away
 //! StepSet::Integrate  euler_step                r += dt/c (F - <F>)   (<F> only in the CoM frame)
 //!                     rotate_polarity           theta += sqrt(2 D_r dt) xi   (active stages)
