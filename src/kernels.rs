@@ -400,6 +400,64 @@ pub(crate) fn freeze_near_walls(
     }
 }
 
+/// Workers whose phase times [`PassPhases`] keeps (the others run untimed).
+pub const PHASE_WORKERS: usize = 16;
+
+/// Wall time of the phases of [`forces_and_euler`], per worker, summed over the passes run while
+/// enabled (`tissue-ecs bench --phases`): computing forces, waiting for the other workers' last
+/// groups (the centre-of-mass frame needs every force before any move), and moving. Off by
+/// default; when on, each worker reads the clock four times per pass.
+#[derive(Debug)]
+pub struct PassPhases {
+    on: std::sync::atomic::AtomicBool,
+    passes: std::sync::atomic::AtomicU64,
+    ns: [[std::sync::atomic::AtomicU64; 3]; PHASE_WORKERS],
+}
+
+/// The phase timers of the fused pass.
+pub static PASS_PHASES: PassPhases = PassPhases {
+    on: std::sync::atomic::AtomicBool::new(false),
+    passes: std::sync::atomic::AtomicU64::new(0),
+    ns: [const { [const { std::sync::atomic::AtomicU64::new(0) }; 3] }; PHASE_WORKERS],
+};
+
+impl PassPhases {
+    /// Starts (`true`) or stops timing the passes.
+    pub fn enable(&self, on: bool) {
+        self.on.store(on, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// Clears the sums.
+    pub fn reset(&self) {
+        use std::sync::atomic::Ordering::Relaxed;
+        self.passes.store(0, Relaxed);
+        self.ns.iter().flatten().for_each(|t| t.store(0, Relaxed));
+    }
+
+    /// The passes timed, and per worker (up to `workers`) the mean microseconds per pass spent
+    /// computing forces, waiting and moving.
+    #[must_use]
+    pub fn per_pass(&self, workers: usize) -> (u64, Vec<[f64; 3]>) {
+        use std::sync::atomic::Ordering::Relaxed;
+        let passes = self.passes.load(Relaxed);
+        let mean =
+            |t: &std::sync::atomic::AtomicU64| t.load(Relaxed) as f64 / 1e3 / passes.max(1) as f64;
+        let times = self.ns[..workers.min(PHASE_WORKERS)]
+            .iter()
+            .map(|w| [mean(&w[0]), mean(&w[1]), mean(&w[2])])
+            .collect();
+        (passes, times)
+    }
+
+    fn add(&self, worker: usize, phases: [std::time::Duration; 3]) {
+        if let Some(w) = self.ns.get(worker) {
+            for (t, d) in w.iter().zip(phases) {
+                t.fetch_add(d.as_nanos() as u64, std::sync::atomic::Ordering::Relaxed);
+            }
+        }
+    }
+}
+
 /// One group of cells in [`forces_and_euler`]: its cells, the positions and forces of exactly
 /// their beads, and what its Euler step measured.
 struct GroupPiece<'a> {
@@ -509,7 +567,10 @@ pub fn forces_and_euler(
             (acc.0 + p.0, acc.1 + p.1)
         })
     };
+    let timed = PASS_PHASES.on.load(Ordering::Relaxed);
     let work = |worker: usize| {
+        let clock = || timed.then(std::time::Instant::now);
+        let started = clock();
         let victims = (0..workers).map(|v| (worker + v) % workers);
         for (v, range) in victims.map(|v| (v, &ranges[v])) {
             while let Some(g) = claim(range, v == worker) {
@@ -542,6 +603,7 @@ pub fn forces_and_euler(
         // The remaining groups are being computed by running workers: spin briefly, then yield
         // the core (on a machine with more runnable threads than cores, the worker finishing
         // them may be waiting for this one's core).
+        let computed = clock();
         let mut spins = 0u32;
         while done.load(Ordering::Acquire) < count {
             if spins < 4096 {
@@ -551,6 +613,7 @@ pub fn forces_and_euler(
                 std::thread::yield_now();
             }
         }
+        let waited = clock();
         let mean = if euler.centre_of_mass {
             let net = net_in_order();
             (net.0 / n as f64, net.1 / n as f64)
@@ -591,6 +654,9 @@ pub fn forces_and_euler(
                 }
             }
         }
+        if let (Some(a), Some(b), Some(c)) = (started, computed, waited) {
+            PASS_PHASES.add(worker, [b - a, c - b, c.elapsed()]);
+        }
     };
     rayon::scope(|s| {
         for k in 1..workers {
@@ -599,6 +665,9 @@ pub fn forces_and_euler(
         }
         work(0);
     });
+    if timed {
+        PASS_PHASES.passes.fetch_add(1, Ordering::Relaxed);
+    }
     let stats = StepStats::from_parts(
         net_in_order(),
         pieces

@@ -135,6 +135,11 @@ struct BenchArgs {
     /// give the same bits.
     #[arg(long)]
     compare_scalar: bool,
+    /// Also print where the timed steps' time went: each step section's microseconds per step
+    /// (the timing table of a scene run), and per worker the fused pass's phases (computing
+    /// forces, waiting for the other workers' last groups, moving the beads).
+    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar"])]
+    phases: bool,
 }
 
 #[derive(Args)]
@@ -535,6 +540,12 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         }
         let builds = || sim_builds(&sim);
         let builds0 = builds();
+        let phases = &tissue_ecs::kernels::PASS_PHASES;
+        if a.phases {
+            sim.world.resource_mut::<tissue_ecs::sim::SetTimers>().totals = Default::default();
+            phases.reset();
+            phases.enable(true);
+        }
         let t0 = Instant::now();
         let mut rates = Vec::new();
         for k in 0..segments {
@@ -547,6 +558,10 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
             rates.push(steps as f64 / t.elapsed().as_secs_f64());
         }
         let wall = t0.elapsed().as_secs_f64();
+        if a.phases {
+            phases.enable(false);
+            print_phases(&sim, a.steps, rayon::current_num_threads());
+        }
         Ok((
             wall,
             rates,
@@ -583,6 +598,25 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         tissue_ecs::simd::pair_kernel_name(),
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `bench --phases`: microseconds per timed step by step section, and per worker by phase of
+/// the fused pass.
+fn print_phases(sim: &Simulation, steps: u64, workers: usize) {
+    let per_step = |d: std::time::Duration| d.as_secs_f64() * 1e6 / steps.max(1) as f64;
+    let sets = sim.world.resource::<tissue_ecs::sim::SetTimers>().totals;
+    let sections: Vec<String> = tissue_ecs::sim::STEP_SETS
+        .iter()
+        .zip(sets)
+        .map(|(set, d)| format!("{set:?} {:.1}", per_step(d)))
+        .collect();
+    println!("step sections, us per step: {}", sections.join(", "));
+    let (passes, times) = tissue_ecs::kernels::PASS_PHASES.per_pass(workers);
+    for (w, [forces, waiting, moving]) in times.iter().enumerate() {
+        println!(
+            "fused pass, worker {w}, us per pass ({passes} passes): forces {forces:.1}, waiting {waiting:.1}, moving {moving:.1}"
+        );
+    }
 }
 
 /// Neighbour-list builds so far.

@@ -303,8 +303,6 @@ fn a_blow_up_stops_the_run_with_step_cell_and_bead_and_keeps_the_output() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("c/K_s over dt"));
 }
 
-/// `tissue-ecs bench` (the README's throughput command): a small tissue, its summary line with
-/// the bead count, rates that agree with each other, and no run directory left behind.
 /// The number that follows `after` in `out` (up to a space or a comma).
 fn number_after(out: &str, after: &str) -> f64 {
     let at = out
@@ -318,6 +316,8 @@ fn number_after(out: &str, after: &str) -> f64 {
         .unwrap_or_else(|e| panic!("number after {after} in {out}: {e}"))
 }
 
+/// `tissue-ecs bench` (the README's throughput command): a small tissue, its summary line with
+/// the bead count, rates that agree with each other, and no run directory left behind.
 #[test]
 fn bench_prints_a_consistent_throughput_line() {
     let child = Command::new(BIN)
@@ -348,6 +348,61 @@ fn bench_prints_a_consistent_throughput_line() {
     let builds = number_after(&out, "bead-steps/s; ");
     assert!((1.0..=600.0).contains(&builds), "{out}");
     assert!(out.contains(" list builds ("), "{out}");
+}
+
+/// `bench --phases`: every step section, and for each worker the phases of the fused pass, one
+/// pass per timed step; a worker's phases lie inside its pass, which lies inside the `Forces`
+/// section, so they cannot add up to more than that section's time.
+#[test]
+fn bench_prints_the_phases_of_the_step() {
+    let o = Command::new(BIN)
+        .args(["bench", "--cells", "16", "--beads", "20", "--relax", "200"])
+        .args([
+            "--steps",
+            "400",
+            "--segments",
+            "2",
+            "--threads",
+            "2",
+            "--phases",
+        ])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let sections = out
+        .lines()
+        .find(|l| l.starts_with("step sections, us per step: "))
+        .unwrap_or_else(|| panic!("no sections in {out}"));
+    for set in [
+        "Bin",
+        "Forces",
+        "Integrate",
+        "Constrain",
+        "Observe",
+        "Write",
+    ] {
+        assert!(
+            number_after(sections, &format!("{set} ")) >= 0.0,
+            "{sections}"
+        );
+    }
+    let forces_section = number_after(sections, "Forces ");
+    for w in 0..2 {
+        let head = format!("fused pass, worker {w}, us per pass (400 passes): ");
+        let line = out
+            .lines()
+            .find(|l| l.starts_with(&head))
+            .unwrap_or_else(|| panic!("no worker {w} in {out}"));
+        let number = |after: &str| number_after(line, after);
+        let (forces, waiting, moving) = (number("forces "), number("waiting "), number("moving "));
+        assert!(forces > 0.0 && waiting >= 0.0 && moving > 0.0, "{line}");
+        assert!(
+            forces + waiting + moving <= 1.01 * forces_section + 0.5,
+            "{line} against {sections}"
+        );
+    }
+    assert!(out.contains("cells 16 beads 320 threads 2: "), "{out}");
 }
 
 /// `bench --compare-unfused`: both rates and a ratio consistent with them.
