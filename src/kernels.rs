@@ -276,7 +276,9 @@ impl Default for PairBlock {
 /// that core's cache from group to group.
 #[derive(Clone, Debug, Default)]
 pub struct ForceScratch {
-    /// Packed positions of beads and ghosts, refreshed at every call.
+    /// Packed positions of beads and ghosts: after a [`forces_and_euler`], the positions it
+    /// moved the beads to, with their ghost images (which it writes too unless the list was
+    /// rebuilt since); otherwise packed again from the beads by the next force pass.
     pub pos: Vec<[f64; 2]>,
     /// The beads' packed positions after the moves of [`forces_and_euler`], written by the
     /// worker that moved them (so the next pass need not pack them again); swapped with `pos`.
