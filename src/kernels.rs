@@ -634,6 +634,7 @@ pub fn forces_and_euler(
                 let p = &mut *guard;
                 let beads =
                     layout.starts[p.cells.start] as usize..layout.starts[p.cells.end] as usize;
+                let base = beads.start;
                 if let Some((side, rc)) = euler.walls {
                     freeze_near_walls((p.x, p.y), (p.fx, p.fy), side, rc);
                 }
@@ -646,14 +647,9 @@ pub fn forces_and_euler(
                     mean,
                     p.next,
                 );
-                // The ghosts of the group's beads at the new positions, as `pack_ghosts` would.
-                let base = layout.starts[p.cells.start] as usize;
+                // The ghosts of the group's beads at the new positions.
                 let (images, of) = (&mut *p.ghosts.0, p.ghosts.1.clone());
-                let (source, shift) = (&list.ghost_source[of.clone()], &list.ghost_shift[of]);
-                for ((image, &j), sh) in images.iter_mut().zip(source).zip(shift) {
-                    let j = j as usize - base;
-                    *image = [p.x[j] + sh[0], p.y[j] + sh[1]];
-                }
+                list.fill_ghosts(of, p.x, p.y, base, images);
             }
         }
         if let (Some(a), Some(b), Some(c)) = (started, computed, waited) {

@@ -98,7 +98,7 @@ impl NeighbourList {
                     *p = [a, b];
                 }
             });
-        self.fill_ghosts(x, y, ghosts);
+        self.fill_ghosts(0..self.ghost_source.len(), x, y, 0, ghosts);
     }
 
     /// [`Self::pack_positions`] for the ghosts only: `pos` already holds the beads' positions in
@@ -106,16 +106,28 @@ impl NeighbourList {
     pub fn pack_ghosts(&self, x: &[f64], y: &[f64], pos: &mut Vec<[f64; 2]>) {
         let n = x.len();
         pos.resize(n + self.ghost_source.len(), [0.0; 2]);
-        self.fill_ghosts(x, y, &mut pos[n..]);
+        self.fill_ghosts(0..self.ghost_source.len(), x, y, 0, &mut pos[n..]);
     }
 
-    fn fill_ghosts(&self, x: &[f64], y: &[f64], ghosts: &mut [[f64; 2]]) {
-        for ((p, &j), sh) in ghosts
-            .iter_mut()
-            .zip(&self.ghost_source)
-            .zip(&self.ghost_shift)
-        {
-            *p = [x[j as usize] + sh[0], y[j as usize] + sh[1]];
+    /// Writes the positions of the ghosts `ghosts` (source plus shift) to `images`, one per
+    /// ghost, from positions `x`, `y` of the beads from `base` on (which must hold the ghosts'
+    /// sources). The one place a ghost's position is formed, so the fused pass, which writes a
+    /// group's ghosts after moving it, gives the same bits as packing them afresh.
+    pub(crate) fn fill_ghosts(
+        &self,
+        ghosts: std::ops::Range<usize>,
+        x: &[f64],
+        y: &[f64],
+        base: usize,
+        images: &mut [[f64; 2]],
+    ) {
+        let (source, shift) = (
+            &self.ghost_source[ghosts.clone()],
+            &self.ghost_shift[ghosts],
+        );
+        for ((p, &j), sh) in images.iter_mut().zip(source).zip(shift) {
+            let j = j as usize - base;
+            *p = [x[j] + sh[0], y[j] + sh[1]];
         }
     }
 }
