@@ -189,22 +189,7 @@ impl CellList {
                     *b = (bin_coord(y[i]) * bins + bin_coord(x[i])) as u32;
                 }
             });
-        self.start.clear();
-        self.start.resize(bins * bins + 1, 0);
-        for &b in &self.bin_of {
-            self.start[b as usize + 1] += 1;
-        }
-        for b in 0..bins * bins {
-            self.start[b + 1] += self.start[b];
-        }
-        let mut fill = self.start.clone();
-        self.order.clear();
-        self.order.resize(x.len(), 0);
-        for (i, &b) in self.bin_of.iter().enumerate() {
-            let slot = &mut fill[b as usize];
-            self.order[*slot as usize] = i as u32;
-            *slot += 1;
-        }
+        counting_sort(&self.bin_of, bins * bins, &mut self.start, &mut self.order);
         let n = x.len();
         self.sorted_x.resize(n, 0.0);
         self.sorted_y.resize(n, 0.0);
@@ -262,6 +247,33 @@ impl CellList {
     /// The range of `order` holding the beads of the bins `first ..= last`.
     fn slots(&self, [first, last]: [u32; 2]) -> std::ops::Range<usize> {
         self.start[first as usize] as usize..self.start[last as usize + 1] as usize
+    }
+}
+
+/// Sorts the items `0 .. keys.len()` by their key (`< buckets`), stably: bucket `b` holds
+/// `order[start[b] .. start[b + 1]]`, in increasing item order. `start` and `order` are refilled
+/// (their allocations kept).
+pub(crate) fn counting_sort(
+    keys: &[u32],
+    buckets: usize,
+    start: &mut Vec<u32>,
+    order: &mut Vec<u32>,
+) {
+    start.clear();
+    start.resize(buckets + 1, 0);
+    for &b in keys {
+        start[b as usize + 1] += 1;
+    }
+    for b in 0..buckets {
+        start[b + 1] += start[b];
+    }
+    let mut fill = start.clone();
+    order.clear();
+    order.resize(keys.len(), 0);
+    for (i, &b) in keys.iter().enumerate() {
+        let slot = &mut fill[b as usize];
+        order[*slot as usize] = i as u32;
+        *slot += 1;
     }
 }
 

@@ -52,22 +52,24 @@ pub fn first_overlap(beads: &Beads, side: f64, margin: f64) -> Option<Overlap> {
     let bins = ((side / r_max.max(1e-9)).floor() as usize).clamp(1, 4096);
     let width = side / bins as f64;
     let bin = |v: f64| ((wrap(v) / width) as usize).min(bins - 1);
-    // The cells by the bin of their centre, counting-sorted: `members[start[b] .. start[b + 1]]`.
-    let home: Vec<usize> = centre.iter().map(|c| bin(c.1) * bins + bin(c.0)).collect();
-    let mut start = vec![0u32; bins * bins + 1];
-    for &b in &home {
-        start[b + 1] += 1;
-    }
-    for b in 0..bins * bins {
-        start[b + 1] += start[b];
-    }
-    let mut fill = start.clone();
-    let mut members = vec![0u32; cells];
-    for (a, &b) in home.iter().enumerate() {
-        members[fill[b] as usize] = a as u32;
-        fill[b] += 1;
-    }
+    // The cells by the bin of their centre: `members[start[b] .. start[b + 1]]`.
+    let home: Vec<u32> = centre
+        .iter()
+        .map(|c| (bin(c.1) * bins + bin(c.0)) as u32)
+        .collect();
+    let (mut start, mut members) = (Vec::new(), Vec::new());
+    crate::neighbour::counting_sort(&home, bins * bins, &mut start, &mut members);
     let n = bins as isize;
+    // bx + ox, by + oy lie in -1 ..= bins: one wrap, not a division.
+    let wrap_bin = |v: isize| {
+        if v < 0 {
+            v + n
+        } else if v >= n {
+            v - n
+        } else {
+            v
+        }
+    };
     (0..beads.len()).into_par_iter().find_map_first(|i| {
         let (px, py) = (beads.x[i], beads.y[i]);
         let own = beads.cell[i];
@@ -77,16 +79,6 @@ pub fn first_overlap(beads: &Beads, side: f64, margin: f64) -> Option<Overlap> {
             .flat_map(|oy| (-1..=1).map(move |ox| (ox, oy)))
             .enumerate()
         {
-            // bx + ox, by + oy lie in -1 ..= bins: one wrap, not a division.
-            let wrap_bin = |v: isize| {
-                if v < 0 {
-                    v + n
-                } else if v >= n {
-                    v - n
-                } else {
-                    v
-                }
-            };
             let b = (wrap_bin(by + oy) * n + wrap_bin(bx + ox)) as u32;
             // With fewer than three bins a side, the 3x3 neighbourhood repeats bins.
             if bins < 3 && seen[..k].contains(&b) {
