@@ -67,10 +67,38 @@ pub struct Circles {
     pub walls: bool,
 }
 
+/// The position of the square `(x, y)` along the Hilbert curve that visits every square of a
+/// `grid` x `grid` grid (`grid` a power of two) moving each time to a square sharing a side: from
+/// `(0, 0)` at 0 to `(grid - 1, 0)` at `grid^2 - 1`.
+#[must_use]
+pub fn hilbert_index(grid: u32, mut x: u32, mut y: u32) -> u64 {
+    assert!(
+        grid.is_power_of_two() && x < grid && y < grid,
+        "square outside the grid"
+    );
+    let mut d = 0u64;
+    let mut s = grid / 2;
+    while s > 0 {
+        let (rx, ry) = (u32::from(x & s != 0), u32::from(y & s != 0));
+        d += u64::from(s) * u64::from(s) * u64::from((3 * rx) ^ ry);
+        // Rotate the quadrant so that the curve's sub-square starts where the last one ended.
+        if ry == 0 {
+            if rx == 1 {
+                x = s - 1 - (x & (s - 1));
+                y = s - 1 - (y & (s - 1));
+            }
+            std::mem::swap(&mut x, &mut y);
+        }
+        s /= 2;
+    }
+    d
+}
+
 /// Places `count` circles of radius `radius`, centres at least `2 radius + gap` apart (minimum
 /// image), `beads` beads each, evenly spaced counter-clockwise, angular jitter `jitter` times the
-/// spacing. Polarity angles are uniform. Cells are numbered in strips of rows so that cells close
-/// in index are close in space.
+/// spacing. Polarity angles are uniform. Cells are numbered along a Hilbert curve
+/// ([`hilbert_index`]), so that cells close in index are close in space and every run of
+/// consecutive cells is a compact patch.
 ///
 /// # Errors
 /// [`InitError::Crowded`] when the cells cannot all be placed.
@@ -147,16 +175,17 @@ pub fn random_circles<R: Rng>(
             centres.push((cx, cy));
         }
     }
-    // Number cells by strips of rows (boustrophedon) for memory locality.
-    let strip = (2.0 * radius).max(side / 4096.0);
-    let key = |c: &(f64, f64)| {
-        let row = (c.1 / strip) as i64;
-        let along = if row % 2 == 0 { c.0 } else { side - c.0 };
-        (row, along)
-    };
+    // Number the cells along a Hilbert curve over a grid of squares about a cell across, so that
+    // any run of consecutive cells (a force group) is a compact patch of the tissue.
+    let order = (side / min_d).ceil().max(1.0) as u32;
+    let grid = order.next_power_of_two();
+    let square = |v: f64| ((v / side * f64::from(grid)).floor().max(0.0) as u32).min(grid - 1);
+    let key = |c: &(f64, f64)| hilbert_index(grid, square(c.0), square(c.1));
     centres.sort_by(|a, b| {
-        let (ka, kb) = (key(a), key(b));
-        ka.0.cmp(&kb.0).then(ka.1.total_cmp(&kb.1))
+        key(a)
+            .cmp(&key(b))
+            .then(a.0.total_cmp(&b.0))
+            .then(a.1.total_cmp(&b.1))
     });
     let mut conf = Configuration {
         ring_start: vec![0],

@@ -1040,7 +1040,7 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
 /// threads.
 ///
 /// Computing each mutual pair once saves the gather and the force of its mirror entry: at the
-/// paper size, groups of 1/8 of the tissue hold two thirds of the entries as mutual pairs.
+/// paper size, groups of 1/8 of the tissue hold 78% of the entries as mutual pairs.
 ///
 /// Each part is padded (`[w, w]`, a bead with itself: no force) so that every aligned run of
 /// eight entries has its owners within eight consecutive beads, which lets the vector kernel load

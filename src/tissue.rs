@@ -361,12 +361,18 @@ pub struct Workspace {
 pub const BEAD_CHUNK: usize = 512;
 
 /// Beads per cell group of the force pass ([`crate::kernels::cell_groups`]): about 1/8 of the
-/// tissue, between 256 and 4096 beads. Large groups hold most contacts inside one group, where
-/// the pair kernel computes each pair once ([`crate::kernels::GroupPairs`]: two thirds of the
-/// list at the paper size, against 30% with groups of 1/32, which was 8% slower on one thread and
-/// 4% on two); eight groups still let work stealing balance two threads. Depends only on the
-/// bead count.
+/// tissue, between 256 and 8192 beads. Depends only on the bead count.
+///
+/// Large groups hold most contacts inside one group, where the pair kernel computes each pair
+/// once ([`crate::kernels::GroupPairs`]: 78% of the list at the paper size; with the cells
+/// numbered in strips of rows, two thirds, against 30% with groups of 1/32, which was 8% slower
+/// on one thread and 4% on two); eight groups still let work stealing balance two threads. The
+/// cap keeps what a group reads and writes (positions, forces, packed positions, reference
+/// positions, list entries: under 1 MiB at 8192 beads) in one core's L2 cache from its ring
+/// kernel to its move. With the cells numbered along a Hilbert curve a group is a compact patch:
+/// at 16,384 cells, groups of 8192 beads hold 1.8 mutual pairs and 0.5 one-sided entries per bead
+/// (groups of 4096 beads cut from strips of rows held 0.8 and 2.5).
 #[must_use]
 pub fn force_group_beads(beads: usize) -> usize {
-    (beads / 8).clamp(256, 4096)
+    (beads / 8).clamp(256, 8192)
 }

@@ -134,7 +134,7 @@ fn analyze_refuses_a_directory_without_a_run() {
 fn analyze_reproduces_the_in_run_observables_exactly() {
     let (_dir, run, out) = run_and_analyze(
         "Scene(seed: 5, box: Periodic(side: 11.5), cells: Random(count: 16, beads: 20, radius: 0.6),
-           params: (k_adh: 30.0), stages: [Passive(steps: 600), Active(steps: 600)],
+           params: (k_adh: 30.0, f_mot: 0.0), stages: [Passive(steps: 600), Active(steps: 600)],
            output: (frames: (trigger: Periodic(period: 200)), observables: Periodic(period: 100)))",
         "0",
     );
@@ -161,7 +161,8 @@ fn analyze_reproduces_the_in_run_observables_exactly() {
     let get = |name: &str| column::<Float64Array>(&shape[0], name).unwrap().value(0);
     let mean = cells_s.iter().sum::<f64>() / cells_s.len() as f64;
     assert!((get("mean_shape_index") - mean).abs() < 1e-12);
-    // These 16 cells never touch, so every area is the same and no k-gamma k exists: null.
+    // These 16 cells start apart and have no motility, so they never touch: every area is the
+    // same and no k-gamma k exists: null.
     assert!(shape[0].column_by_name("k_gamma").unwrap().is_null(0));
     let hist = tissue_ecs::output::read_table(&run.join("analysis/histograms")).unwrap();
     let mut total = 0.0;

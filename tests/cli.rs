@@ -388,6 +388,9 @@ fn bench_prints_the_phases_of_the_step() {
         );
     }
     let forces_section = number_after(sections, "Forces ");
+    // A worker may take no group at all in a pass (the other took both first), even in every
+    // pass on a loaded machine: only the workers' sum must show work.
+    let (mut all_forces, mut all_moving) = (0.0, 0.0);
     for w in 0..2 {
         let head = format!("fused pass, worker {w}, us per pass (400 passes): ");
         let line = out
@@ -396,12 +399,14 @@ fn bench_prints_the_phases_of_the_step() {
             .unwrap_or_else(|| panic!("no worker {w} in {out}"));
         let number = |after: &str| number_after(line, after);
         let (forces, waiting, moving) = (number("forces "), number("waiting "), number("moving "));
-        assert!(forces > 0.0 && waiting >= 0.0 && moving > 0.0, "{line}");
+        assert!(forces >= 0.0 && waiting >= 0.0 && moving >= 0.0, "{line}");
         assert!(
             forces + waiting + moving <= 1.01 * forces_section + 0.5,
             "{line} against {sections}"
         );
+        (all_forces, all_moving) = (all_forces + forces, all_moving + moving);
     }
+    assert!(all_forces > 0.0 && all_moving > 0.0, "{out}");
     assert!(out.contains("cells 16 beads 320 threads 2: "), "{out}");
 }
 

@@ -264,6 +264,78 @@ fn crowded_placement_is_a_clear_error() {
     );
 }
 
+/// The Hilbert index is a walk: on grids of 1 to 64 squares a side it numbers every square once,
+/// from `(0, 0)` to `(grid - 1, 0)`, and consecutive squares share a side.
+#[test]
+fn the_hilbert_index_walks_the_grid_square_by_square() {
+    for grid in [1u32, 2, 4, 8, 64] {
+        let mut at = vec![None; (grid * grid) as usize];
+        for x in 0..grid {
+            for y in 0..grid {
+                let d = tissue_ecs::init::hilbert_index(grid, x, y) as usize;
+                assert!(at[d].is_none(), "grid {grid}: index {d} twice");
+                at[d] = Some((x, y));
+            }
+        }
+        let at: Vec<(u32, u32)> = at.into_iter().map(Option::unwrap).collect();
+        assert_eq!((at[0], at[at.len() - 1]), ((0, 0), (grid - 1, 0)));
+        for w in at.windows(2) {
+            let step = w[0].0.abs_diff(w[1].0) + w[0].1.abs_diff(w[1].1);
+            assert_eq!(step, 1, "grid {grid}: {:?} to {:?}", w[0], w[1]);
+        }
+    }
+}
+
+/// Random placement numbers the cells along the Hilbert curve: runs of 32 consecutive cells
+/// (a force group at the paper size) are compact patches, their centres within a few cell
+/// diameters of their mean (a strip across the box would span half its side).
+#[test]
+fn random_placement_numbers_cells_in_compact_patches() {
+    let side = 92.0;
+    let conf = tissue_ecs::init::random_circles(
+        &mut common::rng(3),
+        side,
+        &tissue_ecs::init::Circles {
+            count: 1024,
+            beads: 10,
+            radius: 1.0,
+            gap: 0.2,
+            jitter: 0.0,
+            walls: false,
+        },
+    )
+    .unwrap();
+    let centres: Vec<(f64, f64)> = conf
+        .ring_start
+        .windows(2)
+        .map(|r| {
+            let (a, b) = (r[0] as usize, r[1] as usize);
+            let m = (b - a) as f64;
+            (
+                conf.x[a..b].iter().sum::<f64>() / m,
+                conf.y[a..b].iter().sum::<f64>() / m,
+            )
+        })
+        .collect();
+    let mut widest: f64 = 0.0;
+    for run in centres.chunks(32) {
+        let m = run.len() as f64;
+        let (mx, my) = run
+            .iter()
+            .fold((0.0, 0.0), |a, c| (a.0 + c.0 / m, a.1 + c.1 / m));
+        let r = run
+            .iter()
+            .map(|c| (c.0 - mx).hypot(c.1 - my))
+            .fold(0.0, f64::max);
+        widest = widest.max(r);
+    }
+    // 32 cells of area 8.3 cover a disc of radius 9.2; a Hilbert patch is at most a 2:1 block.
+    assert!(
+        widest < 16.0,
+        "a run of 32 cells spans {widest} from its centre"
+    );
+}
+
 /// Final bead positions of `text` run on two threads, with the force pass and the Euler step
 /// fused into one parallel pass (the default) or as separate systems. On a processor with
 /// AVX-512 the fused pass runs the ring kernel and the Euler step compiled for it
