@@ -158,8 +158,8 @@ fn isolated_active_cells_follow_the_active_brownian_msd() {
     }
 }
 
-const DENSE: &str = "(seed: SEED, box: Periodic(side: 23.0),
-    cells: Random(count: 64, beads: 50),
+const DENSE: &str = "(seed: SEED, box: Periodic(side: 32.5),
+    cells: Random(count: 128, beads: 50),
     params: (k_adh: 30.0),
     stages: [Passive(steps: 1500), Active(steps: 1500)],
     output: (frames: (trigger: Periodic(period: 500)), observables: Periodic(period: 250)))";
@@ -205,7 +205,7 @@ fn same_seed_gives_identical_results_with_one_and_two_threads() {
     assert_eq!(one, two);
     let fa = tissue_ecs::output::read_table(&a.join("frames")).unwrap();
     let fb = tissue_ecs::output::read_table(&b.join("frames")).unwrap();
-    assert_eq!(fa.iter().map(|b| b.num_rows()).sum::<usize>(), 7 * 3200);
+    assert_eq!(fa.iter().map(|b| b.num_rows()).sum::<usize>(), 7 * 6400);
     assert_eq!(fa, fb, "frames differ between thread counts");
     let other = run_in_pool(2, 12, None);
     assert_ne!(
