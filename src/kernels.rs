@@ -582,16 +582,18 @@ pub fn forces_and_euler(
                 let mut guard = pieces[g].lock().expect("a force group panicked");
                 let p = &mut *guard;
                 let base = layout.starts[p.cells.start] as usize;
+                let next_group = groups.get(g + 1).map_or(0..0, |h| {
+                    layout.starts[h.start] as usize..layout.starts[h.end] as usize
+                });
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
-                    crate::simd::ring_forces_local(
-                        p.x,
-                        p.y,
+                    ring_forces_prefetching(
+                        (p.x, p.y),
                         layout,
                         constants,
                         p.cells.clone(),
                         bonds,
-                        p.fx,
-                        p.fy,
+                        (p.fx, p.fy),
+                        (pos, next_group),
                     );
                     pair_forces_group(pos, pairs, g, law, base, block, p.fx, p.fy);
                 });
@@ -677,6 +679,55 @@ pub fn forces_and_euler(
     scratch.ghosts_of_build = Some(list.builds);
     stats
 }
+
+/// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), run in
+/// batches of [`RING_BATCH`] cells, which meanwhile asks the processor to fetch the packed
+/// positions (`pos`) the group's pair kernel will gather next: those of the next batch's beads,
+/// and a share of those of the beads `ahead` (the next group, where most partners of the group's
+/// one-sided entries lie). A tissue larger than the caches otherwise has the pair kernel wait for
+/// each gathered line (at 16,384 cells, with the cells numbered in strips, 31% of the gather
+/// step's samples sat on the instruction that uses the gathered positions, against 12% at the
+/// paper size). The same forces, bit for bit (the ring kernel works cell by cell).
+///
+/// In one process, 200-step blocks alternated with and without the prefetches: 1.075 on one
+/// thread and 1.032 on two at 16,384 cells, 1.019 on one at 256, for those of the next batch;
+/// with those of the next group as well, 1.018, 1.052 and 1.024 more.
+fn ring_forces_prefetching(
+    (x, y): (&[f64], &[f64]),
+    layout: RingLayout<'_>,
+    constants: &[RingConstants],
+    cells: std::ops::Range<usize>,
+    bonds: &mut BondTerms,
+    (fx, fy): (&mut [f64], &mut [f64]),
+    (pos, ahead): (&[[f64; 2]], std::ops::Range<usize>),
+) {
+    let bead = |a: usize| layout.starts[a.min(cells.end)] as usize;
+    let base = bead(cells.start);
+    let batches = cells.len().div_ceil(RING_BATCH).max(1);
+    let share = ahead.len().div_ceil(batches);
+    crate::simd::prefetch(&pos[base..bead(cells.start + RING_BATCH)]);
+    for (k, a) in cells.clone().step_by(RING_BATCH).enumerate() {
+        let b = (a + RING_BATCH).min(cells.end);
+        crate::simd::prefetch(&pos[bead(b)..bead(b + RING_BATCH)]);
+        let lo = (ahead.start + k * share).min(ahead.end);
+        crate::simd::prefetch(&pos[lo..(lo + share).min(ahead.end)]);
+        let r = bead(a) - base..bead(b) - base;
+        crate::simd::ring_forces_local(
+            &x[r.clone()],
+            &y[r.clone()],
+            layout,
+            constants,
+            a..b,
+            bonds,
+            &mut fx[r.clone()],
+            &mut fy[r],
+        );
+    }
+}
+
+/// Cells per batch of [`ring_forces_prefetching`] (400 beads of 50: the prefetches of one batch
+/// arrive while the ring kernel computes the previous one).
+const RING_BATCH: usize = 8;
 
 /// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
 /// the running maxima in vector registers; with `PACK`, the new positions also go into

@@ -87,6 +87,27 @@ pub(crate) fn pair_entries<const MUTUAL: bool>(
     crate::kernels::pair_blocks::<MUTUAL>(pos, entries, law, base, block, fx, fy, compact);
 }
 
+/// Asks the processor to bring the cache lines of `points` into its caches (a hint: nothing is
+/// read, nothing can fault, results are unaffected). On x86-64 a `prefetcht0` per 64-byte line;
+/// elsewhere nothing.
+#[allow(unsafe_code)]
+#[inline(always)]
+pub(crate) fn prefetch(points: &[[f64; 2]]) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        use std::arch::x86_64::{_MM_HINT_T0, _mm_prefetch};
+        let start = points.as_ptr().cast::<i8>();
+        for offset in (0..std::mem::size_of_val(points)).step_by(64) {
+            // SAFETY: a prefetch reads nothing and never faults, whatever the address; the
+            // address is inside `points` anyway. SSE, which has the instruction, is part of the
+            // x86-64 baseline.
+            unsafe { _mm_prefetch::<_MM_HINT_T0>(start.wrapping_add(offset)) };
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = points;
+}
+
 /// [`crate::kernels::ring_forces_local`], compiled for AVX-512 if [`active`].
 #[allow(unsafe_code, clippy::too_many_arguments)]
 pub(crate) fn ring_forces_local(
