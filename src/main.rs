@@ -140,6 +140,13 @@ struct BenchArgs {
     /// forces, waiting for the other workers' last groups, moving the beads).
     #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar"])]
     phases: bool,
+    /// Instead of segments, build a second tissue of this many cells (same density and
+    /// parameters), relax both, and alternate blocks of equal bead-steps between them (200 steps
+    /// of the larger one and as many bead-steps of the other): prints each one's bead-steps/s and
+    /// the ratio of the --cells tissue's rate to this one's. Both see the same drift of a shared
+    /// machine, so the ratio measures the scaling where separate runs cannot.
+    #[arg(long, value_name = "CELLS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases"])]
+    against: Option<u32>,
 }
 
 #[derive(Args)]
@@ -502,15 +509,11 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         a.cells >= 1 && a.beads >= 3,
         "--cells >= 1 and --beads >= 3"
     );
-    let side = 46.0 * (f64::from(a.cells) / 256.0).sqrt();
-    let text = format!(
-        "Scene(seed: 1, box: Periodic(side: {side}), cells: Random(count: {}, beads: {}),
-           params: (k_adh: {}), neighbour: (skin: {}), stages: [Active(steps: {})],
-           output: (frames: (trigger: Periodic(period: 5000)), observables: Periodic(period: 1000),
-                    checkpoint: Never, flush: Periodic(period: 50000)))",
-        a.cells, a.beads, a.k_adh, a.skin, a.steps
-    );
+    let text = bench_scene_text(a, a.cells);
     let scene = LoadedScene::from_text(PathBuf::from("(bench)"), &text, &[])?;
+    if let Some(other) = a.against {
+        return bench_against(a, &scene, other);
+    }
     let (pool, threads) = worker_pool(a.threads)?;
     let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
     let segments = a.segments.clamp(1, a.steps.max(1));
@@ -629,6 +632,67 @@ fn sim_builds(sim: &Simulation) -> u64 {
 
 /// `bench --compare-unfused` and `--compare-scalar`: alternating 200-step blocks with two
 /// settings, `set(sim, true)` for the first of `names` and `set(sim, false)` for the second.
+/// The bench scene text for `cells` cells of the bench's arguments.
+fn bench_scene_text(a: &BenchArgs, cells: u32) -> String {
+    let side = 46.0 * (f64::from(cells) / 256.0).sqrt();
+    format!(
+        "Scene(seed: 1, box: Periodic(side: {side}), cells: Random(count: {}, beads: {}),
+           params: (k_adh: {}), neighbour: (skin: {}), stages: [Active(steps: {})],
+           output: (frames: (trigger: Periodic(period: 5000)), observables: Periodic(period: 1000),
+                    checkpoint: Never, flush: Periodic(period: 50000)))",
+        cells, a.beads, a.k_adh, a.skin, a.steps
+    )
+}
+
+/// `bench --against`: the `--cells` tissue and one of `other` cells, alternated in blocks of
+/// equal bead-steps in one process.
+fn bench_against(a: &BenchArgs, scene: &LoadedScene, other: u32) -> Result<ExitCode> {
+    anyhow::ensure!(other >= 1, "--against needs at least one cell");
+    let reference =
+        LoadedScene::from_text(PathBuf::from("(bench)"), &bench_scene_text(a, other), &[])?;
+    let (pool, threads) = worker_pool(a.threads)?;
+    let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
+    let result = pool.install(|| -> Result<([f64; 2], [usize; 2], u64)> {
+        let mut sims = [
+            Simulation::new(scene, Some(&dir.join("a")), true)?,
+            Simulation::new(&reference, Some(&dir.join("b")), true)?,
+        ];
+        for sim in &mut sims {
+            if let Some(f) = sim.advance(a.relax, false) {
+                anyhow::bail!("relaxation failed: {f}");
+            }
+        }
+        let beads = sims
+            .each_ref()
+            .map(|s| s.world.resource::<tissue_ecs::tissue::Beads>().len());
+        // Blocks of the same bead-steps: 200 steps of the larger tissue.
+        const BLOCK: u64 = 200;
+        let per_block = BLOCK * beads[0].max(beads[1]) as u64;
+        let steps = beads.map(|b| per_block.div_ceil(b.max(1) as u64));
+        let blocks = (a.steps / BLOCK).max(2);
+        let mut seconds = [0.0f64; 2];
+        for _ in 0..blocks {
+            for (k, sim) in sims.iter_mut().enumerate() {
+                let t = Instant::now();
+                if let Some(f) = sim.advance(steps[k], true) {
+                    anyhow::bail!("timed run failed: {f}");
+                }
+                seconds[k] += t.elapsed().as_secs_f64();
+            }
+        }
+        let rates = [0, 1].map(|k| (blocks * steps[k]) as f64 * beads[k] as f64 / seconds[k]);
+        Ok((rates, beads, blocks))
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+    let ([rate, reference_rate], [beads, reference_beads], blocks) = result?;
+    println!(
+        "{blocks} blocks alternated, threads {threads}: cells {} ({beads} beads) {rate:.3e}, cells {other} ({reference_beads} beads) {reference_rate:.3e} bead-steps/s, ratio {:.3}",
+        a.cells,
+        rate / reference_rate
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
 fn compare(
     sim: &mut Simulation,
     steps: u64,

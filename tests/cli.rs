@@ -410,6 +410,34 @@ fn bench_prints_the_phases_of_the_step() {
     assert!(out.contains("cells 16 beads 320 threads 2: "), "{out}");
 }
 
+/// `bench --against`: two tissue sizes alternated in one process, both rates and a ratio
+/// consistent with them; a reference of no cells is refused.
+#[test]
+fn bench_compares_two_tissue_sizes() {
+    let o = Command::new(BIN)
+        .args(["bench", "--cells", "32", "--beads", "20", "--relax", "100"])
+        .args(["--steps", "400", "--threads", "2", "--against", "16"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(out.starts_with("2 blocks alternated, threads 2: "), "{out}");
+    let large = number_after(&out, "cells 32 (640 beads) ");
+    let small = number_after(&out, "cells 16 (320 beads) ");
+    let ratio = number_after(&out, "ratio ");
+    assert!(large > 0.0 && small > 0.0, "{out}");
+    assert!(
+        (ratio - large / small).abs() < 0.002 * ratio + 0.001,
+        "{out}"
+    );
+    let o = Command::new(BIN)
+        .args(["bench", "--cells", "16", "--against", "0", "--steps", "10"])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--against"));
+}
+
 /// `bench --compare-unfused`: both rates and a ratio consistent with them.
 #[test]
 fn bench_compares_the_fused_and_separate_passes() {
