@@ -518,10 +518,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
     let segments = a.segments.clamp(1, a.steps.max(1));
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
-        let mut sim = Simulation::new(&scene, Some(&dir), true)?;
-        if let Some(f) = sim.advance(a.relax, false) {
-            anyhow::bail!("relaxation failed: {f}");
-        }
+        let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
         if a.compare_unfused {
             return compare(&mut sim, a.steps, ["fused", "separate"], |sim, first| {
                 sim.world
@@ -630,8 +627,15 @@ fn sim_builds(sim: &Simulation) -> u64 {
         .builds
 }
 
-/// `bench --compare-unfused` and `--compare-scalar`: alternating 200-step blocks with two
-/// settings, `set(sim, true)` for the first of `names` and `set(sim, false)` for the second.
+/// The bench's tissue of `scene`, writing to `dir`, after `relax` passive steps.
+fn relaxed_tissue(scene: &LoadedScene, dir: &Path, relax: u64) -> Result<Simulation> {
+    let mut sim = Simulation::new(scene, Some(dir), true)?;
+    if let Some(f) = sim.advance(relax, false) {
+        anyhow::bail!("relaxation failed: {f}");
+    }
+    Ok(sim)
+}
+
 /// The bench scene text for `cells` cells of the bench's arguments.
 fn bench_scene_text(a: &BenchArgs, cells: u32) -> String {
     let side = 46.0 * (f64::from(cells) / 256.0).sqrt();
@@ -654,14 +658,9 @@ fn bench_against(a: &BenchArgs, scene: &LoadedScene, other: u32) -> Result<ExitC
     let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
     let result = pool.install(|| -> Result<([f64; 2], [usize; 2], u64)> {
         let mut sims = [
-            Simulation::new(scene, Some(&dir.join("a")), true)?,
-            Simulation::new(&reference, Some(&dir.join("b")), true)?,
+            relaxed_tissue(scene, &dir.join("a"), a.relax)?,
+            relaxed_tissue(&reference, &dir.join("b"), a.relax)?,
         ];
-        for sim in &mut sims {
-            if let Some(f) = sim.advance(a.relax, false) {
-                anyhow::bail!("relaxation failed: {f}");
-            }
-        }
         let beads = sims
             .each_ref()
             .map(|s| s.world.resource::<tissue_ecs::tissue::Beads>().len());
@@ -693,6 +692,8 @@ fn bench_against(a: &BenchArgs, scene: &LoadedScene, other: u32) -> Result<ExitC
     Ok(ExitCode::SUCCESS)
 }
 
+/// `bench --compare-unfused` and `--compare-scalar`: alternating 200-step blocks with two
+/// settings, `set(sim, true)` for the first of `names` and `set(sim, false)` for the second.
 fn compare(
     sim: &mut Simulation,
     steps: u64,

@@ -267,14 +267,17 @@ pub(crate) fn counting_sort(
     for b in 0..buckets {
         start[b + 1] += start[b];
     }
-    let mut fill = start.clone();
+    // `start[b]` serves as bucket b's write cursor, which leaves it at the start of bucket b + 1;
+    // shifting by one then restores the starts (no copy of `start`, no allocation).
     order.clear();
     order.resize(keys.len(), 0);
     for (i, &b) in keys.iter().enumerate() {
-        let slot = &mut fill[b as usize];
+        let slot = &mut start[b as usize];
         order[*slot as usize] = i as u32;
         *slot += 1;
     }
+    start.copy_within(0..buckets, 1);
+    start[0] = 0;
 }
 
 /// Nearest integer (ties to even) for `|v| < 2^51`, without a libm call on baseline x86-64: adding
