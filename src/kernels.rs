@@ -245,16 +245,20 @@ const _: () = assert!(PAIR_BLOCK.is_multiple_of(PAIR_LANES));
 /// eight lanes, of which only the kept ones count.
 const PAIR_SLACK: usize = 8;
 
-/// The compacted entries of one block of the pair kernel: separations, squared distances,
-/// coefficients and owners of the entries inside `rc_adh`.
+/// The compacted entries of one block of the pair kernel: of the entries inside `rc_adh`, the
+/// separations, squared distances, force coefficients and the entries `[owner, partner]`
+/// themselves (one 64-bit word each, which the vector gather compresses in one instruction where
+/// separate owner and partner arrays took two compressions and two narrowings; in one process,
+/// 200-step blocks alternated between the two, 1.02 to 1.08 faster, paper tissue, one and two
+/// threads). Computing the separations again in the scatter instead of keeping them, from the
+/// positions just gathered, was 18% slower: the scatter's additions then wait on those loads.
 #[derive(Clone, Debug)]
 pub struct PairBlock {
     pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     pub(crate) dy: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     pub(crate) r2: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     s: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
-    pub(crate) owner: Box<[u32; PAIR_BLOCK + PAIR_SLACK]>,
-    pub(crate) partner: Box<[u32; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) kept: Box<[[u32; 2]; PAIR_BLOCK + PAIR_SLACK]>,
 }
 
 impl Default for PairBlock {
@@ -264,8 +268,7 @@ impl Default for PairBlock {
             dy: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             r2: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             s: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
-            owner: Box::new([0; PAIR_BLOCK + PAIR_SLACK]),
-            partner: Box::new([0; PAIR_BLOCK + PAIR_SLACK]),
+            kept: Box::new([[0; 2]; PAIR_BLOCK + PAIR_SLACK]),
         }
     }
 }
@@ -949,18 +952,18 @@ pub(crate) fn pair_blocks<const MUTUAL: bool>(
             dy,
             r2,
             s,
-            owner,
-            partner,
+            kept,
         } = block;
         pair_coefficients(&r2[..m], law, &mut s[..m]);
-        let (s, dx, dy, owner, partner) = (&s[..m], &dx[..m], &dy[..m], &owner[..m], &partner[..m]);
+        let (s, dx, dy, kept) = (&s[..m], &dx[..m], &dy[..m], &kept[..m]);
         for k in 0..m {
-            let (c, o) = (s[k], owner[k] as usize - base);
+            let (c, [o, j]) = (s[k], kept[k]);
             let (gx, gy) = (c * dx[k], c * dy[k]);
+            let o = o as usize - base;
             fx[o] += gx;
             fy[o] += gy;
             if MUTUAL {
-                let j = partner[k] as usize - base;
+                let j = j as usize - base;
                 fx[j] -= gx;
                 fy[j] -= gy;
             }
@@ -987,8 +990,7 @@ pub(crate) fn compact_scalar(
         block.dx[slot] = dx;
         block.dy[slot] = dy;
         block.r2[slot] = q;
-        block.owner[slot] = o;
-        block.partner[slot] = j;
+        block.kept[slot] = [o, j];
         // Coincident beads (and padding, a bead with itself) have no force: not kept.
         m += usize::from((q < rc2) & (q > 0.0));
     }

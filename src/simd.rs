@@ -376,13 +376,13 @@ mod avx512 {
     }
 
     use std::arch::x86_64::{
-        __m512i, _CMP_GT_OQ, _CMP_LT_OQ, _mm256_storeu_si256, _mm512_add_epi64, _mm512_add_pd,
-        _mm512_and_si512, _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask, _mm512_cvtepi64_epi32,
-        _mm512_i64gather_pd, _mm512_loadu_pd, _mm512_maskz_compress_epi64,
-        _mm512_maskz_compress_pd, _mm512_maskz_loadu_epi64, _mm512_max_epu64, _mm512_min_epu64,
-        _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_max_epu64, _mm512_set1_epi64,
-        _mm512_set1_pd, _mm512_setzero_si512, _mm512_slli_epi64, _mm512_srli_epi64,
-        _mm512_storeu_pd, _mm512_sub_epi64, _mm512_sub_pd,
+        __m512i, _CMP_GT_OQ, _CMP_LT_OQ, _mm512_add_epi64, _mm512_add_pd, _mm512_and_si512,
+        _mm512_cmp_pd_mask, _mm512_cmplt_epu64_mask, _mm512_i64gather_pd, _mm512_loadu_pd,
+        _mm512_maskz_compress_epi64, _mm512_maskz_compress_pd, _mm512_maskz_loadu_epi64,
+        _mm512_max_epu64, _mm512_min_epu64, _mm512_mul_pd, _mm512_permutex2var_pd,
+        _mm512_reduce_max_epu64, _mm512_set1_epi64, _mm512_set1_pd, _mm512_setzero_si512,
+        _mm512_slli_epi64, _mm512_srli_epi64, _mm512_storeu_epi64, _mm512_storeu_pd,
+        _mm512_sub_epi64, _mm512_sub_pd,
     };
 
     use crate::kernels::{PAIR_BLOCK, PairBlock, PairLaw, pair_blocks};
@@ -413,12 +413,16 @@ mod avx512 {
     }
 
     /// The vector form of the portable gather-and-keep step: for each entry `[o, j]` of `pairs`
-    /// the separation `pos[j] - pos[o]` and its square are kept, in order at the front of the
-    /// block's arrays, if the square is below `rc2`. Returns the number kept.
+    /// the separation `pos[j] - pos[o]`, its square and the entry are kept, in order at the
+    /// front of the block's arrays, if the square is below `rc2`. Returns the number kept.
     ///
     /// Indices are clamped to `pos` before the gathers (so no gather can read outside it), and a
     /// list with an index outside `pos` panics, as indexing does in the portable path.
+    ///
+    /// Not inlined: inlined into the block loop of [`pair_entries`], the pass ran at 0.74 to 1.0
+    /// of this speed (paper tissue, separate runs alternated).
     #[target_feature(enable = "avx512f,popcnt")]
+    #[inline(never)]
     fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
         assert!(
             pairs.len() <= PAIR_BLOCK,
@@ -512,13 +516,9 @@ mod avx512 {
                     block.r2.as_mut_ptr().add(m),
                     _mm512_maskz_compress_pd(keep, q),
                 );
-                _mm256_storeu_si256(
-                    block.owner.as_mut_ptr().add(m).cast(),
-                    _mm512_cvtepi64_epi32(_mm512_maskz_compress_epi64(keep, o)),
-                );
-                _mm256_storeu_si256(
-                    block.partner.as_mut_ptr().add(m).cast(),
-                    _mm512_cvtepi64_epi32(_mm512_maskz_compress_epi64(keep, j)),
+                _mm512_storeu_epi64(
+                    block.kept.as_mut_ptr().add(m).cast(),
+                    _mm512_maskz_compress_epi64(keep, v),
                 );
             }
             m += keep.count_ones() as usize;
