@@ -361,12 +361,18 @@ pub struct Workspace {
 pub const BEAD_CHUNK: usize = 512;
 
 /// Beads per cell group of the force pass ([`crate::kernels::cell_groups`]): about 1/8 of the
-/// tissue, between 1600 and 8192 beads. Depends only on the bead count.
+/// tissue, between 1600 and 8192 beads, but never more than a quarter of it unless that would
+/// be under 800 beads. Depends only on the bead count.
 ///
 /// Below the paper size (12,800 beads) that means fewer than eight groups: a tissue of 64 cells
 /// in 2 groups of 32 cells was 12% faster than in 8 groups of 8 on one thread and 10% on two (the
 /// two tissues alternated in one process), as small groups compute most pairs as one-sided
-/// entries. A tissue of fewer than 1600 beads is one group, computed by one worker.
+/// entries. But two groups leave two threads nothing to balance: each takes one, and the other
+/// waits for the slower (a core the host slows holds up the step), so a tissue of fewer than
+/// 6400 beads has at least four groups of at least 800: 64 cells in 4 groups of 16 ran at 1.12
+/// times the speed of 2 groups on two threads, 0.89 on one (five and two runs of `tissue-ecs
+/// bench --cells 64 --against 256`, alternated with the two rules). A tissue of fewer than 1600
+/// beads is one group, computed by one worker.
 ///
 /// Large groups hold most contacts inside one group, where the pair kernel computes each pair
 /// once ([`crate::kernels::GroupPairs`]: 78% of the list at the paper size; with the cells
@@ -379,5 +385,5 @@ pub const BEAD_CHUNK: usize = 512;
 /// (groups of 4096 beads cut from strips of rows held 0.8 and 2.5).
 #[must_use]
 pub fn force_group_beads(beads: usize) -> usize {
-    (beads / 8).clamp(1600, 8192)
+    (beads / 8).clamp(1600, 8192).min((beads / 4).max(800))
 }

@@ -404,3 +404,19 @@ fn fused_force_and_euler_pass_matches_the_separate_systems() {
     sim.add_systems(StepSet::Forces, || {});
     assert!(!sim.world.resource::<Workspace>().fused);
 }
+
+#[test]
+fn force_groups_leave_two_threads_something_to_balance() {
+    use tissue_ecs::tissue::force_group_beads;
+    for beads in (100..700_000).step_by(97) {
+        let size = force_group_beads(beads);
+        let groups = beads.div_ceil(size);
+        assert!((800..=8192).contains(&size), "{beads} beads: groups of {size}");
+        if beads >= 3200 {
+            assert!(groups >= 4, "{beads} beads in {groups} groups of {size}");
+        }
+        if (12_800..=8 * 8192).contains(&beads) {
+            assert!(groups >= 8, "{beads} beads in {groups} groups of {size}");
+        }
+    }
+}
