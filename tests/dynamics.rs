@@ -411,7 +411,10 @@ fn force_groups_leave_two_threads_something_to_balance() {
     for beads in (100..700_000).step_by(97) {
         let size = force_group_beads(beads);
         let groups = beads.div_ceil(size);
-        assert!((800..=8192).contains(&size), "{beads} beads: groups of {size}");
+        assert!(
+            (800..=8192).contains(&size),
+            "{beads} beads: groups of {size}"
+        );
         if beads >= 3200 {
             assert!(groups >= 4, "{beads} beads in {groups} groups of {size}");
         }
