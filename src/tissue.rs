@@ -368,11 +368,11 @@ pub const BEAD_CHUNK: usize = 512;
 /// in 2 groups of 32 cells was 12% faster than in 8 groups of 8 on one thread and 10% on two (the
 /// two tissues alternated in one process), as small groups compute most pairs as one-sided
 /// entries. But two groups leave two threads nothing to balance: each takes one, and the other
-/// waits for the slower (a core the host slows holds up the step), so a tissue of fewer than
-/// 6400 beads has at least four groups of at least 800: 64 cells in 4 groups of 16 ran at 1.12
-/// times the speed of 2 groups on two threads, 0.89 on one (five and two runs of `tissue-ecs
-/// bench --cells 64 --against 256`, alternated with the two rules). A tissue of fewer than 1600
-/// beads is one group, computed by one worker.
+/// waits for the slower (a core the host slows holds up the step), so below 6400 beads the
+/// groups are a quarter of the tissue, but at least 800 beads: 64 cells in 4 groups of 16 ran
+/// at 1.12 times the speed of 2 groups on two threads, 0.89 on one (five and two runs of
+/// `tissue-ecs bench --cells 64 --against 256`, alternated with the two rules). A tissue of
+/// fewer than 800 beads is one group, computed by one worker.
 ///
 /// Large groups hold most contacts inside one group, where the pair kernel computes each pair
 /// once ([`crate::kernels::GroupPairs`]: 78% of the list at the paper size; with the cells
