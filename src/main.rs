@@ -509,13 +509,12 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         a.cells >= 1 && a.beads >= 3,
         "--cells >= 1 and --beads >= 3"
     );
-    let text = bench_scene_text(a, a.cells);
-    let scene = LoadedScene::from_text(PathBuf::from("(bench)"), &text, &[])?;
-    if let Some(other) = a.against {
-        return bench_against(a, &scene, other);
-    }
+    let scene = bench_scene(a, a.cells)?;
     let (pool, threads) = worker_pool(a.threads)?;
     let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
+    if let Some(other) = a.against {
+        return bench_against(a, &scene, other, (&pool, threads), &dir);
+    }
     let segments = a.segments.clamp(1, a.steps.max(1));
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
         let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
@@ -636,26 +635,34 @@ fn relaxed_tissue(scene: &LoadedScene, dir: &Path, relax: u64) -> Result<Simulat
     Ok(sim)
 }
 
-/// The bench scene text for `cells` cells of the bench's arguments.
-fn bench_scene_text(a: &BenchArgs, cells: u32) -> String {
+/// The bench scene for `cells` cells of the bench's arguments.
+fn bench_scene(a: &BenchArgs, cells: u32) -> Result<LoadedScene> {
     let side = 46.0 * (f64::from(cells) / 256.0).sqrt();
-    format!(
+    let text = format!(
         "Scene(seed: 1, box: Periodic(side: {side}), cells: Random(count: {}, beads: {}),
            params: (k_adh: {}), neighbour: (skin: {}), stages: [Active(steps: {})],
            output: (frames: (trigger: Periodic(period: 5000)), observables: Periodic(period: 1000),
                     checkpoint: Never, flush: Periodic(period: 50000)))",
         cells, a.beads, a.k_adh, a.skin, a.steps
-    )
+    );
+    Ok(LoadedScene::from_text(
+        PathBuf::from("(bench)"),
+        &text,
+        &[],
+    )?)
 }
 
 /// `bench --against`: the `--cells` tissue and one of `other` cells, alternated in blocks of
-/// equal bead-steps in one process.
-fn bench_against(a: &BenchArgs, scene: &LoadedScene, other: u32) -> Result<ExitCode> {
+/// equal bead-steps in one process, on `pool` (of `threads` workers), writing under `dir`.
+fn bench_against(
+    a: &BenchArgs,
+    scene: &LoadedScene,
+    other: u32,
+    (pool, threads): (&rayon::ThreadPool, usize),
+    dir: &Path,
+) -> Result<ExitCode> {
     anyhow::ensure!(other >= 1, "--against needs at least one cell");
-    let reference =
-        LoadedScene::from_text(PathBuf::from("(bench)"), &bench_scene_text(a, other), &[])?;
-    let (pool, threads) = worker_pool(a.threads)?;
-    let dir = std::env::temp_dir().join(format!("tissue-ecs-bench-{}", std::process::id()));
+    let reference = bench_scene(a, other)?;
     let result = pool.install(|| -> Result<([f64; 2], [usize; 2], u64)> {
         let mut sims = [
             relaxed_tissue(scene, &dir.join("a"), a.relax)?,
@@ -682,7 +689,7 @@ fn bench_against(a: &BenchArgs, scene: &LoadedScene, other: u32) -> Result<ExitC
         let rates = [0, 1].map(|k| (blocks * steps[k]) as f64 * beads[k] as f64 / seconds[k]);
         Ok((rates, beads, blocks))
     });
-    let _ = std::fs::remove_dir_all(&dir);
+    let _ = std::fs::remove_dir_all(dir);
     let ([rate, reference_rate], [beads, reference_beads], blocks) = result?;
     println!(
         "{blocks} blocks alternated, threads {threads}: cells {} ({beads} beads) {rate:.3e}, cells {other} ({reference_beads} beads) {reference_rate:.3e} bead-steps/s, ratio {:.3}",
