@@ -251,7 +251,8 @@ const PAIR_SLACK: usize = 8;
 /// separate owner and partner arrays took two compressions and two narrowings; in one process,
 /// 200-step blocks alternated between the two, 1.02 to 1.08 faster, paper tissue, one and two
 /// threads). Computing the separations again in the scatter instead of keeping them, from the
-/// positions just gathered, was 18% slower: the scatter's additions then wait on those loads.
+/// positions just gathered, was 18 to 25% slower: the scatter's additions then wait on those
+/// loads.
 #[derive(Clone, Debug)]
 pub struct PairBlock {
     pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
