@@ -405,12 +405,18 @@ fn fused_force_and_euler_pass_matches_the_separate_systems() {
     assert!(!sim.world.resource::<Workspace>().fused);
 }
 
+/// The force pass's groups, as the simulation cuts them (`cell_groups` with
+/// `force_group_beads`) from tissues of 50-bead cells: at least four from 64 cells, at least
+/// eight from the paper size up to 8 x 8192 beads.
 #[test]
 fn force_groups_leave_two_threads_something_to_balance() {
+    use tissue_ecs::kernels::{RingLayout, cell_groups};
     use tissue_ecs::tissue::force_group_beads;
-    for beads in (100..700_000).step_by(97) {
+    for cells in 2..14_000u32 {
+        let starts: Vec<u32> = (0..=cells).map(|a| 50 * a).collect();
+        let beads = 50 * cells as usize;
         let size = force_group_beads(beads);
-        let groups = beads.div_ceil(size);
+        let groups = cell_groups(RingLayout { starts: &starts }, size).len();
         assert!(
             (800..=8192).contains(&size),
             "{beads} beads: groups of {size}"
