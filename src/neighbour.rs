@@ -171,10 +171,10 @@ impl CellList {
             self.build_stencils();
         }
         self.width = side / bins as f64;
-        let inv = 1.0 / self.width;
-        let bin_coord = |v: f64| -> usize {
-            let w = v - side * floor_integer(v / side);
-            ((w * inv) as usize).min(bins - 1)
+        let grid = BinGrid {
+            side,
+            inv_width: 1.0 / self.width,
+            bins,
         };
         // The per-bead parts in parallel chunks (plain maps: the result does not depend on the
         // split), the counting sort between them serial.
@@ -184,10 +184,8 @@ impl CellList {
             .par_chunks_mut(CHUNK)
             .enumerate()
             .for_each(|(c, bins_of)| {
-                for (k, b) in bins_of.iter_mut().enumerate() {
-                    let i = c * CHUNK + k;
-                    *b = (bin_coord(y[i]) * bins + bin_coord(x[i])) as u32;
-                }
+                let r = c * CHUNK..c * CHUNK + bins_of.len();
+                crate::simd::bin_indices(&x[r.clone()], &y[r], grid, bins_of);
             });
         counting_sort(&self.bin_of, bins * bins, &mut self.start, &mut self.order);
         let n = x.len();
@@ -200,10 +198,15 @@ impl CellList {
             .zip(self.sorted_y.par_chunks_mut(CHUNK))
             .zip(self.sorted_cell.par_chunks_mut(CHUNK))
             .for_each(|(((order, sx), sy), sc)| {
-                for (k, &i) in order.iter().enumerate() {
-                    let i = i as usize;
-                    (sx[k], sy[k], sc[k]) = (x[i], y[i], cell_of[i]);
-                }
+                crate::simd::gather_beads(
+                    order,
+                    Bead {
+                        x,
+                        y,
+                        cell: cell_of,
+                    },
+                    (sx, sy, sc),
+                );
             });
     }
 
@@ -247,6 +250,46 @@ impl CellList {
     /// The range of `order` holding the beads of the bins `first ..= last`.
     fn slots(&self, [first, last]: [u32; 2]) -> std::ops::Range<usize> {
         self.start[first as usize] as usize..self.start[last as usize + 1] as usize
+    }
+}
+
+/// The square grid of a [`CellList`]: `bins` bins of width `1 / inv_width` a side, over a
+/// periodic box of side `side`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct BinGrid {
+    pub(crate) side: f64,
+    pub(crate) inv_width: f64,
+    pub(crate) bins: usize,
+}
+
+impl BinGrid {
+    /// The bin column (or row) of coordinate `v`, wrapped into the box: `v - side floor(v /
+    /// side)` in bin widths, truncated, at most `bins - 1` (a `NaN` goes to bin 0).
+    #[inline(always)]
+    pub(crate) fn coordinate(self, v: f64) -> usize {
+        let w = v - self.side * floor_integer(v / self.side);
+        ((w * self.inv_width) as usize).min(self.bins - 1)
+    }
+}
+
+/// The bins (`row * bins + column`) of the beads at `x`, `y`: the portable code of
+/// [`crate::simd::bin_indices`].
+pub(crate) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
+    for ((b, &x), &y) in bins_of.iter_mut().zip(x).zip(y) {
+        *b = (grid.coordinate(y) * grid.bins + grid.coordinate(x)) as u32;
+    }
+}
+
+/// `sorted[k] = bead[order[k]]` for positions and cells: the portable code of
+/// [`crate::simd::gather_beads`]. Every index must be a bead's.
+pub(crate) fn gather_beads(
+    order: &[u32],
+    bead: Bead<'_>,
+    (sx, sy, sc): (&mut [f64], &mut [f64], &mut [u32]),
+) {
+    for (k, &i) in order.iter().enumerate() {
+        let i = i as usize;
+        (sx[k], sy[k], sc[k]) = (bead.x[i], bead.y[i], bead.cell[i]);
     }
 }
 
@@ -305,8 +348,6 @@ pub(crate) struct ChunkEntries {
     counts: Vec<u32>,
     partner: Vec<u32>,
     shift: Vec<[i32; 2]>,
-    row_j: Vec<u32>,
-    row_s: Vec<[i32; 2]>,
     /// The chunk's entries whose partner is a periodic image (indices into `partner`).
     ghost_entries: Vec<u32>,
 }
@@ -326,9 +367,9 @@ pub(crate) struct BoxGeometry {
 /// The beads' positions and cells, as a list build reads them.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Bead<'a> {
-    x: &'a [f64],
-    y: &'a [f64],
-    cell: &'a [u32],
+    pub(crate) x: &'a [f64],
+    pub(crate) y: &'a [f64],
+    pub(crate) cell: &'a [u32],
 }
 
 /// The candidates of one run of consecutive bins (bin-sorted positions, cells, bead indices).
@@ -345,6 +386,12 @@ pub(crate) struct Candidates<'a> {
 /// row_s, m)` is the candidate test for bead `(xi, yi)` of cell `ci`: it writes every candidate of
 /// `run` at `row[m]`, advancing `m` past those within the radius and of another cell, and returns
 /// the new `m`; the rows hold at least `m + run length + 8` entries.
+///
+/// The rows are the chunk's partner and shift arrays themselves, kept a whole vector longer than
+/// the entries written so far (and cut to them at the end): candidates are written once, where
+/// they stay if kept. (Writing them to a scratch row and copying each bead's kept ones out made
+/// the copy's loads wait on the row's overlapping vector stores: the build took 1.07 times as
+/// long, in one process on one thread.)
 #[inline(always)]
 pub(crate) fn build_chunk(
     cl: &CellList,
@@ -365,23 +412,22 @@ pub(crate) fn build_chunk(
         counts,
         partner,
         shift,
-        row_j,
-        row_s,
         ..
     } = chunk;
     counts.clear();
-    partner.clear();
-    shift.clear();
+    // `partner[..used]` and `shift[..used]` are the chunk's entries so far.
+    let mut used = 0usize;
     for i in beads {
         let bead = (bead_of.x[i], bead_of.y[i], bead_of.cell[i]);
         let stencil = cl.stencil(cl.bin_of[i] as usize);
         let candidates: usize = stencil.iter().map(|&run| cl.slots(run).len()).sum();
-        // Room for a whole vector of eight lanes past the last candidate.
-        if row_j.len() < candidates + 8 {
-            row_j.resize(candidates + 8, 0);
-            row_s.resize(candidates + 8, [0; 2]);
+        // Room for every candidate and a whole vector of eight lanes past the last one.
+        if partner.len() < used + candidates + 8 {
+            let len = (used + candidates + 8).max(2 * partner.len());
+            partner.resize(len, 0);
+            shift.resize(len, [0; 2]);
         }
-        let mut m = 0usize;
+        let mut m = used;
         for &run in stencil {
             let slots = cl.slots(run);
             let run = Candidates {
@@ -390,12 +436,13 @@ pub(crate) fn build_chunk(
                 cell: &cl.sorted_cell[slots.clone()],
                 bead: &cl.order[slots],
             };
-            m = keep(run, bead, box_, row_j, row_s, m);
+            m = keep(run, bead, box_, partner, shift, m);
         }
-        partner.extend_from_slice(&row_j[..m]);
-        shift.extend_from_slice(&row_s[..m]);
-        counts.push(m as u32);
+        counts.push((m - used) as u32);
+        used = m;
     }
+    partner.truncate(used);
+    shift.truncate(used);
 }
 
 /// The portable candidate test of [`build_chunk`], without a branch (half the candidates are of the same cell

@@ -30,7 +30,7 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use crate::kernels::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
-use crate::neighbour::{Bead, BoxGeometry, CellList, ChunkEntries};
+use crate::neighbour::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
 
 static ENABLED: AtomicBool = AtomicBool::new(true);
 
@@ -168,16 +168,147 @@ pub(crate) fn build_chunk(
     crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, keep);
 }
 
+/// The bins of the beads at `x`, `y` (a cell-list build's first step), eight beads at a time if
+/// [`active`], else by the portable `neighbour::bin_indices`; the same bins either way.
+#[allow(unsafe_code)]
+pub(crate) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
+    assert!(
+        x.len() == bins_of.len() && y.len() == bins_of.len(),
+        "bin indices of slices of different lengths"
+    );
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        // SAFETY: `active` has checked that the processor supports the function's features.
+        unsafe { avx512::bin_indices(x, y, grid, bins_of) };
+        return;
+    }
+    crate::neighbour::bin_indices(x, y, grid, bins_of);
+}
+
+/// `sorted[k] = bead[order[k]]` for positions and cells (a cell-list build's copies in bin
+/// order), eight gathers at a time if [`active`], else by the portable
+/// `neighbour::gather_beads`.
+///
+/// # Panics
+/// If an index of `order` is not a bead's, or the slices differ in length.
+#[allow(unsafe_code)]
+pub(crate) fn gather_beads(
+    order: &[u32],
+    bead: Bead<'_>,
+    sorted: (&mut [f64], &mut [f64], &mut [u32]),
+) {
+    let n = order.len();
+    assert!(
+        sorted.0.len() == n && sorted.1.len() == n && sorted.2.len() == n,
+        "sorted copies of another length than the order"
+    );
+    assert!(bead.y.len() == bead.x.len() && bead.cell.len() == bead.x.len());
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        // The gathers read bead.x[i] for every i of `order` unchecked, as a signed 32-bit offset.
+        assert!(
+            bead.x.len() <= i32::MAX as usize && order.iter().all(|&i| (i as usize) < bead.x.len()),
+            "an index of the order past the beads"
+        );
+        // SAFETY: `active` has checked that the processor supports the function's features;
+        // every index is in bounds (checked above).
+        unsafe { avx512::gather_beads(order, bead, sorted) };
+        return;
+    }
+    crate::neighbour::gather_beads(order, bead, sorted);
+}
+
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx512 {
     use crate::kernels::{BondTerms, RingConstants, RingLayout};
-    use crate::neighbour::{Bead, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC};
+    use crate::neighbour::{
+        Bead, BinGrid, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC,
+    };
 
     /// The lanes of a vector of eight that hold one of the `rest` items still to do.
     #[inline(always)]
     fn tail_mask(rest: usize) -> std::arch::x86_64::__mmask8 {
         if rest >= 8 { 0xff } else { (1u8 << rest) - 1 }
+    }
+
+    /// The vector form of `neighbour::bin_indices`: the same division, floor, multiply and
+    /// subtract as `BinGrid::coordinate`, the truncation clamped to `0 ..= bins - 1` before it
+    /// instead of after (the same bin: `max(t, 0)` also sends a `NaN` to 0, as `as usize` does),
+    /// the tail by the portable code.
+    #[target_feature(enable = "avx512f,popcnt")]
+    pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
+        use std::arch::x86_64::{
+            __m512d, _MM_FROUND_NO_EXC, _MM_FROUND_TO_NEG_INF, _mm256_add_epi32,
+            _mm256_mullo_epi32, _mm256_set1_epi32, _mm256_storeu_si256, _mm512_cvttpd_epi32,
+            _mm512_div_pd, _mm512_loadu_pd, _mm512_max_pd, _mm512_min_pd, _mm512_mul_pd,
+            _mm512_roundscale_pd, _mm512_set1_pd, _mm512_setzero_pd, _mm512_sub_pd,
+        };
+        let n = bins_of.len();
+        assert!(x.len() == n && y.len() == n);
+        let side = _mm512_set1_pd(grid.side);
+        let inv = _mm512_set1_pd(grid.inv_width);
+        let last = _mm512_set1_pd((grid.bins - 1) as f64);
+        let zero = _mm512_setzero_pd();
+        // floor(v / side) by rounding towards minus infinity: the same value as the portable
+        // `floor_integer` wherever that is exact (|v / side| < 2^51).
+        let coordinate = |v: __m512d| {
+            let k = _mm512_roundscale_pd::<{ _MM_FROUND_TO_NEG_INF | _MM_FROUND_NO_EXC }>(
+                _mm512_div_pd(v, side),
+            );
+            let w = _mm512_sub_pd(v, _mm512_mul_pd(side, k));
+            _mm512_cvttpd_epi32(_mm512_min_pd(
+                _mm512_max_pd(_mm512_mul_pd(w, inv), zero),
+                last,
+            ))
+        };
+        let bins = _mm256_set1_epi32(grid.bins as i32);
+        let whole = n - n % 8;
+        for i in (0..whole).step_by(8) {
+            // SAFETY: i + 8 <= whole <= n, the length of all three slices.
+            unsafe {
+                let bx = coordinate(_mm512_loadu_pd(x.as_ptr().add(i)));
+                let by = coordinate(_mm512_loadu_pd(y.as_ptr().add(i)));
+                let b = _mm256_add_epi32(_mm256_mullo_epi32(by, bins), bx);
+                _mm256_storeu_si256(bins_of.as_mut_ptr().add(i).cast(), b);
+            }
+        }
+        crate::neighbour::bin_indices(&x[whole..], &y[whole..], grid, &mut bins_of[whole..]);
+    }
+
+    /// The vector form of `neighbour::gather_beads`. Safety: every index of `order` is below
+    /// `bead.x.len()` (all three bead slices have that length), and the sorted slices have
+    /// `order`'s.
+    #[target_feature(enable = "avx512f,popcnt")]
+    pub(super) unsafe fn gather_beads(
+        order: &[u32],
+        bead: Bead<'_>,
+        (sx, sy, sc): (&mut [f64], &mut [f64], &mut [u32]),
+    ) {
+        use std::arch::x86_64::{
+            _mm256_i32gather_epi32, _mm256_loadu_si256, _mm256_storeu_si256, _mm512_i32gather_pd,
+            _mm512_storeu_pd,
+        };
+        let n = order.len();
+        let whole = n - n % 8;
+        for k in (0..whole).step_by(8) {
+            // SAFETY: k + 8 <= n, the length of `order` and of the sorted slices; the gathered
+            // indices are in bounds by the function's contract.
+            unsafe {
+                let i = _mm256_loadu_si256(order.as_ptr().add(k).cast());
+                let x = _mm512_i32gather_pd::<8>(i, bead.x.as_ptr());
+                let y = _mm512_i32gather_pd::<8>(i, bead.y.as_ptr());
+                let c = _mm256_i32gather_epi32::<4>(bead.cell.as_ptr().cast(), i);
+                _mm512_storeu_pd(sx.as_mut_ptr().add(k), x);
+                _mm512_storeu_pd(sy.as_mut_ptr().add(k), y);
+                _mm256_storeu_si256(sc.as_mut_ptr().add(k).cast(), c);
+            }
+        }
+        crate::neighbour::gather_beads(
+            &order[whole..],
+            bead,
+            (&mut sx[whole..], &mut sy[whole..], &mut sc[whole..]),
+        );
     }
 
     #[target_feature(enable = "avx512f,popcnt")]

@@ -51,3 +51,56 @@ fn vector_list_build_gives_the_portable_list() {
     }
     assert!(entries > 50_000, "only {entries} entries compared");
 }
+
+/// The vector binning of a cell-list build puts every bead in the portable code's bin: beads
+/// scattered over several box images, beads exactly on bin edges and box edges (and just below
+/// them), far images (up to 2^40 box sides away), and non-finite coordinates, which both send to
+/// bin 0 of their axis. Counts of 1 to 40 beads cover the vector loop's tail.
+#[test]
+fn vector_binning_gives_the_portable_bins() {
+    let side = 7.3f64;
+    let radius = 0.48f64;
+    let bins = (side / radius).floor();
+    let width = side / bins;
+    let mut special = vec![
+        0.0,
+        -0.0,
+        side,
+        -side,
+        width,
+        3.0 * width,
+        side - width,
+        f64::from_bits(side.to_bits() - 1),
+        f64::from_bits(width.to_bits() - 1),
+        -f64::MIN_POSITIVE,
+        1e-300,
+        side * 2f64.powi(40) + 0.1,
+        -side * 2f64.powi(40) - 0.1,
+        f64::NAN,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    special.extend((-30..30).map(|k| f64::from(k) * width));
+    let sort = |vector: bool, x: &[f64], y: &[f64]| {
+        tissue_ecs::simd::set_enabled(vector);
+        let mut bins = CellList::default();
+        bins.build(x, y, &vec![0; x.len()], side, radius);
+        tissue_ecs::simd::set_enabled(true);
+        (bins.start, bins.order)
+    };
+    let mut compared = 0;
+    for seed in 0..4 {
+        let (mut x, mut y, _) = common::scattered_beads(seed, 2000, 1, side);
+        for (k, &v) in special.iter().enumerate() {
+            x[7 * k] = v;
+            y[7 * k + 3] = v;
+            (x[5 * k + 1000], y[5 * k + 1000]) = (v, special[(k + seed as usize) % special.len()]);
+        }
+        for n in (1..=40).chain([x.len()]) {
+            let (v, s) = (sort(true, &x[..n], &y[..n]), sort(false, &x[..n], &y[..n]));
+            assert_eq!(v, s, "seed {seed}, {n} beads");
+            compared += n;
+        }
+    }
+    assert!(compared > 8000);
+}
