@@ -221,12 +221,15 @@ pub fn gather_cells(
     cells: Query<(&CellId, &Mechanics, &Motility, &Polarity)>,
     mut ws: ResMut<Workspace>,
 ) {
+    // One change-detection deref for the loop, not one per cell.
+    let constants = &mut ws.constants;
+    let active = clock.active;
     for (id, m, mot, pol) in &cells {
-        ws.constants[id.0 as usize] = RingConstants {
+        constants[id.0 as usize] = RingConstants {
             k_s: m.k_s,
             l0: m.l0,
             pressure: m.pressure,
-            motility: if clock.active { mot.f_mot } else { 0.0 },
+            motility: if active { mot.f_mot } else { 0.0 },
             polarity: pol.theta,
         };
     }
@@ -399,11 +402,13 @@ pub fn rotate_polarity(
         return;
     }
     let rng = &mut rng.0;
-    for xi in &mut ws.noise {
+    let noise = &mut ws.noise;
+    for xi in noise.iter_mut() {
         *xi = StandardNormal.sample(rng);
     }
+    let dt = clock.dt;
     for (id, mot, mut pol) in &mut cells {
-        pol.theta += (2.0 * mot.d_r * clock.dt).sqrt() * ws.noise[id.0 as usize];
+        pol.theta += (2.0 * mot.d_r * dt).sqrt() * noise[id.0 as usize];
     }
 }
 
