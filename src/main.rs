@@ -501,6 +501,38 @@ fn peak_memory() -> Option<u64> {
     Some(kib * 1024)
 }
 
+/// The machine's CPU time so far, from the first line of Linux's `/proc/stat`: time stolen by
+/// the hypervisor (a virtual machine's vCPUs waiting for a host core) and the total, in clock
+/// ticks over all CPUs. `None` where there is no such file.
+fn host_cpu_ticks() -> Option<[u64; 2]> {
+    let stat = std::fs::read_to_string("/proc/stat").ok()?;
+    let ticks: Vec<u64> = stat
+        .lines()
+        .next()?
+        .strip_prefix("cpu ")?
+        .split_whitespace()
+        .map(|v| v.parse().ok())
+        .collect::<Option<_>>()?;
+    // user nice system idle iowait irq softirq steal (guest time is counted in user already).
+    let counted = ticks.get(..8)?;
+    Some([counted[7], counted.iter().sum()])
+}
+
+/// The share of the machine's CPU time the hypervisor stole between two [`host_cpu_ticks`]
+/// readings, as the text the bench lines end with: on a shared virtual machine it says how much
+/// of a slow figure is the host's doing.
+fn host_steal(before: Option<[u64; 2]>, after: Option<[u64; 2]>) -> String {
+    match (before, after) {
+        (Some([s0, t0]), Some([s1, t1])) if t1 > t0 => {
+            format!(
+                "host steal {:.1}% of CPU time",
+                100.0 * (s1 - s0) as f64 / (t1 - t0) as f64
+            )
+        }
+        _ => "host steal unknown".into(),
+    }
+}
+
 /// The published FORTRAN code on the paper system, one core of the development machine.
 const FORTRAN_BEAD_STEPS_PER_SECOND: f64 = 2.1e6;
 
@@ -516,6 +548,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         return bench_against(a, &scene, other, (&pool, threads), &dir);
     }
     let segments = a.segments.clamp(1, a.steps.max(1));
+    let mut ticks = [None; 2];
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
         let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
         if a.compare_unfused {
@@ -545,6 +578,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
             phases.reset();
             phases.enable(true);
         }
+        ticks[0] = host_cpu_ticks();
         let t0 = Instant::now();
         let mut rates = Vec::new();
         for k in 0..segments {
@@ -557,6 +591,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
             rates.push(steps as f64 / t.elapsed().as_secs_f64());
         }
         let wall = t0.elapsed().as_secs_f64();
+        ticks[1] = host_cpu_ticks();
         if a.phases {
             phases.enable(false);
             print_phases(&sim, a.steps, rayon::current_num_threads());
@@ -580,7 +615,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let bead_rate = rate * beads as f64;
     let peak = peak_memory();
     println!(
-        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}; segments of {} steps: median {:.3e}, best {:.3e} bead-steps/s; {builds} list builds ({} pair kernel)",
+        "cells {} beads {beads} threads {threads}: {:.0} steps/s, {:.3e} bead-steps/s ({:.1}x the published code's {:.1e}), peak memory {}; segments of {} steps: median {:.3e}, best {:.3e} bead-steps/s; {builds} list builds ({} pair kernel); {}",
         a.cells,
         rate,
         bead_rate,
@@ -595,6 +630,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         median * beads as f64,
         best * beads as f64,
         tissue_ecs::simd::pair_kernel_name(),
+        host_steal(ticks[0], ticks[1]),
     );
     Ok(ExitCode::SUCCESS)
 }
@@ -663,6 +699,7 @@ fn bench_against(
 ) -> Result<ExitCode> {
     anyhow::ensure!(other >= 1, "--against needs at least one cell");
     let reference = bench_scene(a, other)?;
+    let mut ticks = [None; 2];
     let result = pool.install(|| -> Result<([f64; 2], [usize; 2], u64)> {
         let mut sims = [
             relaxed_tissue(scene, &dir.join("a"), a.relax)?,
@@ -677,6 +714,7 @@ fn bench_against(
         let steps = beads.map(|b| per_block.div_ceil(b.max(1) as u64));
         let blocks = (a.steps / BLOCK).max(2);
         let mut seconds = [0.0f64; 2];
+        ticks[0] = host_cpu_ticks();
         for _ in 0..blocks {
             for (k, sim) in sims.iter_mut().enumerate() {
                 let t = Instant::now();
@@ -686,15 +724,17 @@ fn bench_against(
                 seconds[k] += t.elapsed().as_secs_f64();
             }
         }
+        ticks[1] = host_cpu_ticks();
         let rates = [0, 1].map(|k| (blocks * steps[k]) as f64 * beads[k] as f64 / seconds[k]);
         Ok((rates, beads, blocks))
     });
     let _ = std::fs::remove_dir_all(dir);
     let ([rate, reference_rate], [beads, reference_beads], blocks) = result?;
     println!(
-        "{blocks} blocks alternated, threads {threads}: cells {} ({beads} beads) {rate:.3e}, cells {other} ({reference_beads} beads) {reference_rate:.3e} bead-steps/s, ratio {:.3}",
+        "{blocks} blocks alternated, threads {threads}: cells {} ({beads} beads) {rate:.3e}, cells {other} ({reference_beads} beads) {reference_rate:.3e} bead-steps/s, ratio {:.3}; {}",
         a.cells,
-        rate / reference_rate
+        rate / reference_rate,
+        host_steal(ticks[0], ticks[1]),
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -303,13 +303,14 @@ fn a_blow_up_stops_the_run_with_step_cell_and_bead_and_keeps_the_output() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("c/K_s over dt"));
 }
 
-/// The number that follows `after` in `out` (up to a space or a comma).
+/// The number that follows `after` in `out` (up to a space, a comma, a semicolon or a percent
+/// sign).
 fn number_after(out: &str, after: &str) -> f64 {
     let at = out
         .find(after)
         .unwrap_or_else(|| panic!("{after} in {out}"));
     out[at + after.len()..]
-        .split(|c: char| c.is_whitespace() || c == ',')
+        .split(|c: char| c.is_whitespace() || [',', ';', '%'].contains(&c))
         .next()
         .unwrap()
         .parse()
@@ -348,6 +349,14 @@ fn bench_prints_a_consistent_throughput_line() {
     let builds = number_after(&out, "bead-steps/s; ");
     assert!((1.0..=600.0).contains(&builds), "{out}");
     assert!(out.contains(" list builds ("), "{out}");
+    // The hypervisor's share of the CPU time during the timed steps, where Linux tells it.
+    if std::path::Path::new("/proc/stat").exists() {
+        let steal = number("host steal ");
+        assert!((0.0..=100.0).contains(&steal), "{out}");
+        assert!(out.trim_end().ends_with("% of CPU time"), "{out}");
+    } else {
+        assert!(out.trim_end().ends_with("host steal unknown"), "{out}");
+    }
 }
 
 /// `bench --phases`: every step section, and for each worker the phases of the fused pass, one
@@ -430,6 +439,7 @@ fn bench_compares_two_tissue_sizes() {
         (ratio - large / small).abs() < 0.002 * ratio + 0.001,
         "{out}"
     );
+    assert!(out.contains("; host steal "), "{out}");
     let o = Command::new(BIN)
         .args(["bench", "--cells", "16", "--against", "0", "--steps", "10"])
         .output()

@@ -7,7 +7,8 @@
 #   tools/bench_table.sh [ROUNDS] [CELLS...]      e.g. tools/bench_table.sh 3 64 256 1024 4096 16384
 #
 # Uses target/release/tissue-ecs (run `cargo build --release` first). Sizes of 4096 cells and more
-# time 2000 steps after 3000 passive steps, smaller ones 6000.
+# time 2000 steps after 3000 passive steps, smaller ones 6000. The last column is the share of the
+# machine's CPU time the hypervisor stole during the kept run's timed steps (Linux /proc/stat).
 set -euo pipefail
 bin="$(dirname "$0")/../target/release/tissue-ecs"
 rounds="${1:-3}"
@@ -15,8 +16,8 @@ shift || true
 sizes=("${@:-64 256 1024 4096 16384}")
 # shellcheck disable=SC2206
 sizes=(${sizes[@]})
-echo "| cells | beads | threads | steps/s | bead-steps/s (median segment) | vs 2.1e6 | peak memory (B/bead) |"
-echo "|---|---|---|---|---|---|---|"
+echo "| cells | beads | threads | steps/s | bead-steps/s (median segment) | vs 2.1e6 | peak memory (B/bead) | host steal |"
+echo "|---|---|---|---|---|---|---|---|"
 for cells in "${sizes[@]}"; do
     steps=6000
     if [ "$cells" -ge 4096 ]; then steps=2000; fi
@@ -37,7 +38,8 @@ for cells in "${sizes[@]}"; do
         sps="$(awk -v r="${best[$threads]}" -v b="$beads" 'BEGIN{printf "%.0f", r / b}')"
         ratio="$(awk -v r="${best[$threads]}" 'BEGIN{printf "%.1f", r / 2.1e6}')"
         mem="$(sed -E 's/.*peak memory ([0-9.]+ MiB) \(([0-9]+) B per bead\).*/\1 (\2)/' <<<"$o")"
-        echo "| $cells | $beads | $threads | $sps | ${best[$threads]} | ${ratio}x | $mem |"
+        steal="$(sed -E 's/.*host steal ([0-9.]+%|unknown).*/\1/' <<<"$o")"
+        echo "| $cells | $beads | $threads | $sps | ${best[$threads]} | ${ratio}x | $mem | $steal |"
     done
     unset best line
 done
