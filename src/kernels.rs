@@ -589,6 +589,9 @@ pub fn forces_and_euler(
                 let next_group = groups.get(g + 1).map_or(0..0, |h| {
                     layout.starts[h.start] as usize..layout.starts[h.end] as usize
                 });
+                // The group's ghost images, written after its move (the group's next positions
+                // are claimed batch by batch in the ring kernel).
+                crate::simd::prefetch_for_write(p.ghosts.0);
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                     ring_forces_prefetching(
                         (p.x, p.y),
@@ -598,6 +601,7 @@ pub fn forces_and_euler(
                         bonds,
                         (p.fx, p.fy),
                         (pos, next_group),
+                        p.next,
                     );
                     pair_forces_group(pos, pairs, g, law, base, block, p.fx, p.fy);
                 });
@@ -696,6 +700,16 @@ pub fn forces_and_euler(
 /// In one process, 200-step blocks alternated with and without the prefetches: 1.075 on one
 /// thread and 1.032 on two at 16,384 cells, 1.019 on one at 256, for those of the next batch;
 /// with those of the next group as well, 1.018, 1.052 and 1.024 more.
+///
+/// Each batch also claims for writing the lines of `next` (the group's packed positions of the
+/// next pass, which its move writes) with [`crate::simd::prefetch_for_write`]: the last pass's
+/// pair kernels read those lines, on both cores, so without the claim every line the move writes
+/// waits for the other core to give up its copy. With two threads, alternated in one process:
+/// the move of a 64-cell tissue from 10.0 and 6.6 us per pass (the two workers) to 3.3 and 3.4,
+/// the whole step 1.16 to 1.23 times as fast (three runs); the paper tissue 1.04, 16,384 cells
+/// 1.05 (single runs); one thread within noise (1.01 at 64 cells, 0.97 at 256). Claiming a whole group's lines at once, before
+/// its forces, did as well for 64 cells but slowed groups of 6400 beads (1,024 cells) by up to 8%.
+#[allow(clippy::too_many_arguments)]
 fn ring_forces_prefetching(
     (x, y): (&[f64], &[f64]),
     layout: RingLayout<'_>,
@@ -704,6 +718,7 @@ fn ring_forces_prefetching(
     bonds: &mut BondTerms,
     (fx, fy): (&mut [f64], &mut [f64]),
     (pos, ahead): (&[[f64; 2]], std::ops::Range<usize>),
+    next: &[[f64; 2]],
 ) {
     let bead = |a: usize| layout.starts[a.min(cells.end)] as usize;
     let base = bead(cells.start);
@@ -716,6 +731,7 @@ fn ring_forces_prefetching(
         let lo = (ahead.start + k * share).min(ahead.end);
         crate::simd::prefetch(&pos[lo..(lo + share).min(ahead.end)]);
         let r = bead(a) - base..bead(b) - base;
+        crate::simd::prefetch_for_write(&next[r.clone()]);
         crate::simd::ring_forces_local(
             &x[r.clone()],
             &y[r.clone()],

@@ -108,6 +108,35 @@ pub(crate) fn prefetch(points: &[[f64; 2]]) {
     let _ = points;
 }
 
+/// Asks the processor to bring the cache lines of `points` into its caches ready to be written
+/// (`prefetchw`: the line is taken in exclusive state, so another core's copy is invalidated
+/// now rather than when the write comes), if [`active`]; a hint, results are unaffected.
+/// Every processor with AVX-512 has the instruction (Intel's since Broadwell, every x86-64 AMD
+/// one); elsewhere nothing is done.
+#[allow(unsafe_code)]
+#[inline(always)]
+pub(crate) fn prefetch_for_write(points: &[[f64; 2]]) {
+    #[cfg(target_arch = "x86_64")]
+    if active() {
+        let start = points.as_ptr().cast::<u8>();
+        for offset in (0..std::mem::size_of_val(points)).step_by(64) {
+            // SAFETY: a prefetch reads and writes nothing and never faults, whatever the address
+            // (the address is inside `points` anyway); `active` has checked for AVX-512, whose
+            // processors all have PREFETCHW. (Rust's `prfchw` target feature is not stable, so
+            // the instruction is written out.)
+            unsafe {
+                std::arch::asm!(
+                    "prefetchw byte ptr [{line}]",
+                    line = in(reg) start.wrapping_add(offset),
+                    options(nostack, preserves_flags, readonly)
+                );
+            }
+        }
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = points;
+}
+
 /// [`crate::kernels::ring_forces_local`], compiled for AVX-512 if [`active`].
 #[allow(unsafe_code, clippy::too_many_arguments)]
 pub(crate) fn ring_forces_local(
