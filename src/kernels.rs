@@ -589,9 +589,14 @@ pub fn forces_and_euler(
                 let next_group = groups.get(g + 1).map_or(0..0, |h| {
                     layout.starts[h.start] as usize..layout.starts[h.end] as usize
                 });
-                // The group's ghost images, written after its move (the group's next positions
-                // are claimed batch by batch in the ring kernel).
-                crate::simd::prefetch_for_write(p.ghosts.0);
+                // With other workers, the group's ghost images, written after its move, are
+                // claimed now, and its next positions batch by batch in the ring kernel. (One
+                // worker shares the lines with nobody, and moves a group only after every other
+                // group's forces, by when a large tissue has evicted the claimed lines.)
+                let claim: &[[f64; 2]] = if workers > 1 { p.next } else { &[] };
+                if workers > 1 {
+                    crate::simd::prefetch_for_write(p.ghosts.0);
+                }
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                     ring_forces_prefetching(
                         (p.x, p.y),
@@ -601,7 +606,7 @@ pub fn forces_and_euler(
                         bonds,
                         (p.fx, p.fy),
                         (pos, next_group),
-                        p.next,
+                        claim,
                     );
                     pair_forces_group(pos, pairs, g, law, base, block, p.fx, p.fy);
                 });
@@ -701,8 +706,9 @@ pub fn forces_and_euler(
 /// thread and 1.032 on two at 16,384 cells, 1.019 on one at 256, for those of the next batch;
 /// with those of the next group as well, 1.018, 1.052 and 1.024 more.
 ///
-/// Each batch also claims for writing the lines of `next` (the group's packed positions of the
-/// next pass, which its move writes) with [`crate::simd::prefetch_for_write`]: the last pass's
+/// Each batch also claims for writing the lines of `claim` (the group's packed positions of the
+/// next pass, which its move writes; empty with one worker) with
+/// [`crate::simd::prefetch_for_write`]: the last pass's
 /// pair kernels read those lines, on both cores, so without the claim every line the move writes
 /// waits for the other core to give up its copy. With two threads, alternated in one process:
 /// the move of a 64-cell tissue from 10.0 and 6.6 us per pass (the two workers) to 3.3 and 3.4,
@@ -718,7 +724,7 @@ fn ring_forces_prefetching(
     bonds: &mut BondTerms,
     (fx, fy): (&mut [f64], &mut [f64]),
     (pos, ahead): (&[[f64; 2]], std::ops::Range<usize>),
-    next: &[[f64; 2]],
+    claim: &[[f64; 2]],
 ) {
     let bead = |a: usize| layout.starts[a.min(cells.end)] as usize;
     let base = bead(cells.start);
@@ -731,7 +737,9 @@ fn ring_forces_prefetching(
         let lo = (ahead.start + k * share).min(ahead.end);
         crate::simd::prefetch(&pos[lo..(lo + share).min(ahead.end)]);
         let r = bead(a) - base..bead(b) - base;
-        crate::simd::prefetch_for_write(&next[r.clone()]);
+        if !claim.is_empty() {
+            crate::simd::prefetch_for_write(&claim[r.clone()]);
+        }
         crate::simd::ring_forces_local(
             &x[r.clone()],
             &y[r.clone()],
