@@ -520,7 +520,8 @@ fn host_cpu_ticks() -> Option<[u64; 2]> {
 
 /// The share of the machine's CPU time the hypervisor stole between two [`host_cpu_ticks`]
 /// readings, as the text the bench lines end with: on a shared virtual machine it says how much
-/// of a slow figure is the host's doing.
+/// of a slow figure is the host's doing. Timed steps shorter than a clock tick (10 ms) may see
+/// no tick at all: then the share is not measured.
 fn host_steal(before: Option<[u64; 2]>, after: Option<[u64; 2]>) -> String {
     match (before, after) {
         (Some([s0, t0]), Some([s1, t1])) if t1 > t0 => {
@@ -529,6 +530,7 @@ fn host_steal(before: Option<[u64; 2]>, after: Option<[u64; 2]>) -> String {
                 100.0 * (s1 - s0) as f64 / (t1 - t0) as f64
             )
         }
+        (Some(_), Some(_)) => "host steal unmeasured (no clock tick)".into(),
         _ => "host steal unknown".into(),
     }
 }

@@ -349,8 +349,14 @@ fn bench_prints_a_consistent_throughput_line() {
     let builds = number_after(&out, "bead-steps/s; ");
     assert!((1.0..=600.0).contains(&builds), "{out}");
     assert!(out.contains(" list builds ("), "{out}");
-    // The hypervisor's share of the CPU time during the timed steps, where Linux tells it.
-    if std::path::Path::new("/proc/stat").exists() {
+    // The hypervisor's share of the CPU time during the timed steps, where Linux tells it (and
+    // the timed steps spanned a clock tick: these take a few milliseconds).
+    if out
+        .trim_end()
+        .ends_with("host steal unmeasured (no clock tick)")
+    {
+        assert!(std::path::Path::new("/proc/stat").exists(), "{out}");
+    } else if std::path::Path::new("/proc/stat").exists() {
         let steal = number("host steal ");
         assert!((0.0..=100.0).contains(&steal), "{out}");
         assert!(out.trim_end().ends_with("% of CPU time"), "{out}");
