@@ -15,8 +15,9 @@
 //! forces are bit-identical with and without this module: runs agree across machines and across
 //! [`set_enabled`]. `tests/forces.rs` checks that on random configurations.
 //!
-//! The Euler step of the fused pass (`euler_chunk_packed`) and the list build's candidate test
-//! (`build_chunk`) are written with the same intrinsics, by the same rule (`tests/dynamics.rs`
+//! The Euler step of the fused pass (`euler_chunk_packed`), the list build's candidate test
+//! (`build_chunk`) and the cell list's binning and bin-order copies (`bin_indices`,
+//! `gather_beads`) are written with the same intrinsics, by the same rule (`tests/dynamics.rs`
 //! and `tests/simd.rs` compare them with the portable code). The ring kernel is compiled a second
 //! time for AVX-512 (`ring_forces_local`): the same Rust, which the compiler then vectorises eight
 //! lanes wide instead of two (the default x86-64 target has only SSE2); the compiler never fuses a
@@ -24,8 +25,12 @@
 //!
 //! Each entry point here runs the vector code if [`active`], else the portable code it mirrors.
 //!
+//! The prefetches (`prefetch`, and `prefetch_for_write`, which claims lines for writing) are
+//! hints: they change no result.
+//!
 //! The module is the crate's only `unsafe` code: the intrinsics (available on stable Rust since
-//! 1.89) and the runtime check that makes calling them sound.
+//! 1.89), one inline `prefetchw` instruction, and the runtime check that makes calling them
+//! sound.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
@@ -198,7 +203,9 @@ pub(crate) fn build_chunk(
 }
 
 /// The bins of the beads at `x`, `y` (a cell-list build's first step), eight beads at a time if
-/// [`active`], else by the portable `neighbour::bin_indices`; the same bins either way.
+/// [`active`], else by the portable `neighbour::bin_indices`; the same bins either way (for
+/// coordinates within 2^51 box sides, where the portable floor is exact; the run stops long
+/// before a bead gets that far).
 #[allow(unsafe_code)]
 pub(crate) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
     assert!(
