@@ -593,10 +593,12 @@ pub fn forces_and_euler(
                 // claimed now, and its next positions batch by batch in the ring kernel. (One
                 // worker shares the lines with nobody, and moves a group only after every other
                 // group's forces, by when a large tissue has evicted the claimed lines.)
-                let claim: &[[f64; 2]] = if workers > 1 { p.next } else { &[] };
-                if workers > 1 {
-                    crate::simd::prefetch_for_write(p.ghosts.0);
-                }
+                let (claim, ghosts): (&[[f64; 2]], &[[f64; 2]]) = if workers > 1 {
+                    (p.next, p.ghosts.0)
+                } else {
+                    (&[], &[])
+                };
+                crate::simd::prefetch_for_write(ghosts);
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                     ring_forces_prefetching(
                         (p.x, p.y),
@@ -708,13 +710,13 @@ pub fn forces_and_euler(
 ///
 /// Each batch also claims for writing the lines of `claim` (the group's packed positions of the
 /// next pass, which its move writes; empty with one worker) with
-/// [`crate::simd::prefetch_for_write`]: the last pass's
-/// pair kernels read those lines, on both cores, so without the claim every line the move writes
-/// waits for the other core to give up its copy. With two threads, alternated in one process:
-/// the move of a 64-cell tissue from 10.0 and 6.6 us per pass (the two workers) to 3.3 and 3.4,
-/// the whole step 1.16 to 1.23 times as fast (three runs); the paper tissue 1.04, 16,384 cells
-/// 1.05 (single runs); one thread within noise (1.01 at 64 cells, 0.97 at 256). Claiming a whole group's lines at once, before
-/// its forces, did as well for 64 cells but slowed groups of 6400 beads (1,024 cells) by up to 8%.
+/// [`crate::simd::prefetch_for_write`]: the last pass's pair kernels read those lines, on both
+/// cores, so without the claim every line the move writes waits for the other core to give up
+/// its copy. With two threads, alternated in one process: the move of a 64-cell tissue from 10.0
+/// and 6.6 us per pass (the two workers) to 3.3 and 3.4, the whole step 1.16 to 1.23 times as
+/// fast (three runs); the paper tissue 1.04, 16,384 cells 1.05 (single runs); one thread within
+/// noise (1.01 at 64 cells, 0.97 at 256). Claiming a whole group's lines at once, before its
+/// forces, did as well for 64 cells but slowed groups of 6400 beads (1,024 cells) by up to 8%.
 #[allow(clippy::too_many_arguments)]
 fn ring_forces_prefetching(
     (x, y): (&[f64], &[f64]),
