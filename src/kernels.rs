@@ -506,7 +506,7 @@ pub fn forces_and_euler(
     scratch: &mut ForceScratch,
     fx: &mut [f64],
     fy: &mut [f64],
-    reference: (&[f64], &[f64]),
+    reference: (&[f32], &[f32]),
     euler: EulerParams,
     packed: bool,
 ) -> StepStats {
@@ -573,6 +573,7 @@ pub fn forces_and_euler(
             (acc.0 + p.0, acc.1 + p.1)
         })
     };
+    let stream = n / workers >= STREAM_BEADS_PER_WORKER.load(Ordering::Relaxed);
     let timed = PASS_PHASES.on.load(Ordering::Relaxed);
     let work = |worker: usize| {
         let clock = || timed.then(std::time::Instant::now);
@@ -663,6 +664,7 @@ pub fn forces_and_euler(
                     euler.scale,
                     mean,
                     p.next,
+                    stream,
                 );
                 // The ghosts of the group's beads at the new positions.
                 let (images, of) = (&mut *p.ghosts.0, p.ghosts.1.clone());
@@ -694,6 +696,18 @@ pub fn forces_and_euler(
     scratch.ghosts_of_build = Some(list.builds);
     stats
 }
+
+/// Beads per worker from which [`forces_and_euler`]'s moves store the next packed positions
+/// past the cache (AVX-512 streaming stores, [`crate::simd::euler_chunk_packed`]): a tissue that
+/// large is read back from memory in the next pass anyway, and the ordinary stores would first
+/// read every line they write (16 of the step's ~180 bytes per bead). Default 2^19: on this
+/// project's 2-core machine (L2 2 MiB per core, about 32 MiB of L3 in effect: a read-and-write
+/// loop falls from 25 to 12 GB/s between 32 and 64 MiB), alternated 200-step blocks with and
+/// without gave 1.047, 1.053 and 1.068 at 16,384 cells on one thread (819,200 beads), but 0.988
+/// on two (409,600 per worker), 0.982 at 4,096 cells and 0.931 at 256 on one. The same bits
+/// either way; settable for tests.
+pub static STREAM_BEADS_PER_WORKER: std::sync::atomic::AtomicUsize =
+    std::sync::atomic::AtomicUsize::new(1 << 19);
 
 /// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), run in
 /// batches of [`RING_BATCH`] cells, which meanwhile asks the processor to fetch the packed
@@ -761,13 +775,14 @@ const RING_BATCH: usize = 8;
 
 /// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
 /// the running maxima in vector registers; with `PACK`, the new positions also go into
-/// `packed` as `[x, y]` (which then holds exactly the chunk's beads).
+/// `packed` as `[x, y]` (which then holds exactly the chunk's beads). The drift is measured from
+/// the list's rounded references ([`NeighbourList::ref32_x`]).
 #[inline(always)]
 pub(crate) fn euler_chunk<const PACK: bool>(
     x: &mut [f64],
     y: &mut [f64],
     f: (&[f64], &[f64]),
-    reference: (&[f64], &[f64]),
+    reference: (&[f32], &[f32]),
     scale: f64,
     mean: (f64, f64),
     packed: &mut [[f64; 2]],
@@ -780,7 +795,7 @@ pub(crate) fn euler_chunk<const PACK: bool>(
     let (fx, fy) = (&f.0[..n], &f.1[..n]);
     let (rx, ry) = (&reference.0[..n], &reference.1[..n]);
     let (mut big, mut drift, mut sum) = ([0.0f64; 4], [0.0f64; 4], [0.0f64; 4]);
-    let mut lane = |l: usize, i: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f64, f64)| {
+    let mut lane = |l: usize, i: usize, x: &mut f64, y: &mut f64, f: (f64, f64), r: (f32, f32)| {
         let dx = scale * (f.0 - mean.0);
         let dy = scale * (f.1 - mean.1);
         *x += dx;
@@ -790,7 +805,7 @@ pub(crate) fn euler_chunk<const PACK: bool>(
         }
         let d2 = dx * dx + dy * dy;
         big[l] = if d2 > big[l] { d2 } else { big[l] };
-        let (ux, uy) = (*x - r.0, *y - r.1);
+        let (ux, uy) = (*x - f64::from(r.0), *y - f64::from(r.1));
         let u2 = ux * ux + uy * uy;
         drift[l] = if u2 > drift[l] { u2 } else { drift[l] };
         sum[l] += *x + *y;

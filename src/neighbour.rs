@@ -4,7 +4,9 @@
 //! The list is rebuilt when some bead has moved more than half the skin since the last build, so
 //! every pair that can come within `rc_adh` between builds is in the list. Beads rattle at the
 //! published time step (up to ~0.08 per step, `docs/model.md` section 7), so the skin is wide
-//! (default 0.2) and the list holds a few entries per bead.
+//! (default 0.2) and the list holds a few entries per bead. The drift is measured from the build's
+//! positions rounded to `f32` (`NeighbourList::ref32_x`), so the test is that drift plus the
+//! rounding's largest size (`ref_error`, a relative 2^-24) against half the skin.
 //!
 //! The list is *full*: a pair appears under both of its beads (through a ghost image when the
 //! minimum image is across the box), so the force kernel can gather each bead's force without
@@ -32,10 +34,19 @@ pub struct NeighbourList {
     pub ghost_source: Vec<u32>,
     /// Image shift of each ghost.
     pub ghost_shift: Vec<[f64; 2]>,
-    /// Positions at the last build, to measure drift.
+    /// Positions at the last build (a checkpoint keeps them: the list is rebuilt from them).
     pub ref_x: Vec<f64>,
     /// Positions at the last build.
     pub ref_y: Vec<f64>,
+    /// [`Self::ref_x`] rounded to `f32`: what the Euler step measures each bead's drift from
+    /// (half the bytes to read per step; the tissue beyond the caches streams them from memory).
+    pub ref32_x: Vec<f32>,
+    /// [`Self::ref_y`] rounded to `f32`.
+    pub ref32_y: Vec<f32>,
+    /// The largest distance between a bead's position at the build and its rounded reference
+    /// (about `|r| 2^-24`): the drift from the build is at most the drift from the rounded
+    /// reference plus this, so the rebuild test allows for it.
+    pub ref_error: f64,
     /// Number of builds so far.
     pub builds: u64,
 }
@@ -589,6 +600,23 @@ pub fn build_verlet_list(
             .zip(v.par_chunks(BUILD_CHUNK))
             .for_each(|(r, v)| r.copy_from_slice(v));
     }
+    for (rounded, v) in [(&mut list.ref32_x, x), (&mut list.ref32_y, y)] {
+        rounded.resize(n, 0.0);
+        rounded
+            .par_chunks_mut(BUILD_CHUNK)
+            .zip(v.par_chunks(BUILD_CHUNK))
+            .for_each(|(r, v)| {
+                for (r, &v) in r.iter_mut().zip(v) {
+                    *r = v as f32;
+                }
+            });
+    }
+    // A maximum, so the same whatever the chunking.
+    list.ref_error = (0..n)
+        .into_par_iter()
+        .with_min_len(BUILD_CHUNK)
+        .map(|i| (x[i] - f64::from(list.ref32_x[i])).hypot(y[i] - f64::from(list.ref32_y[i])))
+        .reduce(|| 0.0, f64::max);
     list.builds += 1;
 }
 

@@ -139,7 +139,8 @@ pub struct FlushProbe;
 #[derive(Resource, Clone, Copy, Debug)]
 pub struct FramePrecision(pub Precision);
 
-/// Rebuilds the Verlet list when a bead has drifted more than half the skin since the last build.
+/// Rebuilds the Verlet list when a bead may have drifted more than half the skin since the last
+/// build (its drift from the rounded reference plus the rounding's size exceeds it).
 pub fn maintain_neighbour_list(
     beads: Res<Beads>,
     sbox: Res<SimBox>,
@@ -147,8 +148,10 @@ pub fn maintain_neighbour_list(
     mut ws: ResMut<Workspace>,
 ) {
     let ws = &mut *ws;
-    let half = 0.5 * ws.skin;
-    if ws.list.builds == 0 || ws.max_drift_squared > half * half {
+    // The drift is measured from the references rounded to f32, which are within `ref_error`
+    // of the build's positions.
+    let allowed = (0.5 * ws.skin - ws.list.ref_error).max(0.0);
+    if ws.list.builds == 0 || ws.max_drift_squared > allowed * allowed {
         ws.max_drift_squared = 0.0;
         crate::par::region(|| {
             build_verlet_list(
@@ -279,7 +282,7 @@ pub fn compute_forces(
                 &mut ws.scratch,
                 &mut ws.fx,
                 &mut ws.fy,
-                (&ws.list.ref_x, &ws.list.ref_y),
+                (&ws.list.ref32_x, &ws.list.ref32_y),
                 euler,
                 packed,
             )
@@ -328,7 +331,7 @@ pub fn euler_step(
         None => {
             let beads = &mut *beads;
             let (fx, fy) = (&ws.fx, &ws.fy);
-            let (rx, ry) = (&ws.list.ref_x, &ws.list.ref_y);
+            let (rx, ry) = (&ws.list.ref32_x, &ws.list.ref32_y);
             // Per chunk: (largest squared step, largest squared drift since the last list
             // build, and a sum that is finite exactly when every new position is).
             let chunks: Vec<(f64, f64, f64)> = crate::par::region(|| {

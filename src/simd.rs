@@ -163,21 +163,27 @@ pub(crate) fn ring_forces_local(
     crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
 }
 
-/// [`crate::kernels::euler_chunk`] (packing), compiled for AVX-512 if [`active`].
-#[allow(unsafe_code)]
+/// [`crate::kernels::euler_chunk`] (packing), compiled for AVX-512 if [`active`]; with `stream`
+/// (and AVX-512), the whole 64-byte lines of `packed` are written with streaming stores, which
+/// do not read the lines first and leave them out of the cache (then a store fence). The same
+/// values either way.
+#[allow(unsafe_code, clippy::too_many_arguments)]
 pub(crate) fn euler_chunk_packed(
     x: &mut [f64],
     y: &mut [f64],
     f: (&[f64], &[f64]),
-    reference: (&[f64], &[f64]),
+    reference: (&[f32], &[f32]),
     scale: f64,
     mean: (f64, f64),
     packed: &mut [[f64; 2]],
+    stream: bool,
 ) -> (f64, f64, f64) {
     #[cfg(target_arch = "x86_64")]
     if active() {
         // SAFETY: `active` has checked that the processor supports the function's features.
-        return unsafe { avx512::euler_chunk_packed(x, y, f, reference, scale, mean, packed) };
+        return unsafe {
+            avx512::euler_chunk_packed(x, y, f, reference, scale, mean, packed, stream)
+        };
     }
     crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
@@ -459,20 +465,23 @@ mod avx512 {
     }
 
     #[target_feature(enable = "avx512f,popcnt")]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn euler_chunk_packed(
         x: &mut [f64],
         y: &mut [f64],
         f: (&[f64], &[f64]),
-        reference: (&[f64], &[f64]),
+        reference: (&[f32], &[f32]),
         scale: f64,
         mean: (f64, f64),
         packed: &mut [[f64; 2]],
+        stream: bool,
     ) -> (f64, f64, f64) {
         use std::arch::x86_64::{
-            _mm512_add_pd, _mm512_mask_add_pd, _mm512_mask_max_pd, _mm512_mask_storeu_pd,
-            _mm512_maskz_loadu_pd, _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_add_pd,
+            _mm_sfence, _mm512_add_pd, _mm512_castps512_ps256, _mm512_cvtps_pd, _mm512_mask_add_pd,
+            _mm512_mask_max_pd, _mm512_mask_storeu_pd, _mm512_maskz_loadu_pd,
+            _mm512_maskz_loadu_ps, _mm512_mul_pd, _mm512_permutex2var_pd, _mm512_reduce_add_pd,
             _mm512_reduce_max_pd, _mm512_set_epi64, _mm512_set1_pd, _mm512_setzero_pd,
-            _mm512_sub_pd,
+            _mm512_stream_pd, _mm512_sub_pd,
         };
         let n = x.len();
         let (fx, fy) = f;
@@ -493,10 +502,17 @@ mod avx512 {
             _mm512_setzero_pd(),
         );
         let packed = packed.as_mut_ptr().cast::<f64>();
+        // Streaming, the first iteration takes the beads before the first whose pair starts a
+        // 64-byte line, so that the others store whole lines.
+        let head = if stream {
+            ((64 - (packed as usize) % 64) % 64 / 16).min(n)
+        } else {
+            0
+        };
         let mut i = 0;
+        let mut width = if head > 0 { head } else { 8 };
         while i < n {
-            let rest = n - i;
-            let lanes = tail_mask(rest);
+            let lanes = tail_mask((n - i).min(width));
             // SAFETY: the lanes set in `lanes` are beads i .. i + 8 inside the slices (all of
             // length n, checked above); masked-off lanes are neither read nor written.
             unsafe {
@@ -512,26 +528,41 @@ mod avx512 {
                 let high = lanes >> 4;
                 let spread =
                     |m: u8| (0..4).fold(0u8, |acc, b| acc | (((m >> b) & 1) * 3) << (2 * b));
-                _mm512_mask_storeu_pd(
-                    packed.add(2 * i),
-                    spread(low),
+                let (first, second) = (
                     _mm512_permutex2var_pd(nx, front, ny),
-                );
-                _mm512_mask_storeu_pd(
-                    packed.add(2 * i + 8),
-                    spread(high),
                     _mm512_permutex2var_pd(nx, back, ny),
                 );
+                if stream && lanes == 0xff && width == 8 {
+                    // Two whole lines (`head` aligned them).
+                    _mm512_stream_pd(packed.add(2 * i), first);
+                    _mm512_stream_pd(packed.add(2 * i + 8), second);
+                } else {
+                    _mm512_mask_storeu_pd(packed.add(2 * i), spread(low), first);
+                    _mm512_mask_storeu_pd(packed.add(2 * i + 8), spread(high), second);
+                }
                 // `max(d2, big)` is `d2 > big ? d2 : big`, the portable step's update.
                 let d2 = _mm512_add_pd(_mm512_mul_pd(dx, dx), _mm512_mul_pd(dy, dy));
                 big = _mm512_mask_max_pd(big, lanes, d2, big);
-                let ux = _mm512_sub_pd(nx, load(rx));
-                let uy = _mm512_sub_pd(ny, load(ry));
+                // The rounded references, widened exactly (the portable step's `f64::from`).
+                let load32 = |v: &[f32]| {
+                    _mm512_cvtps_pd(_mm512_castps512_ps256(_mm512_maskz_loadu_ps(
+                        u16::from(lanes),
+                        v.as_ptr().add(i),
+                    )))
+                };
+                let ux = _mm512_sub_pd(nx, load32(rx));
+                let uy = _mm512_sub_pd(ny, load32(ry));
                 let u2 = _mm512_add_pd(_mm512_mul_pd(ux, ux), _mm512_mul_pd(uy, uy));
                 drift = _mm512_mask_max_pd(drift, lanes, u2, drift);
                 sum = _mm512_mask_add_pd(sum, lanes, sum, _mm512_add_pd(nx, ny));
             }
-            i += 8;
+            i += width;
+            width = 8;
+        }
+        if stream {
+            // The streamed lines are ordered before whatever this thread stores next (the pass's
+            // hand-over of the group).
+            _mm_sfence();
         }
         // Maxima of non-negative values: the same whatever the order (NaN steps never enter
         // them, as in the portable step; the sum, only tested for finiteness, catches those).

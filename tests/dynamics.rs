@@ -405,6 +405,57 @@ fn fused_force_and_euler_pass_matches_the_separate_systems() {
     assert!(!sim.world.resource::<Workspace>().fused);
 }
 
+/// The fused pass's streaming stores of the next packed positions (`STREAM_BEADS_PER_WORKER`,
+/// used only for tissues beyond the caches) store the same values as its ordinary stores: the
+/// threshold lowered to every tissue gives the same final positions and statistics, to the bit,
+/// as the default (under which a tissue this small never streams) and as the separate systems.
+/// Other tests in this binary may run meanwhile with the lowered threshold: the same bits is
+/// what this test shows.
+#[test]
+fn streaming_stores_give_the_same_bits() {
+    use std::sync::atomic::Ordering;
+    use tissue_ecs::kernels::STREAM_BEADS_PER_WORKER;
+    let text = DENSE.replace("SEED", "6");
+    let default = STREAM_BEADS_PER_WORKER.load(Ordering::Relaxed);
+    assert!(default > 10_000, "a small tissue streams by default");
+    let cached = final_positions(&text, true);
+    STREAM_BEADS_PER_WORKER.store(0, Ordering::Relaxed);
+    let streamed = final_positions(&text, true);
+    STREAM_BEADS_PER_WORKER.store(default, Ordering::Relaxed);
+    assert_eq!(streamed, cached, "streaming stores changed the run");
+    assert_eq!(streamed, final_positions(&text, false));
+}
+
+/// The list's references rounded to f32 (what the Euler step reads to measure drift) lie within
+/// `ref_error` of the build's positions, and `ref_error` is the rounding's size (a relative
+/// 2^-24 of the coordinates), so the rebuild test's allowance for it is both safe and small.
+#[test]
+fn rounded_references_are_within_the_stated_error() {
+    let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "7")), None, false).unwrap();
+    assert!(sim.advance(300, true).is_none());
+    let list = &sim.world.resource::<Workspace>().list;
+    assert!(list.builds > 0 && list.ref_x.len() == list.ref32_x.len());
+    let mut largest = 0.0f64;
+    let mut widest = 0.0f64;
+    for i in 0..list.ref_x.len() {
+        let d = (list.ref_x[i] - f64::from(list.ref32_x[i]))
+            .hypot(list.ref_y[i] - f64::from(list.ref32_y[i]));
+        assert!(
+            d <= list.ref_error,
+            "bead {i}: {d} beyond {}",
+            list.ref_error
+        );
+        largest = largest.max(d);
+        widest = widest.max(list.ref_x[i].abs() + list.ref_y[i].abs());
+    }
+    assert_eq!(largest, list.ref_error, "ref_error is the largest rounding");
+    assert!(
+        list.ref_error > 0.0 && list.ref_error <= widest * 2f64.powi(-24),
+        "ref_error {} for coordinates up to {widest}",
+        list.ref_error
+    );
+}
+
 /// The force pass's groups, as the simulation cuts them (`cell_groups` with
 /// `force_group_beads`) from tissues of 50-bead cells: at least four from 64 cells, at least
 /// eight from the paper size up to 8 x 8192 beads.
