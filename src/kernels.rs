@@ -698,7 +698,7 @@ pub fn forces_and_euler(
 }
 
 /// Beads per worker from which [`forces_and_euler`]'s moves store the next packed positions
-/// past the cache (AVX-512 streaming stores, [`crate::simd::euler_chunk_packed`]): a tissue that
+/// past the cache (AVX-512 streaming stores, `simd::euler_chunk_packed`): a tissue that
 /// large is read back from memory in the next pass anyway, and the ordinary stores would first
 /// read every line they write (16 of the step's ~180 bytes per bead). Default 2^19: on this
 /// project's 2-core machine (L2 2 MiB per core, about 32 MiB of L3 in effect: a read-and-write
