@@ -593,21 +593,21 @@ pub fn build_verlet_list(
     }
     cells.chunks = chunks;
     number_ghosts_by_source(list, n, &ghost_entries);
-    for (reference, v) in [(&mut list.ref_x, x), (&mut list.ref_y, y)] {
+    // The build's positions, and the same rounded to f32 for the Euler step's drift test.
+    for (reference, rounded, v) in [
+        (&mut list.ref_x, &mut list.ref32_x, x),
+        (&mut list.ref_y, &mut list.ref32_y, y),
+    ] {
         reference.resize(n, 0.0);
+        rounded.resize(n, 0.0);
         reference
             .par_chunks_mut(BUILD_CHUNK)
+            .zip(rounded.par_chunks_mut(BUILD_CHUNK))
             .zip(v.par_chunks(BUILD_CHUNK))
-            .for_each(|(r, v)| r.copy_from_slice(v));
-    }
-    for (rounded, v) in [(&mut list.ref32_x, x), (&mut list.ref32_y, y)] {
-        rounded.resize(n, 0.0);
-        rounded
-            .par_chunks_mut(BUILD_CHUNK)
-            .zip(v.par_chunks(BUILD_CHUNK))
-            .for_each(|(r, v)| {
-                for (r, &v) in r.iter_mut().zip(v) {
-                    *r = v as f32;
+            .for_each(|((r, q), v)| {
+                r.copy_from_slice(v);
+                for (q, &v) in q.iter_mut().zip(v) {
+                    *q = v as f32;
                 }
             });
     }
