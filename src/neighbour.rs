@@ -43,9 +43,10 @@ pub struct NeighbourList {
     pub ref32_x: Vec<f32>,
     /// [`Self::ref_y`] rounded to `f32`.
     pub ref32_y: Vec<f32>,
-    /// The largest distance between a bead's position at the build and its rounded reference
-    /// (about `|r| 2^-24`): the drift from the build is at most the drift from the rounded
-    /// reference plus this, so the rebuild test allows for it.
+    /// A bound on the distance between a bead's position at the build and its rounded reference:
+    /// the largest `|dx| + |dy|` over the beads (at most `(|x| + |y|) 2^-24`). The drift from the
+    /// build is at most the drift from the rounded reference plus this, so the rebuild test
+    /// allows for it.
     pub ref_error: f64,
     /// Number of builds so far.
     pub builds: u64,
@@ -611,11 +612,15 @@ pub fn build_verlet_list(
                 }
             });
     }
-    // A maximum, so the same whatever the chunking.
+    // A maximum, so the same whatever the chunking. `|dx| + |dy|` bounds the distance and costs
+    // a nanosecond where `hypot` costs tens: at the paper size `hypot` took 240 to 390 us of a
+    // build's 1.2 ms (measured with throwaway timers).
     list.ref_error = (0..n)
         .into_par_iter()
         .with_min_len(BUILD_CHUNK)
-        .map(|i| (x[i] - f64::from(list.ref32_x[i])).hypot(y[i] - f64::from(list.ref32_y[i])))
+        .map(|i| {
+            (x[i] - f64::from(list.ref32_x[i])).abs() + (y[i] - f64::from(list.ref32_y[i])).abs()
+        })
         .reduce(|| 0.0, f64::max);
     list.builds += 1;
 }

@@ -427,8 +427,8 @@ fn streaming_stores_give_the_same_bits() {
 }
 
 /// The list's references rounded to f32 (what the Euler step reads to measure drift) lie within
-/// `ref_error` of the build's positions, and `ref_error` is the rounding's size (a relative
-/// 2^-24 of the coordinates), so the rebuild test's allowance for it is both safe and small.
+/// `ref_error` of the build's positions, and `ref_error` is the rounding's size (the largest
+/// `|dx| + |dy|`, at most a relative 2^-24 of the coordinates), so the rebuild test's allowance for it is both safe and small.
 #[test]
 fn rounded_references_are_within_the_stated_error() {
     let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "7")), None, false).unwrap();
@@ -438,17 +438,23 @@ fn rounded_references_are_within_the_stated_error() {
     let mut largest = 0.0f64;
     let mut widest = 0.0f64;
     for i in 0..list.ref_x.len() {
-        let d = (list.ref_x[i] - f64::from(list.ref32_x[i]))
-            .hypot(list.ref_y[i] - f64::from(list.ref32_y[i]));
+        let (dx, dy) = (
+            list.ref_x[i] - f64::from(list.ref32_x[i]),
+            list.ref_y[i] - f64::from(list.ref32_y[i]),
+        );
+        let d = dx.hypot(dy);
         assert!(
             d <= list.ref_error,
             "bead {i}: {d} beyond {}",
             list.ref_error
         );
-        largest = largest.max(d);
+        largest = largest.max(dx.abs() + dy.abs());
         widest = widest.max(list.ref_x[i].abs() + list.ref_y[i].abs());
     }
-    assert_eq!(largest, list.ref_error, "ref_error is the largest rounding");
+    assert_eq!(
+        largest, list.ref_error,
+        "ref_error is the largest |dx| + |dy|"
+    );
     assert!(
         list.ref_error > 0.0 && list.ref_error <= widest * 2f64.powi(-24),
         "ref_error {} for coordinates up to {widest}",
