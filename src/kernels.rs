@@ -675,13 +675,7 @@ pub fn forces_and_euler(
             PASS_PHASES.add(worker, [b - a, c - b, c.elapsed()]);
         }
     };
-    rayon::scope(|s| {
-        for k in 1..workers {
-            let work = &work;
-            s.spawn(move |_| work(k));
-        }
-        work(0);
-    });
+    crate::par::fork(workers, &work);
     if timed {
         PASS_PHASES.passes.fetch_add(1, Ordering::Relaxed);
     }

@@ -269,7 +269,8 @@ pub fn compute_forces(
             centre_of_mass,
             walls: sbox.rigid.then_some((sbox.side, law.0.rc_rep)),
         };
-        let stats = crate::par::region(|| {
+        // Not a region: the pass hands its shares to the waiting spinners (`par::fork`).
+        let stats = {
             kernels::forces_and_euler(
                 &mut beads.x,
                 &mut beads.y,
@@ -286,7 +287,7 @@ pub fn compute_forces(
                 euler,
                 packed,
             )
-        });
+        };
         ws.net_force = if centre_of_mass {
             stats.net
         } else {

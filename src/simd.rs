@@ -28,9 +28,9 @@
 //! The prefetches (`prefetch`, and `prefetch_for_write`, which claims lines for writing) are
 //! hints: they change no result.
 //!
-//! The module is the crate's only `unsafe` code: the intrinsics (available on stable Rust since
+//! Most of the crate's `unsafe` code is here: the intrinsics (available on stable Rust since
 //! 1.89), one inline `prefetchw` instruction, and the runtime check that makes calling them
-//! sound.
+//! sound. The rest is [`crate::par::fork`]'s hand-over of a borrowed task to a waiting worker.
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
