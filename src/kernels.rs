@@ -574,6 +574,7 @@ pub fn forces_and_euler(
         })
     };
     let stream = n / workers >= STREAM_BEADS_PER_WORKER.load(Ordering::Relaxed);
+    let partners_first = n < PARTNER_PREFETCH_BEADS;
     let timed = PASS_PHASES.on.load(Ordering::Relaxed);
     let work = |worker: usize| {
         let clock = || timed.then(std::time::Instant::now);
@@ -587,9 +588,13 @@ pub fn forces_and_euler(
                 let mut guard = pieces[g].lock().expect("a force group panicked");
                 let p = &mut *guard;
                 let base = layout.starts[p.cells.start] as usize;
-                let next_group = groups.get(g + 1).map_or(0..0, |h| {
-                    layout.starts[h.start] as usize..layout.starts[h.end] as usize
-                });
+                let ahead = if partners_first {
+                    Lookahead::Partners(pairs.partner_lines(g))
+                } else {
+                    Lookahead::NextGroup(groups.get(g + 1).map_or(0..0, |h| {
+                        layout.starts[h.start] as usize..layout.starts[h.end] as usize
+                    }))
+                };
                 // With other workers, the group's ghost images, written after its move, are
                 // claimed now, and its next positions batch by batch in the ring kernel. (One
                 // worker shares the lines with nobody, and moves a group only after every other
@@ -608,7 +613,7 @@ pub fn forces_and_euler(
                         p.cells.clone(),
                         bonds,
                         (p.fx, p.fy),
-                        (pos, next_group),
+                        (pos, ahead),
                         claim,
                     );
                     pair_forces_group(pos, pairs, g, law, base, block, p.fx, p.fy);
@@ -703,11 +708,31 @@ pub fn forces_and_euler(
 pub static STREAM_BEADS_PER_WORKER: std::sync::atomic::AtomicUsize =
     std::sync::atomic::AtomicUsize::new(1 << 19);
 
+/// Tissues of fewer beads than this prefetch, before a group's ring kernel, the packed positions
+/// of all its one-sided entries' partners ([`GroupPairs::partner_lines`]); larger ones a share of
+/// the next group's positions with each batch ([`Lookahead`]). Alternated 200-step blocks in one
+/// process, partners against next group: 1.060 and 1.062 at 64 cells on two threads, 1.009 and
+/// 1.032 at 256, 1.035 at 1,024 and 1.017 at 4,096 on two, 1.061 at 4,096 on one, 0.993 at 64
+/// on one; but 0.973 at 16,384 cells on one thread and 0.991 on two, where a group's partners
+/// (about 2,000 lines) do not stay in the first-level cache until they are used and the tissue
+/// streams from memory.
+pub const PARTNER_PREFETCH_BEADS: usize = 1 << 18;
+
+/// Which packed positions [`ring_forces_prefetching`] fetches besides the next batch's beads.
+enum Lookahead<'a> {
+    /// One partner per line of the group's one-sided entries ([`GroupPairs::partner_lines`]),
+    /// all before the first batch: at 64 cells on two threads, most lie in the other worker's
+    /// groups, whose last moves wrote them, so each is a transfer from the other core.
+    Partners(&'a [u32]),
+    /// The beads of the next group, where most partners of the group's one-sided entries lie,
+    /// a share with each batch.
+    NextGroup(std::ops::Range<usize>),
+}
+
 /// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), run in
 /// batches of [`RING_BATCH`] cells, which meanwhile asks the processor to fetch the packed
 /// positions (`pos`) the group's pair kernel will gather next: those of the next batch's beads,
-/// and a share of those of the beads `ahead` (the next group, where most partners of the group's
-/// one-sided entries lie). A tissue larger than the caches otherwise has the pair kernel wait for
+/// and those `ahead` ([`Lookahead`]). A tissue larger than the caches otherwise has the pair kernel wait for
 /// each gathered line (at 16,384 cells, with the cells numbered in strips, 31% of the gather
 /// step's samples sat on the instruction that uses the gathered positions, against 12% at the
 /// paper size). The same forces, bit for bit (the ring kernel works cell by cell).
@@ -733,12 +758,21 @@ fn ring_forces_prefetching(
     cells: std::ops::Range<usize>,
     bonds: &mut BondTerms,
     (fx, fy): (&mut [f64], &mut [f64]),
-    (pos, ahead): (&[[f64; 2]], std::ops::Range<usize>),
+    (pos, ahead): (&[[f64; 2]], Lookahead<'_>),
     claim: &[[f64; 2]],
 ) {
     let bead = |a: usize| layout.starts[a.min(cells.end)] as usize;
     let base = bead(cells.start);
     let batches = cells.len().div_ceil(RING_BATCH).max(1);
+    let ahead = match ahead {
+        Lookahead::Partners(partners) => {
+            for &j in partners {
+                crate::simd::prefetch(&pos[j as usize..=j as usize]);
+            }
+            0..0
+        }
+        Lookahead::NextGroup(beads) => beads,
+    };
     let share = ahead.len().div_ceil(batches);
     crate::simd::prefetch(&pos[base..bead(cells.start + RING_BATCH)]);
     for (k, a) in cells.clone().step_by(RING_BATCH).enumerate() {
@@ -1141,6 +1175,9 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
 pub struct GroupPairs {
     /// Per group: its `[owner, partner]` entries, mutual pairs first, and where they end.
     groups: Vec<(Vec<[u32; 2]>, usize)>,
+    /// Per group: the partners of its one-sided entries, one per run of four beads (a 64-byte
+    /// line of packed positions), in bead order ([`Self::partner_lines`]).
+    partner_lines: Vec<Vec<u32>>,
     /// The list build and groups these entries were derived from.
     stamp: Option<(u64, usize, Vec<std::ops::Range<usize>>)>,
 }
@@ -1151,6 +1188,15 @@ impl GroupPairs {
     pub fn of_group(&self, g: usize) -> (&[[u32; 2]], &[[u32; 2]]) {
         let (pairs, split) = &self.groups[g];
         pairs.split_at(*split)
+    }
+
+    /// The partners of group `g`'s one-sided entries (in other groups, or ghosts), one for each
+    /// run of four beads `4k .. 4k + 4` that holds any (the packed positions' 64-byte lines),
+    /// in increasing order: what the force pass prefetches for a small tissue (see
+    /// [`PARTNER_PREFETCH_BEADS`]).
+    #[must_use]
+    pub fn partner_lines(&self, g: usize) -> &[u32] {
+        self.partner_lines.get(g).map_or(&[], Vec::as_slice)
     }
 
     /// Number of groups.
@@ -1202,11 +1248,14 @@ impl GroupPairs {
         groups: &[std::ops::Range<usize>],
     ) {
         self.groups.resize_with(groups.len(), Default::default);
+        self.partner_lines
+            .resize_with(groups.len(), Default::default);
         self.groups
             .par_iter_mut()
+            .zip(self.partner_lines.par_iter_mut())
             .zip(groups)
             .with_max_len(crate::par::job_len(1))
-            .for_each(|((pairs, split), g)| {
+            .for_each(|(((pairs, split), lines), g)| {
                 let beads = layout.starts[g.start]..layout.starts[g.end];
                 let of_group = list.entries_of(beads.start as usize..beads.end as usize);
                 let entries = || of_group.iter().copied();
@@ -1217,6 +1266,10 @@ impl GroupPairs {
                 );
                 *split = pairs.len();
                 pad_to_windows(pairs, entries().filter(|&[_, j]| !beads.contains(&j)));
+                lines.clear();
+                lines.extend(entries().map(|[_, j]| j).filter(|j| !beads.contains(j)));
+                lines.sort_unstable();
+                lines.dedup_by_key(|j| *j / 4);
             });
         self.stamp = Some((list.builds, list.len(), groups.to_vec()));
     }

@@ -471,7 +471,8 @@ fn grouped_force_pass_matches_the_separate_kernels() {
 /// group or as the mirror of a mutual pair: the mutual pairs are the in-group pairs with owner
 /// below partner, the one-sided entries those whose partner is outside the group (ghosts
 /// included), each part in list order and padded to runs of eight whose owners fit one window of
-/// eight beads; and `sync` rederives them after a rebuild.
+/// eight beads; the partner lines name each run of four beads that holds a one-sided partner
+/// once; and `sync` rederives them after a rebuild.
 #[test]
 fn group_pairs_partition_the_list() {
     let (x, y, starts, _, mut list) = overlapping_rings();
@@ -515,6 +516,26 @@ fn group_pairs_partition_the_list() {
         };
         assert_eq!(real(mutual), expect_mutual, "group {g}");
         assert_eq!(real(one_sided), expect_one_sided, "group {g}");
+        // One partner per run of four beads holding any one-sided partner, in order: every
+        // partner's run is there, once, and nothing else.
+        let lines = pairs.partner_lines(g);
+        assert!(
+            lines.windows(2).all(|w| w[0] / 4 < w[1] / 4),
+            "group {g}: {lines:?}"
+        );
+        let mut runs: Vec<u32> = expect_one_sided.iter().map(|&[_, j]| j / 4).collect();
+        runs.sort_unstable();
+        runs.dedup();
+        assert_eq!(
+            lines.iter().map(|j| j / 4).collect::<Vec<_>>(),
+            runs,
+            "group {g}"
+        );
+        assert!(
+            lines
+                .iter()
+                .all(|j| expect_one_sided.iter().any(|&[_, p]| p == *j))
+        );
         let padding = mutual.len() + one_sided.len() - expect_mutual.len() - expect_one_sided.len();
         assert!(
             padding < (mutual.len() + one_sided.len()) / 2,
