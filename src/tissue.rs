@@ -361,18 +361,21 @@ pub struct Workspace {
 pub const BEAD_CHUNK: usize = 512;
 
 /// Beads per cell group of the force pass ([`crate::kernels::cell_groups`]): about 1/8 of the
-/// tissue, between 1600 and 8192 beads, but never more than a quarter of it unless that would
-/// be under 800 beads. Depends only on the bead count.
+/// tissue, between 1600 and 8192 beads, but never more than a quarter of it, except that tissues
+/// of up to 3200 beads are cut in two (groups of at least 800 beads). Depends only on the bead
+/// count.
 ///
-/// Below the paper size (12,800 beads) that means fewer than eight groups: a tissue of 64 cells
-/// in 2 groups of 32 cells was 12% faster than in 8 groups of 8 on one thread and 10% on two (the
-/// two tissues alternated in one process), as small groups compute most pairs as one-sided
-/// entries. But two groups leave two threads nothing to balance: each takes one, and the other
-/// waits for the slower (a core the host slows holds up the step), so below 6400 beads the
-/// groups are a quarter of the tissue, but at least 800 beads: 64 cells in 4 groups of 16 ran
-/// at 1.12 times the speed of 2 groups on two threads, 0.89 on one (five and two runs of
-/// `tissue-ecs bench --cells 64 --against 256`, alternated with the two rules). A tissue of
-/// fewer than 800 beads is one group, computed by one worker.
+/// Below the paper size (12,800 beads) that means fewer than eight groups. Small groups compute
+/// most pairs as one-sided entries, so fewer, larger groups do less work; but with fewer groups
+/// than about four, two threads have nothing to balance: each takes one, and the other waits
+/// for the slower (a core the host slows holds up the step). Measured on 64-cell tissues, two
+/// groups of 32 cells against four of 16, alternated in one process (`tissue-ecs bench --cells
+/// 64 --against 64` with the two rules): 1.004 to 1.064 on two threads (six runs, mean 1.04) and
+/// 1.048 and 1.051 on one, once the force pass handed its shares to waiting workers
+/// ([`crate::par::fork`]) and prefetched its groups' partners (an earlier pass had measured
+/// 0.89 on two threads). Between 3200 and 6400 beads a quarter stays the rule, as groups of 1600
+/// would give two workers three groups. A tissue of fewer than 1600 beads is cut into groups of
+/// 800 beads (one group below 800 beads, computed by one worker).
 ///
 /// Large groups hold most contacts inside one group, where the pair kernel computes each pair
 /// once ([`crate::kernels::GroupPairs`]: 78% of the list at the paper size; with the cells
@@ -385,5 +388,10 @@ pub const BEAD_CHUNK: usize = 512;
 /// (groups of 4096 beads cut from strips of rows held 0.8 and 2.5).
 #[must_use]
 pub fn force_group_beads(beads: usize) -> usize {
-    (beads / 8).clamp(1600, 8192).min((beads / 4).max(800))
+    let size = (beads / 8).clamp(1600, 8192);
+    if beads <= 3200 {
+        size.min((beads / 2).max(800))
+    } else {
+        size.min(beads / 4)
+    }
 }
