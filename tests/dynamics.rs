@@ -463,8 +463,8 @@ fn rounded_references_are_within_the_stated_error() {
 }
 
 /// The force pass's groups, as the simulation cuts them (`cell_groups` with
-/// `force_group_beads`) from tissues of 50-bead cells: two from 32 and from 64 cells, at least
-/// four above 64 cells, at least eight from the paper size up to 8 x 8192 beads.
+/// `force_group_beads`) from tissues of 50-bead cells: two from 32 to 64 cells, four from 65
+/// cells to the paper size, at least eight above it up to 8 x 8192 beads.
 #[test]
 fn force_groups_leave_two_threads_something_to_balance() {
     use tissue_ecs::kernels::{RingLayout, cell_groups};
@@ -481,10 +481,10 @@ fn force_groups_leave_two_threads_something_to_balance() {
         if (1600..=3200).contains(&beads) {
             assert!(groups == 2, "{beads} beads in {groups} groups of {size}");
         }
-        if beads > 3200 {
-            assert!(groups >= 4, "{beads} beads in {groups} groups of {size}");
+        if (3201..=12_800).contains(&beads) {
+            assert!(groups == 4, "{beads} beads in {groups} groups of {size}");
         }
-        if (12_800..=8 * 8192).contains(&beads) {
+        if (12_801..=8 * 8192).contains(&beads) {
             assert!(groups >= 8, "{beads} beads in {groups} groups of {size}");
         }
     }
