@@ -710,7 +710,7 @@ pub static STREAM_BEADS_PER_WORKER: std::sync::atomic::AtomicUsize =
 
 /// Tissues of fewer beads than this prefetch, before a group's ring kernel, the packed positions
 /// of all its one-sided entries' partners ([`GroupPairs::partner_lines`]); larger ones a share of
-/// the next group's positions with each batch ([`Lookahead`]). Alternated 200-step blocks in one
+/// the next group's positions with each batch. Alternated 200-step blocks in one
 /// process, partners against next group: 1.060 and 1.062 at 64 cells on two threads, 1.009 and
 /// 1.032 at 256, 1.035 at 1,024 and 1.017 at 4,096 on two, 1.061 at 4,096 on one, 0.993 at 64
 /// on one; but 0.973 at 16,384 cells on one thread and 0.991 on two, where a group's partners

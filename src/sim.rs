@@ -24,7 +24,8 @@
 //!
 //! The parallel systems (list build, forces, Euler step) run their rayon loops through
 //! [`crate::par::region`], which keeps idle workers awake until the next one; a user's heavy
-//! system can do the same.
+//! system can do the same. The fused force pass hands its shares to those waiting workers
+//! directly ([`crate::par::fork`]).
 //!
 //! Before the first step the driver runs `Observe` and `Write` alone once, at `t = 0`, so the
 //! initial configuration is sampled by every trigger that fires at 0 (see [`crate::trigger`]).
