@@ -147,6 +147,12 @@ struct BenchArgs {
     /// machine, so the ratio measures the scaling where separate runs cannot.
     #[arg(long, value_name = "CELLS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases"])]
     against: Option<u32>,
+    /// Instead of segments, relax the tissue twice, once on --threads workers and once on a
+    /// second pool of this many, and alternate 200-step blocks between the two: prints each
+    /// one's bead-steps/s, the ratio of the --threads rate to this one's, and whether the two
+    /// runs ended with the same bits (they must: results do not depend on the thread count).
+    #[arg(long, value_name = "THREADS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases", "against"])]
+    against_threads: Option<usize>,
 }
 
 #[derive(Args)]
@@ -549,6 +555,9 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     if let Some(other) = a.against {
         return bench_against(a, &scene, other, (&pool, threads), &dir);
     }
+    if let Some(other) = a.against_threads {
+        return bench_against_threads(a, &scene, (&pool, threads), other, &dir);
+    }
     let segments = a.segments.clamp(1, a.steps.max(1));
     let mut ticks = [None; 2];
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
@@ -737,6 +746,64 @@ fn bench_against(
         a.cells,
         rate / reference_rate,
         host_steal(ticks[0], ticks[1]),
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `bench --against-threads`: the tissue relaxed and run on `pool` (of `threads` workers) and,
+/// separately, on a pool of `other` workers, in alternated 200-step blocks, writing under `dir`.
+fn bench_against_threads(
+    a: &BenchArgs,
+    scene: &LoadedScene,
+    (pool, threads): (&rayon::ThreadPool, usize),
+    other: usize,
+    dir: &Path,
+) -> Result<ExitCode> {
+    anyhow::ensure!(other >= 1, "--against-threads needs at least one thread");
+    let (other_pool, other) = worker_pool(Some(other))?;
+    let pools = [pool, &other_pool];
+    let mut sims = Vec::with_capacity(2);
+    for (k, p) in pools.iter().enumerate() {
+        sims.push(p.install(|| relaxed_tissue(scene, &dir.join(["a", "b"][k]), a.relax))?);
+    }
+    const BLOCK: u64 = 200;
+    let blocks = (a.steps / BLOCK).max(2);
+    let mut seconds = [0.0f64; 2];
+    let mut ticks = [host_cpu_ticks(), None];
+    for _ in 0..blocks {
+        for (k, sim) in sims.iter_mut().enumerate() {
+            let t = Instant::now();
+            if let Some(f) = pools[k].install(|| sim.advance(BLOCK, true)) {
+                let _ = std::fs::remove_dir_all(dir);
+                anyhow::bail!("timed run failed: {f}");
+            }
+            seconds[k] += t.elapsed().as_secs_f64();
+        }
+    }
+    ticks[1] = host_cpu_ticks();
+    let bits = |sim: &Simulation| {
+        let b = sim.world.resource::<tissue_ecs::tissue::Beads>();
+        let mut v: Vec<u64> = b.x.iter().map(|x| x.to_bits()).collect();
+        v.extend(b.y.iter().map(|y| y.to_bits()));
+        v
+    };
+    let same = bits(&sims[0]) == bits(&sims[1]);
+    let beads = sims[0].world.resource::<tissue_ecs::tissue::Beads>().len();
+    drop(sims);
+    let _ = std::fs::remove_dir_all(dir);
+    let rates = seconds.map(|s| (blocks * BLOCK) as f64 * beads as f64 / s);
+    println!(
+        "{blocks} blocks alternated, cells {} ({beads} beads): {threads} threads {:.3e}, {other} threads {:.3e} bead-steps/s, ratio {:.3}; same bits: {}; {}",
+        a.cells,
+        rates[0],
+        rates[1],
+        rates[0] / rates[1],
+        if same { "yes" } else { "NO" },
+        host_steal(ticks[0], ticks[1]),
+    );
+    anyhow::ensure!(
+        same,
+        "the runs on {threads} and {other} threads ended with different bits"
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -454,6 +454,43 @@ fn bench_compares_two_tissue_sizes() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("--against"));
 }
 
+/// `bench --against-threads`: one tissue on two pools alternated in one process, both rates, a
+/// ratio consistent with them, and the same bits from both; zero threads are refused.
+#[test]
+fn bench_compares_two_thread_counts() {
+    let o = Command::new(BIN)
+        .args(["bench", "--cells", "32", "--beads", "20", "--relax", "100"])
+        .args(["--steps", "400", "--threads", "2", "--against-threads", "1"])
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        out.starts_with("2 blocks alternated, cells 32 (640 beads): "),
+        "{out}"
+    );
+    let two = number_after(&out, "2 threads ");
+    let one = number_after(&out, "1 threads ");
+    let ratio = number_after(&out, "ratio ");
+    assert!(two > 0.0 && one > 0.0, "{out}");
+    assert!((ratio - two / one).abs() < 0.002 * ratio + 0.001, "{out}");
+    assert!(out.contains("; same bits: yes; host steal "), "{out}");
+    let o = Command::new(BIN)
+        .args([
+            "bench",
+            "--cells",
+            "16",
+            "--against-threads",
+            "0",
+            "--steps",
+            "10",
+        ])
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--against-threads"));
+}
+
 /// `bench --compare-unfused`: both rates and a ratio consistent with them.
 #[test]
 fn bench_compares_the_fused_and_separate_passes() {
