@@ -61,6 +61,9 @@ unsafe impl Send for Slot {}
 
 /// The spinner slots of one caller: one per other worker of its pool.
 struct Crew {
+    /// The thread that calls [`fork`] with this crew: a spinner job it pops itself (waiting in a
+    /// rayon scope) returns at once, as it would otherwise hold up its own caller.
+    caller: std::thread::ThreadId,
     slots: Vec<Slot>,
 }
 
@@ -81,6 +84,7 @@ fn crew() -> Option<Arc<Crew>> {
         Some(Arc::clone(c.get_or_insert_with(|| {
             let empty: Task = &nothing;
             Arc::new(Crew {
+                caller: std::thread::current().id(),
                 slots: (0..others)
                     .map(|_| Slot {
                         state: AtomicU8::new(IDLE),
@@ -110,8 +114,8 @@ pub fn region<R>(f: impl FnOnce() -> R) -> R {
 
 /// Runs `f(0)` on the caller and `f(1)` to `f(workers - 1)` on other workers of the pool, and
 /// returns when all have: on the spinners waiting since the last region or fork (no rayon
-/// queue in between), and through `rayon::scope` for any worker without one (then as a region:
-/// the other spinners stop). Leaves spinners behind as [`region`] does. A panic in any `f(k)`
+/// queue in between), and through `rayon::scope` for any worker without one. Leaves spinners
+/// behind as [`region`] does. A panic in any `f(k)`
 /// is handed on after all have finished.
 ///
 /// `f(k)` must compute the same whichever thread runs it, as the force pass's shares do.
@@ -164,9 +168,8 @@ pub fn fork(workers: usize, f: &(dyn Fn(usize) + Sync)) {
             handed,
         };
         if left {
-            // Stale spinners this thread might pop while it waits in the scope see the new
-            // epoch and return at once.
-            EPOCH.fetch_add(1, Ordering::AcqRel);
+            // A spinner job this thread pops while it waits in the scope returns at once (see
+            // `spin`); the handed spinners go on waiting for the next fork.
             rayon::scope(|scope| {
                 for k in (1..workers).filter(|&k| k > 64 || handed & (1 << (k - 1)) == 0) {
                     scope.spawn(move |_| f(k));
@@ -240,12 +243,13 @@ pub fn job_len(parallel: usize) -> usize {
     }
 }
 
-/// A spinner in slot `s`: claims the slot (unless another spinner holds it, or a region began
-/// since it was spawned), then runs the tasks handed to it until a region begins or
+/// A spinner in slot `s`: claims the slot (unless another spinner holds it, a region began since
+/// it was spawned, or it runs on the crew's caller), then runs the tasks handed to it until a region begins or
 /// [`SPIN_LIMIT`] passes without a task.
 fn spin(crew: &Crew, s: usize, epoch: u64) {
     let slot = &crew.slots[s];
-    if EPOCH.load(Ordering::Acquire) != epoch
+    if std::thread::current().id() == crew.caller
+        || EPOCH.load(Ordering::Acquire) != epoch
         || slot
             .state
             .compare_exchange(IDLE, WAITING, Ordering::AcqRel, Ordering::Acquire)
