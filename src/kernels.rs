@@ -625,19 +625,9 @@ pub fn forces_and_euler(
                 drop(guard);
             }
         }
-        // The remaining groups are being computed by running workers: spin briefly, then yield
-        // the core (on a machine with more runnable threads than cores, the worker finishing
-        // them may be waiting for this one's core).
+        // The remaining groups are being computed by running workers.
         let computed = clock();
-        let mut spins = 0u32;
-        while done.load(Ordering::Acquire) < count {
-            if spins < 4096 {
-                spins += 1;
-                std::hint::spin_loop();
-            } else {
-                std::thread::yield_now();
-            }
-        }
+        crate::par::wait_while(|| done.load(Ordering::Acquire) < count);
         let waited = clock();
         let mean = if euler.centre_of_mass {
             let net = net_in_order();

@@ -724,17 +724,8 @@ fn bench_against(
         let per_block = BLOCK * beads[0].max(beads[1]) as u64;
         let steps = beads.map(|b| per_block.div_ceil(b.max(1) as u64));
         let blocks = (a.steps / BLOCK).max(2);
-        let mut seconds = [0.0f64; 2];
         ticks[0] = host_cpu_ticks();
-        for _ in 0..blocks {
-            for (k, sim) in sims.iter_mut().enumerate() {
-                let t = Instant::now();
-                if let Some(f) = sim.advance(steps[k], true) {
-                    anyhow::bail!("timed run failed: {f}");
-                }
-                seconds[k] += t.elapsed().as_secs_f64();
-            }
-        }
+        let seconds = alternate_blocks(blocks, |k| sims[k].advance(steps[k], true))?;
         ticks[1] = host_cpu_ticks();
         let rates = [0, 1].map(|k| (blocks * steps[k]) as f64 * beads[k] as f64 / seconds[k]);
         Ok((rates, beads, blocks))
@@ -748,6 +739,25 @@ fn bench_against(
         host_steal(ticks[0], ticks[1]),
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// `blocks` rounds of `advance(0)` then `advance(1)` (each a block of one of two runs), timed:
+/// each run's seconds in all, or the first fault.
+fn alternate_blocks(
+    blocks: u64,
+    mut advance: impl FnMut(usize) -> Option<tissue_ecs::tissue::Fault>,
+) -> Result<[f64; 2]> {
+    let mut seconds = [0.0f64; 2];
+    for _ in 0..blocks {
+        for (k, s) in seconds.iter_mut().enumerate() {
+            let t = Instant::now();
+            if let Some(f) = advance(k) {
+                anyhow::bail!("timed run failed: {f}");
+            }
+            *s += t.elapsed().as_secs_f64();
+        }
+    }
+    Ok(seconds)
 }
 
 /// `bench --against-threads`: the tissue relaxed and run on `pool` (of `threads` workers) and,
@@ -768,18 +778,11 @@ fn bench_against_threads(
     }
     const BLOCK: u64 = 200;
     let blocks = (a.steps / BLOCK).max(2);
-    let mut seconds = [0.0f64; 2];
     let mut ticks = [host_cpu_ticks(), None];
-    for _ in 0..blocks {
-        for (k, sim) in sims.iter_mut().enumerate() {
-            let t = Instant::now();
-            if let Some(f) = pools[k].install(|| sim.advance(BLOCK, true)) {
-                let _ = std::fs::remove_dir_all(dir);
-                anyhow::bail!("timed run failed: {f}");
-            }
-            seconds[k] += t.elapsed().as_secs_f64();
-        }
-    }
+    let seconds = alternate_blocks(blocks, |k| {
+        let sim = &mut sims[k];
+        pools[k].install(|| sim.advance(BLOCK, true))
+    });
     ticks[1] = host_cpu_ticks();
     let bits = |sim: &Simulation| {
         let b = sim.world.resource::<tissue_ecs::tissue::Beads>();
@@ -791,7 +794,7 @@ fn bench_against_threads(
     let beads = sims[0].world.resource::<tissue_ecs::tissue::Beads>().len();
     drop(sims);
     let _ = std::fs::remove_dir_all(dir);
-    let rates = seconds.map(|s| (blocks * BLOCK) as f64 * beads as f64 / s);
+    let rates = seconds?.map(|s| (blocks * BLOCK) as f64 * beads as f64 / s);
     println!(
         "{blocks} blocks alternated, cells {} ({beads} beads): {threads} threads {:.3e}, {other} threads {:.3e} bead-steps/s, ratio {:.3}; same bits: {}; {}",
         a.cells,

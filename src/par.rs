@@ -115,8 +115,7 @@ pub fn region<R>(f: impl FnOnce() -> R) -> R {
 /// Runs `f(0)` on the caller and `f(1)` to `f(workers - 1)` on other workers of the pool, and
 /// returns when all have: on the spinners waiting since the last region or fork (no rayon
 /// queue in between), and through `rayon::scope` for any worker without one. Leaves spinners
-/// behind as [`region`] does. A panic in any `f(k)`
-/// is handed on after all have finished.
+/// behind as [`region`] does. A panic in any `f(k)` is handed on after all have finished.
 ///
 /// `f(k)` must compute the same whichever thread runs it, as the force pass's shares do.
 #[allow(unsafe_code)]
@@ -125,12 +124,7 @@ pub fn fork(workers: usize, f: &(dyn Fn(usize) + Sync)) {
         Some(crew) if workers > 1 => crew,
         _ => {
             // One thread, or a caller outside a pool: rayon decides.
-            rayon::scope(|s| {
-                for k in 1..workers {
-                    s.spawn(move |_| f(k));
-                }
-                f(0);
-            });
+            scoped(f, 1..workers);
             return;
         }
     };
@@ -170,12 +164,10 @@ pub fn fork(workers: usize, f: &(dyn Fn(usize) + Sync)) {
         if left {
             // A spinner job this thread pops while it waits in the scope returns at once (see
             // `spin`); the handed spinners go on waiting for the next fork.
-            rayon::scope(|scope| {
-                for k in (1..workers).filter(|&k| k > 64 || handed & (1 << (k - 1)) == 0) {
-                    scope.spawn(move |_| f(k));
-                }
-                f(0);
-            });
+            scoped(
+                f,
+                (1..workers).filter(|&k| k > 64 || handed & (1 << (k - 1)) == 0),
+            );
         } else {
             f(0);
         }
@@ -203,19 +195,34 @@ impl Drop for WaitFor<'_> {
             if self.handed & (1 << s) == 0 {
                 continue;
             }
-            let mut spins = 0u32;
-            while slot.state.load(Ordering::Acquire) == TASK {
-                if spins < 4096 {
-                    spins += 1;
-                    std::hint::spin_loop();
-                } else {
-                    // On a host with more runnable threads than cores, the spinner may be
-                    // waiting for this core.
-                    std::thread::yield_now();
-                }
-            }
+            wait_while(|| slot.state.load(Ordering::Acquire) == TASK);
         }
     }
+}
+
+/// Waits while `busy()` holds for work another running worker is finishing: spins briefly, then
+/// yields the core (on a host with more runnable threads than cores, that worker may be waiting
+/// for this one's core).
+pub(crate) fn wait_while(mut busy: impl FnMut() -> bool) {
+    let mut spins = 0u32;
+    while busy() {
+        if spins < 4096 {
+            spins += 1;
+            std::hint::spin_loop();
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+/// Runs `f(0)` on the caller and `f(k)` for each of `others` through `rayon::scope`.
+fn scoped(f: &(dyn Fn(usize) + Sync), others: impl Iterator<Item = usize> + Send) {
+    rayon::scope(|scope| {
+        for k in others {
+            scope.spawn(move |_| f(k));
+        }
+        f(0);
+    });
 }
 
 /// Spawns a spinner for every slot of `crew` without one.

@@ -271,24 +271,22 @@ pub fn compute_forces(
             walls: sbox.rigid.then_some((sbox.side, law.0.rc_rep)),
         };
         // Not a region: the pass hands its shares to the waiting spinners (`par::fork`).
-        let stats = {
-            kernels::forces_and_euler(
-                &mut beads.x,
-                &mut beads.y,
-                layout,
-                &ws.constants,
-                &ws.groups,
-                &ws.list,
-                &ws.pairs,
-                &law.0,
-                &mut ws.scratch,
-                &mut ws.fx,
-                &mut ws.fy,
-                (&ws.list.ref32_x, &ws.list.ref32_y),
-                euler,
-                packed,
-            )
-        };
+        let stats = kernels::forces_and_euler(
+            &mut beads.x,
+            &mut beads.y,
+            layout,
+            &ws.constants,
+            &ws.groups,
+            &ws.list,
+            &ws.pairs,
+            &law.0,
+            &mut ws.scratch,
+            &mut ws.fx,
+            &mut ws.fy,
+            (&ws.list.ref32_x, &ws.list.ref32_y),
+            euler,
+            packed,
+        );
         ws.net_force = if centre_of_mass {
             stats.net
         } else {
