@@ -130,9 +130,9 @@ struct BenchArgs {
     /// where separate runs are not. The two give the same bits.
     #[arg(long, conflicts_with = "compare_scalar")]
     compare_unfused: bool,
-    /// Like --compare-unfused, alternating the vector code (AVX-512, where the processor has it:
-    /// pair kernel, ring kernel, Euler step, list build) with the portable scalar code. The two
-    /// give the same bits.
+    /// Like --compare-unfused, alternating the vector code (AVX-512 or AVX2, the highest the
+    /// processor has: pair kernel, ring kernel, Euler step, list build) with the portable scalar
+    /// code. The two give the same bits.
     #[arg(long)]
     compare_scalar: bool,
     /// Also print where the timed steps' time went: each step section's microseconds per step
@@ -573,7 +573,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         if a.compare_scalar {
             anyhow::ensure!(
                 tissue_ecs::simd::active(),
-                "--compare-scalar: this processor has no AVX-512, so only the scalar pair kernel runs"
+                "--compare-scalar: this processor has neither AVX2 nor AVX-512, so only the scalar code runs"
             );
             let compared = compare(&mut sim, a.steps, ["vector", "scalar"], |_, first| {
                 tissue_ecs::simd::set_enabled(first);

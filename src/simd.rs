@@ -1,4 +1,5 @@
-//! Explicit vector code for the force pass and the list build, on x86-64 processors with AVX-512.
+//! Explicit vector code for the force pass and the list build, on x86-64 processors with AVX-512
+//! or AVX2 (two [`Level`]s, detected at run time).
 //!
 //! The pair kernel ([`crate::kernels::pair_forces_range`]) spends most of its time gathering the
 //! separations of neighbour-list entries and keeping the third of them inside the adhesion
@@ -13,7 +14,8 @@
 //! Every arithmetic step is the same IEEE operation as in the portable path (subtract, multiply,
 //! add, compare, square root, divide; no fused multiply-add), applied in the same order, so the
 //! forces are bit-identical with and without this module: runs agree across machines and across
-//! [`set_enabled`]. `tests/forces.rs` checks that on random configurations.
+//! [`set_max_level`]. `tests/forces.rs` and `tests/simd.rs` check that on random configurations
+//! and whole runs, the latter at every level the processor has.
 //!
 //! The Euler step of the fused pass (`euler_chunk_packed`), the list build's candidate test
 //! (`build_chunk`) and the cell list's binning and bin-order copies (`bin_indices`,
@@ -23,7 +25,18 @@
 //! lanes wide instead of two (the default x86-64 target has only SSE2); the compiler never fuses a
 //! multiply and an add on its own, so it gives the same bits as well.
 //!
-//! Each entry point here runs the vector code if [`active`], else the portable code it mirrors.
+//! The AVX2 level (module `avx2`) is for processors without AVX-512, such as AMD's before Zen 4.
+//! Its pair kernel takes four entries at a time: both coordinates of a separation in one
+//! two-lane subtraction, unpacked into four-lane vectors, and the kept lanes moved to the front
+//! by a permutation looked up from their mask (AVX2 has no compression). Its Euler step is
+//! written with intrinsics too. The ring kernel, the binning and the list build are the portable
+//! code compiled for AVX2. On the AMD EPYC (Zen 1) of 2026-12-17 it ran the paper tissue at 1.2
+//! to 1.38 times the portable code's rate (`tissue-ecs bench --compare-scalar`). There the ring
+//! kernel and the force coefficients are bound by the divider (a square root and a division per
+//! bond and per kept entry), which vectors do not speed up on that core.
+//!
+//! Each entry point here runs the vector code of the [`level`] (the highest the processor supports,
+//! unless capped by [`set_max_level`]), else the portable code it mirrors.
 //!
 //! The prefetches (`prefetch`, and `prefetch_for_write`, which claims lines for writing) are
 //! hints: they change no result.
@@ -32,45 +45,121 @@
 //! 1.89), one inline `prefetchw` instruction, and the runtime check that makes calling them
 //! sound. The rest is [`crate::par::fork`]'s hand-over of a borrowed task to a waiting worker.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicU8, Ordering};
 
 use crate::kernels::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
 use crate::neighbour::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
 
-static ENABLED: AtomicBool = AtomicBool::new(true);
-
-/// Allows (the default) or forbids the vector code for the whole process. The results are the
-/// same bits either way; this exists to measure the difference (`tissue-ecs bench
-/// --compare-scalar`) and to rule the vector code out when chasing a problem.
-pub fn set_enabled(enabled: bool) {
-    ENABLED.store(enabled, Ordering::Relaxed);
+/// The instruction sets the vector code is written for, lowest first. Every level gives the
+/// same bits; a higher one is faster where the processor has it.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Level {
+    /// The portable code: whatever the compiler makes of it for the build's target (SSE2 on the
+    /// default x86-64 target).
+    Portable,
+    /// AVX2 (with POPCNT): four-lane vectors, for processors without AVX-512 (AMD's before Zen
+    /// 4, Intel's desktop ones since Alder Lake).
+    Avx2,
+    /// AVX-512 F (with POPCNT): eight-lane vectors with masks and compression.
+    Avx512,
 }
 
-/// Whether the vector code runs: allowed by [`set_enabled`] and supported by this processor
-/// (AVX-512 F and POPCNT, detected at run time).
+impl Level {
+    /// Every level, lowest first.
+    pub const ALL: [Level; 3] = [Level::Portable, Level::Avx2, Level::Avx512];
+
+    /// The name used in reports ("scalar", "AVX2", "AVX-512").
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Level::Portable => "scalar",
+            Level::Avx2 => "AVX2",
+            Level::Avx512 => "AVX-512",
+        }
+    }
+}
+
+static CAP: AtomicU8 = AtomicU8::new(Level::Avx512 as u8);
+
+/// Allows (the default) or forbids the vector code for the whole process: the same as
+/// [`set_max_level`] with [`Level::Avx512`] or [`Level::Portable`]. The results are the same
+/// bits either way; this exists to measure the difference (`tissue-ecs bench --compare-scalar`)
+/// and to rule the vector code out when chasing a problem.
+pub fn set_enabled(enabled: bool) {
+    set_max_level(if enabled {
+        Level::Avx512
+    } else {
+        Level::Portable
+    });
+}
+
+/// Caps the vector code at `level` for the whole process (the default cap is the highest,
+/// [`Level::Avx512`]); the code that runs is the highest level below the cap that the processor
+/// supports ([`level`]). Tests use it to compare every supported level with the portable code.
+pub fn set_max_level(level: Level) {
+    CAP.store(level as u8, Ordering::Relaxed);
+}
+
+/// The highest level this processor supports (detected at run time).
+#[must_use]
+pub fn detected_level() -> Level {
+    detected()
+}
+
+/// The levels this processor supports, lowest first ([`Level::Portable`] always).
+#[must_use]
+pub fn supported_levels() -> Vec<Level> {
+    Level::ALL
+        .into_iter()
+        .filter(|&l| l <= detected())
+        .collect()
+}
+
+/// The level the vector code runs at: the highest the processor supports, capped by
+/// [`set_max_level`].
+#[must_use]
+pub fn level() -> Level {
+    let cap = match CAP.load(Ordering::Relaxed) {
+        0 => Level::Portable,
+        1 => Level::Avx2,
+        _ => Level::Avx512,
+    };
+    cap.min(detected())
+}
+
+/// Whether any vector code runs ([`level`] above [`Level::Portable`]).
 #[must_use]
 pub fn active() -> bool {
-    ENABLED.load(Ordering::Relaxed) && detected()
+    level() != Level::Portable
 }
 
 #[cfg(target_arch = "x86_64")]
-fn detected() -> bool {
-    std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("popcnt")
+fn detected() -> Level {
+    use std::arch::is_x86_feature_detected as has;
+    if !has!("popcnt") {
+        Level::Portable
+    } else if has!("avx512f") {
+        Level::Avx512
+    } else if has!("avx2") {
+        Level::Avx2
+    } else {
+        Level::Portable
+    }
 }
 
 #[cfg(not(target_arch = "x86_64"))]
-fn detected() -> bool {
-    false
+fn detected() -> Level {
+    Level::Portable
 }
 
-/// Name of the pair kernel that [`active`] selects, for reports.
+/// Name of the pair kernel that [`level`] selects, for reports.
 #[must_use]
 pub fn pair_kernel_name() -> &'static str {
-    if active() { "AVX-512" } else { "scalar" }
+    level().name()
 }
 
 /// The pair kernel's block loop (`kernels::pair_blocks`) over `entries`, with the vector
-/// gather if [`active`], else the portable one (`kernels::compact_scalar`).
+/// gather of the [`level`], else the portable one (`kernels::compact_scalar`).
 #[allow(unsafe_code)]
 pub(crate) fn pair_entries<const MUTUAL: bool>(
     pos: &[[f64; 2]],
@@ -82,11 +171,19 @@ pub(crate) fn pair_entries<const MUTUAL: bool>(
     fy: &mut [f64],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if active() {
-        // SAFETY: `active` has checked at run time that the processor supports AVX-512 F and
-        // POPCNT, the target features `avx512::pair_entries` requires.
-        unsafe { avx512::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
-        return;
+    match level() {
+        Level::Avx512 => {
+            // SAFETY: `level` has checked at run time that the processor supports AVX-512 F and
+            // POPCNT, the target features `avx512::pair_entries` requires.
+            unsafe { avx512::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
+            return;
+        }
+        Level::Avx2 => {
+            // SAFETY: `level` has checked that the processor supports AVX2 and POPCNT.
+            unsafe { avx2::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
+            return;
+        }
+        Level::Portable => {}
     }
     let compact = crate::kernels::compact_scalar;
     crate::kernels::pair_blocks::<MUTUAL>(pos, entries, law, base, block, fx, fy, compact);
@@ -115,18 +212,18 @@ pub(crate) fn prefetch(points: &[[f64; 2]]) {
 
 /// Asks the processor to bring the cache lines of `points` into its caches ready to be written
 /// (`prefetchw`: the line is taken in exclusive state, so another core's copy is invalidated
-/// now rather than when the write comes), if [`active`]; a hint, results are unaffected.
+/// now rather than when the write comes), at [`Level::Avx512`]; a hint, results are unaffected.
 /// Every processor with AVX-512 has the instruction (Intel's since Broadwell, every x86-64 AMD
 /// one); elsewhere nothing is done.
 #[allow(unsafe_code)]
 #[inline(always)]
 pub(crate) fn prefetch_for_write(points: &[[f64; 2]]) {
     #[cfg(target_arch = "x86_64")]
-    if active() {
+    if level() == Level::Avx512 {
         let start = points.as_ptr().cast::<u8>();
         for offset in (0..std::mem::size_of_val(points)).step_by(64) {
             // SAFETY: a prefetch reads and writes nothing and never faults, whatever the address
-            // (the address is inside `points` anyway); `active` has checked for AVX-512, whose
+            // (the address is inside `points` anyway); `level` has checked for AVX-512, whose
             // processors all have PREFETCHW. (Rust's `prfchw` target feature is not stable, so
             // the instruction is written out.)
             unsafe {
@@ -142,7 +239,7 @@ pub(crate) fn prefetch_for_write(points: &[[f64; 2]]) {
     let _ = points;
 }
 
-/// [`crate::kernels::ring_forces_local`], compiled for AVX-512 if [`active`].
+/// [`crate::kernels::ring_forces_local`], compiled for the [`level`] (AVX-512 or AVX2).
 #[allow(unsafe_code, clippy::too_many_arguments)]
 pub(crate) fn ring_forces_local(
     x: &[f64],
@@ -155,16 +252,24 @@ pub(crate) fn ring_forces_local(
     fy: &mut [f64],
 ) {
     #[cfg(target_arch = "x86_64")]
-    if active() {
-        // SAFETY: `active` has checked that the processor supports the function's features.
-        unsafe { avx512::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy) };
-        return;
+    match level() {
+        Level::Avx512 => {
+            // SAFETY: `level` has checked that the processor supports the function's features.
+            unsafe { avx512::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy) };
+            return;
+        }
+        Level::Avx2 => {
+            // SAFETY: as above.
+            unsafe { avx2::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy) };
+            return;
+        }
+        Level::Portable => {}
     }
     crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
 }
 
-/// [`crate::kernels::euler_chunk`] (packing), compiled for AVX-512 if [`active`]; with `stream`
-/// (and AVX-512), the whole 64-byte lines of `packed` are written with streaming stores, which
+/// [`crate::kernels::euler_chunk`] (packing), compiled for the [`level`]; with `stream` (and
+/// AVX-512), the whole 64-byte lines of `packed` are written with streaming stores, which
 /// do not read the lines first and leave them out of the cache (then a store fence). The same
 /// values either way.
 #[allow(unsafe_code, clippy::too_many_arguments)]
@@ -179,17 +284,24 @@ pub(crate) fn euler_chunk_packed(
     stream: bool,
 ) -> (f64, f64, f64) {
     #[cfg(target_arch = "x86_64")]
-    if active() {
-        // SAFETY: `active` has checked that the processor supports the function's features.
-        return unsafe {
-            avx512::euler_chunk_packed(x, y, f, reference, scale, mean, packed, stream)
-        };
+    match level() {
+        Level::Avx512 => {
+            // SAFETY: `level` has checked that the processor supports the function's features.
+            return unsafe {
+                avx512::euler_chunk_packed(x, y, f, reference, scale, mean, packed, stream)
+            };
+        }
+        Level::Avx2 => {
+            // SAFETY: as above.
+            return unsafe { avx2::euler_chunk_packed(x, y, f, reference, scale, mean, packed) };
+        }
+        Level::Portable => {}
     }
     crate::kernels::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
 
 /// One chunk of a neighbour-list build ([`crate::neighbour::build_verlet_list`]), with the vector
-/// candidate test if [`active`], else the portable one (`neighbour::keep_candidates`).
+/// candidate test of the [`level`], else the portable one (`neighbour::keep_candidates`).
 #[allow(unsafe_code)]
 pub(crate) fn build_chunk(
     cl: &CellList,
@@ -199,17 +311,26 @@ pub(crate) fn build_chunk(
     chunk: &mut ChunkEntries,
 ) {
     #[cfg(target_arch = "x86_64")]
-    if active() {
-        // SAFETY: `active` has checked that the processor supports the function's features.
-        unsafe { avx512::build_chunk(cl, bead_of, beads, box_, chunk) };
-        return;
+    match level() {
+        Level::Avx512 => {
+            // SAFETY: `level` has checked that the processor supports the function's features.
+            unsafe { avx512::build_chunk(cl, bead_of, beads, box_, chunk) };
+            return;
+        }
+        Level::Avx2 => {
+            // SAFETY: as above.
+            unsafe { avx2::build_chunk(cl, bead_of, beads, box_, chunk) };
+            return;
+        }
+        Level::Portable => {}
     }
     let keep = crate::neighbour::keep_candidates;
     crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, keep);
 }
 
-/// The bins of the beads at `x`, `y` (a cell-list build's first step), eight beads at a time if
-/// [`active`], else by the portable `neighbour::bin_indices`; the same bins either way (for
+/// The bins of the beads at `x`, `y` (a cell-list build's first step), eight beads at a time at
+/// [`Level::Avx512`], else by the portable `neighbour::bin_indices` (compiled for AVX2 at that
+/// level); the same bins either way (for
 /// coordinates within 2^51 box sides, where the portable floor is exact; the run stops long
 /// before a bead gets that far).
 #[allow(unsafe_code)]
@@ -219,16 +340,24 @@ pub(crate) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u3
         "bin indices of slices of different lengths"
     );
     #[cfg(target_arch = "x86_64")]
-    if active() {
-        // SAFETY: `active` has checked that the processor supports the function's features.
-        unsafe { avx512::bin_indices(x, y, grid, bins_of) };
-        return;
+    match level() {
+        Level::Avx512 => {
+            // SAFETY: `level` has checked that the processor supports the function's features.
+            unsafe { avx512::bin_indices(x, y, grid, bins_of) };
+            return;
+        }
+        Level::Avx2 => {
+            // SAFETY: as above.
+            unsafe { avx2::bin_indices(x, y, grid, bins_of) };
+            return;
+        }
+        Level::Portable => {}
     }
     crate::neighbour::bin_indices(x, y, grid, bins_of);
 }
 
 /// `sorted[k] = bead[order[k]]` for positions and cells (a cell-list build's copies in bin
-/// order), eight gathers at a time if [`active`], else by the portable
+/// order), eight gathers at a time at [`Level::Avx512`], else by the portable
 /// `neighbour::gather_beads`.
 ///
 /// # Panics
@@ -246,13 +375,13 @@ pub(crate) fn gather_beads(
     );
     assert!(bead.y.len() == bead.x.len() && bead.cell.len() == bead.x.len());
     #[cfg(target_arch = "x86_64")]
-    if active() {
+    if level() == Level::Avx512 {
         // The gathers read bead.x[i] for every i of `order` unchecked, as a signed 32-bit offset.
         assert!(
             bead.x.len() <= i32::MAX as usize && order.iter().all(|&i| (i as usize) < bead.x.len()),
             "an index of the order past the beads"
         );
-        // SAFETY: `active` has checked that the processor supports the function's features;
+        // SAFETY: `level` has checked that the processor supports the function's features;
         // every index is in bounds (checked above).
         unsafe { avx512::gather_beads(order, bead, sorted) };
         return;
@@ -726,6 +855,276 @@ mod avx512 {
             _mm512_reduce_max_epu64(widest) < points,
             "neighbour-list entry beyond the {points} packed positions"
         );
+        m
+    }
+}
+
+/// The AVX2 level: the portable code compiled for four-lane vectors (ring kernel, Euler step,
+/// binning, list build), and the pair kernel's gather-and-keep step written with intrinsics
+/// (AVX2 has no compression instruction, so the kept lanes are moved to the front by a
+/// permutation looked up from the lanes' mask).
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod avx2 {
+    use std::arch::x86_64::{
+        __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_loadu_pd, _mm_loadu_ps, _mm_sub_pd, _mm256_add_pd,
+        _mm256_and_pd, _mm256_castpd_ps, _mm256_castpd128_pd256, _mm256_castps_pd, _mm256_cmp_pd,
+        _mm256_cvtps_pd, _mm256_insertf128_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_max_pd,
+        _mm256_movemask_pd, _mm256_mul_pd, _mm256_permute2f128_pd, _mm256_permutevar8x32_epi32,
+        _mm256_permutevar8x32_ps, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+        _mm256_storeu_si256, _mm256_sub_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd,
+    };
+
+    use crate::kernels::{
+        BondTerms, PAIR_BLOCK, PairBlock, PairLaw, RingConstants, RingLayout, pair_blocks,
+    };
+    use crate::neighbour::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
+
+    #[target_feature(enable = "avx2,popcnt")]
+    pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
+        crate::neighbour::bin_indices(x, y, grid, bins_of);
+    }
+
+    #[target_feature(enable = "avx2,popcnt")]
+    pub(super) fn build_chunk(
+        cl: &CellList,
+        bead_of: Bead<'_>,
+        beads: std::ops::Range<usize>,
+        box_: BoxGeometry,
+        chunk: &mut ChunkEntries,
+    ) {
+        let keep = crate::neighbour::keep_candidates;
+        crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, keep);
+    }
+
+    #[target_feature(enable = "avx2,popcnt")]
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn ring_forces_local(
+        x: &[f64],
+        y: &[f64],
+        layout: RingLayout<'_>,
+        constants: &[RingConstants],
+        cells: std::ops::Range<usize>,
+        bonds: &mut BondTerms,
+        fx: &mut [f64],
+        fy: &mut [f64],
+    ) {
+        crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+    }
+
+    /// The vector form of the portable Euler step (`kernels::euler_chunk`, packing), four beads
+    /// at a time: the same operations per bead; the tail by the portable code. (The portable
+    /// code compiled for AVX2 stays scalar: the packed stores keep it from vectorising.)
+    #[target_feature(enable = "avx2,popcnt")]
+    pub(super) fn euler_chunk_packed(
+        x: &mut [f64],
+        y: &mut [f64],
+        f: (&[f64], &[f64]),
+        reference: (&[f32], &[f32]),
+        scale: f64,
+        mean: (f64, f64),
+        packed: &mut [[f64; 2]],
+    ) -> (f64, f64, f64) {
+        let n = x.len();
+        let (fx, fy) = f;
+        let (rx, ry) = reference;
+        assert!(
+            y.len() == n && fx.len() == n && fy.len() == n && rx.len() == n && ry.len() == n,
+            "Euler chunk slices of different lengths"
+        );
+        assert_eq!(packed.len(), n, "packed positions of a different length");
+        let scale_v = _mm256_set1_pd(scale);
+        let (mx, my) = (_mm256_set1_pd(mean.0), _mm256_set1_pd(mean.1));
+        let (mut big, mut drift, mut sum) = (
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+            _mm256_setzero_pd(),
+        );
+        let whole = n - n % 4;
+        for i in (0..whole).step_by(4) {
+            // SAFETY: i + 4 <= whole <= n, the length of every slice (checked above); `packed`
+            // holds 2 n f64s, so its 8 at 2 i fit too.
+            unsafe {
+                let load = |v: &[f64]| _mm256_loadu_pd(v.as_ptr().add(i));
+                let dx = _mm256_mul_pd(scale_v, _mm256_sub_pd(load(fx), mx));
+                let dy = _mm256_mul_pd(scale_v, _mm256_sub_pd(load(fy), my));
+                let nx = _mm256_add_pd(load(x), dx);
+                let ny = _mm256_add_pd(load(y), dy);
+                _mm256_storeu_pd(x.as_mut_ptr().add(i), nx);
+                _mm256_storeu_pd(y.as_mut_ptr().add(i), ny);
+                // [x0 y0 | x2 y2] and [x1 y1 | x3 y3], then their halves in bead order.
+                let (even, odd) = (_mm256_unpacklo_pd(nx, ny), _mm256_unpackhi_pd(nx, ny));
+                let out = packed.as_mut_ptr().add(i).cast::<f64>();
+                _mm256_storeu_pd(out, _mm256_permute2f128_pd::<0x20>(even, odd));
+                _mm256_storeu_pd(out.add(4), _mm256_permute2f128_pd::<0x31>(even, odd));
+                // `max(d2, big)` is `d2 > big ? d2 : big`, the portable step's update.
+                let d2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+                big = _mm256_max_pd(d2, big);
+                // The rounded references, widened exactly (the portable step's `f64::from`).
+                let load32 = |v: &[f32]| _mm256_cvtps_pd(_mm_loadu_ps(v.as_ptr().add(i)));
+                let ux = _mm256_sub_pd(nx, load32(rx));
+                let uy = _mm256_sub_pd(ny, load32(ry));
+                let u2 = _mm256_add_pd(_mm256_mul_pd(ux, ux), _mm256_mul_pd(uy, uy));
+                drift = _mm256_max_pd(u2, drift);
+                sum = _mm256_add_pd(sum, _mm256_add_pd(nx, ny));
+            }
+        }
+        let tail = crate::kernels::euler_chunk::<true>(
+            &mut x[whole..],
+            &mut y[whole..],
+            (&fx[whole..], &fy[whole..]),
+            (&rx[whole..], &ry[whole..]),
+            scale,
+            mean,
+            &mut packed[whole..],
+        );
+        let lanes = |v: __m256d| {
+            let mut a = [0.0f64; 4];
+            // SAFETY: `a` holds four f64s.
+            unsafe { _mm256_storeu_pd(a.as_mut_ptr(), v) };
+            a
+        };
+        // Maxima of non-negative values: the same whatever the order (NaN steps never enter
+        // them, as in the portable step; the sum, only tested for finiteness, catches those).
+        let max = |v: __m256d, t: f64| {
+            lanes(v)
+                .into_iter()
+                .fold(t, |m, a| if a > m { a } else { m })
+        };
+        (
+            max(big, tail.0),
+            max(drift, tail.1),
+            lanes(sum).into_iter().sum::<f64>() + tail.2,
+        )
+    }
+
+    /// The pair kernel's block loop with [`compact`] as its gather-and-keep step; the coefficient
+    /// loop inlined into it is compiled for AVX2 as well.
+    #[target_feature(enable = "avx2,popcnt")]
+    pub(super) fn pair_entries<const MUTUAL: bool>(
+        pos: &[[f64; 2]],
+        entries: &[[u32; 2]],
+        law: &PairLaw,
+        base: usize,
+        block: &mut PairBlock,
+        fx: &mut [f64],
+        fy: &mut [f64],
+    ) {
+        // The closure inherits this function's target feature, so it may call `compact`.
+        pair_blocks::<MUTUAL>(
+            pos,
+            entries,
+            law,
+            base,
+            block,
+            fx,
+            fy,
+            |pos, pairs, rc2, block| compact(pos, pairs, rc2, block),
+        );
+    }
+
+    /// For each mask of four lanes, the `_mm256_permutevar8x32` indices that move the set lanes
+    /// (64 bits each, two 32-bit halves) to the front, in order.
+    static COMPRESS: [[i32; 8]; 16] = {
+        let mut table = [[0i32; 8]; 16];
+        let mut mask = 0;
+        while mask < 16 {
+            let (mut kept, mut lane) = (0, 0);
+            while lane < 4 {
+                if (mask >> lane) & 1 == 1 {
+                    table[mask][2 * kept] = 2 * lane;
+                    table[mask][2 * kept + 1] = 2 * lane + 1;
+                    kept += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        table
+    };
+
+    /// The vector form of the portable gather-and-keep step (`kernels::compact_scalar`), four
+    /// entries at a time: each entry's separation `pos[j] - pos[o]` (both coordinates in one
+    /// two-lane subtraction, as the portable step's two), its square and the entry are kept, in
+    /// order at the front of the block's arrays, if the square is below `rc2` and above 0.
+    /// Returns the number kept. A block with an index past `pos` panics, as indexing does in the
+    /// portable step.
+    #[target_feature(enable = "avx2,popcnt")]
+    #[inline(never)]
+    fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
+        assert!(
+            pairs.len() <= PAIR_BLOCK,
+            "a block holds at most PAIR_BLOCK entries"
+        );
+        // One check for the whole block (a loop the compiler vectorises) instead of two per
+        // entry: the list's fields are public, so its indices cannot be trusted.
+        let widest = pairs.iter().fold(0u32, |w, &[o, j]| w.max(o).max(j));
+        assert!(
+            pairs.is_empty() || (widest as usize) < pos.len(),
+            "neighbour-list entry beyond the {} packed positions",
+            pos.len()
+        );
+        let limit = _mm256_set1_pd(rc2);
+        let zero = _mm256_setzero_pd();
+        let whole = pairs.len() - pairs.len() % 4;
+        let (out_dx, out_dy, out_r2) = (
+            block.dx.as_mut_ptr(),
+            block.dy.as_mut_ptr(),
+            block.r2.as_mut_ptr(),
+        );
+        let out_kept = block.kept.as_mut_ptr().cast::<u64>();
+        let mut m = 0usize;
+        for (e, four) in pairs[..whole].chunks_exact(4).enumerate() {
+            let d = |[o, j]: [u32; 2]| {
+                // SAFETY: every index of `pairs` is below pos.len() (checked above), and each
+                // pointer is that of a `[f64; 2]`, two readable f64s.
+                unsafe {
+                    let (pj, po) = (pos.get_unchecked(j as usize), pos.get_unchecked(o as usize));
+                    _mm_sub_pd(_mm_loadu_pd(pj.as_ptr()), _mm_loadu_pd(po.as_ptr()))
+                }
+            };
+            // [d0 | d2] and [d1 | d3]; unpacking them gives [dx0, dx1, dx2, dx3] and the dys.
+            let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(d(four[0])), d(four[2]));
+            let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(d(four[1])), d(four[3]));
+            let dx = _mm256_unpacklo_pd(a, b);
+            let dy = _mm256_unpackhi_pd(a, b);
+            let q = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+            // 0 < q < rc2: coincident beads (and padding, a bead with itself) have no force.
+            let keep = _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_LT_OQ>(q, limit),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(q, zero),
+            );
+            let mask = _mm256_movemask_pd(keep) as usize;
+            // SAFETY: `mask` < 16 indexes the table; an `[i32; 8]` is 32 readable bytes, as are
+            // the four 8-byte entries of `four`. m <= 4 * e < PAIR_BLOCK, so the four lanes
+            // stored at m end at most at PAIR_BLOCK + 3, inside arrays of PAIR_BLOCK + 8.
+            unsafe {
+                let order = _mm256_loadu_si256(COMPRESS[mask & 15].as_ptr().cast());
+                let front = |v: __m256d| {
+                    _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), order))
+                };
+                let v = _mm256_loadu_si256(four.as_ptr().cast());
+                _mm256_storeu_pd(out_dx.add(m), front(dx));
+                _mm256_storeu_pd(out_dy.add(m), front(dy));
+                _mm256_storeu_pd(out_r2.add(m), front(q));
+                _mm256_storeu_si256(
+                    out_kept.add(m).cast(),
+                    _mm256_permutevar8x32_epi32(v, order),
+                );
+            }
+            debug_assert!(m <= 4 * e);
+            m += mask.count_ones() as usize;
+        }
+        for &[o, j] in &pairs[whole..] {
+            let (pj, po) = (pos[j as usize], pos[o as usize]);
+            let (dx, dy) = (pj[0] - po[0], pj[1] - po[1]);
+            let q = dx * dx + dy * dy;
+            block.dx[m] = dx;
+            block.dy[m] = dy;
+            block.r2[m] = q;
+            block.kept[m] = [o, j];
+            m += usize::from((q < rc2) & (q > 0.0));
+        }
         m
     }
 }

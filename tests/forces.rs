@@ -266,19 +266,22 @@ fn pair_forces_from_the_list_match_brute_force_and_sum_to_zero() {
     }
 }
 
-/// The vector pair kernel (AVX-512, `tissue_ecs::simd`) and the portable scalar one give the same
-/// bits: dense and sparse lists (owners of eight consecutive entries within one window of eight
-/// beads, or not), block tails that are not whole vectors, coincident beads (zero force) and a bead
-/// at NaN (its entries dropped by both), over bead ranges that start and end anywhere.
+/// The vector pair kernel (AVX-512 or AVX2, `tissue_ecs::simd`, the highest level this processor
+/// has; `tests/simd.rs` checks every level) and the portable scalar one give the same bits: dense
+/// and sparse lists (owners of eight consecutive entries within one window of eight beads, or
+/// not), block tails that are not whole vectors, coincident beads (zero force) and a bead at NaN
+/// (its entries dropped by both), over bead ranges that start and end anywhere.
 #[test]
 fn vector_pair_kernel_gives_the_scalar_bits() {
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        assert!(
-            tissue_ecs::simd::active(),
-            "this processor has AVX-512, so the vector kernel must be the one that runs"
+    assert_eq!(
+        tissue_ecs::simd::level(),
+        tissue_ecs::simd::detected_level(),
+        "the highest vector level this processor has must be the one that runs"
+    );
+    if !tissue_ecs::simd::active() {
+        eprintln!(
+            "no AVX2 or AVX-512 here: the dispatching kernel runs the scalar code on both sides"
         );
-    } else {
-        eprintln!("no AVX-512 here: the dispatching kernel runs the scalar code on both sides");
     }
     let side = 6.1;
     let l = law();

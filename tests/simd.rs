@@ -1,55 +1,80 @@
-//! The vector code of `tissue_ecs::simd` against the portable code it replaces, switched with
-//! `simd::set_enabled` (process-wide, hence this test binary of its own: the other test binaries
-//! never switch it, so their own checks of which code runs are not disturbed).
+//! The vector code of `tissue_ecs::simd`, at every level this processor supports (AVX-512, AVX2),
+//! against the portable code it replaces, switched with `simd::set_max_level` (process-wide,
+//! hence this test binary of its own: the other test binaries never switch it, so their own
+//! checks of which code runs are not disturbed).
 
 mod common;
 
+use rand::RngExt;
+use tissue_ecs::kernels::{PairBlock, PairLaw, pair_forces_range, pair_forces_range_scalar};
 use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
+use tissue_ecs::simd::{Level, set_max_level};
 
-/// The list built with the vector candidate test is the portable build's, entry for entry (same
-/// order, same ghost images and shifts), for scattered beads over several box images (shifts
-/// of up to three box sides), coincident beads and radii from below to above the cell-list bin.
+/// The vector levels this processor supports (none on a processor without AVX2), after checking
+/// that the highest one is what runs by default.
+fn vector_levels() -> Vec<Level> {
+    assert_eq!(
+        tissue_ecs::simd::level(),
+        tissue_ecs::simd::detected_level(),
+        "the default level is not the highest the processor supports"
+    );
+    let levels: Vec<Level> = tissue_ecs::simd::supported_levels()
+        .into_iter()
+        .filter(|&l| l != Level::Portable)
+        .collect();
+    if levels.is_empty() {
+        eprintln!("no AVX2 or AVX-512 here: only the portable code runs");
+    }
+    levels
+}
+
+/// Runs `f` with the vector code capped at `level`, then lifts the cap again.
+fn at_level<T>(level: Level, f: impl FnOnce() -> T) -> T {
+    set_max_level(level);
+    let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
+    set_max_level(Level::Avx512);
+    out.unwrap_or_else(|p| std::panic::resume_unwind(p))
+}
+
 #[test]
 fn vector_list_build_gives_the_portable_list() {
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        assert!(
-            tissue_ecs::simd::active(),
-            "AVX-512 here, yet the vector code is off"
-        );
-    } else {
-        eprintln!("no AVX-512 here: both builds run the portable code");
-    }
+    let levels = vector_levels();
     let side = 7.3;
-    let build = |vector: bool, x: &[f64], y: &[f64], cell: &[u32], radius: f64| {
-        tissue_ecs::simd::set_enabled(vector);
-        let mut list = NeighbourList::default();
-        let mut bins = CellList::default();
-        build_verlet_list(&mut list, &mut bins, x, y, cell, side, radius);
-        tissue_ecs::simd::set_enabled(true);
-        list
+    let build = |level: Level, x: &[f64], y: &[f64], cell: &[u32], radius: f64| {
+        at_level(level, || {
+            let mut list = NeighbourList::default();
+            let mut bins = CellList::default();
+            build_verlet_list(&mut list, &mut bins, x, y, cell, side, radius);
+            list
+        })
     };
     let mut entries = 0;
     for seed in 0..8 {
         for (n, radius) in [(900, 0.28), (2000, 0.48), (300, 1.1), (5, 0.48)] {
             let (mut x, mut y, cell) = common::scattered_beads(seed, n, 40, side);
             (x[1], y[1]) = (x[0], y[0]);
-            let v = build(true, &x, &y, &cell, radius);
-            let s = build(false, &x, &y, &cell, radius);
-            let ctx = format!("seed {seed} n {n} radius {radius}");
-            assert_eq!(v.offsets, s.offsets, "{ctx}");
-            assert_eq!(v.pairs, s.pairs, "{ctx}");
-            assert_eq!(v.ghost_source, s.ghost_source, "{ctx}");
-            let bits = |l: &NeighbourList| {
-                l.ghost_shift
-                    .iter()
-                    .map(|s| [s[0].to_bits(), s[1].to_bits()])
-                    .collect::<Vec<_>>()
-            };
-            assert_eq!(bits(&v), bits(&s), "{ctx}");
-            entries += v.len();
+            let s = build(Level::Portable, &x, &y, &cell, radius);
+            for &level in &levels {
+                let v = build(level, &x, &y, &cell, radius);
+                let ctx = format!("{level:?}: seed {seed} n {n} radius {radius}");
+                assert_eq!(v.offsets, s.offsets, "{ctx}");
+                assert_eq!(v.pairs, s.pairs, "{ctx}");
+                assert_eq!(v.ghost_source, s.ghost_source, "{ctx}");
+                let bits = |l: &NeighbourList| {
+                    l.ghost_shift
+                        .iter()
+                        .map(|s| [s[0].to_bits(), s[1].to_bits()])
+                        .collect::<Vec<_>>()
+                };
+                assert_eq!(bits(&v), bits(&s), "{ctx}");
+                entries += v.len();
+            }
         }
     }
-    assert!(entries > 50_000, "only {entries} entries compared");
+    assert!(
+        levels.is_empty() || entries > 50_000 * levels.len(),
+        "only {entries} entries compared"
+    );
 }
 
 /// The vector binning of a cell-list build puts every bead in the portable code's bin: beads
@@ -81,12 +106,13 @@ fn vector_binning_gives_the_portable_bins() {
         f64::NEG_INFINITY,
     ];
     special.extend((-30..30).map(|k| f64::from(k) * width));
-    let sort = |vector: bool, x: &[f64], y: &[f64]| {
-        tissue_ecs::simd::set_enabled(vector);
-        let mut bins = CellList::default();
-        bins.build(x, y, &vec![0; x.len()], side, radius);
-        tissue_ecs::simd::set_enabled(true);
-        (bins.start, bins.order)
+    let levels = vector_levels();
+    let sort = |level: Level, x: &[f64], y: &[f64]| {
+        at_level(level, || {
+            let mut bins = CellList::default();
+            bins.build(x, y, &vec![0; x.len()], side, radius);
+            (bins.start, bins.order)
+        })
     };
     let mut compared = 0;
     for seed in 0..4 {
@@ -97,10 +123,110 @@ fn vector_binning_gives_the_portable_bins() {
             (x[5 * k + 1000], y[5 * k + 1000]) = (v, special[(k + seed as usize) % special.len()]);
         }
         for n in (1..=40).chain([x.len()]) {
-            let (v, s) = (sort(true, &x[..n], &y[..n]), sort(false, &x[..n], &y[..n]));
-            assert_eq!(v, s, "seed {seed}, {n} beads");
-            compared += n;
+            let s = sort(Level::Portable, &x[..n], &y[..n]);
+            for &level in &levels {
+                let v = sort(level, &x[..n], &y[..n]);
+                assert_eq!(v, s, "{level:?}: seed {seed}, {n} beads");
+                compared += n;
+            }
         }
     }
-    assert!(compared > 8000);
+    assert!(levels.is_empty() || compared > 8000 * levels.len());
+}
+
+/// The pair kernel of every vector level gives the portable kernel's bits: dense and sparse lists,
+/// block tails that are not whole vectors, coincident beads (zero force) and a bead at NaN (its
+/// entries dropped by all), over bead ranges that start and end anywhere.
+#[test]
+fn every_level_pair_kernel_gives_the_scalar_bits() {
+    let levels = vector_levels();
+    let side = 6.1;
+    let p = tissue_ecs::params::Params {
+        k_adh: 30.0,
+        ..Default::default()
+    };
+    let law = PairLaw {
+        k_rep: p.k_rep,
+        rc_rep: p.rc_rep,
+        k_adh: p.k_adh,
+        rc_adh: p.rc_adh,
+    };
+    let mut block = PairBlock::default();
+    let mut compared = 0;
+    for seed in 0..4 {
+        for (n, radius) in [(1200, law.rc_adh + 0.2), (150, law.rc_adh), (2500, 1.0)] {
+            let (mut x, mut y, cell) = common::scattered_beads(700 + seed, n, 30, side);
+            let twin = (0..n).find(|&j| cell[j] != cell[7]).unwrap();
+            (x[twin], y[twin]) = (x[7], y[7]);
+            let mut list = NeighbourList::default();
+            let mut bins = CellList::default();
+            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
+            if seed == 3 {
+                x[11] = f64::NAN;
+            }
+            let mut pos = Vec::new();
+            list.pack_positions(&x, &y, &mut pos);
+            let mut r = common::rng(seed);
+            for _ in 0..6 {
+                let a = r.random_range(0..n);
+                let b = r.random_range(a..=n);
+                let len = b - a;
+                let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
+                pair_forces_range_scalar(&pos, &list, &law, a..b, &mut block, &mut sx, &mut sy);
+                for &level in &levels {
+                    let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
+                    at_level(level, || {
+                        pair_forces_range(&pos, &list, &law, a..b, &mut block, &mut vx, &mut vy);
+                    });
+                    let ctx = format!("{level:?}: seed {seed} n {n} beads {a}..{b}");
+                    assert_eq!(first_difference(&vx, &sx), None, "{ctx}, x");
+                    assert_eq!(first_difference(&vy, &sy), None, "{ctx}, y");
+                    compared += list.offsets[b] - list.offsets[a];
+                }
+            }
+        }
+    }
+    assert!(
+        levels.is_empty() || compared > 50_000 * levels.len() as u32,
+        "only {compared} entries compared"
+    );
+}
+
+/// A whole run (list builds, ring and pair kernels, fused Euler steps, on two threads) ends with
+/// the same bits at every vector level as with the portable code.
+#[test]
+fn every_level_runs_to_the_portable_bits() {
+    let levels = vector_levels();
+    let text = "(seed: 9, box: Periodic(side: 32.5), cells: Random(count: 128, beads: 50),
+        params: (k_adh: 30.0), stages: [Passive(steps: 600), Active(steps: 900)])";
+    let scene = tissue_ecs::scene::LoadedScene::from_text("levels.ron".into(), text, &[]).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    let run = |level: Level| {
+        at_level(level, || {
+            pool.install(|| {
+                let mut sim = tissue_ecs::sim::Simulation::new(&scene, None, false).unwrap();
+                let r = sim.run(&mut |_| {}).unwrap();
+                assert!(r.fault.is_none(), "{level:?}: {:?}", r.fault);
+                let b = sim.world.resource::<tissue_ecs::tissue::Beads>();
+                (b.x.clone(), b.y.clone())
+            })
+        })
+    };
+    let (px, py) = run(Level::Portable);
+    for &level in &levels {
+        let (x, y) = run(level);
+        assert_eq!(first_difference(&x, &px), None, "{level:?}, x");
+        assert_eq!(first_difference(&y, &py), None, "{level:?}, y");
+    }
+}
+
+/// The first index where `a` and `b` differ in bits, with both values (`None` if they agree).
+fn first_difference(a: &[f64], b: &[f64]) -> Option<(usize, f64, f64)> {
+    assert_eq!(a.len(), b.len());
+    (0..a.len())
+        .find(|&i| a[i].to_bits() != b[i].to_bits())
+        .map(|i| (i, a[i], b[i]))
 }
