@@ -867,18 +867,25 @@ mod avx512 {
 #[allow(unsafe_code)]
 mod avx2 {
     use std::arch::x86_64::{
-        __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_loadu_pd, _mm_loadu_ps, _mm_sub_pd, _mm256_add_pd,
-        _mm256_and_pd, _mm256_castpd_ps, _mm256_castpd128_pd256, _mm256_castps_pd, _mm256_cmp_pd,
-        _mm256_cvtps_pd, _mm256_insertf128_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_max_pd,
+        __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_cmpeq_epi32, _mm_loadu_pd, _mm_loadu_ps,
+        _mm_loadu_si128, _mm_maskload_epi32, _mm_set1_epi32, _mm_shuffle_epi8, _mm_storeu_si128,
+        _mm_sub_pd, _mm_unpackhi_epi32, _mm_unpacklo_epi32, _mm256_add_pd, _mm256_and_pd,
+        _mm256_andnot_pd, _mm256_castpd_ps, _mm256_castpd128_pd256, _mm256_castps_pd,
+        _mm256_castsi256_pd, _mm256_castsi256_si128, _mm256_cmp_pd, _mm256_cmpgt_epi64,
+        _mm256_cvtepi32_epi64, _mm256_cvtpd_epi32, _mm256_cvtps_pd, _mm256_insertf128_pd,
+        _mm256_loadu_pd, _mm256_loadu_si256, _mm256_maskload_pd, _mm256_max_pd,
         _mm256_movemask_pd, _mm256_mul_pd, _mm256_permute2f128_pd, _mm256_permutevar8x32_epi32,
-        _mm256_permutevar8x32_ps, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+        _mm256_permutevar8x32_ps, _mm256_set_epi32, _mm256_set_epi64x, _mm256_set_m128i,
+        _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
         _mm256_storeu_si256, _mm256_sub_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd,
     };
 
     use crate::kernels::{
         BondTerms, PAIR_BLOCK, PairBlock, PairLaw, RingConstants, RingLayout, pair_blocks,
     };
-    use crate::neighbour::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
+    use crate::neighbour::{
+        Bead, BinGrid, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC,
+    };
 
     #[target_feature(enable = "avx2,popcnt")]
     pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
@@ -893,8 +900,111 @@ mod avx2 {
         box_: BoxGeometry,
         chunk: &mut ChunkEntries,
     ) {
-        let keep = crate::neighbour::keep_candidates;
-        crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, keep);
+        crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, |run, bead, b, j, s, m| {
+            keep_candidates(run, bead, b, j, s, m)
+        });
+    }
+
+    /// For each mask of four lanes, the `_mm_shuffle_epi8` indices that move the set lanes (32
+    /// bits each) to the front, in order (the rest zeroed).
+    static COMPRESS32: [[u8; 16]; 16] = {
+        let mut table = [[0x80u8; 16]; 16];
+        let mut mask = 0;
+        while mask < 16 {
+            let (mut kept, mut lane) = (0, 0);
+            while lane < 4 {
+                if (mask >> lane) & 1 == 1 {
+                    let mut byte = 0;
+                    while byte < 4 {
+                        table[mask][4 * kept + byte] = (4 * lane + byte) as u8;
+                        byte += 1;
+                    }
+                    kept += 1;
+                }
+                lane += 1;
+            }
+            mask += 1;
+        }
+        table
+    };
+
+    /// The vector form of the portable candidate test (`neighbour::keep_candidates`), four
+    /// candidates at a time (the last ones by masked loads): the same operations (the nearest box
+    /// image by the same rounding trick), the kept lanes moved to `row[m..]` by permutations
+    /// looked up from their mask.
+    #[target_feature(enable = "avx2,popcnt")]
+    fn keep_candidates(
+        run: Candidates<'_>,
+        (xi, yi, ci): (f64, f64, u32),
+        box_: BoxGeometry,
+        row_j: &mut [u32],
+        row_s: &mut [[i32; 2]],
+        mut m: usize,
+    ) -> usize {
+        let n = run.x.len();
+        assert!(run.y.len() == n && run.cell.len() == n && run.bead.len() == n);
+        assert!(
+            row_j.len() >= m + n + 8 && row_s.len() >= m + n + 8,
+            "candidate rows too short"
+        );
+        let (xi, yi) = (_mm256_set1_pd(xi), _mm256_set1_pd(yi));
+        let ci = _mm_set1_epi32(ci as i32);
+        let side = _mm256_set1_pd(box_.side);
+        let inv_side = _mm256_set1_pd(box_.inv_side);
+        let r2 = _mm256_set1_pd(box_.r2);
+        let magic = _mm256_set1_pd(NEAREST_MAGIC);
+        let nearest = |v| _mm256_sub_pd(_mm256_add_pd(v, magic), magic);
+        let lane_index = _mm256_set_epi64x(3, 2, 1, 0);
+        let mut e = 0;
+        while e < n {
+            let rest = (n - e).min(4);
+            // All ones in the lanes of candidates e .. e + rest (64 and 32 bits wide).
+            let lanes = _mm256_cmpgt_epi64(_mm256_set1_epi64x(rest as i64), lane_index);
+            let lanes32 = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
+                lanes,
+                _mm256_set_epi32(0, 0, 0, 0, 6, 4, 2, 0),
+            ));
+            // SAFETY: the lanes set in `lanes` are candidates e .. e + rest inside the run's
+            // slices (all of length n); masked-off lanes are not read.
+            let (xj, yj, cj, j) = unsafe {
+                (
+                    _mm256_maskload_pd(run.x.as_ptr().add(e), lanes),
+                    _mm256_maskload_pd(run.y.as_ptr().add(e), lanes),
+                    _mm_maskload_epi32(run.cell.as_ptr().add(e).cast(), lanes32),
+                    _mm_maskload_epi32(run.bead.as_ptr().add(e).cast(), lanes32),
+                )
+            };
+            let ux = _mm256_sub_pd(xj, xi);
+            let uy = _mm256_sub_pd(yj, yi);
+            let kx = nearest(_mm256_mul_pd(ux, inv_side));
+            let ky = nearest(_mm256_mul_pd(uy, inv_side));
+            let dx = _mm256_sub_pd(ux, _mm256_mul_pd(side, kx));
+            let dy = _mm256_sub_pd(uy, _mm256_mul_pd(side, ky));
+            let q = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
+            let same = _mm256_castsi256_pd(_mm256_cvtepi32_epi64(_mm_cmpeq_epi32(cj, ci)));
+            let keep = _mm256_andnot_pd(same, _mm256_cmp_pd::<_CMP_LT_OQ>(q, r2));
+            let present = _mm256_movemask_pd(_mm256_castsi256_pd(lanes));
+            let mask = (_mm256_movemask_pd(keep) & present) as usize;
+            // [kx, ky] as i32 in one 64-bit lane, kx in the low half (the layout of [i32; 2]).
+            // k is a whole number far inside the i32 range for any position the run accepts
+            // (|x| < 2^31 box sides), where the conversion is exact, as `as i32` is.
+            let (kx, ky) = (_mm256_cvtpd_epi32(kx), _mm256_cvtpd_epi32(ky));
+            let shift = _mm256_set_m128i(_mm_unpackhi_epi32(kx, ky), _mm_unpacklo_epi32(kx, ky));
+            // SAFETY: m <= (m at entry) + e and the rows hold (m at entry) + n + 8 entries, so
+            // the four lanes stored at m fit; each table row is 32 (16) readable bytes.
+            unsafe {
+                let order = _mm256_loadu_si256(COMPRESS[mask & 15].as_ptr().cast());
+                let order32 = _mm_loadu_si128(COMPRESS32[mask & 15].as_ptr().cast());
+                _mm_storeu_si128(row_j.as_mut_ptr().add(m).cast(), _mm_shuffle_epi8(j, order32));
+                _mm256_storeu_si256(
+                    row_s.as_mut_ptr().add(m).cast(),
+                    _mm256_permutevar8x32_epi32(shift, order),
+                );
+            }
+            m += mask.count_ones() as usize;
+            e += 4;
+        }
+        m
     }
 
     #[target_feature(enable = "avx2,popcnt")]
