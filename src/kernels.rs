@@ -573,7 +573,7 @@ pub fn forces_and_euler(
             (acc.0 + p.0, acc.1 + p.1)
         })
     };
-    let stream = n / workers >= STREAM_BEADS_PER_WORKER.load(Ordering::Relaxed);
+    let stream = n / workers >= stream_beads_per_worker();
     let partners_first = n < PARTNER_PREFETCH_BEADS;
     let timed = PASS_PHASES.on.load(Ordering::Relaxed);
     let work = |worker: usize| {
@@ -687,16 +687,31 @@ pub fn forces_and_euler(
 }
 
 /// Beads per worker from which [`forces_and_euler`]'s moves store the next packed positions
-/// past the cache (AVX-512 streaming stores, `simd::euler_chunk_packed`): a tissue that
-/// large is read back from memory in the next pass anyway, and the ordinary stores would first
-/// read every line they write (16 of the step's ~180 bytes per bead). Default 2^19: on this
-/// project's 2-core machine (L2 2 MiB per core, about 32 MiB of L3 in effect: a read-and-write
-/// loop falls from 25 to 12 GB/s between 32 and 64 MiB), alternated 200-step blocks with and
-/// without gave 1.047, 1.053 and 1.068 at 16,384 cells on one thread (819,200 beads), but 0.988
-/// on two (409,600 per worker), 0.982 at 4,096 cells and 0.931 at 256 on one. The same bits
-/// either way; settable for tests.
+/// past the cache (streaming stores, `simd::euler_chunk_packed`, at the AVX-512 and AVX2 levels):
+/// a tissue that large is read back from memory in the next pass anyway, and the ordinary stores
+/// would first read every line they write (16 of the step's ~180 bytes per bead). The default,
+/// `usize::MAX`, picks by the vector level ([`stream_beads_per_worker`]); another value
+/// overrides it (tests set 0). The same bits either way.
 pub static STREAM_BEADS_PER_WORKER: std::sync::atomic::AtomicUsize =
-    std::sync::atomic::AtomicUsize::new(1 << 19);
+    std::sync::atomic::AtomicUsize::new(usize::MAX);
+
+/// The threshold in force: [`STREAM_BEADS_PER_WORKER`] if set, else by the vector level.
+/// - AVX-512: 2^19. On the Sapphire Rapids-class machine of 2026-12-15 (L2 2 MiB per core,
+///   about 32 MiB of L3 in effect: a read-and-write loop falls from 25 to 12 GB/s between 32 and
+///   64 MiB), alternated 200-step blocks with and without gave 1.047, 1.053 and 1.068 at 16,384
+///   cells on one thread (819,200 beads), but 0.988 on two (409,600 per worker), 0.982 at 4,096
+///   cells and 0.931 at 256 on one.
+/// - Otherwise 2^18. On the AMD EPYC (Zen 1, 512 KiB of L2 per core, 8 MiB of L3) of 2026-12-17,
+///   AVX2: 1.035 at 16,384 cells on one thread, 1.044 on two, 1.007 at 4,096 cells on one
+///   (204,800 beads, which then do not stream).
+#[must_use]
+pub fn stream_beads_per_worker() -> usize {
+    match STREAM_BEADS_PER_WORKER.load(std::sync::atomic::Ordering::Relaxed) {
+        usize::MAX if crate::simd::level() == crate::simd::Level::Avx512 => 1 << 19,
+        usize::MAX => 1 << 18,
+        set => set,
+    }
+}
 
 /// Tissues of fewer beads than this prefetch, before a group's ring kernel, the packed positions
 /// of all its one-sided entries' partners ([`GroupPairs::partner_lines`]); larger ones a share of

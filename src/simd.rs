@@ -268,10 +268,10 @@ pub(crate) fn ring_forces_local(
     crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
 }
 
-/// [`crate::kernels::euler_chunk`] (packing), compiled for the [`level`]; with `stream` (and
-/// AVX-512), the whole 64-byte lines of `packed` are written with streaming stores, which
-/// do not read the lines first and leave them out of the cache (then a store fence). The same
-/// values either way.
+/// [`crate::kernels::euler_chunk`] (packing), written for the [`level`]; with `stream` (at
+/// AVX-512 or AVX2), the whole 64-byte (32-byte) pieces of `packed` are written with streaming
+/// stores, which do not read the lines first and leave them out of the cache (then a store
+/// fence). The same values either way.
 #[allow(unsafe_code, clippy::too_many_arguments)]
 pub(crate) fn euler_chunk_packed(
     x: &mut [f64],
@@ -293,7 +293,9 @@ pub(crate) fn euler_chunk_packed(
         }
         Level::Avx2 => {
             // SAFETY: as above.
-            return unsafe { avx2::euler_chunk_packed(x, y, f, reference, scale, mean, packed) };
+            return unsafe {
+                avx2::euler_chunk_packed(x, y, f, reference, scale, mean, packed, stream)
+            };
         }
         Level::Portable => {}
     }
@@ -868,16 +870,17 @@ mod avx512 {
 mod avx2 {
     use std::arch::x86_64::{
         __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_cmpeq_epi32, _mm_loadu_pd, _mm_loadu_ps,
-        _mm_loadu_si128, _mm_maskload_epi32, _mm_set1_epi32, _mm_shuffle_epi8, _mm_storeu_si128,
-        _mm_sub_pd, _mm_unpackhi_epi32, _mm_unpacklo_epi32, _mm256_add_pd, _mm256_and_pd,
-        _mm256_andnot_pd, _mm256_castpd_ps, _mm256_castpd128_pd256, _mm256_castps_pd,
-        _mm256_castsi256_pd, _mm256_castsi256_si128, _mm256_cmp_pd, _mm256_cmpgt_epi64,
-        _mm256_cvtepi32_epi64, _mm256_cvtpd_epi32, _mm256_cvtps_pd, _mm256_insertf128_pd,
-        _mm256_loadu_pd, _mm256_loadu_si256, _mm256_maskload_pd, _mm256_max_pd,
-        _mm256_movemask_pd, _mm256_mul_pd, _mm256_permute2f128_pd, _mm256_permutevar8x32_epi32,
-        _mm256_permutevar8x32_ps, _mm256_set_epi32, _mm256_set_epi64x, _mm256_set_m128i,
-        _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
-        _mm256_storeu_si256, _mm256_sub_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd,
+        _mm_loadu_si128, _mm_maskload_epi32, _mm_set1_epi32, _mm_sfence, _mm_shuffle_epi8,
+        _mm_storeu_si128, _mm_sub_pd, _mm_unpackhi_epi32, _mm_unpacklo_epi32, _mm256_add_pd,
+        _mm256_and_pd, _mm256_andnot_pd, _mm256_castpd_ps, _mm256_castpd128_pd256,
+        _mm256_castps_pd, _mm256_castsi256_pd, _mm256_castsi256_si128, _mm256_cmp_pd,
+        _mm256_cmpgt_epi64, _mm256_cvtepi32_epi64, _mm256_cvtpd_epi32, _mm256_cvtps_pd,
+        _mm256_insertf128_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_maskload_pd,
+        _mm256_max_pd, _mm256_movemask_pd, _mm256_mul_pd, _mm256_permute2f128_pd,
+        _mm256_permutevar8x32_epi32, _mm256_permutevar8x32_ps, _mm256_set_epi32, _mm256_set_epi64x,
+        _mm256_set_m128i, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
+        _mm256_storeu_si256, _mm256_stream_pd, _mm256_sub_pd, _mm256_unpackhi_pd,
+        _mm256_unpacklo_pd,
     };
 
     use crate::kernels::{
@@ -995,7 +998,10 @@ mod avx2 {
             unsafe {
                 let order = _mm256_loadu_si256(COMPRESS[mask & 15].as_ptr().cast());
                 let order32 = _mm_loadu_si128(COMPRESS32[mask & 15].as_ptr().cast());
-                _mm_storeu_si128(row_j.as_mut_ptr().add(m).cast(), _mm_shuffle_epi8(j, order32));
+                _mm_storeu_si128(
+                    row_j.as_mut_ptr().add(m).cast(),
+                    _mm_shuffle_epi8(j, order32),
+                );
                 _mm256_storeu_si256(
                     row_s.as_mut_ptr().add(m).cast(),
                     _mm256_permutevar8x32_epi32(shift, order),
@@ -1024,8 +1030,11 @@ mod avx2 {
 
     /// The vector form of the portable Euler step (`kernels::euler_chunk`, packing), four beads
     /// at a time: the same operations per bead; the tail by the portable code. (The portable
-    /// code compiled for AVX2 stays scalar: the packed stores keep it from vectorising.)
+    /// code compiled for AVX2 stays scalar: the packed stores keep it from vectorising.) With
+    /// `stream`, the packed positions are written by streaming stores where `packed` can be
+    /// aligned to 32 bytes (a head of one bead by the portable code), then a store fence.
     #[target_feature(enable = "avx2,popcnt")]
+    #[allow(clippy::too_many_arguments)]
     pub(super) fn euler_chunk_packed(
         x: &mut [f64],
         y: &mut [f64],
@@ -1034,6 +1043,7 @@ mod avx2 {
         scale: f64,
         mean: (f64, f64),
         packed: &mut [[f64; 2]],
+        stream: bool,
     ) -> (f64, f64, f64) {
         let n = x.len();
         let (fx, fy) = f;
@@ -1043,6 +1053,60 @@ mod avx2 {
             "Euler chunk slices of different lengths"
         );
         assert_eq!(packed.len(), n, "packed positions of a different length");
+        let address = packed.as_ptr() as usize;
+        if stream && address % 16 == 0 && n > 0 {
+            // One bead first if that aligns the rest to 32 bytes.
+            let head = (address % 32 / 16).min(n);
+            let first = crate::kernels::euler_chunk::<true>(
+                &mut x[..head],
+                &mut y[..head],
+                (&fx[..head], &fy[..head]),
+                (&rx[..head], &ry[..head]),
+                scale,
+                mean,
+                &mut packed[..head],
+            );
+            let rest = moves::<true>(
+                &mut x[head..],
+                &mut y[head..],
+                (&fx[head..], &fy[head..]),
+                (&rx[head..], &ry[head..]),
+                scale,
+                mean,
+                &mut packed[head..],
+            );
+            // The streamed lines are ordered before whatever this thread stores next (the
+            // pass's hand-over of the group).
+            _mm_sfence();
+            let max = |a: f64, b: f64| if a > b { a } else { b };
+            return (max(rest.0, first.0), max(rest.1, first.1), rest.2 + first.2);
+        }
+        moves::<false>(x, y, f, reference, scale, mean, packed)
+    }
+
+    /// [`euler_chunk_packed`]'s loop; with `STREAM` the packed positions, which must then be
+    /// 32-byte aligned, are written by streaming stores.
+    #[target_feature(enable = "avx2,popcnt")]
+    #[inline]
+    fn moves<const STREAM: bool>(
+        x: &mut [f64],
+        y: &mut [f64],
+        (fx, fy): (&[f64], &[f64]),
+        (rx, ry): (&[f32], &[f32]),
+        scale: f64,
+        mean: (f64, f64),
+        packed: &mut [[f64; 2]],
+    ) -> (f64, f64, f64) {
+        let n = x.len();
+        assert!(
+            y.len() == n
+                && fx.len() == n
+                && fy.len() == n
+                && rx.len() == n
+                && ry.len() == n
+                && packed.len() == n
+        );
+        assert!(!STREAM || packed.as_ptr() as usize % 32 == 0);
         let scale_v = _mm256_set1_pd(scale);
         let (mx, my) = (_mm256_set1_pd(mean.0), _mm256_set1_pd(mean.1));
         let (mut big, mut drift, mut sum) = (
@@ -1065,8 +1129,18 @@ mod avx2 {
                 // [x0 y0 | x2 y2] and [x1 y1 | x3 y3], then their halves in bead order.
                 let (even, odd) = (_mm256_unpacklo_pd(nx, ny), _mm256_unpackhi_pd(nx, ny));
                 let out = packed.as_mut_ptr().add(i).cast::<f64>();
-                _mm256_storeu_pd(out, _mm256_permute2f128_pd::<0x20>(even, odd));
-                _mm256_storeu_pd(out.add(4), _mm256_permute2f128_pd::<0x31>(even, odd));
+                let (low, high) = (
+                    _mm256_permute2f128_pd::<0x20>(even, odd),
+                    _mm256_permute2f128_pd::<0x31>(even, odd),
+                );
+                if STREAM {
+                    // 32-byte aligned: `packed` is (asserted above), and i is a multiple of 4.
+                    _mm256_stream_pd(out, low);
+                    _mm256_stream_pd(out.add(4), high);
+                } else {
+                    _mm256_storeu_pd(out, low);
+                    _mm256_storeu_pd(out.add(4), high);
+                }
                 // `max(d2, big)` is `d2 > big ? d2 : big`, the portable step's update.
                 let d2 = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
                 big = _mm256_max_pd(d2, big);
@@ -1168,7 +1242,7 @@ mod avx2 {
         );
         // One check for the whole block (a loop the compiler vectorises) instead of two per
         // entry: the list's fields are public, so its indices cannot be trusted.
-        let widest = pairs.iter().fold(0u32, |w, &[o, j]| w.max(o).max(j));
+        let widest = pairs.as_flattened().iter().copied().max().unwrap_or(0);
         assert!(
             pairs.is_empty() || (widest as usize) < pos.len(),
             "neighbour-list entry beyond the {} packed positions",
