@@ -1054,7 +1054,7 @@ mod avx2 {
         );
         assert_eq!(packed.len(), n, "packed positions of a different length");
         let address = packed.as_ptr() as usize;
-        if stream && address % 16 == 0 && n > 0 {
+        if stream && address.is_multiple_of(16) && n > 0 {
             // One bead first if that aligns the rest to 32 bytes.
             let head = (address % 32 / 16).min(n);
             let first = crate::kernels::euler_chunk::<true>(
@@ -1106,7 +1106,7 @@ mod avx2 {
                 && ry.len() == n
                 && packed.len() == n
         );
-        assert!(!STREAM || packed.as_ptr() as usize % 32 == 0);
+        assert!(!STREAM || (packed.as_ptr() as usize).is_multiple_of(32));
         let scale_v = _mm256_set1_pd(scale);
         let (mx, my) = (_mm256_set1_pd(mean.0), _mm256_set1_pd(mean.1));
         let (mut big, mut drift, mut sum) = (
