@@ -391,13 +391,80 @@ pub(crate) fn gather_beads(
     crate::neighbour::gather_beads(order, bead, sorted);
 }
 
+/// The entry points that are the same Rust at every vector level, compiled for the target
+/// features `$features` inside a level's module, which must define `compact` (the pair kernel's
+/// gather-and-keep step) and `keep_candidates` (the list build's candidate test):
+/// `ring_forces_local` (the portable ring kernel, which the compiler vectorises for the level),
+/// `pair_entries` (the pair kernel's block loop with the level's `compact`, and the coefficient
+/// loop inlined into it vectorised for the level) and `build_chunk` (the list build's chunk loop
+/// with the level's `keep_candidates`). Closures inherit their function's target features, so
+/// they may call the level's functions.
+#[cfg(target_arch = "x86_64")]
+macro_rules! shared_entry_points {
+    ($features:literal) => {
+        #[target_feature(enable = $features)]
+        #[allow(clippy::too_many_arguments)]
+        pub(super) fn ring_forces_local(
+            x: &[f64],
+            y: &[f64],
+            layout: crate::kernels::RingLayout<'_>,
+            constants: &[crate::kernels::RingConstants],
+            cells: std::ops::Range<usize>,
+            bonds: &mut crate::kernels::BondTerms,
+            fx: &mut [f64],
+            fy: &mut [f64],
+        ) {
+            crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+        }
+
+        #[target_feature(enable = $features)]
+        pub(super) fn pair_entries<const MUTUAL: bool>(
+            pos: &[[f64; 2]],
+            entries: &[[u32; 2]],
+            law: &crate::kernels::PairLaw,
+            base: usize,
+            block: &mut crate::kernels::PairBlock,
+            fx: &mut [f64],
+            fy: &mut [f64],
+        ) {
+            crate::kernels::pair_blocks::<MUTUAL>(
+                pos,
+                entries,
+                law,
+                base,
+                block,
+                fx,
+                fy,
+                |pos, pairs, rc2, block| compact(pos, pairs, rc2, block),
+            );
+        }
+
+        #[target_feature(enable = $features)]
+        pub(super) fn build_chunk(
+            cl: &crate::neighbour::CellList,
+            bead_of: crate::neighbour::Bead<'_>,
+            beads: std::ops::Range<usize>,
+            box_: crate::neighbour::BoxGeometry,
+            chunk: &mut crate::neighbour::ChunkEntries,
+        ) {
+            crate::neighbour::build_chunk(
+                cl,
+                bead_of,
+                beads,
+                box_,
+                chunk,
+                |run, bead, b, j, s, m| keep_candidates(run, bead, b, j, s, m),
+            );
+        }
+    };
+}
+
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx512 {
-    use crate::kernels::{BondTerms, RingConstants, RingLayout};
-    use crate::neighbour::{
-        Bead, BinGrid, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC,
-    };
+    shared_entry_points!("avx512f,popcnt");
+
+    use crate::neighbour::{Bead, BinGrid, BoxGeometry, Candidates, NEAREST_MAGIC};
 
     /// The lanes of a vector of eight that hold one of the `rest` items still to do.
     #[inline(always)]
@@ -484,19 +551,6 @@ mod avx512 {
         );
     }
 
-    #[target_feature(enable = "avx512f,popcnt")]
-    pub(super) fn build_chunk(
-        cl: &CellList,
-        bead_of: Bead<'_>,
-        beads: std::ops::Range<usize>,
-        box_: BoxGeometry,
-        chunk: &mut ChunkEntries,
-    ) {
-        crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, |run, bead, b, j, s, m| {
-            keep_candidates(run, bead, b, j, s, m)
-        });
-    }
-
     /// The vector form of the portable candidate test (`neighbour::keep_candidates`), eight
     /// candidates at a time: the same operations (the nearest box image by the same rounding
     /// trick), the kept lanes compressed to `row[m..]`.
@@ -578,21 +632,6 @@ mod avx512 {
             e += 8;
         }
         m
-    }
-
-    #[target_feature(enable = "avx512f,popcnt")]
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn ring_forces_local(
-        x: &[f64],
-        y: &[f64],
-        layout: RingLayout<'_>,
-        constants: &[RingConstants],
-        cells: std::ops::Range<usize>,
-        bonds: &mut BondTerms,
-        fx: &mut [f64],
-        fy: &mut [f64],
-    ) {
-        crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
     }
 
     #[target_feature(enable = "avx512f,popcnt")]
@@ -714,32 +753,7 @@ mod avx512 {
         _mm512_sub_epi64, _mm512_sub_pd,
     };
 
-    use crate::kernels::{PAIR_BLOCK, PairBlock, PairLaw, pair_blocks};
-
-    /// The pair kernel's block loop with [`compact`] as its gather-and-keep step; the coefficient
-    /// loop inlined into it is compiled for AVX-512 as well.
-    #[target_feature(enable = "avx512f,popcnt")]
-    pub(super) fn pair_entries<const MUTUAL: bool>(
-        pos: &[[f64; 2]],
-        entries: &[[u32; 2]],
-        law: &PairLaw,
-        base: usize,
-        block: &mut PairBlock,
-        fx: &mut [f64],
-        fy: &mut [f64],
-    ) {
-        // The closure inherits this function's target feature, so it may call `compact`.
-        pair_blocks::<MUTUAL>(
-            pos,
-            entries,
-            law,
-            base,
-            block,
-            fx,
-            fy,
-            |pos, pairs, rc2, block| compact(pos, pairs, rc2, block),
-        );
-    }
+    use crate::kernels::{PAIR_BLOCK, PairBlock};
 
     /// The vector form of the portable gather-and-keep step: for each entry `[o, j]` of `pairs`
     /// the separation `pos[j] - pos[o]`, its square and the entry are kept, in order at the
@@ -868,6 +882,8 @@ mod avx512 {
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx2 {
+    shared_entry_points!("avx2,popcnt");
+
     use std::arch::x86_64::{
         __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_cmpeq_epi32, _mm_loadu_pd, _mm_loadu_ps,
         _mm_loadu_si128, _mm_maskload_epi32, _mm_set1_epi32, _mm_sfence, _mm_shuffle_epi8,
@@ -883,29 +899,12 @@ mod avx2 {
         _mm256_unpacklo_pd,
     };
 
-    use crate::kernels::{
-        BondTerms, PAIR_BLOCK, PairBlock, PairLaw, RingConstants, RingLayout, pair_blocks,
-    };
-    use crate::neighbour::{
-        Bead, BinGrid, BoxGeometry, Candidates, CellList, ChunkEntries, NEAREST_MAGIC,
-    };
+    use crate::kernels::{PAIR_BLOCK, PairBlock};
+    use crate::neighbour::{BinGrid, BoxGeometry, Candidates, NEAREST_MAGIC};
 
     #[target_feature(enable = "avx2,popcnt")]
     pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
         crate::neighbour::bin_indices(x, y, grid, bins_of);
-    }
-
-    #[target_feature(enable = "avx2,popcnt")]
-    pub(super) fn build_chunk(
-        cl: &CellList,
-        bead_of: Bead<'_>,
-        beads: std::ops::Range<usize>,
-        box_: BoxGeometry,
-        chunk: &mut ChunkEntries,
-    ) {
-        crate::neighbour::build_chunk(cl, bead_of, beads, box_, chunk, |run, bead, b, j, s, m| {
-            keep_candidates(run, bead, b, j, s, m)
-        });
     }
 
     /// For each mask of four lanes, the `_mm_shuffle_epi8` indices that move the set lanes (32
@@ -1011,21 +1010,6 @@ mod avx2 {
             e += 4;
         }
         m
-    }
-
-    #[target_feature(enable = "avx2,popcnt")]
-    #[allow(clippy::too_many_arguments)]
-    pub(super) fn ring_forces_local(
-        x: &[f64],
-        y: &[f64],
-        layout: RingLayout<'_>,
-        constants: &[RingConstants],
-        cells: std::ops::Range<usize>,
-        bonds: &mut BondTerms,
-        fx: &mut [f64],
-        fy: &mut [f64],
-    ) {
-        crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
     }
 
     /// The vector form of the portable Euler step (`kernels::euler_chunk`, packing), four beads
@@ -1180,31 +1164,6 @@ mod avx2 {
             max(drift, tail.1),
             lanes(sum).into_iter().sum::<f64>() + tail.2,
         )
-    }
-
-    /// The pair kernel's block loop with [`compact`] as its gather-and-keep step; the coefficient
-    /// loop inlined into it is compiled for AVX2 as well.
-    #[target_feature(enable = "avx2,popcnt")]
-    pub(super) fn pair_entries<const MUTUAL: bool>(
-        pos: &[[f64; 2]],
-        entries: &[[u32; 2]],
-        law: &PairLaw,
-        base: usize,
-        block: &mut PairBlock,
-        fx: &mut [f64],
-        fy: &mut [f64],
-    ) {
-        // The closure inherits this function's target feature, so it may call `compact`.
-        pair_blocks::<MUTUAL>(
-            pos,
-            entries,
-            law,
-            base,
-            block,
-            fx,
-            fy,
-            |pos, pairs, rc2, block| compact(pos, pairs, rc2, block),
-        );
     }
 
     /// For each mask of four lanes, the `_mm256_permutevar8x32` indices that move the set lanes

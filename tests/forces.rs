@@ -283,40 +283,20 @@ fn vector_pair_kernel_gives_the_scalar_bits() {
             "no AVX2 or AVX-512 here: the dispatching kernel runs the scalar code on both sides"
         );
     }
-    let side = 6.1;
     let l = law();
     let mut block = PairBlock::default();
     let mut compared = 0;
-    for seed in 0..6 {
-        for (n, radius) in [(1200, l.rc_adh + 0.2), (150, l.rc_adh), (2500, 1.0)] {
-            let (mut x, mut y, cell) = common::scattered_beads(900 + seed, n, 30, side);
-            // Two beads on top of each other (different cells), so r = 0 occurs.
-            let twin = (0..n).find(|&j| cell[j] != cell[7]).unwrap();
-            (x[twin], y[twin]) = (x[7], y[7]);
-            let mut list = NeighbourList::default();
-            let mut bins = CellList::default();
-            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
-            if seed == 5 {
-                x[11] = f64::NAN;
-            }
-            let mut pos = Vec::new();
-            list.pack_positions(&x, &y, &mut pos);
-            let mut r = common::rng(seed);
-            for _ in 0..8 {
-                let a = r.random_range(0..n);
-                let b = r.random_range(a..=n);
-                let len = b - a;
-                let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
-                pair_forces_range(&pos, &list, &l, a..b, &mut block, &mut vx, &mut vy);
-                let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
-                pair_forces_range_scalar(&pos, &list, &l, a..b, &mut block, &mut sx, &mut sy);
-                let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-                assert_eq!(bits(&vx), bits(&sx), "seed {seed} n {n} beads {a}..{b}");
-                assert_eq!(bits(&vy), bits(&sy), "seed {seed} n {n} beads {a}..{b}");
-                compared += list.offsets[b] - list.offsets[a];
-            }
-        }
-    }
+    common::pair_kernel_cases(900, 6, 8, l.rc_adh, |ctx, pos, list, beads| {
+        let len = beads.len();
+        let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
+        pair_forces_range(pos, list, &l, beads.clone(), &mut block, &mut vx, &mut vy);
+        let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
+        pair_forces_range_scalar(pos, list, &l, beads.clone(), &mut block, &mut sx, &mut sy);
+        let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&vx), bits(&sx), "{ctx}");
+        assert_eq!(bits(&vy), bits(&sy), "{ctx}");
+        compared += list.offsets[beads.end] - list.offsets[beads.start];
+    });
     assert!(compared > 100_000, "only {compared} entries compared");
 }
 

@@ -1,23 +1,34 @@
 //! The vector code of `tissue_ecs::simd`, at every level this processor supports (AVX-512, AVX2),
 //! against the portable code it replaces, switched with `simd::set_max_level` (process-wide,
-//! hence this test binary of its own: the other test binaries never switch it, so their own
-//! checks of which code runs are not disturbed).
+//! hence this test binary of its own, whose tests take turns at switching it: the other test
+//! binaries never switch it, so their own checks of which code runs are not disturbed).
 
 mod common;
 
-use rand::RngExt;
 use tissue_ecs::kernels::{PairBlock, PairLaw, pair_forces_range, pair_forces_range_scalar};
 use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
 use tissue_ecs::simd::{Level, set_max_level};
 
+/// Held while a test caps the level or reads it: the tests of this binary run on several threads,
+/// and the cap is the process's.
+static LEVEL_LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn level_lock() -> std::sync::MutexGuard<'static, ()> {
+    LEVEL_LOCK
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
 /// The vector levels this processor supports (none on a processor without AVX2), after checking
 /// that the highest one is what runs by default.
 fn vector_levels() -> Vec<Level> {
+    let lock = level_lock();
     assert_eq!(
         tissue_ecs::simd::level(),
         tissue_ecs::simd::detected_level(),
         "the default level is not the highest the processor supports"
     );
+    drop(lock);
     let levels: Vec<Level> = tissue_ecs::simd::supported_levels()
         .into_iter()
         .filter(|&l| l != Level::Portable)
@@ -28,8 +39,10 @@ fn vector_levels() -> Vec<Level> {
     levels
 }
 
-/// Runs `f` with the vector code capped at `level`, then lifts the cap again.
+/// Runs `f` with the vector code capped at `level`, then lifts the cap again; one test at a
+/// time.
 fn at_level<T>(level: Level, f: impl FnOnce() -> T) -> T {
+    let _lock = level_lock();
     set_max_level(level);
     let out = std::panic::catch_unwind(std::panic::AssertUnwindSafe(f));
     set_max_level(Level::Avx512);
@@ -140,7 +153,6 @@ fn vector_binning_gives_the_portable_bins() {
 #[test]
 fn every_level_pair_kernel_gives_the_scalar_bits() {
     let levels = vector_levels();
-    let side = 6.1;
     let p = tissue_ecs::params::Params {
         k_adh: 30.0,
         ..Default::default()
@@ -153,39 +165,20 @@ fn every_level_pair_kernel_gives_the_scalar_bits() {
     };
     let mut block = PairBlock::default();
     let mut compared = 0;
-    for seed in 0..4 {
-        for (n, radius) in [(1200, law.rc_adh + 0.2), (150, law.rc_adh), (2500, 1.0)] {
-            let (mut x, mut y, cell) = common::scattered_beads(700 + seed, n, 30, side);
-            let twin = (0..n).find(|&j| cell[j] != cell[7]).unwrap();
-            (x[twin], y[twin]) = (x[7], y[7]);
-            let mut list = NeighbourList::default();
-            let mut bins = CellList::default();
-            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
-            if seed == 3 {
-                x[11] = f64::NAN;
-            }
-            let mut pos = Vec::new();
-            list.pack_positions(&x, &y, &mut pos);
-            let mut r = common::rng(seed);
-            for _ in 0..6 {
-                let a = r.random_range(0..n);
-                let b = r.random_range(a..=n);
-                let len = b - a;
-                let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
-                pair_forces_range_scalar(&pos, &list, &law, a..b, &mut block, &mut sx, &mut sy);
-                for &level in &levels {
-                    let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
-                    at_level(level, || {
-                        pair_forces_range(&pos, &list, &law, a..b, &mut block, &mut vx, &mut vy);
-                    });
-                    let ctx = format!("{level:?}: seed {seed} n {n} beads {a}..{b}");
-                    assert_eq!(first_difference(&vx, &sx), None, "{ctx}, x");
-                    assert_eq!(first_difference(&vy, &sy), None, "{ctx}, y");
-                    compared += list.offsets[b] - list.offsets[a];
-                }
-            }
+    common::pair_kernel_cases(700, 4, 6, law.rc_adh, |ctx, pos, list, beads| {
+        let len = beads.len();
+        let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
+        pair_forces_range_scalar(pos, list, &law, beads.clone(), &mut block, &mut sx, &mut sy);
+        for &level in &levels {
+            let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
+            at_level(level, || {
+                pair_forces_range(pos, list, &law, beads.clone(), &mut block, &mut vx, &mut vy);
+            });
+            assert_eq!(first_difference(&vx, &sx), None, "{level:?}: {ctx}, x");
+            assert_eq!(first_difference(&vy, &sy), None, "{level:?}: {ctx}, y");
+            compared += list.offsets[beads.end] - list.offsets[beads.start];
         }
-    }
+    });
     assert!(
         levels.is_empty() || compared > 50_000 * levels.len() as u32,
         "only {compared} entries compared"

@@ -60,3 +60,51 @@ pub fn scattered_beads(
     }
     (x, y, cell)
 }
+
+/// The cases on which the pair kernels are compared: for each of `seeds` seeds (from
+/// `seed_base`), scattered beads in a box of side 6.1 with a dense list (radius `rc_adh + 0.2`,
+/// the skin's), one at the cut-off and a sparse one (radius 1: most entries beyond the cut-off),
+/// two beads of different cells on top of each other (r = 0) and, for the last seed, a bead at
+/// NaN; then `ranges` random bead ranges, which start and end anywhere. Calls `check(context,
+/// packed positions, list, range)` for each range.
+pub fn pair_kernel_cases(
+    seed_base: u64,
+    seeds: u64,
+    ranges: usize,
+    rc_adh: f64,
+    mut check: impl FnMut(
+        &str,
+        &[[f64; 2]],
+        &tissue_ecs::neighbour::NeighbourList,
+        std::ops::Range<usize>,
+    ),
+) {
+    use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
+    let side = 6.1;
+    for seed in 0..seeds {
+        for (n, radius) in [(1200, rc_adh + 0.2), (150, rc_adh), (2500, 1.0)] {
+            let (mut x, mut y, cell) = scattered_beads(seed_base + seed, n, 30, side);
+            let twin = (0..n).find(|&j| cell[j] != cell[7]).unwrap();
+            (x[twin], y[twin]) = (x[7], y[7]);
+            let mut list = NeighbourList::default();
+            let mut bins = CellList::default();
+            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
+            if seed == seeds - 1 {
+                x[11] = f64::NAN;
+            }
+            let mut pos = Vec::new();
+            list.pack_positions(&x, &y, &mut pos);
+            let mut r = rng(seed);
+            for _ in 0..ranges {
+                let a = r.random_range(0..n);
+                let b = r.random_range(a..=n);
+                check(
+                    &format!("seed {seed} n {n} beads {a}..{b}"),
+                    &pos,
+                    &list,
+                    a..b,
+                );
+            }
+        }
+    }
+}
