@@ -124,7 +124,7 @@ struct BenchArgs {
     /// disturbed by other work).
     #[arg(long, default_value_t = 5)]
     segments: u64,
-    /// Instead of segments, time the steps in blocks of 200 alternating the fused force-and-move
+    /// Instead of segments, time the steps in blocks of 200 alternating (A B B A ...) the fused force-and-move
     /// pass (the default) with the separate force and Euler systems, and print the rate of each
     /// and their ratio: both see the same drift of a shared machine, so the ratio is stable
     /// where separate runs are not. The two give the same bits.
@@ -748,13 +748,16 @@ fn alternate_blocks(
     mut advance: impl FnMut(usize) -> Option<tissue_ecs::tissue::Fault>,
 ) -> Result<[f64; 2]> {
     let mut seconds = [0.0f64; 2];
-    for _ in 0..blocks {
-        for (k, s) in seconds.iter_mut().enumerate() {
+    for round in 0..blocks {
+        // ABBA: the order within a round alternates, so that a drift of the host's speed
+        // favours neither side.
+        let order = if round % 2 == 0 { [0, 1] } else { [1, 0] };
+        for k in order {
             let t = Instant::now();
             if let Some(f) = advance(k) {
                 anyhow::bail!("timed run failed: {f}");
             }
-            *s += t.elapsed().as_secs_f64();
+            seconds[k] += t.elapsed().as_secs_f64();
         }
     }
     Ok(seconds)
@@ -813,6 +816,12 @@ fn bench_against_threads(
 
 /// `bench --compare-unfused` and `--compare-scalar`: alternating 200-step blocks with two
 /// settings, `set(sim, true)` for the first of `names` and `set(sim, false)` for the second.
+///
+/// The blocks run in the order A B B A A B B A ... (whole groups of four), not A B A B: one
+/// simulation runs both settings, and its own speed drifts as it goes (right after the passive
+/// stage the list is rebuilt more and more often as the cells start to move). With A B A B, A
+/// always ran 200 steps earlier than its B, and two identical settings measured 1.033 to 1.035
+/// (paper tissue, `--relax 2000 --steps 4000`, three runs).
 fn compare(
     sim: &mut Simulation,
     steps: u64,
@@ -820,10 +829,10 @@ fn compare(
     mut set: impl FnMut(&mut Simulation, bool),
 ) -> Result<()> {
     const BLOCK: u64 = 200;
-    let blocks = (steps / BLOCK).max(2) / 2 * 2;
+    let blocks = (steps / BLOCK).max(4) / 4 * 4;
     let mut seconds = [0.0f64; 2];
     for k in 0..blocks {
-        let first = k % 2 == 0;
+        let first = (k % 2 == 0) == (k / 2 % 2 == 0);
         set(sim, first);
         let t = Instant::now();
         if let Some(f) = sim.advance(BLOCK, true) {
