@@ -702,8 +702,10 @@ pub static STREAM_BEADS_PER_WORKER: std::sync::atomic::AtomicUsize =
 ///   cells on one thread (819,200 beads), but 0.988 on two (409,600 per worker), 0.982 at 4,096
 ///   cells and 0.931 at 256 on one.
 /// - Otherwise 2^18. On the AMD EPYC (Zen 1, 512 KiB of L2 per core, 8 MiB of L3) of 2026-12-17,
-///   AVX2: 1.035 at 16,384 cells on one thread, 1.044 on two, 1.007 at 4,096 cells on one
-///   (204,800 beads, which then do not stream).
+///   AVX2: 1.019 at 16,384 cells on one thread and 1.026 on two (409,600 per worker); 1.007 at
+///   4,096 cells on one (204,800 beads, which then do not stream) and 1.020 and 1.041 at 4,096
+///   on two in the biased block order of the time (`tissue-ecs bench --compare-*` before
+///   e4fe37a), so within noise there.
 #[must_use]
 pub fn stream_beads_per_worker() -> usize {
     match STREAM_BEADS_PER_WORKER.load(std::sync::atomic::Ordering::Relaxed) {
