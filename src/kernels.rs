@@ -1056,7 +1056,21 @@ pub(crate) fn compact_scalar(
     rc2: f64,
     block: &mut PairBlock,
 ) -> usize {
-    let mut m = 0;
+    compact_scalar_from(pos, pairs, rc2, block, 0)
+}
+
+/// [`compact_scalar`] with the block's first `m` slots already taken: the kept entries of
+/// `pairs` go to slots `m ..`, and the new count is returned (the vector steps finish their
+/// blocks' last entries with it). Requires `m + pairs.len() <= PAIR_BLOCK`.
+#[inline(always)]
+pub(crate) fn compact_scalar_from(
+    pos: &[[f64; 2]],
+    pairs: &[[u32; 2]],
+    rc2: f64,
+    block: &mut PairBlock,
+    mut m: usize,
+) -> usize {
+    debug_assert!(m + pairs.len() <= PAIR_BLOCK);
     for &[o, j] in pairs {
         let (pj, po) = (pos[j as usize], pos[o as usize]);
         let dx = pj[0] - po[0];

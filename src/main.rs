@@ -124,10 +124,10 @@ struct BenchArgs {
     /// disturbed by other work).
     #[arg(long, default_value_t = 5)]
     segments: u64,
-    /// Instead of segments, time the steps in blocks of 200 alternating (A B B A ...) the fused force-and-move
-    /// pass (the default) with the separate force and Euler systems, and print the rate of each
-    /// and their ratio: both see the same drift of a shared machine, so the ratio is stable
-    /// where separate runs are not. The two give the same bits.
+    /// Instead of segments, time the steps in blocks of 200 alternating (A B B A ...) the fused
+    /// force-and-move pass (the default) with the separate force and Euler systems, and print
+    /// the rate of each and their ratio: both see the same drift of a shared machine, so the
+    /// ratio is stable where separate runs are not. The two give the same bits.
     #[arg(long, conflicts_with = "compare_scalar")]
     compare_unfused: bool,
     /// Like --compare-unfused, alternating the vector code (AVX-512 or AVX2, the highest the
@@ -741,16 +741,15 @@ fn bench_against(
     Ok(ExitCode::SUCCESS)
 }
 
-/// `blocks` rounds of `advance(0)` then `advance(1)` (each a block of one of two runs), timed:
-/// each run's seconds in all, or the first fault.
+/// `rounds` rounds of one block of each of two runs, `advance(0)` and `advance(1)`, in the order
+/// 0 1, 1 0, 0 1, ... (A B B A: a drift, of the host's speed or of the runs' own, then favours
+/// neither side over two rounds), timed: each run's seconds in all, or the first fault.
 fn alternate_blocks(
-    blocks: u64,
+    rounds: u64,
     mut advance: impl FnMut(usize) -> Option<tissue_ecs::tissue::Fault>,
 ) -> Result<[f64; 2]> {
     let mut seconds = [0.0f64; 2];
-    for round in 0..blocks {
-        // ABBA: the order within a round alternates, so that a drift of the host's speed
-        // favours neither side.
+    for round in 0..rounds {
         let order = if round % 2 == 0 { [0, 1] } else { [1, 0] };
         for k in order {
             let t = Instant::now();
@@ -817,11 +816,11 @@ fn bench_against_threads(
 /// `bench --compare-unfused` and `--compare-scalar`: alternating 200-step blocks with two
 /// settings, `set(sim, true)` for the first of `names` and `set(sim, false)` for the second.
 ///
-/// The blocks run in the order A B B A A B B A ... (whole groups of four), not A B A B: one
-/// simulation runs both settings, and its own speed drifts as it goes (right after the passive
-/// stage the list is rebuilt more and more often as the cells start to move). With A B A B, A
-/// always ran 200 steps earlier than its B, and two identical settings measured 1.033 to 1.035
-/// (paper tissue, `--relax 2000 --steps 4000`, three runs).
+/// The blocks run in the order A B B A A B B A ... ([`alternate_blocks`], an even number of
+/// rounds), not A B A B: one simulation runs both settings, and its own speed drifts as it goes
+/// (right after the passive stage the list is rebuilt more and more often as the cells start to
+/// move). With A B A B, A always ran 200 steps earlier than its B, and two identical settings
+/// measured 1.033 to 1.035 (paper tissue, `--relax 2000 --steps 4000`, three runs).
 fn compare(
     sim: &mut Simulation,
     steps: u64,
@@ -829,17 +828,12 @@ fn compare(
     mut set: impl FnMut(&mut Simulation, bool),
 ) -> Result<()> {
     const BLOCK: u64 = 200;
-    let blocks = (steps / BLOCK).max(4) / 4 * 4;
-    let mut seconds = [0.0f64; 2];
-    for k in 0..blocks {
-        let first = (k % 2 == 0) == (k / 2 % 2 == 0);
-        set(sim, first);
-        let t = Instant::now();
-        if let Some(f) = sim.advance(BLOCK, true) {
-            anyhow::bail!("timed run failed: {f}");
-        }
-        seconds[usize::from(!first)] += t.elapsed().as_secs_f64();
-    }
+    let rounds = (steps / BLOCK / 2).max(2) / 2 * 2;
+    let seconds = alternate_blocks(rounds, |k| {
+        set(sim, k == 0);
+        sim.advance(BLOCK, true)
+    })?;
+    let blocks = 2 * rounds;
     let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len() as f64;
     let bead_steps = (blocks / 2 * BLOCK) as f64 * beads;
     let [a, b] = names;

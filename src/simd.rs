@@ -1030,14 +1030,11 @@ mod avx2 {
         packed: &mut [[f64; 2]],
         stream: bool,
     ) -> (f64, f64, f64) {
+        // `moves` checks the slices' lengths (and the head's slicing panics before it if they
+        // are short).
         let n = x.len();
         let (fx, fy) = f;
         let (rx, ry) = reference;
-        assert!(
-            y.len() == n && fx.len() == n && fy.len() == n && rx.len() == n && ry.len() == n,
-            "Euler chunk slices of different lengths"
-        );
-        assert_eq!(packed.len(), n, "packed positions of a different length");
         let address = packed.as_ptr() as usize;
         if stream && address.is_multiple_of(16) && n > 0 {
             // One bead first if that aligns the rest to 32 bytes.
@@ -1084,13 +1081,10 @@ mod avx2 {
     ) -> (f64, f64, f64) {
         let n = x.len();
         assert!(
-            y.len() == n
-                && fx.len() == n
-                && fy.len() == n
-                && rx.len() == n
-                && ry.len() == n
-                && packed.len() == n
+            y.len() == n && fx.len() == n && fy.len() == n && rx.len() == n && ry.len() == n,
+            "Euler chunk slices of different lengths"
         );
+        assert_eq!(packed.len(), n, "packed positions of a different length");
         assert!(!STREAM || (packed.as_ptr() as usize).is_multiple_of(32));
         let scale_v = _mm256_set1_pd(scale);
         let (mx, my) = (_mm256_set1_pd(mean.0), _mm256_set1_pd(mean.1));
@@ -1259,16 +1253,6 @@ mod avx2 {
             debug_assert!(m <= 4 * e);
             m += mask.count_ones() as usize;
         }
-        for &[o, j] in &pairs[whole..] {
-            let (pj, po) = (pos[j as usize], pos[o as usize]);
-            let (dx, dy) = (pj[0] - po[0], pj[1] - po[1]);
-            let q = dx * dx + dy * dy;
-            block.dx[m] = dx;
-            block.dy[m] = dy;
-            block.r2[m] = q;
-            block.kept[m] = [o, j];
-            m += usize::from((q < rc2) & (q > 0.0));
-        }
-        m
+        crate::kernels::compact_scalar_from(pos, &pairs[whole..], rc2, block, m)
     }
 }
