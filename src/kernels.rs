@@ -138,15 +138,48 @@ pub fn ring_forces_range(
 ) {
     let beads = layout.starts[cells.start] as usize..layout.starts[cells.end] as usize;
     let (x, y) = (&x[beads.clone()], &y[beads]);
-    ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+    ring_forces_local((x, y), layout, constants, cells, bonds, fx, fy);
 }
 
-/// [`ring_forces_range`] with `x`, `y` holding, like `fx`, `fy`, exactly the beads of `cells`.
+/// Where the ring kernel reads a ring's bead positions: separate `x` and `y` slices, or packed
+/// `[x, y]` pairs (the fused pass, whose pair kernel then finds them in the cache). The same
+/// values, so the same forces.
+pub(crate) trait RingPositions: Copy {
+    /// The beads `r` of these.
+    fn slice(self, r: std::ops::Range<usize>) -> Self;
+    /// The position of bead `i`.
+    fn at(self, i: usize) -> (f64, f64);
+}
+
+impl RingPositions for (&[f64], &[f64]) {
+    #[inline(always)]
+    fn slice(self, r: std::ops::Range<usize>) -> Self {
+        let n = r.len();
+        (&self.0[r.clone()], &self.1[r][..n])
+    }
+    #[inline(always)]
+    fn at(self, i: usize) -> (f64, f64) {
+        (self.0[i], self.1[i])
+    }
+}
+
+impl RingPositions for &[[f64; 2]] {
+    #[inline(always)]
+    fn slice(self, r: std::ops::Range<usize>) -> Self {
+        &self[r]
+    }
+    #[inline(always)]
+    fn at(self, i: usize) -> (f64, f64) {
+        (self[i][0], self[i][1])
+    }
+}
+
+/// [`ring_forces_range`] with `positions` (`(x, y)` slices or packed pairs) holding, like `fx`,
+/// `fy`, exactly the beads of `cells`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-pub(crate) fn ring_forces_local(
-    x: &[f64],
-    y: &[f64],
+pub(crate) fn ring_forces_local<P: RingPositions>(
+    positions: P,
     layout: RingLayout<'_>,
     constants: &[RingConstants],
     cells: std::ops::Range<usize>,
@@ -159,10 +192,7 @@ pub(crate) fn ring_forces_local(
         let c = constants[a];
         let range = layout.range(a);
         let m = range.len();
-        let (xs, ys) = (
-            &x[range.start - base..range.end - base],
-            &y[range.start - base..range.end - base],
-        );
+        let ring = positions.slice(range.start - base..range.end - base);
         let (fxs, fys) = (
             &mut fx[range.start - base..range.end - base],
             &mut fy[range.start - base..range.end - base],
@@ -186,7 +216,7 @@ pub(crate) fn ring_forces_local(
         // Bonds 0 .. m-2 join bead b to b + 1; bond m-1 closes the ring (last -> first).
         let open = m - 1;
         {
-            let (x0, x1, y0, y1) = (&xs[..open], &xs[1..], &ys[..open], &ys[1..]);
+            let (r0, r1) = (ring.slice(0..open), ring.slice(1..m));
             let (tx, ty, nx, ny) = (
                 &mut tx[..open],
                 &mut ty[..open],
@@ -194,14 +224,16 @@ pub(crate) fn ring_forces_local(
                 &mut ny[..open],
             );
             for b in 0..open {
-                let t = bond(x0[b], y0[b], x1[b], y1[b]);
+                let ((x0, y0), (x1, y1)) = (r0.at(b), r1.at(b));
+                let t = bond(x0, y0, x1, y1);
                 tx[b] = t[0];
                 ty[b] = t[1];
                 nx[b] = t[2];
                 ny[b] = t[3];
             }
         }
-        let t = bond(xs[open], ys[open], xs[0], ys[0]);
+        let ((xl, yl), (xf, yf)) = (ring.at(open), ring.at(0));
+        let t = bond(xl, yl, xf, yf);
         (tx[open], ty[open], nx[open], ny[open]) = (t[0], t[1], t[2], t[3]);
         // Bead 0 takes the closing bond as its entering bond; bead b >= 1 takes bond b - 1.
         fxs[0] = tx[open] - tx[0] + nx[open] + nx[0] + motility_x;
@@ -607,7 +639,6 @@ pub fn forces_and_euler(
                 crate::simd::prefetch_for_write(ghosts);
                 GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                     ring_forces_prefetching(
-                        (p.x, p.y),
                         layout,
                         constants,
                         p.cells.clone(),
@@ -736,10 +767,17 @@ enum Lookahead<'a> {
     NextGroup(std::ops::Range<usize>),
 }
 
-/// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), run in
-/// batches of [`RING_BATCH`] cells, which meanwhile asks the processor to fetch the packed
-/// positions (`pos`) the group's pair kernel will gather next: those of the next batch's beads,
-/// and those `ahead` ([`Lookahead`]). A tissue larger than the caches otherwise has the pair kernel wait for
+/// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), reading
+/// the packed positions (`pos`), run in batches of [`RING_BATCH`] cells, which meanwhile asks the
+/// processor to fetch the packed positions the ring kernel and then the group's pair kernel will
+/// read next: those of the next batch's beads, and those `ahead` ([`Lookahead`]).
+///
+/// Reading the packed positions rather than the beads' `x`, `y` (the same values, so the same
+/// bits) leaves the force phase one copy of the positions to fetch instead of two. In one
+/// process, 200-step blocks alternated against the `x`, `y` version on the AMD EPYC of
+/// 2026-12-17: 1.076 at 16,384 cells on two threads, 1.039 at 4,096 on two and 1.024 on one;
+/// 0.985 to 1.002 at the paper size (four runs, within noise).
+/// A tissue larger than the caches otherwise has the pair kernel wait for
 /// each gathered line (at 16,384 cells, with the cells numbered in strips, 31% of the gather
 /// step's samples sat on the instruction that uses the gathered positions, against 12% at the
 /// paper size). The same forces, bit for bit (the ring kernel works cell by cell).
@@ -759,7 +797,6 @@ enum Lookahead<'a> {
 /// forces, did as well for 64 cells but slowed groups of 6400 beads (1,024 cells) by up to 8%.
 #[allow(clippy::too_many_arguments)]
 fn ring_forces_prefetching(
-    (x, y): (&[f64], &[f64]),
     layout: RingLayout<'_>,
     constants: &[RingConstants],
     cells: std::ops::Range<usize>,
@@ -792,8 +829,7 @@ fn ring_forces_prefetching(
             crate::simd::prefetch_for_write(&claim[r.clone()]);
         }
         crate::simd::ring_forces_local(
-            &x[r.clone()],
-            &y[r.clone()],
+            &pos[bead(a)..bead(b)],
             layout,
             constants,
             a..b,

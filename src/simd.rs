@@ -242,9 +242,8 @@ pub(crate) fn prefetch_for_write(points: &[[f64; 2]]) {
 
 /// [`crate::kernels::ring_forces_local`], compiled for the [`level`] (AVX-512 or AVX2).
 #[allow(unsafe_code, clippy::too_many_arguments)]
-pub(crate) fn ring_forces_local(
-    x: &[f64],
-    y: &[f64],
+pub(crate) fn ring_forces_local<P: crate::kernels::RingPositions>(
+    positions: P,
     layout: RingLayout<'_>,
     constants: &[RingConstants],
     cells: std::ops::Range<usize>,
@@ -256,17 +255,19 @@ pub(crate) fn ring_forces_local(
     match level() {
         Level::Avx512 => {
             // SAFETY: `level` has checked that the processor supports the function's features.
-            unsafe { avx512::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy) };
+            unsafe {
+                avx512::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy)
+            };
             return;
         }
         Level::Avx2 => {
             // SAFETY: as above.
-            unsafe { avx2::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy) };
+            unsafe { avx2::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy) };
             return;
         }
         Level::Portable => {}
     }
-    crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+    crate::kernels::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy);
 }
 
 /// [`crate::kernels::euler_chunk`] (packing), written for the [`level`]; with `stream` (at
@@ -405,9 +406,8 @@ macro_rules! shared_entry_points {
     ($features:literal) => {
         #[target_feature(enable = $features)]
         #[allow(clippy::too_many_arguments)]
-        pub(super) fn ring_forces_local(
-            x: &[f64],
-            y: &[f64],
+        pub(super) fn ring_forces_local<P: crate::kernels::RingPositions>(
+            positions: P,
             layout: crate::kernels::RingLayout<'_>,
             constants: &[crate::kernels::RingConstants],
             cells: std::ops::Range<usize>,
@@ -415,7 +415,7 @@ macro_rules! shared_entry_points {
             fx: &mut [f64],
             fy: &mut [f64],
         ) {
-            crate::kernels::ring_forces_local(x, y, layout, constants, cells, bonds, fx, fy);
+            crate::kernels::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy);
         }
 
         #[target_feature(enable = $features)]
