@@ -160,10 +160,8 @@ pub struct CellList {
     sorted_x: Vec<f64>,
     sorted_y: Vec<f64>,
     sorted_cell: Vec<u32>,
-    /// The distinct bins of each bin's 3x3 neighbourhood (9, or fewer with < 3 bins a side) as
-    /// runs of consecutive bins `[first, last]`, in stencil order: an interior bin's three rows
-    /// are three runs, whose beads are contiguous in `order`. Recomputed only when the number of
-    /// bins changes.
+    /// With fewer than [`TABLE_BELOW`] bins a side, every bin's [`table_stencil`], recomputed only
+    /// when the number of bins changes; empty otherwise ([`CellList::stencil`] computes those).
     stencils: Vec<([[u32; 2]; 9], u8)>,
     /// Build scratch, kept between builds: the per-chunk entries and the ghost slots by (bead,
     /// shift) of the serial merge.
@@ -178,9 +176,13 @@ impl CellList {
     /// Positions may be unwrapped; they are wrapped into `[0, side)` for binning only.
     pub fn build(&mut self, x: &[f64], y: &[f64], cell_of: &[u32], side: f64, radius: f64) {
         let bins = ((side / radius).floor() as usize).max(1);
-        if bins != self.bins || self.stencils.len() != bins * bins {
+        if bins != self.bins {
             self.bins = bins;
-            self.build_stencils();
+            self.stencils = if bins < TABLE_BELOW {
+                (0..bins * bins).map(|b| table_stencil(bins, b)).collect()
+            } else {
+                Vec::new()
+            };
         }
         self.width = side / bins as f64;
         let grid = BinGrid {
@@ -222,47 +224,79 @@ impl CellList {
             });
     }
 
-    /// The distinct bins of the 3x3 neighbourhood of every bin, rows first, merged into runs of
-    /// consecutive bins.
-    fn build_stencils(&mut self) {
-        let n = self.bins as isize;
-        self.stencils.clear();
-        for b in 0..self.bins * self.bins {
-            let (bx, by) = ((b % self.bins) as isize, (b / self.bins) as isize);
-            let (mut distinct, mut count) = ([0u32; 9], 0);
-            for oy in -1..=1 {
-                for ox in -1..=1 {
-                    let nb = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as u32;
-                    if !distinct[..count].contains(&nb) {
-                        distinct[count] = nb;
-                        count += 1;
-                    }
-                }
-            }
-            let mut runs = ([[0u32; 2]; 9], 0u8);
-            for &nb in &distinct[..count] {
-                let last = runs.1 as usize;
-                if last > 0 && runs.0[last - 1][1] + 1 == nb {
-                    runs.0[last - 1][1] = nb;
-                } else {
-                    runs.0[last] = [nb, nb];
-                    runs.1 += 1;
-                }
-            }
-            self.stencils.push(runs);
+    /// The 3x3 neighbourhood of bin `b` as runs of consecutive bins `[first, last]` (the first
+    /// `count` of the array): [`table_stencil`], computed from the bin's row and column unless
+    /// the grid is small enough to keep a table.
+    ///
+    /// With at least [`TABLE_BELOW`] bins a side the nine bins are distinct and no run spans two
+    /// rows, so each row is one run, or two where it wraps around the box. (A table of every
+    /// bin's runs, 76 bytes a bin, took 45 MB at 16,384 cells, read once per bead and build.)
+    #[inline]
+    fn stencil(&self, b: usize) -> ([[u32; 2]; 9], usize) {
+        let n = self.bins;
+        if n < TABLE_BELOW {
+            let (runs, count) = self.stencils[b];
+            return (runs, count as usize);
         }
-    }
-
-    /// The 3x3 neighbourhood of bin `b` as runs of consecutive bins `[first, last]`.
-    fn stencil(&self, b: usize) -> &[[u32; 2]] {
-        let (runs, count) = &self.stencils[b];
-        &runs[..*count as usize]
+        let (bx, by) = (b % n, b / n);
+        let mut runs = [[0u32; 2]; 9];
+        let mut count = 0;
+        let mut push = |first: usize, last: usize| {
+            runs[count] = [first as u32, last as u32];
+            count += 1;
+        };
+        for row in [(by + n - 1) % n, by, (by + 1) % n] {
+            let base = row * n;
+            if bx == 0 {
+                push(base + n - 1, base + n - 1);
+                push(base, base + 1);
+            } else if bx == n - 1 {
+                push(base + n - 2, base + n - 1);
+                push(base, base);
+            } else {
+                push(base + bx - 1, base + bx + 1);
+            }
+        }
+        (runs, count)
     }
 
     /// The range of `order` holding the beads of the bins `first ..= last`.
     fn slots(&self, [first, last]: [u32; 2]) -> std::ops::Range<usize> {
         self.start[first as usize] as usize..self.start[last as usize + 1] as usize
     }
+}
+
+/// Bins a side from which [`CellList::stencil`] computes a bin's runs instead of keeping a table.
+const TABLE_BELOW: usize = 4;
+
+/// The distinct bins of the 3x3 neighbourhood of bin `b` of a grid of `bins` a side (9, or fewer
+/// with < 3 bins a side), rows first (below, own, above), left to right within a row, merged into
+/// runs of consecutive bins `[first, last]` and their count: an interior bin's three rows are
+/// three runs, whose beads are contiguous in `order`.
+fn table_stencil(bins: usize, b: usize) -> ([[u32; 2]; 9], u8) {
+    let n = bins as isize;
+    let (bx, by) = ((b % bins) as isize, (b / bins) as isize);
+    let (mut distinct, mut count) = ([0u32; 9], 0);
+    for oy in -1..=1 {
+        for ox in -1..=1 {
+            let nb = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as u32;
+            if !distinct[..count].contains(&nb) {
+                distinct[count] = nb;
+                count += 1;
+            }
+        }
+    }
+    let mut runs = ([[0u32; 2]; 9], 0u8);
+    for &nb in &distinct[..count] {
+        let last = runs.1 as usize;
+        if last > 0 && runs.0[last - 1][1] + 1 == nb {
+            runs.0[last - 1][1] = nb;
+        } else {
+            runs.0[last] = [nb, nb];
+            runs.1 += 1;
+        }
+    }
+    runs
 }
 
 /// The square grid of a [`CellList`]: `bins` bins of width `1 / inv_width` a side, over a
@@ -431,7 +465,8 @@ pub(crate) fn build_chunk(
     let mut used = 0usize;
     for i in beads {
         let bead = (bead_of.x[i], bead_of.y[i], bead_of.cell[i]);
-        let stencil = cl.stencil(cl.bin_of[i] as usize);
+        let (runs, count) = cl.stencil(cl.bin_of[i] as usize);
+        let stencil = &runs[..count];
         let candidates: usize = stencil.iter().map(|&run| cl.slots(run).len()).sum();
         // Room for every candidate and a whole vector of eight lanes past the last one.
         if partner.len() < used + candidates + 8 {
@@ -711,7 +746,33 @@ impl NeighbourList {
 
 #[cfg(test)]
 mod tests {
-    use super::{floor_integer, nearest_integer};
+    use super::{CellList, TABLE_BELOW, floor_integer, nearest_integer, table_stencil};
+
+    /// The stencil computed from a bin's row and column is the table's, for every bin of grids
+    /// from one bin a side (all tabled) to well past the table's limit.
+    #[test]
+    fn computed_stencils_match_the_table() {
+        for bins in 1..=TABLE_BELOW + 9 {
+            let cl = CellList {
+                bins,
+                stencils: if bins < TABLE_BELOW {
+                    (0..bins * bins).map(|b| table_stencil(bins, b)).collect()
+                } else {
+                    Vec::new()
+                },
+                ..CellList::default()
+            };
+            for b in 0..bins * bins {
+                let (runs, count) = table_stencil(bins, b);
+                let (got, got_count) = cl.stencil(b);
+                assert_eq!(
+                    &got[..got_count],
+                    &runs[..count as usize],
+                    "bin {b} of {bins} a side"
+                );
+            }
+        }
+    }
 
     /// The rounding trick against libm: whole numbers, halves (ties to even), values next to
     /// whole numbers, negative and large unwrapped coordinates.

@@ -206,7 +206,8 @@ fn verlet_list_finds_exactly_the_brute_force_pairs() {
     let side = 7.3;
     for seed in 0..8 {
         let (x, y, cell) = common::scattered_beads(seed, 900, 40, side);
-        for radius in [0.28, 0.48, 1.1] {
+        // 26, 15 and 6 bins a side (stencils computed per bin), then 3 and 2 (from a table).
+        for radius in [0.28, 0.48, 1.1, 2.0, 3.6] {
             let mut list = NeighbourList::default();
             let mut bins = CellList::default();
             build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
