@@ -156,10 +156,12 @@ pub struct CellList {
     /// Bead indices sorted by bin (stable: increasing index within a bin).
     pub order: Vec<u32>,
     bin_of: Vec<u32>,
-    /// Positions and cells of the beads in `order`, so that a bin's beads are contiguous.
+    /// Positions, cells and indices of the beads in `order`, so that a bin's beads are
+    /// contiguous, each followed by [`CANDIDATE_PAD`] unused entries ([`Candidates`]).
     sorted_x: Vec<f64>,
     sorted_y: Vec<f64>,
     sorted_cell: Vec<u32>,
+    sorted_bead: Vec<u32>,
     /// With fewer than [`TABLE_BELOW`] bins a side, every bin's [`table_stencil`], recomputed only
     /// when the number of bins changes; empty otherwise ([`CellList::stencil`] computes those).
     stencils: Vec<([[u32; 2]; 9], u8)>,
@@ -203,14 +205,17 @@ impl CellList {
             });
         counting_sort(&self.bin_of, bins * bins, &mut self.start, &mut self.order);
         let n = x.len();
-        self.sorted_x.resize(n, 0.0);
-        self.sorted_y.resize(n, 0.0);
-        self.sorted_cell.resize(n, 0);
+        self.sorted_x.resize(n + CANDIDATE_PAD, 0.0);
+        self.sorted_y.resize(n + CANDIDATE_PAD, 0.0);
+        self.sorted_cell.resize(n + CANDIDATE_PAD, 0);
+        self.sorted_bead.clear();
+        self.sorted_bead.extend_from_slice(&self.order);
+        self.sorted_bead.extend([0; CANDIDATE_PAD]);
         self.order
             .par_chunks(CHUNK)
-            .zip(self.sorted_x.par_chunks_mut(CHUNK))
-            .zip(self.sorted_y.par_chunks_mut(CHUNK))
-            .zip(self.sorted_cell.par_chunks_mut(CHUNK))
+            .zip(self.sorted_x[..n].par_chunks_mut(CHUNK))
+            .zip(self.sorted_y[..n].par_chunks_mut(CHUNK))
+            .zip(self.sorted_cell[..n].par_chunks_mut(CHUNK))
             .for_each(|(((order, sx), sy), sc)| {
                 crate::simd::gather_beads(
                     order,
@@ -418,9 +423,19 @@ pub(crate) struct Bead<'a> {
     pub(crate) cell: &'a [u32],
 }
 
-/// The candidates of one run of consecutive bins (bin-sorted positions, cells, bead indices).
+/// Entries the bin-sorted arrays of a [`CellList`] hold past the beads, so that a four-lane
+/// candidate test can read whole vectors at the end of any run.
+pub(crate) const CANDIDATE_PAD: usize = 3;
+
+/// The candidates of one run of consecutive bins (bin-sorted positions, cells, bead indices):
+/// the first `len` entries of each slice. Each slice holds [`CANDIDATE_PAD`] entries more (the
+/// next bins' beads, or padding at the end), which a vector test may read but must not keep:
+/// plain loads, where masked ones cost the AVX2 list build (on Zen 1) about a fifth of its
+/// candidate test's time.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Candidates<'a> {
+    /// The run's candidates.
+    pub(crate) len: usize,
     pub(crate) x: &'a [f64],
     pub(crate) y: &'a [f64],
     pub(crate) cell: &'a [u32],
@@ -477,11 +492,13 @@ pub(crate) fn build_chunk(
         let mut m = used;
         for &run in stencil {
             let slots = cl.slots(run);
+            let padded = slots.start..slots.end + CANDIDATE_PAD;
             let run = Candidates {
-                x: &cl.sorted_x[slots.clone()],
-                y: &cl.sorted_y[slots.clone()],
-                cell: &cl.sorted_cell[slots.clone()],
-                bead: &cl.order[slots],
+                len: slots.len(),
+                x: &cl.sorted_x[padded.clone()],
+                y: &cl.sorted_y[padded.clone()],
+                cell: &cl.sorted_cell[padded.clone()],
+                bead: &cl.sorted_bead[padded],
             };
             m = keep(run, bead, box_, partner, shift, m);
         }
@@ -503,7 +520,9 @@ pub(crate) fn keep_candidates(
     mut m: usize,
 ) -> usize {
     let BoxGeometry { side, inv_side, r2 } = box_;
-    for (((&xj, &yj), &cj), &j) in run.x.iter().zip(run.y).zip(run.cell).zip(run.bead) {
+    let n = run.len;
+    let (x, y, cell, bead) = (&run.x[..n], &run.y[..n], &run.cell[..n], &run.bead[..n]);
+    for (((&xj, &yj), &cj), &j) in x.iter().zip(y).zip(cell).zip(bead) {
         let (ux, uy) = (xj - xi, yj - yi);
         let (kx, ky) = (
             nearest_integer(ux * inv_side),

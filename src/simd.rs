@@ -572,8 +572,8 @@ mod avx512 {
             _mm512_set1_epi64, _mm512_set1_pd, _mm512_slli_epi64, _mm512_storeu_si512,
             _mm512_sub_pd,
         };
-        let n = run.x.len();
-        assert!(run.y.len() == n && run.cell.len() == n && run.bead.len() == n);
+        let n = run.len;
+        assert!(run.x.len() >= n && run.y.len() >= n && run.cell.len() >= n && run.bead.len() >= n);
         assert!(
             row_j.len() >= m + n + 8 && row_s.len() >= m + n + 8,
             "candidate rows too short"
@@ -590,7 +590,7 @@ mod avx512 {
             let rest = n - e;
             let lanes = tail_mask(rest);
             // SAFETY: the lanes set in `lanes` are candidates e .. e + 8 inside the run's slices
-            // (all of length n); masked-off lanes are not read.
+            // (all of at least n entries); masked-off lanes are not read.
             let (xj, yj, cj, j) = unsafe {
                 (
                     _mm512_maskz_loadu_pd(lanes, run.x.as_ptr().add(e)),
@@ -887,21 +887,20 @@ mod avx2 {
 
     use std::arch::x86_64::{
         __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_cmpeq_epi32, _mm_loadu_pd, _mm_loadu_ps,
-        _mm_loadu_si128, _mm_maskload_epi32, _mm_set1_epi32, _mm_sfence, _mm_shuffle_epi8,
-        _mm_storeu_si128, _mm_sub_pd, _mm_unpackhi_epi32, _mm_unpacklo_epi32, _mm256_add_pd,
-        _mm256_and_pd, _mm256_andnot_pd, _mm256_castpd_ps, _mm256_castpd128_pd256,
-        _mm256_castps_pd, _mm256_castsi256_pd, _mm256_castsi256_si128, _mm256_cmp_pd,
-        _mm256_cmpgt_epi64, _mm256_cvtepi32_epi64, _mm256_cvtpd_epi32, _mm256_cvtps_pd,
-        _mm256_insertf128_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_maskload_pd,
-        _mm256_max_pd, _mm256_movemask_pd, _mm256_mul_pd, _mm256_permute2f128_pd,
-        _mm256_permutevar8x32_epi32, _mm256_permutevar8x32_ps, _mm256_set_epi32, _mm256_set_epi64x,
-        _mm256_set_m128i, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd,
-        _mm256_storeu_si256, _mm256_stream_pd, _mm256_sub_pd, _mm256_unpackhi_pd,
+        _mm_loadu_si128, _mm_set1_epi32, _mm_sfence, _mm_shuffle_epi8, _mm_storeu_si128,
+        _mm_sub_pd, _mm_unpackhi_epi32, _mm_unpacklo_epi32, _mm256_add_pd, _mm256_and_pd,
+        _mm256_andnot_pd, _mm256_castpd_ps, _mm256_castpd128_pd256, _mm256_castps_pd,
+        _mm256_castsi256_pd, _mm256_cmp_pd, _mm256_cmpgt_epi64, _mm256_cvtepi32_epi64,
+        _mm256_cvtpd_epi32, _mm256_cvtps_pd, _mm256_insertf128_pd, _mm256_loadu_pd,
+        _mm256_loadu_si256, _mm256_max_pd, _mm256_movemask_pd, _mm256_mul_pd,
+        _mm256_permute2f128_pd, _mm256_permutevar8x32_epi32, _mm256_permutevar8x32_ps,
+        _mm256_set_epi64x, _mm256_set_m128i, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setzero_pd,
+        _mm256_storeu_pd, _mm256_storeu_si256, _mm256_stream_pd, _mm256_sub_pd, _mm256_unpackhi_pd,
         _mm256_unpacklo_pd,
     };
 
     use crate::kernels::{PAIR_BLOCK, PairBlock};
-    use crate::neighbour::{BinGrid, BoxGeometry, Candidates, NEAREST_MAGIC};
+    use crate::neighbour::{BinGrid, BoxGeometry, CANDIDATE_PAD, Candidates, NEAREST_MAGIC};
 
     #[target_feature(enable = "avx2,popcnt")]
     pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
@@ -944,8 +943,16 @@ mod avx2 {
         row_s: &mut [[i32; 2]],
         mut m: usize,
     ) -> usize {
-        let n = run.x.len();
-        assert!(run.y.len() == n && run.cell.len() == n && run.bead.len() == n);
+        let n = run.len;
+        // Whole vectors of four from every e < n, a multiple of 4: e + 4 <= n + 3.
+        let readable = n + CANDIDATE_PAD;
+        assert!(
+            run.x.len() >= readable
+                && run.y.len() >= readable
+                && run.cell.len() >= readable
+                && run.bead.len() >= readable,
+            "candidate run without its padding"
+        );
         assert!(
             row_j.len() >= m + n + 8 && row_s.len() >= m + n + 8,
             "candidate rows too short"
@@ -961,20 +968,16 @@ mod avx2 {
         let mut e = 0;
         while e < n {
             let rest = (n - e).min(4);
-            // All ones in the lanes of candidates e .. e + rest (64 and 32 bits wide).
+            // All ones in the lanes of candidates e .. e + rest.
             let lanes = _mm256_cmpgt_epi64(_mm256_set1_epi64x(rest as i64), lane_index);
-            let lanes32 = _mm256_castsi256_si128(_mm256_permutevar8x32_epi32(
-                lanes,
-                _mm256_set_epi32(0, 0, 0, 0, 6, 4, 2, 0),
-            ));
-            // SAFETY: the lanes set in `lanes` are candidates e .. e + rest inside the run's
-            // slices (all of length n); masked-off lanes are not read.
+            // SAFETY: e + 4 <= n + CANDIDATE_PAD, within every slice (checked above). The
+            // lanes past the run read the padding, and `present` drops them.
             let (xj, yj, cj, j) = unsafe {
                 (
-                    _mm256_maskload_pd(run.x.as_ptr().add(e), lanes),
-                    _mm256_maskload_pd(run.y.as_ptr().add(e), lanes),
-                    _mm_maskload_epi32(run.cell.as_ptr().add(e).cast(), lanes32),
-                    _mm_maskload_epi32(run.bead.as_ptr().add(e).cast(), lanes32),
+                    _mm256_loadu_pd(run.x.as_ptr().add(e)),
+                    _mm256_loadu_pd(run.y.as_ptr().add(e)),
+                    _mm_loadu_si128(run.cell.as_ptr().add(e).cast()),
+                    _mm_loadu_si128(run.bead.as_ptr().add(e).cast()),
                 )
             };
             let ux = _mm256_sub_pd(xj, xi);
