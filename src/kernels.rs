@@ -776,7 +776,7 @@ enum Lookahead<'a> {
 /// bits) leaves the force phase one copy of the positions to fetch instead of two. In one
 /// process, 200-step blocks alternated against the `x`, `y` version on the AMD EPYC of
 /// 2026-12-17: 1.076 at 16,384 cells on two threads, 1.039 at 4,096 on two and 1.024 on one;
-/// 0.985 to 1.002 at the paper size (four runs, within noise).
+/// 0.985 to 1.002 at the paper size (six runs on one and two threads, within noise).
 /// A tissue larger than the caches otherwise has the pair kernel wait for
 /// each gathered line (at 16,384 cells, with the cells numbered in strips, 31% of the gather
 /// step's samples sat on the instruction that uses the gathered positions, against 12% at the

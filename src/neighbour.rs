@@ -434,7 +434,7 @@ pub(crate) const CANDIDATE_PAD: usize = 3;
 /// candidate test's time.
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Candidates<'a> {
-    /// The run's candidates.
+    /// How many candidates the run has (each slice holds [`CANDIDATE_PAD`] entries more).
     pub(crate) len: usize,
     pub(crate) x: &'a [f64],
     pub(crate) y: &'a [f64],
