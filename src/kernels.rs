@@ -34,10 +34,15 @@ pub struct RingConstants {
 }
 
 impl RingConstants {
-    /// The motility force `F_mot (cos theta, sin theta)` on each of the cell's beads.
+    /// The motility force `F_mot (cos theta, sin theta)` on each of the cell's beads; zero
+    /// without the sine and cosine when `F_mot` is zero (passive stages, where they took about
+    /// 3% of a step).
     #[inline]
     #[must_use]
     pub fn motility_force(&self) -> (f64, f64) {
+        if self.motility == 0.0 {
+            return (0.0, 0.0);
+        }
         let (s, c) = self.polarity.sin_cos();
         (self.motility * c, self.motility * s)
     }
