@@ -159,8 +159,7 @@ pub(crate) trait RingPositions: Copy {
 impl RingPositions for (&[f64], &[f64]) {
     #[inline(always)]
     fn slice(self, r: std::ops::Range<usize>) -> Self {
-        let n = r.len();
-        (&self.0[r.clone()], &self.1[r][..n])
+        (&self.0[r.clone()], &self.1[r])
     }
     #[inline(always)]
     fn at(self, i: usize) -> (f64, f64) {
