@@ -833,13 +833,12 @@ fn compare(
         set(sim, k == 0);
         sim.advance(BLOCK, true)
     })?;
-    let blocks = 2 * rounds;
     let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len() as f64;
-    let bead_steps = (blocks / 2 * BLOCK) as f64 * beads;
+    // Each round runs one block of each setting.
+    let bead_steps = (rounds * BLOCK) as f64 * beads;
     let [a, b] = names;
     println!(
-        "{} x {BLOCK} steps each: {a} {:.3e}, {b} {:.3e} bead-steps/s, {a}/{b} {:.3}",
-        blocks / 2,
+        "{rounds} x {BLOCK} steps each: {a} {:.3e}, {b} {:.3e} bead-steps/s, {a}/{b} {:.3}",
         bead_steps / seconds[0],
         bead_steps / seconds[1],
         seconds[1] / seconds[0]

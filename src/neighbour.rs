@@ -178,13 +178,10 @@ impl CellList {
     /// Positions may be unwrapped; they are wrapped into `[0, side)` for binning only.
     pub fn build(&mut self, x: &[f64], y: &[f64], cell_of: &[u32], side: f64, radius: f64) {
         let bins = ((side / radius).floor() as usize).max(1);
-        if bins != self.bins {
+        let tabled = if bins < TABLE_BELOW { bins * bins } else { 0 };
+        if bins != self.bins || self.stencils.len() != tabled {
             self.bins = bins;
-            self.stencils = if bins < TABLE_BELOW {
-                (0..bins * bins).map(|b| table_stencil(bins, b)).collect()
-            } else {
-                Vec::new()
-            };
+            self.stencils = stencil_table(bins);
         }
         self.width = side / bins as f64;
         let grid = BinGrid {
@@ -273,6 +270,16 @@ impl CellList {
 
 /// Bins a side from which [`CellList::stencil`] computes a bin's runs instead of keeping a table.
 const TABLE_BELOW: usize = 4;
+
+/// [`CellList::stencils`] for a grid of `bins` a side: every bin's [`table_stencil`] below
+/// [`TABLE_BELOW`] bins a side, else none.
+fn stencil_table(bins: usize) -> Vec<([[u32; 2]; 9], u8)> {
+    if bins < TABLE_BELOW {
+        (0..bins * bins).map(|b| table_stencil(bins, b)).collect()
+    } else {
+        Vec::new()
+    }
+}
 
 /// The distinct bins of the 3x3 neighbourhood of bin `b` of a grid of `bins` a side (9, or fewer
 /// with < 3 bins a side), rows first (below, own, above), left to right within a row, merged into
@@ -765,7 +772,9 @@ impl NeighbourList {
 
 #[cfg(test)]
 mod tests {
-    use super::{CellList, TABLE_BELOW, floor_integer, nearest_integer, table_stencil};
+    use super::{
+        CellList, TABLE_BELOW, floor_integer, nearest_integer, stencil_table, table_stencil,
+    };
 
     /// The stencil computed from a bin's row and column is the table's, for every bin of grids
     /// from one bin a side (all tabled) to well past the table's limit.
@@ -774,11 +783,7 @@ mod tests {
         for bins in 1..=TABLE_BELOW + 9 {
             let cl = CellList {
                 bins,
-                stencils: if bins < TABLE_BELOW {
-                    (0..bins * bins).map(|b| table_stencil(bins, b)).collect()
-                } else {
-                    Vec::new()
-                },
+                stencils: stencil_table(bins),
                 ..CellList::default()
             };
             for b in 0..bins * bins {
