@@ -774,21 +774,21 @@ enum Lookahead<'a> {
 /// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), reading
 /// the packed positions (`pos`), run in batches of [`RING_BATCH`] cells, which meanwhile asks the
 /// processor to fetch the packed positions the ring kernel and then the group's pair kernel will
-/// read next: those of the next batch's beads, and those `ahead` ([`Lookahead`]).
+/// read next: those of the next batch's beads, and those `ahead` ([`Lookahead`]). A tissue
+/// larger than the caches otherwise has the pair kernel wait for each gathered line (at 16,384
+/// cells, with the cells numbered in strips, 31% of the gather step's samples sat on the
+/// instruction that uses the gathered positions, against 12% at the paper size). The same
+/// forces, bit for bit (the ring kernel works cell by cell).
+///
+/// In one process, 200-step blocks alternated with and without the prefetches: 1.075 on one
+/// thread and 1.032 on two at 16,384 cells, 1.019 on one at 256, for those of the next batch;
+/// with those of the next group as well, 1.018, 1.052 and 1.024 more.
 ///
 /// Reading the packed positions rather than the beads' `x`, `y` (the same values, so the same
 /// bits) leaves the force phase one copy of the positions to fetch instead of two. In one
 /// process, 200-step blocks alternated against the `x`, `y` version on the AMD EPYC of
 /// 2026-12-17: 1.076 at 16,384 cells on two threads, 1.039 at 4,096 on two and 1.024 on one;
 /// 0.985 to 1.002 at the paper size (six runs on one and two threads, within noise).
-/// A tissue larger than the caches otherwise has the pair kernel wait for
-/// each gathered line (at 16,384 cells, with the cells numbered in strips, 31% of the gather
-/// step's samples sat on the instruction that uses the gathered positions, against 12% at the
-/// paper size). The same forces, bit for bit (the ring kernel works cell by cell).
-///
-/// In one process, 200-step blocks alternated with and without the prefetches: 1.075 on one
-/// thread and 1.032 on two at 16,384 cells, 1.019 on one at 256, for those of the next batch;
-/// with those of the next group as well, 1.018, 1.052 and 1.024 more.
 ///
 /// Each batch also claims for writing the lines of `claim` (the group's packed positions of the
 /// next pass, which its move writes; empty with one worker) with

@@ -32,9 +32,9 @@
 //! list build's candidate test are written with intrinsics too; the ring kernel and the binning
 //! are the portable code compiled for AVX2. On the AMD EPYC (Zen 1) of 2026-12-17 it ran the
 //! paper tissue at 1.254 and 1.319 times the portable code's rate on one thread and 1.252 on two
-//! (`tissue-ecs bench --compare-scalar`). There the ring
-//! kernel and the force coefficients are bound by the divider (a square root and a division per
-//! bond and per kept entry), which vectors do not speed up on that core.
+//! (`tissue-ecs bench --compare-scalar`). There the ring kernel and the force coefficients are
+//! bound by the divider (a square root and a division per bond and per kept entry), which
+//! vectors do not speed up on that core.
 //!
 //! Each entry point here runs the vector code of the [`level`] (the highest the processor supports,
 //! unless capped by [`set_max_level`]), else the portable code it mirrors.
