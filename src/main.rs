@@ -124,6 +124,12 @@ struct BenchArgs {
     /// disturbed by other work).
     #[arg(long, default_value_t = 5)]
     segments: u64,
+    /// The published FORTRAN code's bead-steps/s on the paper system, which the rate is printed
+    /// as a multiple of. The default is its rate on one core of the machine the performance
+    /// targets were set on; `tools/published_code.sh` measures it on this one (it needs the
+    /// published source and gfortran).
+    #[arg(long, value_name = "BEAD_STEPS_PER_S", default_value_t = FORTRAN_BEAD_STEPS_PER_SECOND)]
+    published: f64,
     /// Instead of segments, time the steps in blocks of 200 alternating (A B B A ...) the fused
     /// force-and-move pass (the default) with the separate force and Euler systems, and print
     /// the rate of each and their ratio: both see the same drift of a shared machine, so the
@@ -541,13 +547,19 @@ fn host_steal(before: Option<[u64; 2]>, after: Option<[u64; 2]>) -> String {
     }
 }
 
-/// The published FORTRAN code on the paper system, one core of the development machine.
+/// The published FORTRAN code on the paper system, one core of the machine the performance
+/// targets were set on (about 165 steps/s); `bench --published` takes another machine's.
 const FORTRAN_BEAD_STEPS_PER_SECOND: f64 = 2.1e6;
 
 fn bench(a: &BenchArgs) -> Result<ExitCode> {
     anyhow::ensure!(
         a.cells >= 1 && a.beads >= 3,
         "--cells >= 1 and --beads >= 3"
+    );
+    anyhow::ensure!(
+        a.published.is_finite() && a.published > 0.0,
+        "--published {}: a rate in bead-steps/s, above zero",
+        a.published
     );
     let scene = bench_scene(a, a.cells)?;
     let (pool, threads) = worker_pool(a.threads)?;
@@ -630,8 +642,8 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         a.cells,
         rate,
         bead_rate,
-        bead_rate / FORTRAN_BEAD_STEPS_PER_SECOND,
-        FORTRAN_BEAD_STEPS_PER_SECOND,
+        bead_rate / a.published,
+        a.published,
         peak.map_or("unknown".into(), |p| format!(
             "{:.1} MiB ({:.0} B per bead)",
             p as f64 / (1024.0 * 1024.0),
