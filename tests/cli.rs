@@ -324,6 +324,7 @@ fn bench_prints_a_consistent_throughput_line() {
     let child = Command::new(BIN)
         .args(["bench", "--cells", "16", "--beads", "20", "--relax", "200"])
         .args(["--steps", "600", "--segments", "3", "--threads", "2"])
+        .args(["--published", "2.5e5"])
         .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
@@ -341,6 +342,17 @@ fn bench_prints_a_consistent_throughput_line() {
         ((bead_rate / steps_per_s) - 320.0).abs() < 0.01 * 320.0,
         "{out}"
     );
+    // The multiple of the published code's rate given (printed to one decimal).
+    let multiple: f64 = out
+        .split_once("bead-steps/s (")
+        .and_then(|(_, rest)| rest.split_once("x the published"))
+        .and_then(|(m, _)| m.parse().ok())
+        .unwrap_or_else(|| panic!("no multiple of the published rate in {out}"));
+    assert!(
+        (multiple - bead_rate / 2.5e5).abs() <= 0.051 + 1e-3 * multiple,
+        "{out}"
+    );
+    assert!(out.contains("x the published code's 2.5e5)"), "{out}");
     let (median, best) = (number("median "), number("best "));
     assert!(median > 0.0 && median <= best, "{out}");
     assert!(out.contains("segments of 200 steps"), "{out}");
@@ -362,6 +374,26 @@ fn bench_prints_a_consistent_throughput_line() {
         assert!(out.trim_end().ends_with("% of CPU time"), "{out}");
     } else {
         assert!(out.trim_end().ends_with("host steal unknown"), "{out}");
+    }
+}
+
+/// `bench --published` takes a rate above zero, and says so otherwise.
+#[test]
+fn bench_refuses_a_published_rate_that_is_not_one() {
+    for bad in ["0", "-3", "inf", "NaN"] {
+        let o = Command::new(BIN)
+            .args(["bench", "--cells", "4", "--steps", "1", "--relax", "0"])
+            .arg(format!("--published={bad}"))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "--published {bad} ran: {err}");
+        assert!(
+            err.contains(&format!(
+                "--published {bad}: a rate in bead-steps/s, above zero"
+            )),
+            "{bad}: {err}"
+        );
     }
 }
 

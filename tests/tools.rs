@@ -109,3 +109,77 @@ fn render_draws_every_colouring() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no frame at step 1550"));
 }
+
+/// `tools/published_code.sh` refuses what is not the published main program (it replaces that
+/// program's step counts), and with gfortran it compiles and times a stand-in that has them:
+/// the rate of the steps between its two runs, printed for each flag set.
+#[test]
+fn published_code_script_checks_its_input_and_times_the_difference() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/published_code.sh");
+    let run = |file: &Path, steps: &str, flags: &str| {
+        Command::new("bash")
+            .arg(&script)
+            .arg(file)
+            .arg(steps)
+            .env("FFLAGS_LIST", flags)
+            .output()
+            .unwrap()
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let missing = dir.path().join("missing.f95");
+    let o = run(&missing, "10", "-O0");
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("cannot read"));
+    let readme = Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md");
+    let o = run(&readme, "10", "-O0");
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr)
+            .contains("has no 'jf=10050000': not the published main program")
+    );
+    if Command::new("gfortran").arg("--version").output().is_err() {
+        eprintln!("gfortran not found: the timing part of this test did not run");
+        return;
+    }
+    // The published program's loop, step counts and stage switch, with work that takes time.
+    let stand_in = dir.path().join("stand_in.f95");
+    std::fs::write(
+        &stand_in,
+        "program stand_in
+  integer :: j1, jf, i
+  double precision :: s
+  jf=10050000
+  s = 0.0d0
+  do j1=1,jf
+    do i=1,20000
+      s = s + sqrt(dble(i + j1))
+    end do
+    if(j1.gt.50000) then
+      s = s + 1.0d0
+    else if(j1.eq.50000) then
+      write(*,*) j1-50000
+    end if
+  end do
+  write(*,*) s
+end program stand_in
+",
+    )
+    .unwrap();
+    let o = run(&stand_in, "3000", "-O0,-O1");
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let lines: Vec<&str> = out.lines().collect();
+    assert_eq!(lines.len(), 2, "{out}");
+    for (line, flags) in lines.iter().zip(["-O0", "-O1"]) {
+        let prefix = format!("published code (gfortran {flags}): ");
+        assert!(line.starts_with(&prefix), "{line}");
+        let steps_per_s: f64 = line[prefix.len()..]
+            .split(' ')
+            .next()
+            .unwrap()
+            .parse()
+            .unwrap();
+        assert!(steps_per_s > 0.0 && steps_per_s.is_finite(), "{line}");
+        assert!(line.contains("(steps 2000 to 5000;"), "{line}");
+    }
+}

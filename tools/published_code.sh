@@ -19,7 +19,6 @@
 set -euo pipefail
 file="${1:?usage: tools/published_code.sh FILE [STEPS]}"
 steps="${2:-10000}"
-command -v gfortran >/dev/null || { echo "published_code.sh: gfortran not found (Debian: apt-get install gfortran)" >&2; exit 1; }
 [ -r "$file" ] || { echo "published_code.sh: cannot read $file" >&2; exit 1; }
 # The published iteration count and passive length, which the copy replaces.
 for pattern in 'jf=10050000' 'j1.gt.50000' 'j1.eq.50000' 'j1-50000'; do
@@ -28,6 +27,7 @@ for pattern in 'jf=10050000' 'j1.gt.50000' 'j1.eq.50000' 'j1-50000'; do
         exit 1
     }
 done
+command -v gfortran >/dev/null || { echo "published_code.sh: gfortran not found (Debian: apt-get install gfortran)" >&2; exit 1; }
 work="$(mktemp -d)"
 trap 'rm -rf "$work"' EXIT
 IFS=',' read -r -a flag_sets <<<"${FFLAGS_LIST:--O2,-O3 -march=native}"
