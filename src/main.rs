@@ -507,8 +507,18 @@ fn drive(
 
 /// Peak resident memory of this process in bytes (Linux `VmHWM`), if known.
 fn peak_memory() -> Option<u64> {
+    memory_status("VmHWM:")
+}
+
+/// Resident memory of this process now in bytes (Linux `VmRSS`), if known.
+fn resident_memory() -> Option<u64> {
+    memory_status("VmRSS:")
+}
+
+/// A field of `/proc/self/status` given in kB, in bytes.
+fn memory_status(field: &str) -> Option<u64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
-    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let line = status.lines().find(|l| l.starts_with(field))?;
     let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
     Some(kib * 1024)
 }
@@ -572,7 +582,9 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     }
     let segments = a.segments.clamp(1, a.steps.max(1));
     let mut ticks = [None; 2];
+    let mut before = None;
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
+        before = program_memory(a, &dir)?;
         let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
         if a.compare_unfused {
             return compare(&mut sim, a.steps, ["fused", "separate"], |sim, first| {
@@ -644,11 +656,7 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         bead_rate,
         bead_rate / a.published,
         a.published,
-        peak.map_or("unknown".into(), |p| format!(
-            "{:.1} MiB ({:.0} B per bead)",
-            p as f64 / (1024.0 * 1024.0),
-            p as f64 / beads as f64
-        )),
+        memory_line(peak, before, beads),
         a.steps / segments,
         median * beads as f64,
         best * beads as f64,
@@ -656,6 +664,40 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
         host_steal(ticks[0], ticks[1]),
     );
     Ok(ExitCode::SUCCESS)
+}
+
+/// The process's resident memory without a tissue: measured after a tissue of 4 cells has run
+/// 50 passive and 50 active steps, frames written, and been dropped, so that what the engine
+/// needs whatever the size (its code, its threads' stacks, the writers' buffers) is counted and
+/// the rest of the peak is what the bench's tissue costs.
+fn program_memory(a: &BenchArgs, dir: &Path) -> Result<Option<u64>> {
+    let warm_up = dir.with_extension("warm-up");
+    {
+        let mut sim = relaxed_tissue(&bench_scene(a, 4)?, &warm_up, 50)?;
+        if let Some(f) = sim.advance(50, true) {
+            anyhow::bail!("warm-up run failed: {f}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&warm_up);
+    Ok(resident_memory())
+}
+
+/// The bench line's memory: the peak, per bead, and per bead above [`program_memory`] (at small
+/// sizes the program and its threads, about 6 MiB, dominate the peak).
+fn memory_line(peak: Option<u64>, before: Option<u64>, beads: usize) -> String {
+    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+    let per_bead = |b: u64| b as f64 / beads as f64;
+    match (peak, before) {
+        (Some(p), Some(b)) => format!(
+            "{:.1} MiB ({:.0} B per bead; {:.0} B per bead above the {:.1} MiB held without a tissue)",
+            mib(p),
+            per_bead(p),
+            per_bead(p.saturating_sub(b)),
+            mib(b)
+        ),
+        (Some(p), None) => format!("{:.1} MiB ({:.0} B per bead)", mib(p), per_bead(p)),
+        (None, _) => "unknown".into(),
+    }
 }
 
 /// `bench --phases`: microseconds per timed step by step section, and per worker by phase of

@@ -356,7 +356,21 @@ fn bench_prints_a_consistent_throughput_line() {
     let (median, best) = (number("median "), number("best "));
     assert!(median > 0.0 && median <= best, "{out}");
     assert!(out.contains("segments of 200 steps"), "{out}");
-    assert!(out.contains("B per bead"), "{out}");
+    // The peak per bead, and per bead above what the process held before the tissue: less, and
+    // at most the peak less that start.
+    if out.contains("B per bead above the ") {
+        let (peak, above) = (number("MiB ("), number("B per bead; "));
+        let (peak_mib, start_mib) = (number("peak memory "), number("above the "));
+        assert!(above > 0.0 && above < peak, "{out}");
+        let expected = (peak_mib - start_mib) * 1024.0 * 1024.0 / 320.0;
+        // Both MiB figures are rounded to 0.1.
+        assert!(
+            (above - expected).abs() <= 0.1 * 1024.0 * 1024.0 / 320.0 + 1.0,
+            "{out}"
+        );
+    } else {
+        assert!(out.contains("B per bead)"), "{out}");
+    }
     // 600 active steps rebuild the list at least once and at most every step.
     let builds = number_after(&out, "bead-steps/s; ");
     assert!((1.0..=600.0).contains(&builds), "{out}");
