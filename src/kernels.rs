@@ -282,18 +282,19 @@ const _: () = assert!(PAIR_BLOCK.is_multiple_of(PAIR_LANES));
 const PAIR_SLACK: usize = 8;
 
 /// The compacted entries of one block of the pair kernel: of the entries inside `rc_adh`, the
-/// separations, squared distances, force coefficients and the entries `[owner, partner]`
-/// themselves (one 64-bit word each, which the vector gather compresses in one instruction where
+/// separations, force coefficients and the entries `[owner, partner]` themselves (one 64-bit word each, which the vector gather compresses in one instruction where
 /// separate owner and partner arrays took two compressions and two narrowings; in one process,
 /// 200-step blocks alternated between the two, 1.02 to 1.08 faster, paper tissue, one and two
 /// threads). Computing the separations again in the scatter instead of keeping them, from the
 /// positions just gathered, was 18 to 25% slower: the scatter's additions then wait on those
-/// loads.
+/// loads. The squared distances are computed again from the kept separations (the same
+/// operations, so the same bits) rather than kept: one store fewer per entry in the
+/// gather-and-keep step, which on Zen 1 is bound by its loads and stores (alternated 200-step
+/// blocks in one process, paper tissue: 1.012 to 1.052 on one thread, 1.037 to 1.052 on two).
 #[derive(Clone, Debug)]
 pub struct PairBlock {
     pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     pub(crate) dy: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
-    pub(crate) r2: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     s: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
     pub(crate) kept: Box<[[u32; 2]; PAIR_BLOCK + PAIR_SLACK]>,
 }
@@ -303,7 +304,6 @@ impl Default for PairBlock {
         Self {
             dx: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             dy: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
-            r2: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             s: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
             kept: Box::new([[0; 2]; PAIR_BLOCK + PAIR_SLACK]),
         }
@@ -1064,14 +1064,8 @@ pub(crate) fn pair_blocks<const MUTUAL: bool>(
     let rc2 = law.rc_adh * law.rc_adh;
     for chunk in entries.chunks(PAIR_BLOCK) {
         let m = compact(pos, chunk, rc2, block);
-        let PairBlock {
-            dx,
-            dy,
-            r2,
-            s,
-            kept,
-        } = block;
-        pair_coefficients(&r2[..m], law, &mut s[..m]);
+        let PairBlock { dx, dy, s, kept } = block;
+        pair_coefficients(&dx[..m], &dy[..m], law, &mut s[..m]);
         let (s, dx, dy, kept) = (&s[..m], &dx[..m], &dy[..m], &kept[..m]);
         for k in 0..m {
             let (c, [o, j]) = (s[k], kept[k]);
@@ -1120,7 +1114,6 @@ pub(crate) fn compact_scalar_from(
         let slot = m & (PAIR_BLOCK - 1);
         block.dx[slot] = dx;
         block.dy[slot] = dy;
-        block.r2[slot] = q;
         block.kept[slot] = [o, j];
         // Coincident beads (and padding, a bead with itself) have no force: not kept.
         m += usize::from((q < rc2) & (q > 0.0));
@@ -1128,13 +1121,15 @@ pub(crate) fn compact_scalar_from(
     m
 }
 
-/// `s = f(r) / r` for squared separations `0 <= r2 < rc_adh^2`, so that the force on bead i is
-/// `s d`; the same operations as [`PairLaw::force`], without branches (coincident beads, `r2 = 0`,
-/// get `s = 0` as there).
+/// `s = f(r) / r` for separations `d = (dx, dy)` with `0 <= |d|^2 < rc_adh^2`, so that the force
+/// on bead i is `s d`; the same operations as [`PairLaw::force`], without branches (coincident
+/// beads, `d = 0`, get `s = 0` as there).
 #[inline(always)]
-fn pair_coefficients(r2: &[f64], law: &PairLaw, s: &mut [f64]) {
+fn pair_coefficients(dx: &[f64], dy: &[f64], law: &PairLaw, s: &mut [f64]) {
     let (k_rep, rc_rep, k_adh, rc_adh) = (law.k_rep, law.rc_rep, law.k_adh, law.rc_adh);
-    for (s, &q) in s.iter_mut().zip(r2) {
+    for ((s, &x), &y) in s.iter_mut().zip(dx).zip(dy) {
+        // The gather-and-keep step's square, by the same operations.
+        let q = x * x + y * y;
         let r = q.sqrt();
         let rep = -k_rep * (rc_rep - r);
         let adh = k_adh * (rc_adh - r);

@@ -32,9 +32,10 @@
 //! list build's candidate test are written with intrinsics too; the ring kernel and the binning
 //! are the portable code compiled for AVX2. On the AMD EPYC (Zen 1) of 2026-12-17 it ran the
 //! paper tissue at 1.254 and 1.319 times the portable code's rate on one thread and 1.252 on two
-//! (`tissue-ecs bench --compare-scalar`). There the ring kernel and the force coefficients are
-//! bound by the divider (a square root and a division per bond and per kept entry), which
-//! vectors do not speed up on that core.
+//! (`tissue-ecs bench --compare-scalar`). There the ring kernel and the force coefficients wait
+//! on a square root and a division per bond and per kept entry, which four-lane vectors do little
+//! for on that core; an f32 seed and two Newton steps in their place (no f64 square root or
+//! division) was slower still, 0.81 and 0.85 of the rate on one and two threads.
 //!
 //! Each entry point here runs the vector code of the [`level`] (the highest the processor supports,
 //! unless capped by [`set_max_level`]), else the portable code it mirrors.
@@ -757,7 +758,7 @@ mod avx512 {
     use crate::kernels::{PAIR_BLOCK, PairBlock};
 
     /// The vector form of the portable gather-and-keep step: for each entry `[o, j]` of `pairs`
-    /// the separation `pos[j] - pos[o]`, its square and the entry are kept, in order at the
+    /// the separation `pos[j] - pos[o]` and the entry are kept, in order at the
     /// front of the block's arrays, if the square is below `rc2`. Returns the number kept.
     ///
     /// Indices are clamped to `pos` before the gathers (so no gather can read outside it), and a
@@ -855,10 +856,6 @@ mod avx512 {
                 _mm512_storeu_pd(
                     block.dy.as_mut_ptr().add(m),
                     _mm512_maskz_compress_pd(keep, dy),
-                );
-                _mm512_storeu_pd(
-                    block.r2.as_mut_ptr().add(m),
-                    _mm512_maskz_compress_pd(keep, q),
                 );
                 _mm512_storeu_epi64(
                     block.kept.as_mut_ptr().add(m).cast(),
@@ -1186,7 +1183,7 @@ mod avx2 {
 
     /// The vector form of the portable gather-and-keep step (`kernels::compact_scalar`), four
     /// entries at a time: each entry's separation `pos[j] - pos[o]` (both coordinates in one
-    /// two-lane subtraction, as the portable step's two), its square and the entry are kept, in
+    /// two-lane subtraction, as the portable step's two) and the entry are kept, in
     /// order at the front of the block's arrays, if the square is below `rc2` and above 0.
     /// Returns the number kept. A block with an index past `pos` panics, as indexing does in the
     /// portable step.
@@ -1208,11 +1205,7 @@ mod avx2 {
         let limit = _mm256_set1_pd(rc2);
         let zero = _mm256_setzero_pd();
         let whole = pairs.len() - pairs.len() % 4;
-        let (out_dx, out_dy, out_r2) = (
-            block.dx.as_mut_ptr(),
-            block.dy.as_mut_ptr(),
-            block.r2.as_mut_ptr(),
-        );
+        let (out_dx, out_dy) = (block.dx.as_mut_ptr(), block.dy.as_mut_ptr());
         let out_kept = block.kept.as_mut_ptr().cast::<u64>();
         let mut m = 0usize;
         for (e, four) in pairs[..whole].chunks_exact(4).enumerate() {
@@ -1247,7 +1240,6 @@ mod avx2 {
                 let v = _mm256_loadu_si256(four.as_ptr().cast());
                 _mm256_storeu_pd(out_dx.add(m), front(dx));
                 _mm256_storeu_pd(out_dy.add(m), front(dy));
-                _mm256_storeu_pd(out_r2.add(m), front(q));
                 _mm256_storeu_si256(
                     out_kept.add(m).cast(),
                     _mm256_permutevar8x32_epi32(v, order),
