@@ -683,7 +683,7 @@ fn program_memory(a: &BenchArgs, dir: &Path) -> Result<Option<u64>> {
 }
 
 /// The bench line's memory: the peak, per bead, and per bead above [`program_memory`] (at small
-/// sizes the program and its threads, about 6 MiB, dominate the peak).
+/// sizes the program and its threads, about 8 MiB, dominate the peak).
 fn memory_line(peak: Option<u64>, before: Option<u64>, beads: usize) -> String {
     let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
     let per_bead = |b: u64| b as f64 / beads as f64;

@@ -9,8 +9,9 @@
 # Uses target/release/tissue-ecs (run `cargo build --release` first). Sizes of 4096 cells and more
 # time 2000 steps after 3000 passive steps, smaller ones 6000. The last column is the share of the
 # machine's CPU time the hypervisor stole during the kept run's timed steps (Linux /proc/stat).
-# The memory column gives the peak, per bead, and per bead above what the process held before the
-# tissue was built (the program and its threads, about 8 MiB). The "vs" column divides by the published code's rate, PUBLISHED (default 2.1e6, its rate on the
+# The memory column gives the peak, per bead, and per bead above what the process holds without
+# a tissue (after a 4-cell warm-up run: the program, its threads and buffers, about 8 MiB). The
+# "vs" column divides by the published code's rate, PUBLISHED (default 2.1e6, its rate on the
 # machine the targets were set on; tools/published_code.sh measures it on this one).
 set -euo pipefail
 bin="$(dirname "$0")/../target/release/tissue-ecs"
@@ -20,7 +21,7 @@ shift || true
 sizes=("${@:-64 256 1024 4096 16384}")
 # shellcheck disable=SC2206
 sizes=(${sizes[@]})
-echo "| cells | beads | threads | steps/s | bead-steps/s (median segment) | vs $published | peak memory (B per bead; above the start) | host steal |"
+echo "| cells | beads | threads | steps/s | bead-steps/s (median segment) | vs $published | peak memory (B per bead; above the program) | host steal |"
 echo "|---|---|---|---|---|---|---|---|"
 for cells in "${sizes[@]}"; do
     steps=6000
