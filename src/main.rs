@@ -584,7 +584,10 @@ fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let mut ticks = [None; 2];
     let mut before = None;
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
-        before = program_memory(a, &dir)?;
+        // Only the summary line (not the alternated comparisons) prints the memory.
+        if !(a.compare_unfused || a.compare_scalar) {
+            before = program_memory(a, &dir)?;
+        }
         let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
         if a.compare_unfused {
             return compare(&mut sim, a.steps, ["fused", "separate"], |sim, first| {

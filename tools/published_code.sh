@@ -46,6 +46,7 @@ for flags in "${flag_sets[@]}"; do
         seconds[$total]="$(awk -v a="$start" -v b="$(date +%s.%N)" 'BEGIN{print b - a}')"
     done
     awk -v s="${seconds[$short]}" -v l="${seconds[$((short + steps))]}" -v n="$steps" -v f="$flags" \
-        'BEGIN{r = n / (l - s); printf "published code (gfortran %s): %.1f steps/s, %.3e bead-steps/s (steps %d to %d; %.1f s and %.1f s runs)\n", f, r, r * 12800, 2000, 2000 + n, s, l}'
+        -v first="$short" \
+        'BEGIN{r = n / (l - s); printf "published code (gfortran %s): %.1f steps/s, %.3e bead-steps/s (steps %d to %d; %.1f s and %.1f s runs)\n", f, r, r * 12800, first, first + n, s, l}'
     unset seconds
 done
