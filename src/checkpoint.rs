@@ -221,11 +221,18 @@ pub fn write(run: &Path, ckpt: &Checkpoint) -> Result<PathBuf, CheckpointError> 
     let name = format!("ckpt-{:015}.bin", ckpt.header.step);
     let path = dir.join(&name);
     let tmp = dir.join(format!(".{name}.tmp"));
-    let mut f = File::create(&tmp).map_err(io(&tmp))?;
-    f.write_all(&ckpt.to_bytes()).map_err(io(&tmp))?;
-    f.sync_all().map_err(io(&tmp))?;
-    drop(f);
-    fs::rename(&tmp, &path).map_err(io(&path))?;
+    let written = File::create(&tmp)
+        .and_then(|mut f| {
+            f.write_all(&ckpt.to_bytes())?;
+            f.sync_all()
+        })
+        .map_err(io(&tmp))
+        .and_then(|()| fs::rename(&tmp, &path).map_err(io(&path)));
+    if written.is_err() {
+        // A full disk must not leave a partial temporary behind.
+        let _ = fs::remove_file(&tmp);
+    }
+    written?;
     File::open(&dir)
         .and_then(|d| d.sync_all())
         .map_err(io(&dir))?;

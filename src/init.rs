@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use arrow_array::{Array, Float64Array, Int32Array, Int64Array};
 use rand::{Rng, RngExt};
 
-use crate::output::{column, read_table};
+use crate::output::{column, read_part, read_table};
 
 /// Bead positions and polarities of every cell, before the ECS world exists.
 #[derive(Clone, Debug, Default)]
@@ -221,34 +221,56 @@ pub fn from_run<R: Rng>(
         run: run.to_path_buf(),
         message,
     };
-    let frames = read_table(&run.join("frames")).map_err(|e| fail(e.to_string()))?;
+    // A run directory's frames, or one Parquet file of frames made elsewhere.
+    let frames = if run.is_file() {
+        read_part(run)
+    } else {
+        read_table(&run.join("frames"))
+    }
+    .map_err(|e| fail(e.to_string()))?;
+    // Any integer width and any float width are accepted, as polars and pandas write them; a
+    // table without `step` is one frame.
+    let col = |b: &arrow_array::RecordBatch, name: &str| {
+        b.column_by_name(name)
+            .cloned()
+            .ok_or_else(|| fail(format!("column `{name}` is missing")))
+    };
+    let steps = |b: &arrow_array::RecordBatch| -> Result<Option<Vec<i64>>, InitError> {
+        b.column_by_name("step")
+            .map(|s| ints(s.as_ref()).map_err(|m| fail(format!("column `step`: {m}"))))
+            .transpose()
+    };
     let mut last = None::<i64>;
+    let mut has_steps = false;
     for b in &frames {
-        let s = column::<Int64Array>(b, "step").map_err(fail)?;
-        if let Some(m) = arrow_arith_max(s) {
-            last = Some(last.map_or(m, |l: i64| l.max(m)));
+        if let Some(s) = steps(b)? {
+            has_steps = true;
+            if let Some(&m) = s.iter().max() {
+                last = Some(last.map_or(m, |l: i64| l.max(m)));
+            }
+        } else if b.num_rows() > 0 {
+            last = Some(last.unwrap_or(0));
         }
     }
     let Some(last) = last else {
         return Err(fail("the run has no frames".into()));
     };
+    if !has_steps && step.is_some() {
+        return Err(fail(
+            "the frames have no `step` column, so `step` cannot pick one: leave it out".into(),
+        ));
+    }
     let want = step.map_or(last, |s| s as i64);
-    let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
+    let mut rows: Vec<(i64, i64, f64, f64)> = Vec::new();
     for b in &frames {
-        let s = column::<Int64Array>(b, "step").map_err(fail)?;
-        let c = column::<Int32Array>(b, "cell").map_err(fail)?;
-        let k = column::<Int32Array>(b, "bead").map_err(fail)?;
-        let x = b
-            .column_by_name("x")
-            .ok_or_else(|| fail("column `x` is missing".into()))?;
-        let y = b
-            .column_by_name("y")
-            .ok_or_else(|| fail("column `y` is missing".into()))?;
-        let x = arrow_cast_f64(x.as_ref()).map_err(fail)?;
-        let y = arrow_cast_f64(y.as_ref()).map_err(fail)?;
+        let s = steps(b)?;
+        let c = ints(col(b, "cell")?.as_ref()).map_err(|m| fail(format!("column `cell`: {m}")))?;
+        let k = ints(col(b, "bead")?.as_ref()).map_err(|m| fail(format!("column `bead`: {m}")))?;
+        let x = arrow_cast_f64(col(b, "x")?.as_ref()).map_err(fail)?;
+        let y = arrow_cast_f64(col(b, "y")?.as_ref()).map_err(fail)?;
         for r in 0..b.num_rows() {
-            if s.value(r) == want {
-                rows.push((c.value(r), k.value(r), x[r], y[r]));
+            if s.as_ref().is_none_or(|s| s[r] == want) {
+                rows.push((c[r], k[r], x[r], y[r]));
             }
         }
     }
@@ -293,7 +315,9 @@ pub fn from_run<R: Rng>(
     conf.theta = (0..cells)
         .map(|_| rng.random::<f64>() * std::f64::consts::TAU)
         .collect();
-    if let Ok(table) = read_table(&run.join("cells")) {
+    if let Ok(table) = read_table(&run.join("cells"))
+        && run.is_dir()
+    {
         for b in &table {
             let (Ok(s), Ok(c), Ok(p)) = (
                 column::<Int64Array>(b, "step"),
@@ -313,8 +337,31 @@ pub fn from_run<R: Rng>(
     Ok(conf)
 }
 
-fn arrow_arith_max(a: &Int64Array) -> Option<i64> {
-    a.values().iter().copied().max()
+/// The values of an integer column of any width, signed or not.
+fn ints(a: &dyn Array) -> Result<Vec<i64>, String> {
+    use arrow_array::types::{
+        Int8Type, Int16Type, Int32Type, Int64Type, UInt8Type, UInt16Type, UInt32Type, UInt64Type,
+    };
+    use arrow_array::{ArrowPrimitiveType, PrimitiveArray};
+    fn get<T: ArrowPrimitiveType>(a: &dyn Array) -> Option<Vec<i64>>
+    where
+        T::Native: TryInto<i64>,
+    {
+        let p = a.as_any().downcast_ref::<PrimitiveArray<T>>()?;
+        p.values().iter().map(|&v| v.try_into().ok()).collect()
+    }
+    if a.null_count() > 0 {
+        return Err("has missing values".into());
+    }
+    get::<Int32Type>(a)
+        .or_else(|| get::<Int64Type>(a))
+        .or_else(|| get::<Int16Type>(a))
+        .or_else(|| get::<Int8Type>(a))
+        .or_else(|| get::<UInt8Type>(a))
+        .or_else(|| get::<UInt16Type>(a))
+        .or_else(|| get::<UInt32Type>(a))
+        .or_else(|| get::<UInt64Type>(a))
+        .ok_or_else(|| format!("must be integers, not {}", a.data_type()))
 }
 
 fn arrow_cast_f64(a: &dyn Array) -> Result<Vec<f64>, String> {
@@ -324,5 +371,8 @@ fn arrow_cast_f64(a: &dyn Array) -> Result<Vec<f64>, String> {
     if let Some(f) = a.as_any().downcast_ref::<arrow_array::Float32Array>() {
         return Ok(f.values().iter().map(|&v| f64::from(v)).collect());
     }
-    Err("coordinates must be float64 or float32".into())
+    Err(format!(
+        "coordinates must be float64 or float32, not {}",
+        a.data_type()
+    ))
 }

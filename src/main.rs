@@ -13,7 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 
 use tissue_ecs::params::{Severity, stability};
 use tissue_ecs::scene::{CellsSpec, LoadedScene};
-use tissue_ecs::sim::{Progress, RunMeta, Simulation, Status};
+use tissue_ecs::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
 
 #[derive(Parser)]
 #[command(
@@ -40,6 +40,23 @@ enum Command {
     Analyze(AnalyzeArgs),
     /// Draw a frame of a run as a PNG: cells coloured by tension, shape, mobility or Z.
     Render(RenderArgs),
+    /// List the shipped scenes (`scenes show NAME` prints one, to copy and edit).
+    Scenes(ScenesArgs),
+}
+
+#[derive(Args)]
+struct ScenesArgs {
+    #[command(subcommand)]
+    action: Option<ScenesAction>,
+}
+
+#[derive(Subcommand)]
+enum ScenesAction {
+    /// Print a shipped scene's RON text (redirect it into a file to edit it).
+    Show {
+        /// The scene's name (with or without `.ron`).
+        name: String,
+    },
 }
 
 #[derive(Args)]
@@ -165,6 +182,9 @@ struct BenchArgs {
 struct ResumeArgs {
     /// The run directory.
     dir: PathBuf,
+    /// Take over the run's lock when it is held from another host whose process is gone.
+    #[arg(long)]
+    break_lock: bool,
     /// Worker threads (default: all cores). Results do not depend on it.
     #[arg(long)]
     threads: Option<usize>,
@@ -172,8 +192,11 @@ struct ResumeArgs {
 
 #[derive(Args)]
 struct SceneArgs {
-    /// The scene file.
+    /// The scene file, or the name of a shipped scene (`tissue-ecs scenes` lists them).
     file: PathBuf,
+    /// Take over a run's lock when it is held from another host whose process is gone.
+    #[arg(long)]
+    break_lock: bool,
     /// Run directory (default: runs/<scene name>).
     #[arg(long)]
     out: Option<PathBuf>,
@@ -196,7 +219,7 @@ struct SceneArgs {
 
 #[derive(Args)]
 struct CheckArgs {
-    /// The scene file.
+    /// The scene file, or the name of a shipped scene.
     file: PathBuf,
     /// Override a scene field, as for `scene`.
     #[arg(long = "set", value_name = "PATH=VALUE")]
@@ -212,14 +235,73 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench(&a),
         Command::Analyze(a) => analyze(&a),
         Command::Render(a) => render(&a),
+        Command::Scenes(a) => scenes(&a),
     };
     match result {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::FAILURE
         }
     }
+}
+
+/// The error and its causes, each cause left out when a message before it already says it.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut text = String::new();
+    for cause in e.chain() {
+        let s = cause.to_string();
+        if !text.contains(&s) {
+            if !text.is_empty() {
+                text.push_str(": ");
+            }
+            text.push_str(&s);
+        }
+    }
+    text
+}
+
+/// Loads the scene an argument names and says so when it is a shipped one.
+fn load_scene(file: &Path, sets: &[String]) -> Result<LoadedScene> {
+    let (scene, shipped) = LoadedScene::load(file, sets)?;
+    if let Some(s) = shipped {
+        eprintln!(
+            "using the shipped scene `{}` (no file {} here; `tissue-ecs scenes show {}` prints it)",
+            s.name,
+            file.display(),
+            s.name
+        );
+    }
+    Ok(scene)
+}
+
+fn scenes(a: &ScenesArgs) -> Result<ExitCode> {
+    use std::io::Write;
+    use tissue_ecs::shipped;
+    let mut stdout = std::io::stdout().lock();
+    match &a.action {
+        None => {
+            let width = shipped::SCENES
+                .iter()
+                .map(|s| s.name.len())
+                .max()
+                .unwrap_or(0);
+            for s in shipped::SCENES {
+                let _ = writeln!(stdout, "{:<width$}  {}", s.name, s.description());
+            }
+            let _ = writeln!(
+                stdout,
+                "\nrun one with `tissue-ecs scene NAME`; `tissue-ecs scenes show NAME > NAME.ron` to edit it"
+            );
+        }
+        Some(ScenesAction::Show { name }) => {
+            let s = shipped::find(name).with_context(|| {
+                format!("no shipped scene `{name}` (shipped: {})", shipped::names())
+            })?;
+            let _ = stdout.write_all(s.text.as_bytes());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn verdict(s: Severity) -> &'static str {
@@ -268,10 +350,14 @@ fn print_check(scene: &LoadedScene) -> bool {
     println!("  v0~    = F_mot / (K_s l0)  = {:.6e}", p.v0_tilde());
     println!("  D_r~   = D_r c / K_s       = {:.6e}", p.d_r_tilde());
     println!("derived:");
+    let d0 = if p.d_r > 0.0 {
+        format!("{:.6}", p.d0())
+    } else {
+        "n/a (no noise)".into()
+    };
     println!(
-        "  v0 = F_mot / c = {:.6}, D0 = v0^2 / (2 D_r) = {:.6}",
-        p.v0(),
-        p.d0()
+        "  v0 = F_mot / c = {:.6}, D0 = v0^2 / (2 D_r) = {d0}",
+        p.v0()
     );
     if let CellsSpec::Random { beads, .. } = &s.cells {
         let l = p.isolated_bond_length(*beads);
@@ -296,7 +382,7 @@ fn print_check(scene: &LoadedScene) -> bool {
 }
 
 fn check(a: &CheckArgs) -> Result<ExitCode> {
-    let scene = LoadedScene::from_file(&a.file, &a.sets)?;
+    let scene = load_scene(&a.file, &a.sets)?;
     if print_check(&scene) {
         eprintln!(
             "error: {}: the scene is numerically unstable (see ERROR above)",
@@ -337,7 +423,7 @@ fn stop_flag() -> Result<Arc<AtomicBool>> {
 }
 
 fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
-    let scene = LoadedScene::from_file(&a.file, &a.sets)?;
+    let scene = load_scene(&a.file, &a.sets)?;
     if scene.scene.sweep.is_some() {
         return run_sweep(a, &scene);
     }
@@ -367,8 +453,19 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
     let (pool, threads) = worker_pool(a.threads)?;
-    let sim = pool.install(|| Simulation::new(&scene, Some(&out), a.overwrite))?;
-    eprintln!("running {} -> {}", a.file.display(), out.display());
+    let options = OpenOptions {
+        existing: if a.overwrite {
+            Existing::Replace
+        } else {
+            Existing::Refuse
+        },
+        break_lock: a.break_lock,
+    };
+    let sim = pool.install(|| Simulation::open(&scene, Some(&out), &options))?;
+    if let Some(note) = sim.lock_note() {
+        eprintln!("note: {note}");
+    }
+    eprintln!("running {} -> {}", scene.file.display(), out.display());
     drive(sim, &pool, threads, &out)
 }
 
@@ -390,7 +487,10 @@ fn resume(a: &ResumeArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let (pool, threads) = worker_pool(a.threads)?;
-    let (sim, refused) = pool.install(|| Simulation::resume(&a.dir))?;
+    let (sim, refused) = pool.install(|| Simulation::resume_with(&a.dir, a.break_lock))?;
+    if let Some(note) = sim.lock_note() {
+        eprintln!("note: {note}");
+    }
     for r in refused {
         eprintln!("warning: checkpoint refused: {r}");
     }
@@ -1038,10 +1138,37 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                         // has a usable one; anything else starts afresh.
                         let resumable =
                             matches!(sweep::status(&dir).as_str(), "interrupted" | "running");
-                        let (mut sim, resumed) = match resumable.then(|| Simulation::resume(&dir)) {
-                            Some(Ok((sim, _))) => (sim, true),
-                            _ => (Simulation::new(&scenes[r.index], Some(&dir), true)?, false),
+                        let fresh = OpenOptions {
+                            existing: if a.overwrite {
+                                Existing::Replace
+                            } else {
+                                Existing::ReplaceUnlessCompleted
+                            },
+                            break_lock: a.break_lock,
                         };
+                        let start = || Simulation::open(&scenes[r.index], Some(&dir), &fresh);
+                        let opened = if resumable {
+                            match Simulation::resume_with(&dir, a.break_lock) {
+                                Ok((sim, _)) => Ok((sim, true)),
+                                Err(e @ (SetupError::Locked(_) | SetupError::Completed(_))) => {
+                                    Err(e)
+                                }
+                                Err(_) => start().map(|sim| (sim, false)),
+                            }
+                        } else {
+                            start().map(|sim| (sim, false))
+                        };
+                        let (mut sim, resumed) = match opened {
+                            Ok(x) => x,
+                            Err(SetupError::Completed(_)) => {
+                                return Ok("skipped: completed meanwhile by another process".into());
+                            }
+                            Err(SetupError::Locked(e)) => return Ok(format!("LOCKED: {e}")),
+                            Err(e) => return Err(e.into()),
+                        };
+                        if let Some(note) = sim.lock_note() {
+                            eprintln!("note: {note}");
+                        }
                         let first = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
                         sim.set_meta(RunMeta {
                             command_line: std::env::args().collect(),
@@ -1084,7 +1211,7 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                         Ok(s) => s,
                         Err(e) => format!("FAILED: {e:#}"),
                     };
-                    if line.starts_with("FAILED")
+                    if (line.starts_with("FAILED") || line.starts_with("LOCKED"))
                         && let Ok(mut f) = failures.lock()
                     {
                         f.push(format!("run {} ({}): {line}", r.index, r.label()));

@@ -93,9 +93,28 @@ impl TableWriter {
         if self.pending_rows == 0 {
             return Ok(());
         }
+        self.write_part()
+    }
+
+    /// Writes the buffered rows (possibly none) as the next part; a failed write leaves no
+    /// temporary file behind.
+    fn write_part(&mut self) -> Result<(), OutputError> {
+        let result = self.try_write_part();
+        if result.is_err() {
+            let _ = fs::remove_file(self.tmp_path());
+        }
+        result
+    }
+
+    fn tmp_path(&self) -> PathBuf {
+        self.dir
+            .join(format!(".part-{:06}.parquet.tmp", self.next_part))
+    }
+
+    fn try_write_part(&mut self) -> Result<(), OutputError> {
         let file_name = format!("part-{:06}.parquet", self.next_part);
         let final_path = self.dir.join(&file_name);
-        let tmp_path = self.dir.join(format!(".{file_name}.tmp"));
+        let tmp_path = self.tmp_path();
         let file = File::create(&tmp_path).map_err(io(&tmp_path))?;
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
@@ -259,6 +278,25 @@ impl Tables {
         first.map_or(Ok(()), Err)
     }
 
+    /// Writes every table's buffered rows, and a part with the schema and no rows for every
+    /// table that has no part yet, so that a table without rows (no T1 events, say) still reads
+    /// as a table: `pl.read_parquet("RUN/analysis/t1_events/*.parquet")` gives zero rows rather
+    /// than "no files". Call it when the run or analysis ends.
+    ///
+    /// # Errors
+    /// The first failed write (the other tables are still attempted).
+    pub fn finish(&mut self) -> Result<(), OutputError> {
+        let mut first = self.flush_all().err();
+        if self.dir.is_some() {
+            for t in self.tables.values_mut().filter(|t| t.next_part == 0) {
+                if let Err(e) = t.write_part() {
+                    first.get_or_insert(e);
+                }
+            }
+        }
+        first.map_or(Ok(()), Err)
+    }
+
     /// Cuts every table back to the state of a checkpoint: `counts` holds (name, parts, rows) as
     /// [`Self::summary`] gave them then. Parts written after it, and hidden temporary files, are
     /// removed; numbering continues from there. Buffered rows are dropped.
@@ -393,11 +431,15 @@ pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), O
         .unwrap_or("manifest.json");
     let tmp = dir.join(format!(".{name}.tmp"));
     let text = serde_json::to_string_pretty(value).unwrap_or_default();
-    fs::write(&tmp, text + "\n").map_err(io(&tmp))?;
-    File::open(&tmp)
-        .and_then(|f| f.sync_all())
-        .map_err(io(&tmp))?;
-    fs::rename(&tmp, path).map_err(io(path))?;
+    let written = fs::write(&tmp, text + "\n")
+        .and_then(|()| File::open(&tmp).and_then(|f| f.sync_all()))
+        .map_err(io(&tmp))
+        .and_then(|()| fs::rename(&tmp, path).map_err(io(path)));
+    if written.is_err() {
+        // A full disk must not leave a hidden empty temporary behind.
+        let _ = fs::remove_file(&tmp);
+    }
+    written?;
     sync_dir(dir)
 }
 

@@ -245,8 +245,21 @@ pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, Str
         } else {
             format!("`{here}`")
         };
-        return match (&node.kind, seg) {
-            (Kind::Struct { fields, open }, Segment::Field(_)) => {
+        // `()` (or `Name()`) parses as an empty tuple: it takes fields like an empty struct.
+        let empty_parens = matches!(&node.kind, Kind::Seq(items) if items.is_empty())
+            .then(|| {
+                let s = &text[node.span.0..node.span.1];
+                s.ends_with(')').then(|| s.find('(')).flatten()
+            })
+            .flatten()
+            .map(|k| node.span.0 + k + 1);
+        let as_struct = match (&node.kind, empty_parens) {
+            (Kind::Struct { fields, open }, _) => Some((fields.is_empty(), *open)),
+            (_, Some(open)) => Some((true, open)),
+            _ => None,
+        };
+        return match (as_struct, &node.kind, seg) {
+            (Some((no_fields, open)), _, Segment::Field(_)) => {
                 // Build `a: (b: (c: value))` for the missing tail.
                 let mut insert = value.to_string();
                 for s in path[depth + 1..].iter().rev() {
@@ -263,19 +276,19 @@ pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, Str
                 let Segment::Field(f) = seg else {
                     unreachable!()
                 };
-                let sep = if fields.is_empty() { "" } else { ", " };
+                let sep = if no_fields { "" } else { ", " };
                 let mut out = String::with_capacity(text.len() + insert.len() + 8);
-                out.push_str(&text[..*open]);
+                out.push_str(&text[..open]);
                 let _ = write!(out, "{f}: {insert}{sep}");
-                out.push_str(&text[*open..]);
+                out.push_str(&text[open..]);
                 Ok(out)
             }
-            (Kind::Seq(items), Segment::Index(i)) => Err(format!(
+            (_, Kind::Seq(items), Segment::Index(i)) => Err(format!(
                 "index {i} is out of range: {where_} has {} element(s)",
                 items.len()
             )),
-            (_, Segment::Field(f)) => Err(format!("{where_} has no field `{f}` to set")),
-            (_, Segment::Index(i)) => Err(format!("{where_} is not a list (index [{i}])")),
+            (_, _, Segment::Field(f)) => Err(format!("{where_} has no field `{f}` to set")),
+            (_, _, Segment::Index(i)) => Err(format!("{where_} is not a list (index [{i}])")),
         };
     }
     let mut out = String::with_capacity(text.len() + value.len());
@@ -600,6 +613,23 @@ mod tests {
         assert!(out2.contains("params: (k_s: 100, k_adh: 30)"), "{out2}");
         assert!(set_path(SCENE, &parse_path("stages[5].steps").unwrap(), "1").is_err());
         assert!(set_path(SCENE, &parse_path("seed.x").unwrap(), "1").is_err());
+    }
+
+    #[test]
+    fn set_inserts_into_an_empty_unit_section() {
+        let text = "Scene(seed: 1, analysis: (), output: ( ))";
+        let out = set_path(text, &parse_path("analysis.from").unwrap(), "300000").unwrap();
+        assert_eq!(out, "Scene(seed: 1, analysis: (from: 300000), output: ( ))");
+        let out = set_path(&out, &parse_path("analysis.to").unwrap(), "400000").unwrap();
+        assert_eq!(
+            out,
+            "Scene(seed: 1, analysis: (to: 400000, from: 300000), output: ( ))"
+        );
+        let out = set_path(text, &parse_path("output.cells").unwrap(), "Never").unwrap();
+        assert!(out.contains("output: (cells: Never )"), "{out}");
+        // An empty list is not a struct.
+        let err = set_path("(a: [])", &parse_path("a.b").unwrap(), "1").unwrap_err();
+        assert!(err.contains("has no field `b`"), "{err}");
     }
 
     #[test]

@@ -11,6 +11,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::params::Params;
 use crate::ronpath::{self, RonDoc, Segment};
+use crate::shipped::{self, SceneSource, ShippedScene};
 use crate::trigger::Trigger;
 
 /// A whole scene as written in RON.
@@ -122,7 +123,10 @@ pub enum CellsSpec {
     },
     /// The final (or a chosen) frame of a previous run, with its polarities when available.
     FromRun {
-        /// The previous run's directory (relative paths are relative to the scene file).
+        /// The previous run's directory, or one Parquet file of frames (columns `cell`, `bead`,
+        /// `x`, `y`, optionally `step`; any integer and float widths, any compression polars
+        /// and pandas write). Relative paths are relative to the scene file (to the current
+        /// directory for a shipped scene).
         run: String,
         /// Step to load; the last frame when left out.
         #[serde(default)]
@@ -389,6 +393,16 @@ pub struct FieldError {
 /// Why a scene could not be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum SceneError {
+    /// No file of that name, and no shipped scene either.
+    #[error(
+        "{file}: no such scene file, and no shipped scene of that name (shipped: {shipped}; `tissue-ecs scenes` lists them)"
+    )]
+    NotFound {
+        /// The name as given.
+        file: PathBuf,
+        /// The shipped scenes' names.
+        shipped: String,
+    },
     /// The file could not be read.
     #[error("{file}: cannot read scene: {source}")]
     Io {
@@ -445,7 +459,8 @@ pub struct LoadedScene {
     /// The `--set` arguments applied, in order.
     pub sets: Vec<String>,
     /// Directory that relative paths in the scene (`cells: FromRun(run: ...)`) are relative to:
-    /// the scene file's directory, made absolute when possible.
+    /// the scene file's directory, made absolute when possible (the current directory for a
+    /// shipped scene).
     pub base_dir: PathBuf,
     /// The parsed scene.
     pub scene: Scene,
@@ -458,6 +473,30 @@ fn ron_options() -> ron::Options {
 }
 
 impl LoadedScene {
+    /// Loads the scene a command-line argument names: the file if it exists, otherwise the
+    /// shipped scene of that name (`passive_jamming`, `scenes/passive_jamming.ron`; see
+    /// [`crate::shipped`]), whose relative paths resolve against the current directory. Returns
+    /// the shipped scene used, if any.
+    ///
+    /// # Errors
+    /// [`SceneError`]: neither a file nor a shipped scene, or an invalid scene.
+    pub fn load(
+        arg: &Path,
+        sets: &[String],
+    ) -> Result<(Self, Option<&'static ShippedScene>), SceneError> {
+        match shipped::resolve(arg) {
+            SceneSource::File(f) => Ok((Self::from_file(f, sets)?, None)),
+            SceneSource::Shipped(s) => {
+                let scene = Self::from_text(PathBuf::from(s.file_name()), s.text, sets)?;
+                Ok((scene, Some(s)))
+            }
+            SceneSource::Missing(file) => Err(SceneError::NotFound {
+                file,
+                shipped: shipped::names(),
+            }),
+        }
+    }
+
     /// Reads, edits (`--set path=value`), parses and validates a scene file.
     ///
     /// # Errors

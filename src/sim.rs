@@ -48,6 +48,7 @@ use crate::checkpoint::{self, Checkpoint};
 use crate::geometry;
 use crate::init::{self, Configuration, InitError};
 use crate::kernels::{self, PairLaw, RingConstants};
+use crate::lock::{LockError, RunLock};
 use crate::neighbour::build_verlet_list;
 use crate::output::{self, OutputError, Tables};
 use crate::params::Params;
@@ -535,6 +536,7 @@ pub fn cells_schema() -> SchemaRef {
 }
 
 fn push_batch(
+    step: u64,
     tables: &mut Tables,
     health: &mut Health,
     name: &str,
@@ -542,7 +544,10 @@ fn push_batch(
     cols: Vec<ArrayRef>,
 ) {
     if let Err(e) = tables.append_columns(name, schema, cols) {
-        health.raise(Fault::Output(e.to_string()));
+        health.raise(Fault::Output {
+            step,
+            message: e.to_string(),
+        });
     }
 }
 
@@ -570,6 +575,7 @@ pub fn record_observables(
         Arc::new(Int64Array::from(vec![ws.list.builds as i64])),
     ];
     push_batch(
+        clock.step,
         &mut tables,
         &mut health,
         "observables",
@@ -618,6 +624,7 @@ pub fn write_frames(
         ys,
     ];
     push_batch(
+        clock.step,
         &mut tables,
         &mut health,
         "frames",
@@ -662,7 +669,14 @@ pub fn write_cells(
             geo.iter().map(|g| g.perimeter / g.area.abs().sqrt()),
         )),
     ];
-    push_batch(&mut tables, &mut health, "cells", cells_schema(), cols);
+    push_batch(
+        clock.step,
+        &mut tables,
+        &mut health,
+        "cells",
+        cells_schema(),
+        cols,
+    );
 }
 
 /// Marker of the interpenetration check.
@@ -784,15 +798,21 @@ pub fn checkpoint_system(world: &mut World) {
     if world.resource::<Tables>().dir().is_none() {
         return;
     }
-    if let Err(e) = write_checkpoint(world) {
-        world.resource_mut::<Health>().raise(Fault::Output(e));
+    if let Err(message) = write_checkpoint(world) {
+        let step = world.resource::<Clock>().step;
+        world
+            .resource_mut::<Health>()
+            .raise(Fault::Output { step, message });
     }
 }
 
 /// Writes every table's buffered rows as a new part file.
-pub fn flush_tables(mut tables: ResMut<Tables>, mut health: ResMut<Health>) {
+pub fn flush_tables(clock: Res<Clock>, mut tables: ResMut<Tables>, mut health: ResMut<Health>) {
     if let Err(e) = tables.flush_all() {
-        health.raise(Fault::Output(e.to_string()));
+        health.raise(Fault::Output {
+            step: clock.step,
+            message: e.to_string(),
+        });
     }
 }
 
@@ -813,6 +833,12 @@ pub enum SetupError {
         "{0}: the directory already holds a run (manifest.json); choose another --out, pass --overwrite to replace it, or continue it with `tissue-ecs resume {0}`"
     )]
     Exists(PathBuf),
+    /// The run in the directory completed (a sweep run finished by another process meanwhile).
+    #[error("{0}: the run is already completed")]
+    Completed(PathBuf),
+    /// Another process writes the run directory.
+    #[error(transparent)]
+    Locked(#[from] Box<LockError>),
     /// The in-run analysis cannot start.
     #[error("analysis: {0}")]
     Analysis(String),
@@ -916,16 +942,39 @@ pub struct Simulation {
     started: Option<chrono::DateTime<chrono::Utc>>,
     stop: Option<Arc<std::sync::atomic::AtomicBool>>,
     resumes: Vec<u64>,
+    /// Held while the run writes its directory; released on drop.
+    lock: Option<RunLock>,
+    lock_note: Option<String>,
+}
+
+/// What [`Simulation::open`] does with a run directory that already holds a run.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Existing {
+    /// Refuse it ([`SetupError::Exists`]).
+    #[default]
+    Refuse,
+    /// Replace it.
+    Replace,
+    /// Replace it unless it is completed ([`SetupError::Completed`]); checked under the lock, so
+    /// a run finished meanwhile by another process is never replaced (sweeps).
+    ReplaceUnlessCompleted,
+}
+
+/// How [`Simulation::open`] treats the run directory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub struct OpenOptions {
+    /// A run already in the directory.
+    pub existing: Existing,
+    /// Take over a lock held from another host (`--break-lock`).
+    pub break_lock: bool,
 }
 
 /// How [`Simulation::build`] treats the run directory.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum OpenMode {
-    /// A new run; refuse a directory that holds one.
-    New,
-    /// A new run replacing the one in the directory.
-    Overwrite,
-    /// Continue the run in the directory.
+    /// A new run, with what to do about one already there.
+    New(Existing),
+    /// Continue the run in the directory (refused if it completed meanwhile).
     Resume,
 }
 
@@ -940,15 +989,52 @@ impl Simulation {
         out: Option<&Path>,
         overwrite: bool,
     ) -> Result<Self, SetupError> {
-        let mode = if overwrite {
-            OpenMode::Overwrite
+        let existing = if overwrite {
+            Existing::Replace
         } else {
-            OpenMode::New
+            Existing::Refuse
         };
-        Self::build(loaded, out, mode)
+        Self::open(
+            loaded,
+            out,
+            &OpenOptions {
+                existing,
+                break_lock: false,
+            },
+        )
     }
 
-    fn build(loaded: &LoadedScene, out: Option<&Path>, mode: OpenMode) -> Result<Self, SetupError> {
+    /// As [`Self::new`], with the handling of an existing run and of a foreign lock spelled out.
+    /// The run directory is locked ([`RunLock`]) before anything in it changes.
+    ///
+    /// # Errors
+    /// [`SetupError`]: the cells cannot be made, the directory is locked by another process or
+    /// unusable, or it holds a run that `options` does not replace.
+    pub fn open(
+        loaded: &LoadedScene,
+        out: Option<&Path>,
+        options: &OpenOptions,
+    ) -> Result<Self, SetupError> {
+        Self::build(
+            loaded,
+            out,
+            OpenMode::New(options.existing),
+            options.break_lock,
+        )
+    }
+
+    /// A note when a stale lock was taken over (its holder no longer runs).
+    #[must_use]
+    pub fn lock_note(&self) -> Option<&str> {
+        self.lock_note.as_deref()
+    }
+
+    fn build(
+        loaded: &LoadedScene,
+        out: Option<&Path>,
+        mode: OpenMode,
+        break_lock: bool,
+    ) -> Result<Self, SetupError> {
         let scene = &loaded.scene;
         let p = loaded.params;
         let side = scene.domain.side();
@@ -991,12 +1077,26 @@ impl Simulation {
                 }
             }
         };
+        let mut lock = None;
         let tables = match out {
             Some(dir) => {
+                std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
+                    path: dir.to_path_buf(),
+                    source,
+                })?;
+                lock = Some(RunLock::acquire(dir, break_lock).map_err(Box::new)?);
                 if dir.join("manifest.json").exists() {
+                    let completed = crate::sweep::status(dir) == "completed";
                     match mode {
-                        OpenMode::New => return Err(SetupError::Exists(dir.to_path_buf())),
-                        OpenMode::Overwrite => {
+                        OpenMode::New(Existing::Refuse) => {
+                            return Err(SetupError::Exists(dir.to_path_buf()));
+                        }
+                        OpenMode::New(Existing::ReplaceUnlessCompleted) | OpenMode::Resume
+                            if completed =>
+                        {
+                            return Err(SetupError::Completed(dir.to_path_buf()));
+                        }
+                        OpenMode::New(_) => {
                             for t in ["frames", "cells", "observables", "checkpoints", "analysis"] {
                                 let _ = std::fs::remove_dir_all(dir.join(t));
                             }
@@ -1004,15 +1104,15 @@ impl Simulation {
                         OpenMode::Resume => {}
                     }
                 }
-                std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
-                    path: dir.to_path_buf(),
-                    source,
-                })?;
                 Tables::new(Some(dir.to_path_buf()))
             }
             None => Tables::new(None),
         };
         let mut sim = Self::from_configuration(conf, &p, side, scene.neighbour.skin, tables)?;
+        if let Some((lock, note)) = lock {
+            sim.lock = Some(lock);
+            sim.lock_note = note;
+        }
         sim.apply_overrides(loaded);
         sim.world.insert_resource(NoiseRng(noise_rng));
         sim.world.resource_mut::<SimBox>().rigid = scene.domain.is_rigid();
@@ -1302,6 +1402,8 @@ impl Simulation {
             started: None,
             stop: None,
             resumes: Vec::new(),
+            lock: None,
+            lock_note: None,
         })
     }
 
@@ -1436,9 +1538,9 @@ impl Simulation {
             fault = self.world.resource::<Health>().fault.clone();
             if fault.is_none()
                 && self.world.resource::<Tables>().dir().is_some()
-                && let Err(e) = write_checkpoint(&mut self.world)
+                && let Err(message) = write_checkpoint(&mut self.world)
             {
-                fault = Some(Fault::Output(e));
+                fault = Some(Fault::Output { step: 0, message });
             }
         }
         let mut stage_end = 0u64;
@@ -1468,9 +1570,10 @@ impl Simulation {
                 {
                     interrupted = true;
                     if self.world.resource::<Tables>().dir().is_some()
-                        && let Err(e) = write_checkpoint(&mut self.world)
+                        && let Err(message) = write_checkpoint(&mut self.world)
                     {
-                        fault = Some(Fault::Output(e));
+                        let step = self.world.resource::<Clock>().step;
+                        fault = Some(Fault::Output { step, message });
                     }
                     break 'stages;
                 }
@@ -1494,9 +1597,12 @@ impl Simulation {
                 (None, None) => None,
             }
         };
-        let flush = self.world.resource_mut::<Tables>().flush_all();
+        let flush = self.world.resource_mut::<Tables>().finish();
         if let (Err(e), None) = (&flush, &fault) {
-            fault = Some(Fault::Output(e.to_string()));
+            fault = Some(Fault::Output {
+                step: self.world.resource::<Clock>().step,
+                message: e.to_string(),
+            });
         }
         let clock = *self.world.resource::<Clock>();
         let status = match (&fault, interrupted) {
@@ -1542,6 +1648,14 @@ impl Simulation {
     /// # Errors
     /// No manifest, a manifest without its scene, no intact checkpoint, or unusable files.
     pub fn resume(dir: &Path) -> Result<(Self, Vec<String>), SetupError> {
+        Self::resume_with(dir, false)
+    }
+
+    /// As [`Self::resume`]; `break_lock` takes over a lock held from another host.
+    ///
+    /// # Errors
+    /// As [`Self::resume`], and [`SetupError::Locked`] when another process writes the run.
+    pub fn resume_with(dir: &Path, break_lock: bool) -> Result<(Self, Vec<String>), SetupError> {
         let resume_err = |m: String| SetupError::Resume(dir.to_path_buf(), m);
         let text = std::fs::read_to_string(dir.join("manifest.json"))
             .map_err(|e| resume_err(format!("cannot read manifest.json: {e}")))?;
@@ -1570,7 +1684,7 @@ impl Simulation {
                 }
             ))
         })?;
-        let mut sim = Self::build(&loaded, Some(dir), OpenMode::Resume)?;
+        let mut sim = Self::build(&loaded, Some(dir), OpenMode::Resume, break_lock)?;
         sim.started = field("start_time")
             .and_then(|t| chrono::DateTime::parse_from_rfc3339(&t).ok())
             .map(|t| t.with_timezone(&chrono::Utc));

@@ -251,8 +251,13 @@ pub enum Fault {
         /// Its position.
         y: f64,
     },
-    /// Writing output failed.
-    Output(String),
+    /// Writing output failed (a full disk, say).
+    Output {
+        /// The step at which it failed.
+        step: u64,
+        /// What failed.
+        message: String,
+    },
 }
 
 impl std::fmt::Display for Fault {
@@ -292,7 +297,7 @@ impl std::fmt::Display for Fault {
                 f,
                 "step {step}: bead {bead} of cell {cell} left the rigid box at ({x:.4}, {y:.4}) (a step longer than rc_rep towards a wall)"
             ),
-            Self::Output(m) => write!(f, "output failed: {m}"),
+            Self::Output { step, message } => write!(f, "step {step}: output failed: {message}"),
         }
     }
 }

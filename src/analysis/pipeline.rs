@@ -721,7 +721,7 @@ impl Analyzer {
             || self.config.wants(ProbeKind::Diffusivity)
             || self.config.wants(ProbeKind::Mobility)
         {
-            self.tables.flush_all()?;
+            self.tables.finish()?;
             return Err(PipelineError::Samples(format!(
                 "{} cell sample(s) at or after step {}{}; the MSD needs at least 3 (set the \
                  reference step t0 with --from, or analysis.from in the scene)",
@@ -732,7 +732,7 @@ impl Analyzer {
                     .map_or(String::new(), |t| format!(" up to step {t}"))
             )));
         }
-        self.tables.flush_all()?;
+        self.tables.finish()?;
         Ok(summary)
     }
 
