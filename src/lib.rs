@@ -42,6 +42,7 @@ pub mod scene;
 pub mod shipped;
 pub mod sim;
 pub mod simd;
+pub mod slurm;
 pub mod sweep;
 pub mod tissue;
 pub mod trigger;

@@ -42,6 +42,41 @@ enum Command {
     Render(RenderArgs),
     /// List the shipped scenes (`scenes show NAME` prints one, to copy and edit).
     Scenes(ScenesArgs),
+    /// Write (and with --submit, submit) the Slurm job array of a sweep and its summary job.
+    Slurm(SlurmArgs),
+}
+
+#[derive(Args)]
+struct SlurmArgs {
+    /// The sweep scene file, or the name of a shipped sweep scene.
+    scene: PathBuf,
+    /// The sweep's output directory (default: runs/<scene name>); scripts go to OUT/slurm/.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Override a scene field in every task, as for `scene`.
+    #[arg(long = "set", value_name = "PATH=VALUE")]
+    sets: Vec<String>,
+    /// Time limit of each task (sbatch --time).
+    #[arg(long, default_value = "24:00:00")]
+    time: String,
+    /// CPUs (worker threads) of each task.
+    #[arg(long, default_value_t = 1)]
+    cpus_per_task: u32,
+    /// Slurm partition.
+    #[arg(long)]
+    partition: Option<String>,
+    /// At most this many tasks running at once.
+    #[arg(long)]
+    max_parallel: Option<u32>,
+    /// Seconds before the time limit at which a task checkpoints and stops (sbatch --signal).
+    #[arg(long, default_value_t = 120)]
+    signal_lead: u32,
+    /// Job name (default: tissue-<scene name>).
+    #[arg(long)]
+    name: Option<String>,
+    /// Submit the two jobs with sbatch instead of printing the commands.
+    #[arg(long)]
+    submit: bool,
 }
 
 #[derive(Args)]
@@ -81,9 +116,26 @@ struct RenderArgs {
     /// Draw the displacement field from --from to the frame as arrows.
     #[arg(long)]
     arrows: bool,
-    /// Start of the window for mobility, trajectories and arrows (default: the first sample).
+    /// Start of the window for mobility, trajectories and arrows (default: the first sample);
+    /// with --movie, also the first frame.
     #[arg(long)]
     from: Option<i64>,
+    /// Mark the rosettes (five or more cells at a junction): cells outlined, points circled.
+    #[arg(long)]
+    rosettes: bool,
+    /// Render frames into an animated file instead: FILE.gif (written here) or FILE.mp4 (and
+    /// .mkv, .mov, .webm, .avi; through ffmpeg), one colour bar for the whole movie.
+    #[arg(long, value_name = "FILE", conflicts_with = "step")]
+    movie: Option<PathBuf>,
+    /// With --movie: the last frame (default: the last of the run).
+    #[arg(long, requires = "movie")]
+    to: Option<i64>,
+    /// With --movie: every k-th frame.
+    #[arg(long, default_value_t = 1, requires = "movie")]
+    every: usize,
+    /// With --movie: frames per second.
+    #[arg(long, default_value_t = 10, requires = "movie")]
+    fps: u32,
 }
 
 #[derive(Args)]
@@ -99,6 +151,9 @@ struct AnalyzeArgs {
     /// D_eff above which the tissue is called fluid.
     #[arg(long, default_value_t = 0.001)]
     fluid_threshold: f64,
+    /// Which D_eff decides the phase: the paper's ratio MSD / (4 D0 dt) or the MSD's slope.
+    #[arg(long, value_enum, default_value = "ratio")]
+    phase_rule: tissue_ecs::analysis::pipeline::PhaseRule,
     /// Analyses to run (repeat the flag; default: all).
     #[arg(long, value_enum)]
     probe: Vec<tissue_ecs::analysis::pipeline::ProbeKind>,
@@ -215,6 +270,10 @@ struct SceneArgs {
     /// Sweep scenes: list the runs (index, directory, parameters, status) and exit.
     #[arg(long)]
     list_points: bool,
+    /// Sweep scenes: write OUT/summary from the runs as they are, run nothing; fails when a run
+    /// is not completed (the summary job of `tissue-ecs slurm`).
+    #[arg(long, conflicts_with_all = ["point", "list_points", "overwrite"])]
+    summarize: bool,
 }
 
 #[derive(Args)]
@@ -236,6 +295,7 @@ fn main() -> ExitCode {
         Command::Analyze(a) => analyze(&a),
         Command::Render(a) => render(&a),
         Command::Scenes(a) => scenes(&a),
+        Command::Slurm(a) => slurm(&a),
     };
     match result {
         Ok(code) => code,
@@ -273,6 +333,85 @@ fn load_scene(file: &Path, sets: &[String]) -> Result<LoadedScene> {
         );
     }
     Ok(scene)
+}
+
+fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
+    use tissue_ecs::{slurm, sweep};
+    let (scene, shipped) = LoadedScene::load(&a.scene, &a.sets)?;
+    let spec = scene.scene.sweep.clone().with_context(|| {
+        format!(
+            "{}: not a sweep (no `sweep` section); put `tissue-ecs scene {}` in an sbatch script of your own",
+            a.scene.display(),
+            a.scene.display()
+        )
+    })?;
+    let runs = sweep::runs(&spec, scene.scene.seed).map_err(|m| anyhow::anyhow!("{m}"))?;
+    for r in &runs {
+        sweep::run_scene(&scene, &a.sets, r)
+            .with_context(|| format!("sweep run {} ({})", r.index, r.label()))?;
+    }
+    anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
+    let cwd = std::env::current_dir().context("the current directory")?;
+    let scene_arg = match shipped {
+        Some(s) => s.name.to_string(),
+        None => std::fs::canonicalize(&a.scene)
+            .unwrap_or_else(|_| cwd.join(&a.scene))
+            .to_string_lossy()
+            .into_owned(),
+    };
+    let out = cwd.join(a.out.clone().unwrap_or_else(|| default_out(&a.scene)));
+    let stem = default_out(&a.scene)
+        .file_name()
+        .map_or_else(|| "sweep".into(), |s| s.to_string_lossy().into_owned());
+    let job = slurm::SlurmJob {
+        binary: std::env::current_exe().context("the path of this program")?,
+        scene: scene_arg,
+        sets: a.sets.clone(),
+        out: out.clone(),
+        points: runs.len(),
+        name: a.name.clone().unwrap_or_else(|| format!("tissue-{stem}")),
+        time: a.time.clone(),
+        cpus_per_task: a.cpus_per_task,
+        partition: a.partition.clone(),
+        max_parallel: a.max_parallel,
+        signal_lead: a.signal_lead,
+    };
+    let (array, summary) = job
+        .write()
+        .with_context(|| format!("cannot write the scripts into {}", job.dir().display()))?;
+    eprintln!(
+        "{} points -> {}; scripts {} and {}",
+        runs.len(),
+        out.display(),
+        array.display(),
+        summary.display()
+    );
+    if !a.submit {
+        for line in slurm::sbatch_lines(&array, &summary) {
+            println!("{line}");
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let sbatch = |args: &[&std::ffi::OsStr]| -> Result<String> {
+        let o = std::process::Command::new("sbatch")
+            .arg("--parsable")
+            .args(args)
+            .output()
+            .context("cannot run sbatch (is Slurm's client on the PATH?)")?;
+        anyhow::ensure!(
+            o.status.success(),
+            "sbatch failed: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        );
+        let id = String::from_utf8_lossy(&o.stdout);
+        Ok(id.trim().split(';').next().unwrap_or("").to_string())
+    };
+    let array_id = sbatch(&[array.as_os_str()])?;
+    let dependency = format!("--dependency=afterany:{array_id}");
+    let summary_id = sbatch(&[std::ffi::OsStr::new(&dependency), summary.as_os_str()])?;
+    println!("array job {array_id} ({} tasks)", runs.len());
+    println!("summary job {summary_id} (after the array)");
+    Ok(ExitCode::SUCCESS)
 }
 
 fn scenes(a: &ScenesArgs) -> Result<ExitCode> {
@@ -1009,6 +1148,7 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
         to: a.to,
         probes: a.probe.clone(),
         fluid_threshold: a.fluid_threshold,
+        phase_rule: a.phase_rule,
         t1_persist: a.t1_persist,
         displacement_lag: a.displacement_lag,
         ..Default::default()
@@ -1026,7 +1166,45 @@ fn render(a: &RenderArgs) -> Result<ExitCode> {
         trajectories: a.trajectories,
         arrows: a.arrows,
         from: a.from,
+        rosettes: a.rosettes,
     };
+    if let Some(file) = &a.movie {
+        anyhow::ensure!(a.every >= 1, "--every must be at least 1");
+        let started = Instant::now();
+        let bar = ProgressBar::new(0);
+        bar.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames, ETA {eta}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        if !std::io::stderr().is_terminal() {
+            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
+        }
+        let m = tissue_ecs::render::MovieOptions {
+            from: a.from,
+            to: a.to,
+            every: a.every,
+            fps: a.fps,
+        };
+        let report = tissue_ecs::render::movie(&a.dir, &opts, &m, file, &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        })?;
+        bar.finish_and_clear();
+        let bytes = std::fs::metadata(file).map_or(0, |m| m.len());
+        println!(
+            "{}: {} frames of {}x{} ({}), {:.1} MB in {:.1} s",
+            file.display(),
+            report.frames,
+            report.size.0,
+            report.size.1,
+            report.encoder,
+            bytes as f64 / 1e6,
+            started.elapsed().as_secs_f64()
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
     let out = a
         .out
         .clone()
@@ -1057,6 +1235,29 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                 r.seed,
                 sweep::status(&out.join(&r.dir))
             );
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    if a.summarize {
+        let summary = sweep::write_summary(&out, &runs)?;
+        let mut counts = std::collections::BTreeMap::<String, usize>::new();
+        for r in &runs {
+            *counts.entry(sweep::status(&out.join(&r.dir))).or_default() += 1;
+        }
+        let list: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
+        eprintln!(
+            "summary of {} run(s) ({}): {}",
+            runs.len(),
+            list.join(", "),
+            summary.display()
+        );
+        let done = counts.get("completed").copied().unwrap_or(0);
+        if done < runs.len() {
+            eprintln!(
+                "error: {} run(s) not completed; run the sweep again (or resubmit its array) to finish them",
+                runs.len() - done
+            );
+            return Ok(ExitCode::FAILURE);
         }
         return Ok(ExitCode::SUCCESS);
     }
@@ -1196,10 +1397,15 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                         } else {
                             String::new()
                         };
+                        let analysis = match &report.analysis {
+                            Some(Err(e)) => format!("; analysis not completed: {e}"),
+                            _ => String::new(),
+                        };
                         Ok(match report.status {
-                            Status::Completed => {
-                                format!("completed in {:.1} s{from}", report.wall.as_secs_f64())
-                            }
+                            Status::Completed => format!(
+                                "completed in {:.1} s{from}{analysis}",
+                                report.wall.as_secs_f64()
+                            ),
                             Status::Interrupted => "interrupted".into(),
                             Status::Failed => format!(
                                 "FAILED: {}",

@@ -11,7 +11,10 @@ use std::path::{Path, PathBuf};
 use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, Transform};
 
 use crate::analysis::contacts::{contact_pairs, coordination_from_pairs};
-use crate::analysis::run::{AnalyzeError, for_each_cells_sample, for_each_frame_in, run_info};
+use crate::analysis::pipeline::RunInfo;
+use crate::analysis::run::{
+    AnalyzeError, for_each_cells_sample, for_each_frame, for_each_frame_in, run_info,
+};
 use crate::output;
 use crate::tissue::Beads;
 
@@ -45,6 +48,9 @@ pub struct RenderOptions {
     pub arrows: bool,
     /// Start of the window of mobility, trajectories and arrows (`None`: the first sample).
     pub from: Option<i64>,
+    /// Mark the rosettes (junctions of five or more cells, `analysis::rosettes`): their cells
+    /// outlined and their points circled in red.
+    pub rosettes: bool,
 }
 
 /// The viridis colour map at `t` in `[0, 1]` (piecewise linear through nine control points).
@@ -116,15 +122,21 @@ fn label(v: f64) -> String {
     }
 }
 
-/// Reads the frame at `step` (or the last) of a run: (step, beads).
-fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, Beads), AnalyzeError> {
+/// Reads the frame at `step` (or the last) of a run: (step, time, beads).
+fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, f64, Beads), AnalyzeError> {
     let parts = output::table_parts(&dir.join("frames"))?;
     for part in parts.iter().rev() {
-        let mut found: Option<(i64, Beads)> = None;
-        for_each_frame_in(dir, std::slice::from_ref(part), step, step, |s, _, _, b| {
-            found = Some((s, b.clone()));
-            Ok(())
-        })?;
+        let mut found: Option<(i64, f64, Beads)> = None;
+        for_each_frame_in(
+            dir,
+            std::slice::from_ref(part),
+            step,
+            step,
+            |s, _, time, b| {
+                found = Some((s, time, b.clone()));
+                Ok(())
+            },
+        )?;
         if found.is_some() {
             return Ok(found.unwrap_or_default());
         }
@@ -148,33 +160,76 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
         message,
     };
     let (info, _) = run_info(dir)?;
-    let (step, beads) = read_frame(dir, opts.step)?;
-    let n = beads.cells();
-    if n != info.l0.len() {
-        return Err(fail(format!(
-            "frame at step {step} has {n} cells, the run {}",
-            info.l0.len()
-        )));
+    let (step, time, beads) = read_frame(dir, opts.step)?;
+    let track = read_track(dir, &info, opts, step)?;
+    let pix = draw(
+        &info,
+        &Frame {
+            step,
+            time,
+            beads: &beads,
+        },
+        &track,
+        opts,
+        None,
+        false,
+    )
+    .map_err(fail)?;
+    if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(|e| fail(format!("{}: {e}", parent.display())))?;
     }
-    let side = info.side;
-    // Centre samples over the window, for mobility, trajectories and arrows.
-    let needs_track = opts.trajectories || opts.arrows || opts.color == ColorBy::Mobility;
-    let mut track: Vec<Vec<(f64, f64)>> = Vec::new();
-    if needs_track {
-        for_each_cells_sample(dir, opts.from, Some(step), |_, c, _, _| {
-            track.push(c);
+    pix.save_png(out)
+        .map_err(|e| fail(format!("{}: {e}", out.display())))?;
+    Ok(step)
+}
+
+/// Centre samples: (step, centre of every cell).
+type Track = Vec<(i64, Vec<(f64, f64)>)>;
+
+/// Per-cell values with the quantity's name.
+type PerCell = (Vec<f64>, &'static str);
+
+/// One frame to draw.
+struct Frame<'a> {
+    step: i64,
+    time: f64,
+    beads: &'a Beads,
+}
+
+fn needs_track(opts: &RenderOptions) -> bool {
+    opts.trajectories || opts.arrows || opts.color == ColorBy::Mobility
+}
+
+/// The centre samples from `opts.from` to `to` when the picture needs them (mobility,
+/// trajectories, arrows): (step, centres) per sample.
+fn read_track(
+    dir: &Path,
+    info: &RunInfo,
+    opts: &RenderOptions,
+    to: i64,
+) -> Result<Track, AnalyzeError> {
+    let mut track = Vec::new();
+    if needs_track(opts) {
+        for_each_cells_sample(dir, opts.from, Some(to), |s, c, _, _| {
+            track.push((s, c));
             Ok(())
         })?;
-        if track.len() < 2 {
-            return Err(fail(format!(
-                "trajectories, arrows and mobility need at least two cell samples up to step \
-                 {step} (found {})",
-                track.len()
-            )));
-        }
     }
+    let _ = info;
+    Ok(track)
+}
+
+/// The colouring's values of a frame: per cell (with the quantity's name) or per bond.
+fn values(
+    info: &RunInfo,
+    beads: &Beads,
+    track: &[Vec<(f64, f64)>],
+    color: ColorBy,
+) -> (Option<PerCell>, Option<Vec<f64>>) {
+    let n = beads.cells();
+    let side = info.side;
     // Per-cell or per-bond values.
-    let per_cell: Option<(Vec<f64>, &str)> = match opts.color {
+    let per_cell: Option<(Vec<f64>, &str)> = match color {
         ColorBy::Shape => Some((
             (0..n)
                 .map(|a| {
@@ -187,7 +242,7 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
         ColorBy::Z => Some((
             coordination_from_pairs(
                 &contact_pairs(
-                    &beads,
+                    beads,
                     crate::tissue::search_side(side, info.rigid, info.rc_adh),
                     info.rc_adh,
                 ),
@@ -199,13 +254,14 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             "Z",
         )),
         ColorBy::Mobility => {
-            let path = crate::analysis::msd::path_lengths(&track);
+            let path = crate::analysis::msd::path_lengths(track);
+            let path = if path.len() == n { path } else { vec![0.0; n] };
             let total: f64 = path.iter().sum::<f64>().max(1e-300);
             Some((path.iter().map(|p| p / total).collect(), "mobility"))
         }
         ColorBy::Tension | ColorBy::None => None,
     };
-    let bond_tension: Option<Vec<f64>> = (opts.color == ColorBy::Tension).then(|| {
+    let bond_tension: Option<Vec<f64>> = (color == ColorBy::Tension).then(|| {
         (0..n)
             .flat_map(|a| {
                 let (x, y) = beads.ring(a);
@@ -214,15 +270,70 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             })
             .collect()
     });
+    (per_cell, bond_tension)
+}
+
+/// The range of the colouring's values in a frame (`None` without a colouring).
+fn value_range(
+    per_cell: Option<&(Vec<f64>, &str)>,
+    bonds: Option<&Vec<f64>>,
+) -> Option<(f64, f64)> {
+    let values: Option<&[f64]> = per_cell
+        .map(|v| v.0.as_slice())
+        .or(bonds.map(Vec::as_slice));
+    values.map(|v| {
+        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        (lo, hi)
+    })
+}
+
+/// Draws a frame; `range` fixes the colour bar (a movie's, over all its frames), else the frame's
+/// own range is used.
+fn draw(
+    info: &RunInfo,
+    frame: &Frame<'_>,
+    track: &[(i64, Vec<(f64, f64)>)],
+    opts: &RenderOptions,
+    range: Option<(f64, f64)>,
+    movie: bool,
+) -> Result<Pixmap, String> {
+    let fail = |m: String| m;
+    let (step, beads) = (frame.step, frame.beads);
+    let n = beads.cells();
+    if n != info.l0.len() {
+        return Err(fail(format!(
+            "frame at step {step} has {n} cells, the run {}",
+            info.l0.len()
+        )));
+    }
+    let side = info.side;
+    let needs_track = needs_track(opts);
+    let track: Vec<Vec<(f64, f64)>> = track
+        .iter()
+        .filter(|(s, _)| *s <= step)
+        .map(|(_, c)| c.clone())
+        .collect();
+    // A movie's first frames may precede the second sample: drawn without the track.
+    if needs_track && track.len() < 2 && !movie {
+        return Err(fail(format!(
+            "trajectories, arrows and mobility need at least two cell samples up to step \
+             {step} (found {})",
+            track.len()
+        )));
+    }
+    let (per_cell, bond_tension) = values(info, beads, &track, opts.color);
     let values: Option<&[f64]> = per_cell
         .as_ref()
         .map(|v| v.0.as_slice())
         .or(bond_tension.as_deref());
-    let range = values.map(|v| {
-        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        (lo, if hi > lo { hi } else { lo + 1.0 })
-    });
+    let range = values
+        .map(|v| {
+            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+            range.unwrap_or((lo, hi))
+        })
+        .map(|(lo, hi)| (lo, if hi > lo { hi } else { lo + 1.0 }));
     let unit = |v: f64| range.map_or(0.0, |(lo, hi)| (v - lo) / (hi - lo));
 
     let size = opts.size.max(200);
@@ -332,7 +443,61 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
         }
         bond += x.len();
     }
-    if needs_track && (opts.trajectories || opts.arrows) {
+    if opts.rosettes {
+        let search = crate::tissue::search_side(side, info.rigid, info.rc_adh);
+        let red = paint([220, 20, 20], 255);
+        let ring_stroke = Stroke {
+            width: (0.06 * scale).clamp(1.5, 5.0) as f32,
+            ..Stroke::default()
+        };
+        for j in crate::analysis::rosettes::junctions(beads, search, info.rc_adh)
+            .iter()
+            .filter(|j| j.is_rosette())
+        {
+            let (ox, oy) = if info.rigid {
+                (0.0, 0.0)
+            } else {
+                (j.x.rem_euclid(side) - j.x, j.y.rem_euclid(side) - j.y)
+            };
+            for &a in &j.cells {
+                let (x, y) = beads.ring(a as usize);
+                // The member's image nearest the junction.
+                let (cx, cy) = crate::geometry::centre(x, y);
+                let near = |c: f64, p: f64| {
+                    if info.rigid {
+                        0.0
+                    } else {
+                        side * ((p - c) / side).round()
+                    }
+                };
+                let (dx, dy) = (ox + near(cx, j.x), oy + near(cy, j.y));
+                let mut pb = PathBuilder::new();
+                for (k, (px, py)) in x.iter().zip(y).enumerate() {
+                    let (u, v) = to_px(px + dx, py + dy);
+                    if k == 0 {
+                        pb.move_to(u, v);
+                    } else {
+                        pb.line_to(u, v);
+                    }
+                }
+                pb.close();
+                if let Some(path) = pb.finish() {
+                    pix.stroke_path(
+                        &path,
+                        &red,
+                        &ring_stroke,
+                        Transform::identity(),
+                        Some(&clip),
+                    );
+                }
+            }
+            let (u, v) = to_px(j.x + ox, j.y + oy);
+            if let Some(c) = PathBuilder::from_circle(u, v, (0.4 * scale) as f32) {
+                pix.stroke_path(&c, &red, &ring_stroke, Transform::identity(), Some(&clip));
+            }
+        }
+    }
+    if needs_track && track.len() >= 2 && (opts.trajectories || opts.arrows) {
         let red = paint([200, 30, 30], 255);
         let last = track.len() - 1;
         for a in 0..n {
@@ -405,7 +570,7 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             y0 + 32.0,
             2.0,
         );
-        let title = format!("{name}, step {step}");
+        let title = format!("{name}, step {step}, t = {}", label(frame.time));
         let ts = (w / (8.0 * title.len() as f32)).clamp(1.0, 2.0);
         draw_text(
             &mut pix,
@@ -415,12 +580,258 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
             ts,
         );
     }
+    Ok(pix)
+}
+
+/// Which frames a movie shows, and how fast.
+#[derive(Clone, Debug)]
+pub struct MovieOptions {
+    /// First frame's step (`None`: the first frame).
+    pub from: Option<i64>,
+    /// Last frame's step (`None`: the last frame).
+    pub to: Option<i64>,
+    /// Every k-th frame of that range.
+    pub every: usize,
+    /// Frames per second.
+    pub fps: u32,
+}
+
+/// What a movie holds.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct MovieReport {
+    /// Frames drawn.
+    pub frames: usize,
+    /// Image width and height in pixels.
+    pub size: (u32, u32),
+    /// `gif` (written here) or `ffmpeg` (MP4 and the other containers ffmpeg writes).
+    pub encoder: &'static str,
+}
+
+/// Where a movie's frames go.
+enum Encoder {
+    Gif(gif::Encoder<std::io::BufWriter<std::fs::File>>, u16),
+    Ffmpeg(std::process::Child),
+}
+
+impl Encoder {
+    fn open(path: &Path, tmp: &Path, size: (u32, u32), fps: u32) -> Result<Self, String> {
+        let ext = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .unwrap_or_default();
+        if ext == "gif" {
+            let (w, h) = (
+                u16::try_from(size.0).map_err(|_| "a GIF is at most 65535 pixels wide")?,
+                u16::try_from(size.1).map_err(|_| "a GIF is at most 65535 pixels high")?,
+            );
+            let file = std::fs::File::create(tmp).map_err(|e| format!("{}: {e}", tmp.display()))?;
+            let mut enc = gif::Encoder::new(std::io::BufWriter::new(file), w, h, &[])
+                .map_err(|e| e.to_string())?;
+            enc.set_repeat(gif::Repeat::Infinite)
+                .map_err(|e| e.to_string())?;
+            // GIF delays are in hundredths of a second.
+            let delay = (100 / fps.max(1)).max(2) as u16;
+            return Ok(Self::Gif(enc, delay));
+        }
+        if !["mp4", "mkv", "mov", "webm", "avi"].contains(&ext.as_str()) {
+            return Err(format!(
+                "{}: the movie's format comes from its extension: .gif (written here) or .mp4, \
+                 .mkv, .mov, .webm, .avi (through ffmpeg)",
+                path.display()
+            ));
+        }
+        let codec: &[&str] = if ext == "webm" {
+            &["-c:v", "libvpx-vp9", "-b:v", "0", "-crf", "32"]
+        } else {
+            &["-c:v", "libx264", "-crf", "20", "-pix_fmt", "yuv420p"]
+        };
+        let child = std::process::Command::new("ffmpeg")
+            .args(["-y", "-loglevel", "error", "-f", "rawvideo", "-pix_fmt", "rgba"])
+            .args(["-s", &format!("{}x{}", size.0, size.1)])
+            .args(["-framerate", &fps.max(1).to_string(), "-i", "-"])
+            // Even dimensions, as yuv420p needs.
+            .args(["-vf", "pad=ceil(iw/2)*2:ceil(ih/2)*2:color=white"])
+            .args(codec)
+            .args(["-f", if ext == "mkv" { "matroska" } else { ext.as_str() }])
+            .arg(tmp)
+            .stdin(std::process::Stdio::piped())
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .map_err(|e| {
+                format!(
+                    "{}: cannot start ffmpeg ({e}); install it, or write a .gif, which needs nothing",
+                    path.display()
+                )
+            })?;
+        Ok(Self::Ffmpeg(child))
+    }
+
+    fn name(&self) -> &'static str {
+        match self {
+            Self::Gif(..) => "gif",
+            Self::Ffmpeg(_) => "ffmpeg",
+        }
+    }
+
+    fn push(&mut self, pix: &Pixmap) -> Result<(), String> {
+        match self {
+            Self::Gif(enc, delay) => {
+                // Opaque pixels: premultiplied RGBA is plain RGBA.
+                let mut rgba = pix.data().to_vec();
+                let (w, h) = (pix.width() as u16, pix.height() as u16);
+                let mut frame = gif::Frame::from_rgba_speed(w, h, &mut rgba, 10);
+                frame.delay = *delay;
+                enc.write_frame(&frame).map_err(|e| e.to_string())
+            }
+            Self::Ffmpeg(child) => {
+                use std::io::Write;
+                let stdin = child.stdin.as_mut().ok_or("ffmpeg has no input")?;
+                stdin
+                    .write_all(pix.data())
+                    .map_err(|e| format!("ffmpeg stopped reading frames: {e}"))
+            }
+        }
+    }
+
+    fn finish(self) -> Result<(), String> {
+        match self {
+            Self::Gif(enc, _) => {
+                use std::io::Write;
+                let mut w = enc.into_inner().map_err(|e| e.to_string())?;
+                w.flush().map_err(|e| e.to_string())
+            }
+            Self::Ffmpeg(mut child) => {
+                drop(child.stdin.take());
+                let out = child.wait_with_output().map_err(|e| e.to_string())?;
+                if out.status.success() {
+                    Ok(())
+                } else {
+                    Err(format!(
+                        "ffmpeg failed: {}",
+                        String::from_utf8_lossy(&out.stderr).trim()
+                    ))
+                }
+            }
+        }
+    }
+}
+
+/// Renders frames of the run in `dir` into an animated file `out`: `.gif` written here, `.mp4`
+/// (and `.mkv`, `.mov`, `.webm`, `.avi`) through `ffmpeg`. Every frame has the colouring of
+/// `opts` on one colour bar over the whole movie, and its step and time. Frames are read, drawn
+/// and encoded one at a time (two passes over the frames table: the colour range, then the
+/// pictures), so memory does not grow with the number of frames. `progress(done, total)` is
+/// called after each frame. The file appears complete or not at all.
+///
+/// # Errors
+/// Missing run files, no frame in the range, an unknown extension, no ffmpeg for a video
+/// format, or a failed write.
+pub fn movie(
+    dir: &Path,
+    opts: &RenderOptions,
+    movie: &MovieOptions,
+    out: &Path,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<MovieReport, AnalyzeError> {
+    let fail = |message: String| AnalyzeError::Run {
+        dir: dir.to_path_buf(),
+        message,
+    };
+    let (info, _) = run_info(dir)?;
+    let every = movie.every.max(1);
+    let last = read_frame(dir, movie.to)
+        .or_else(|_| read_frame(dir, None))
+        .map(|f| f.0)?;
+    let track = read_track(dir, &info, opts, movie.to.unwrap_or(last))?;
+    // Pass 1: which frames, and the colour range over all of them.
+    let (mut selected, mut seen) = (0usize, 0usize);
+    let mut range: Option<(f64, f64)> = None;
+    for_each_frame(dir, movie.from, movie.to, |step, _, _, beads| {
+        seen += 1;
+        if (seen - 1) % every != 0 {
+            return Ok(());
+        }
+        selected += 1;
+        let prefix: Vec<Vec<(f64, f64)>> = track
+            .iter()
+            .filter(|(s, _)| *s <= step)
+            .map(|(_, c)| c.clone())
+            .collect();
+        if needs_track(opts) && prefix.len() < 2 {
+            return Ok(()); // drawn with the message of `draw` below
+        }
+        let (cells, bonds) = values(&info, beads, &prefix, opts.color);
+        if let Some((lo, hi)) = value_range(cells.as_ref(), bonds.as_ref()) {
+            range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+        }
+        Ok(())
+    })?;
+    if selected == 0 {
+        return Err(fail(format!(
+            "no frames between steps {} and {}",
+            movie.from.map_or("the first".into(), |s| s.to_string()),
+            movie.to.map_or("the last".into(), |s| s.to_string())
+        )));
+    }
+    // Pass 2: draw and encode.
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| fail(format!("{}: {e}", parent.display())))?;
     }
-    pix.save_png(out)
-        .map_err(|e| fail(format!("{}: {e}", out.display())))?;
-    Ok(step)
+    let name = out
+        .file_name()
+        .map_or_else(|| "movie".into(), |n| n.to_string_lossy().into_owned());
+    let tmp = out.with_file_name(format!(".{name}.tmp"));
+    let mut encoder: Option<Encoder> = None;
+    let (mut done, mut seen) = (0usize, 0usize);
+    let mut size = (0, 0);
+    let drawn = for_each_frame(dir, movie.from, movie.to, |step, _, time, beads| {
+        seen += 1;
+        if (seen - 1) % every != 0 {
+            return Ok(());
+        }
+        let pix = draw(
+            &info,
+            &Frame { step, time, beads },
+            &track,
+            opts,
+            range,
+            true,
+        )
+        .map_err(fail)?;
+        if encoder.is_none() {
+            size = (pix.width(), pix.height());
+            encoder = Some(Encoder::open(out, &tmp, size, movie.fps).map_err(fail)?);
+        }
+        if let Some(enc) = encoder.as_mut() {
+            enc.push(&pix).map_err(fail)?;
+        }
+        done += 1;
+        progress(done, selected);
+        Ok(())
+    });
+    let encoder_name = encoder.as_ref().map_or("gif", Encoder::name);
+    let finished = match (drawn, encoder) {
+        (Ok(_), Some(enc)) => enc.finish().map_err(fail),
+        (Err(e), enc) => {
+            if let Some(enc) = enc {
+                let _ = enc.finish();
+            }
+            Err(e)
+        }
+        (Ok(_), None) => Err(fail("no frames drawn".into())),
+    };
+    if let Err(e) = finished {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e);
+    }
+    std::fs::rename(&tmp, out).map_err(|e| fail(format!("{}: {e}", out.display())))?;
+    Ok(MovieReport {
+        frames: done,
+        size,
+        encoder: encoder_name,
+    })
 }
 
 /// Default image path: `RUN_DIR/render/step-S-COLOR.png`.

@@ -718,12 +718,17 @@ pub struct InRunAnalysis {
     pub analyzer: Option<Analyzer>,
     /// Why sampling stopped early.
     pub error: Option<String>,
+    /// A resumed run cannot continue the samples of the run before it: when it completes, this
+    /// analysis runs on its written tables instead (the same tables, [`crate::analysis::run`]).
+    pub after_resume: Option<crate::analysis::pipeline::AnalysisConfig>,
 }
 
 /// Feeds the current configuration to the in-run [`Analyzer`]: the cells (centres, areas,
 /// shape indices, as the `cells` table has them) and the bead frame.
 pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut<InRunAnalysis>) {
-    let InRunAnalysis { analyzer, error } = &mut *analysis;
+    let InRunAnalysis {
+        analyzer, error, ..
+    } = &mut *analysis;
     let Some(a) = analyzer.as_mut().filter(|_| error.is_none()) else {
         return;
     };
@@ -1175,11 +1180,12 @@ impl Simulation {
         ));
         if let Some(config) = &scene.analysis {
             if matches!(mode, OpenMode::Resume) {
-                sim.world.resource_mut::<InRunAnalysis>().error = Some(
-                    "the in-run analysis does not carry over a resume; run `tissue-ecs analyze` \
-                     on the run directory for the whole run"
-                        .into(),
-                );
+                // The tables of the interrupted part's analysis would be stale: they are made
+                // again from the whole run when it completes.
+                if let Some(dir) = out {
+                    let _ = std::fs::remove_dir_all(dir.join("analysis"));
+                }
+                sim.world.resource_mut::<InRunAnalysis>().after_resume = Some(config.clone());
             } else {
                 let mut first = 0i64;
                 let stages: Vec<(bool, i64, i64)> = scene
@@ -1589,7 +1595,7 @@ impl Simulation {
             }
         }
         let wall = t0.elapsed();
-        let analysis = {
+        let mut analysis = {
             let mut a = self.world.resource_mut::<InRunAnalysis>();
             match (a.analyzer.take(), a.error.take()) {
                 (_, Some(e)) => Some(Err(e)),
@@ -1603,6 +1609,20 @@ impl Simulation {
                 step: self.world.resource::<Clock>().step,
                 message: e.to_string(),
             });
+        }
+        let after_resume = self
+            .world
+            .resource_mut::<InRunAnalysis>()
+            .after_resume
+            .take();
+        if let (Some(config), None, false, Some(dir)) = (
+            after_resume,
+            &fault,
+            interrupted,
+            self.world.resource::<Tables>().dir().map(Path::to_path_buf),
+        ) {
+            analysis =
+                Some(crate::analysis::run::analyze(&dir, config, None).map_err(|e| e.to_string()));
         }
         let clock = *self.world.resource::<Clock>();
         let status = match (&fault, interrupted) {

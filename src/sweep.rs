@@ -221,7 +221,7 @@ fn mean_of(table: &Path, column: &str) -> Option<f64> {
 
 /// Observables of the summary: (column, table, column in the table), each the mean over the
 /// table's rows (the analysis window's frames).
-pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 10] = [
+pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 11] = [
     ("area_fraction", "tissue", "area_fraction"),
     ("mean_shape_index", "tissue", "mean_shape_index"),
     ("mean_z", "tissue", "mean_z"),
@@ -235,6 +235,7 @@ pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 10] = [
     ("bulk_mean_shape_index", "tissue", "bulk_mean_shape_index"),
     ("bulk_mean_z", "tissue", "bulk_mean_z"),
     ("d_eff", "diffusivity", "d_eff"),
+    ("d_eff_slope", "diffusivity", "d_eff_slope"),
     ("beta", "diffusivity", "beta"),
 ];
 
@@ -298,13 +299,353 @@ pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputErr
     }
     let mut tables = Tables::new(Some(out.to_path_buf()));
     tables.append_columns("summary", output::schema(fields), cols)?;
-    tables.flush_all()?;
+    tables.finish()?;
+    write_points(out, runs)?;
     Ok(dir)
+}
+
+/// Ensemble statistics of one sweep point over its repeats (the paper averages the MSD over
+/// cells and independent runs).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Ensemble {
+    /// Lag times of the ensemble MSD (those every repeat has).
+    pub lag_time: Vec<f64>,
+    /// The MSD averaged over the repeats' time-averaged MSDs.
+    pub msd: Vec<f64>,
+    /// Its standard error over repeats (null with one repeat).
+    pub msd_se: Vec<Option<f64>>,
+    /// D_eff (the ratio, `docs/model.md` 5) of the ensemble MSD over the fit window.
+    pub d_eff: Option<f64>,
+    /// The slope estimate of the ensemble MSD.
+    pub d_eff_slope: Option<f64>,
+    /// The MSD exponent of the ensemble MSD.
+    pub beta: Option<f64>,
+}
+
+/// Mean and standard error (sample standard deviation / sqrt(n)) of `v`; the error is `None`
+/// below two values.
+#[must_use]
+pub fn mean_se(v: &[f64]) -> (Option<f64>, Option<f64>) {
+    let n = v.len();
+    if n == 0 {
+        return (None, None);
+    }
+    let m = v.iter().sum::<f64>() / n as f64;
+    if n < 2 {
+        return (Some(m), None);
+    }
+    let var = v.iter().map(|x| (x - m) * (x - m)).sum::<f64>() / (n - 1) as f64;
+    (Some(m), Some((var / n as f64).sqrt()))
+}
+
+/// The ensemble of `repeats`, each `(lag_time, msd)` of one run, with the fit `window` (times)
+/// and `d0` of the analysis.
+#[must_use]
+pub fn ensemble(repeats: &[(Vec<f64>, Vec<f64>)], window: (f64, f64), d0: f64) -> Ensemble {
+    let lags = repeats
+        .iter()
+        .map(|r| r.0.len().min(r.1.len()))
+        .min()
+        .unwrap_or(0);
+    let lag_time: Vec<f64> = repeats
+        .first()
+        .map_or_else(Vec::new, |r| r.0[..lags].to_vec());
+    let mut msd = Vec::with_capacity(lags);
+    let mut msd_se = Vec::with_capacity(lags);
+    for k in 0..lags {
+        let v: Vec<f64> = repeats.iter().map(|r| r.1[k]).collect();
+        let (m, se) = mean_se(&v);
+        msd.push(m.unwrap_or(f64::NAN));
+        msd_se.push(se);
+    }
+    // The lags as frames of the first spacing, for the fits of `analysis::msd`.
+    let dt_frame = lag_time.first().copied().unwrap_or(1.0);
+    let stats: Vec<crate::analysis::msd::LagStats> = lag_time
+        .iter()
+        .zip(&msd)
+        .map(|(t, m)| crate::analysis::msd::LagStats {
+            lag: (t / dt_frame).round() as usize,
+            msd: *m,
+            alpha2: 0.0,
+            samples: 0,
+        })
+        .collect();
+    use crate::analysis::msd as fit;
+    Ensemble {
+        d_eff: fit::effective_diffusivity(&stats, dt_frame, window, d0),
+        d_eff_slope: fit::effective_diffusivity_slope(&stats, dt_frame, window, d0),
+        beta: fit::msd_exponent(&stats, dt_frame, window),
+        lag_time,
+        msd,
+        msd_se,
+    }
+}
+
+/// Float64 values of a column over a table's batches (nulls as NaN).
+fn floats(batches: &[arrow_array::RecordBatch], column: &str) -> Option<Vec<f64>> {
+    let mut v = Vec::new();
+    for b in batches {
+        let a = b
+            .column_by_name(column)?
+            .as_any()
+            .downcast_ref::<Float64Array>()?;
+        v.extend((0..a.len()).map(|i| if a.is_valid(i) { a.value(i) } else { f64::NAN }));
+    }
+    Some(v)
+}
+
+/// First string value of a column.
+fn first_string(batches: &[arrow_array::RecordBatch], column: &str) -> Option<String> {
+    let b = batches.iter().find(|b| b.num_rows() > 0)?;
+    let a = b
+        .column_by_name(column)?
+        .as_any()
+        .downcast_ref::<StringArray>()?;
+    a.is_valid(0).then(|| a.value(0).to_string())
+}
+
+/// Writes `OUT/points/` (one row per sweep point: the ensemble D_eff, slope estimate and beta
+/// from the repeats' averaged MSD, their standard errors over repeats, the phase by the
+/// analysis's rule, and means with standard errors of the summary observables) and
+/// `OUT/points_msd/` (the ensemble MSD per point and lag). Only completed runs with an
+/// `analysis/diffusivity` table count.
+///
+/// # Errors
+/// A failed write.
+#[allow(clippy::too_many_lines)]
+pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
+    for t in ["points", "points_msd"] {
+        let dir = out.join(t);
+        if dir.exists() {
+            std::fs::remove_dir_all(&dir).map_err(|source| OutputError::Io {
+                path: dir.clone(),
+                source,
+            })?;
+        }
+    }
+    let names: Vec<String> = runs
+        .first()
+        .map(|r| r.values.iter().map(|v| v.0.clone()).collect())
+        .unwrap_or_default();
+    let mut groups: Vec<Vec<&SweepRun>> = Vec::new();
+    for r in runs {
+        match groups.last_mut() {
+            Some(g) if g[0].values == r.values => g.push(r),
+            _ => groups.push(vec![r]),
+        }
+    }
+    let observables = [
+        "area_fraction",
+        "mean_shape_index",
+        "mean_voronoi_shape_index",
+        "mean_z",
+    ];
+    let mut rows: Vec<Vec<Option<f64>>> = Vec::new();
+    let mut phases: Vec<Option<String>> = Vec::new();
+    let mut rules: Vec<Option<String>> = Vec::new();
+    let mut used: Vec<i32> = Vec::new();
+    let (mut m_point, mut m_lag, mut m_msd, mut m_se) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (p, g) in groups.iter().enumerate() {
+        let mut curves = Vec::new();
+        let (mut d_eff, mut d_slope, mut beta) = (Vec::new(), Vec::new(), Vec::new());
+        let mut obs: Vec<Vec<f64>> = vec![Vec::new(); observables.len()];
+        let mut setup = None;
+        for r in g {
+            let dir = out.join(&r.dir);
+            if status(&dir) != "completed" {
+                continue;
+            }
+            let analysis = dir.join("analysis");
+            let (Ok(msd), Ok(diff)) = (
+                output::read_table(&analysis.join("msd")),
+                output::read_table(&analysis.join("diffusivity")),
+            ) else {
+                continue;
+            };
+            let (Some(lag), Some(m)) = (floats(&msd, "lag_time"), floats(&msd, "msd")) else {
+                continue;
+            };
+            let one = |c: &str| floats(&diff, c).and_then(|v| v.first().copied());
+            if setup.is_none() {
+                setup = Some((
+                    one("window_from_time").unwrap_or(f64::NAN),
+                    one("window_to_time").unwrap_or(f64::NAN),
+                    one("d0").unwrap_or(f64::NAN),
+                    one("fluid_threshold").unwrap_or(0.001),
+                    first_string(&diff, "phase_rule").unwrap_or_else(|| "ratio".into()),
+                ));
+            }
+            d_eff.extend(one("d_eff").filter(|v| v.is_finite()));
+            d_slope.extend(one("d_eff_slope").filter(|v| v.is_finite()));
+            beta.extend(one("beta").filter(|v| v.is_finite()));
+            for (k, o) in observables.iter().enumerate() {
+                obs[k].extend(mean_of(&analysis.join("tissue"), o));
+            }
+            curves.push((lag, m));
+        }
+        used.push(curves.len() as i32);
+        let mut row: Vec<Option<f64>> = r_values(g[0], &names);
+        match setup {
+            Some((w0, w1, d0, threshold, rule)) => {
+                let e = ensemble(&curves, (w0, w1), d0);
+                let by = if rule == "slope" {
+                    e.d_eff_slope
+                } else {
+                    e.d_eff
+                };
+                phases.push(
+                    by.map(|d| crate::analysis::pipeline::phase_of(d, threshold).to_string()),
+                );
+                rules.push(Some(rule));
+                row.extend([
+                    e.d_eff,
+                    mean_se(&d_eff).1,
+                    e.d_eff_slope,
+                    mean_se(&d_slope).1,
+                    e.beta,
+                    mean_se(&beta).1,
+                ]);
+                for k in 0..e.lag_time.len() {
+                    m_point.push(p as i64);
+                    m_lag.push(e.lag_time[k]);
+                    m_msd.push(e.msd[k]);
+                    m_se.push(e.msd_se[k]);
+                }
+            }
+            None => {
+                phases.push(None);
+                rules.push(None);
+                row.extend([None; 6]);
+            }
+        }
+        for o in &obs {
+            let (m, se) = mean_se(o);
+            row.extend([m, se]);
+        }
+        rows.push(row);
+    }
+    let mut fields = vec![Field::new("point", DataType::Int64, false)];
+    fields.extend(names.iter().map(|n| Field::new(n, DataType::Float64, true)));
+    fields.push(Field::new("repeats", DataType::Int32, false));
+    let stats = [
+        "d_eff",
+        "d_eff_se",
+        "d_eff_slope",
+        "d_eff_slope_se",
+        "beta",
+        "beta_se",
+    ];
+    fields.extend(
+        stats
+            .iter()
+            .map(|n| Field::new(*n, DataType::Float64, true)),
+    );
+    for o in observables {
+        fields.push(Field::new(o, DataType::Float64, true));
+        fields.push(Field::new(format!("{o}_se"), DataType::Float64, true));
+    }
+    fields.push(Field::new("phase", DataType::Utf8, true));
+    fields.push(Field::new("phase_rule", DataType::Utf8, true));
+    fields.push(Field::new("dir", DataType::Utf8, false));
+    let mut cols: Vec<ArrayRef> =
+        vec![Arc::new(Int64Array::from_iter_values(0..rows.len() as i64))];
+    let width = rows.first().map_or(0, Vec::len);
+    for k in 0..width {
+        if k == names.len() {
+            cols.push(Arc::new(Int32Array::from(used.clone())));
+        }
+        cols.push(Arc::new(
+            rows.iter().map(|r| r[k]).collect::<Float64Array>(),
+        ));
+    }
+    if width == names.len() {
+        cols.push(Arc::new(Int32Array::from(used.clone())));
+    }
+    cols.push(Arc::new(StringArray::from(phases)));
+    cols.push(Arc::new(StringArray::from(rules)));
+    cols.push(Arc::new(StringArray::from_iter_values(
+        groups
+            .iter()
+            .map(|g| g[0].dir.to_string_lossy().into_owned()),
+    )));
+    let mut tables = Tables::new(Some(out.to_path_buf()));
+    tables.append_columns("points", output::schema(fields), cols)?;
+    let mut fields = vec![Field::new("point", DataType::Int64, false)];
+    fields.extend(names.iter().map(|n| Field::new(n, DataType::Float64, true)));
+    fields.extend([
+        Field::new("lag_time", DataType::Float64, false),
+        Field::new("msd", DataType::Float64, false),
+        Field::new("msd_se", DataType::Float64, true),
+    ]);
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from(m_point.clone()))];
+    for (k, _) in names.iter().enumerate() {
+        cols.push(Arc::new(
+            m_point
+                .iter()
+                .map(|&p| rows[p as usize][k])
+                .collect::<Float64Array>(),
+        ));
+    }
+    cols.push(Arc::new(Float64Array::from(m_lag)));
+    cols.push(Arc::new(Float64Array::from(m_msd)));
+    cols.push(Arc::new(m_se.into_iter().collect::<Float64Array>()));
+    tables.append_columns("points_msd", output::schema(fields), cols)?;
+    tables.finish()
+}
+
+/// A run's swept values in the order of `names`.
+fn r_values(r: &SweepRun, names: &[String]) -> Vec<Option<f64>> {
+    names
+        .iter()
+        .map(|n| r.values.iter().find(|v| &v.0 == n).map(|v| v.2))
+        .collect()
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Known answers: the standard error of 1, 2, 3, 4 is sqrt(5/3 / 4); one value has none.
+    #[test]
+    fn mean_and_standard_error() {
+        let (m, se) = mean_se(&[1.0, 2.0, 3.0, 4.0]);
+        assert_eq!(m, Some(2.5));
+        assert!((se.unwrap() - (5.0f64 / 3.0 / 4.0).sqrt()).abs() < 1e-15);
+        assert_eq!(mean_se(&[7.0]), (Some(7.0), None));
+        assert_eq!(mean_se(&[]), (None, None));
+    }
+
+    /// Two diffusive repeats, MSD = 4 D0 a t with a = 0.5 and 1.5: the ensemble MSD is their mean,
+    /// so D_eff (ratio and slope) is 1.0, beta 1, and the MSD's error is |a1 - a2| / 2 of it.
+    #[test]
+    fn the_ensemble_averages_the_msd_before_fitting() {
+        let d0 = 0.64;
+        let t: Vec<f64> = (1..=100).map(|k| 5.0 * k as f64).collect();
+        let run = |a: f64| {
+            (
+                t.clone(),
+                t.iter().map(|x| 4.0 * d0 * a * x).collect::<Vec<_>>(),
+            )
+        };
+        let e = ensemble(&[run(0.5), run(1.5)], (250.0, 500.0), d0);
+        assert!((e.d_eff.unwrap() - 1.0).abs() < 1e-12, "{:?}", e.d_eff);
+        assert!((e.d_eff_slope.unwrap() - 1.0).abs() < 1e-12);
+        assert!((e.beta.unwrap() - 1.0).abs() < 1e-12);
+        let k = 9;
+        assert!((e.msd[k] - 4.0 * d0 * t[k]).abs() < 1e-12);
+        assert!((e.msd_se[k].unwrap() - 0.5 * 4.0 * d0 * t[k]).abs() < 1e-9);
+        // Repeats of unequal length: the lags they share.
+        let mut short = run(1.0);
+        short.0.truncate(60);
+        short.1.truncate(60);
+        assert_eq!(
+            ensemble(&[run(1.0), short], (100.0, 300.0), d0)
+                .lag_time
+                .len(),
+            60
+        );
+    }
 
     #[test]
     fn a_grid_is_the_cartesian_product_times_the_repeats() {

@@ -131,6 +131,20 @@ fn huge_pressure_is_caught_by_the_detector_not_written_as_garbage() {
     );
 }
 
+/// Every file under `dir`, hidden ones included.
+fn walk(dir: &std::path::Path) -> Vec<std::path::PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().filter_map(Result::ok) {
+        let p = e.path();
+        if p.is_dir() {
+            out.extend(walk(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
+}
+
 #[test]
 fn a_full_disk_stops_the_run_clearly_and_keeps_the_parts_already_written() {
     let dir = tempfile::tempdir().unwrap();
@@ -141,17 +155,31 @@ fn a_full_disk_stops_the_run_clearly_and_keeps_the_parts_already_written() {
     std::os::unix::fs::symlink("/dev/full", run.join("frames/.part-000001.parquet.tmp")).unwrap();
     let r = sim.run(&mut |_| {}).unwrap();
     assert_eq!(r.status, Status::Failed);
-    let msg = r.fault.unwrap().to_string();
+    let fault = r.fault.unwrap();
+    let msg = fault.to_string();
     assert!(
         msg.contains("output failed") && msg.contains("part-000001"),
         "{msg}"
     );
-    let kept = tissue_ecs::output::read_table(&run.join("frames")).unwrap();
-    assert_eq!(
-        kept.iter().map(|b| b.num_rows()).sum::<usize>(),
-        320,
-        "the step-0 part survives"
+    // The message says when: the step of the flush that failed.
+    let Fault::Output { step, .. } = fault else {
+        panic!("{msg}")
+    };
+    assert!(
+        step > 0 && msg.starts_with(&format!("step {step}: ")),
+        "{msg}"
     );
+    assert_eq!(r.final_step, step);
+    // The failed part leaves no temporary behind (its rows are written by the final flush,
+    // now that the file in the way is gone), and every kept frame is whole.
+    let temporaries: Vec<_> = walk(&run)
+        .into_iter()
+        .filter(|p| p.to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(temporaries.is_empty(), "{temporaries:?}");
+    let kept = tissue_ecs::output::read_table(&run.join("frames")).unwrap();
+    let rows = kept.iter().map(|b| b.num_rows()).sum::<usize>();
+    assert!(rows >= 320 && rows % 320 == 0, "{rows} rows");
     let m: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("manifest.json")).unwrap()).unwrap();
     assert_eq!(m["status"], "failed");

@@ -83,6 +83,7 @@ fn render_draws_every_colouring() {
                 "300",
                 "--arrows",
                 "--trajectories",
+                "--rosettes",
             ])
             .arg("--out")
             .arg(&out)
@@ -108,6 +109,158 @@ fn render_draws_every_colouring() {
         .unwrap();
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("no frame at step 1550"));
+}
+
+/// A two-parameter sweep with repeats: its `points` table agrees with a recomputation in Python
+/// from the runs' own tables (ensemble MSD, D_eff, standard errors, phase), and the sweep plots
+/// (`plot_phase.py`, `plot_deff.py` on the sweep directory) and `sweep_table.py` run on it.
+#[test]
+fn sweep_points_and_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = "Scene(seed: 8, box: Periodic(side: 9.0), cells: Random(count: 25, beads: 16, radius: 0.6),
+        params: (p_tilde: 0.3), stages: [Passive(steps: 500), Active(steps: 2000)],
+        output: (frames: (trigger: Periodic(period: 100))), analysis: (from: 500),
+        sweep: (grid: [(\"params.k_adh_tilde\", [8.3e-5, 0.25]), (\"params.d_r_tilde\", [5.2e-4, 4.7e-3])],
+                repeats: 2))";
+    let (sweep, _) = runner::run_scene_text(dir.path(), "sweep", text, &["--threads", "2"]);
+    let py = pyenv::python();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let o = Command::new(&py)
+        .arg(root.join("tests/python/check_points.py"))
+        .arg(&sweep)
+        .arg("2")
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    for (script, png) in [("plot_phase.py", "phase.png"), ("plot_deff.py", "deff.png")] {
+        let o = Command::new(&py)
+            .arg(root.join("tools").join(script))
+            .arg(&sweep)
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "{script}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(is_png(&sweep.join("plots").join(png)), "{script}");
+    }
+    let o = Command::new(&py)
+        .arg(root.join("tools/sweep_table.py"))
+        .arg(&sweep)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(
+        table
+            .lines()
+            .filter(|l| l.starts_with("| 8.3e-05") || l.starts_with("| 0.25"))
+            .count(),
+        4,
+        "{table}"
+    );
+    // A one-parameter sweep has no phase diagram: a clear refusal.
+    let (one, _) = runner::run_scene_text(
+        dir.path(),
+        "one",
+        &text
+            .replace(", (\"params.d_r_tilde\", [5.2e-4, 4.7e-3])", "")
+            .replace("repeats: 2", "repeats: 1"),
+        &[],
+    );
+    let o = Command::new(&py)
+        .arg(root.join("tools/plot_phase.py"))
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("needs a sweep over two"));
+}
+
+/// `render --movie`: an animated GIF with one image per selected frame (decoded back), every
+/// colouring, `--from/--to/--every`, an MP4 through ffmpeg where it is installed, and a clear
+/// refusal of an unknown extension that leaves no file behind.
+#[test]
+fn render_writes_movies_frame_by_frame() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = tiny_analysed_run(dir.path(), 1.0);
+    let movie = |args: &[&str], out: &Path| {
+        Command::new(BIN)
+            .arg("render")
+            .arg(&run)
+            .arg("--movie")
+            .arg(out)
+            .args(["--size", "240"])
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    // Frames every 100 steps from 0 to 3000: 31 frames; 1000..2000 every 2nd: 6 frames.
+    for (args, frames) in [
+        (&["--color", "shape"][..], 31),
+        (
+            &[
+                "--color", "tension", "--from", "1000", "--to", "2000", "--every", "2",
+            ][..],
+            6,
+        ),
+        (
+            &["--color", "mobility", "--from", "1000", "--trajectories"][..],
+            21,
+        ),
+        (&["--color", "z", "--fps", "25"][..], 31),
+    ] {
+        let out = dir.path().join(format!("{}.gif", args[1]));
+        let o = movie(args, &out);
+        assert!(
+            o.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains(&format!("{frames} frames")),
+            "{}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+        let mut decoder = gif::DecodeOptions::new();
+        decoder.set_color_output(gif::ColorOutput::RGBA);
+        let mut d = decoder
+            .read_info(std::fs::File::open(&out).unwrap())
+            .unwrap();
+        let mut n = 0;
+        while let Some(f) = d.read_next_frame().unwrap() {
+            assert_eq!(f.width, 240);
+            n += 1;
+        }
+        assert_eq!(n, frames, "{args:?}");
+    }
+    let o = movie(&[], &dir.path().join("movie.png"));
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains(".gif (written here) or .mp4"));
+    assert!(!dir.path().join("movie.png").exists());
+    if Command::new("ffmpeg").arg("-version").output().is_ok() {
+        let out = dir.path().join("movie.mp4");
+        let o = movie(&["--every", "3"], &out);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(bytes.len() > 1000 && &bytes[4..8] == b"ftyp", "not an MP4");
+        let probe = Command::new("ffprobe")
+            .args(["-v", "error", "-count_frames", "-select_streams", "v:0"])
+            .args(["-show_entries", "stream=nb_read_frames", "-of", "csv=p=0"])
+            .arg(&out)
+            .output();
+        if let Ok(p) = probe {
+            assert_eq!(String::from_utf8_lossy(&p.stdout).trim(), "11");
+        }
+    } else {
+        eprintln!("ffmpeg not installed: the MP4 path is not exercised");
+    }
 }
 
 /// `tools/published_code.sh` refuses what is not the published main program (it replaces that

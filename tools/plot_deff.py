@@ -1,26 +1,49 @@
 """Fig. 2D-E: effective diffusivity D_eff (log scale, with the fluid threshold) and MSD exponent
-beta against K_adh / K_s across runs."""
-from tissue_plots import manifest, parse, plt, save, table
+beta against K_adh~ = K_adh / K_s. Takes a sweep directory (the points' ensemble values with
+standard errors over repeats, fluid blue dots and solid red triangles) or run directories."""
+import argparse
+from pathlib import Path
 
-a = parse(__doc__, "deff.png")
-rows = []
-for run in a.runs:
-    p = manifest(run)["params"]
-    d = table(run, "diffusivity")
-    rows.append((p["k_adh"] / p["k_s"], d["d_eff"][0], d["beta"][0], d["fluid_threshold"][0]))
-rows.sort()
-x = [r[0] for r in rows]
+from tissue_plots import is_sweep, manifest, plt, save, sweep_points, table
+
+p = argparse.ArgumentParser(description=__doc__)
+p.add_argument("runs", nargs="+", type=Path, help="a sweep directory, or run directories")
+p.add_argument("--out", type=Path, help="PNG to write (default: FIRST/plots/deff.png)")
+a = p.parse_args()
+rows = []  # (K_adh~, D_eff, its error, beta, its error, phase)
+if len(a.runs) == 1 and is_sweep(a.runs[0]):
+    pts, _ = sweep_points(a.runs[0])
+    for r in pts.iter_rows(named=True):
+        rows.append((r["k_adh"], r["d_eff"], r["d_eff_se"], r["beta"], r["beta_se"], r["phase"]))
+else:
+    for run in a.runs:
+        p = manifest(run)["params"]
+        d = table(run, "diffusivity")
+        rows.append((p["k_adh"] / p["k_s"], d["d_eff"][0], None, d["beta"][0], None,
+                     d["phase"][0]))
+rows = sorted(r for r in rows if r[1] is not None)
+threshold = 0.001
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3.5))
-ax1.semilogy(x, [max(r[1], 1e-8) for r in rows], "o-")
-ax1.axhline(rows[0][3], ls="--", color="grey", label="fluid threshold")
-ax1.set_xlabel("K_adh / K_s")
+for phase, style in [("fluid", dict(marker="o", color="tab:blue")),
+                     ("solid", dict(marker="^", color="tab:red"))]:
+    sel = [r for r in rows if r[5] == phase]
+    if not sel:
+        continue
+    x = [r[0] for r in sel]
+    ax1.errorbar(x, [r[1] for r in sel], yerr=[r[2] or 0 for r in sel], ls="none",
+                 label=phase, **style)
+    ax2.errorbar(x, [r[3] for r in sel], yerr=[r[4] or 0 for r in sel], ls="none", **style)
+ax1.plot([r[0] for r in rows], [r[1] for r in rows], "-", color="grey", lw=0.6)
+ax2.plot([r[0] for r in rows], [r[3] for r in rows], "-", color="grey", lw=0.6)
+ax1.set_yscale("log")
+ax1.axhline(threshold, ls="--", color="grey", label="0.001")
+ax1.set_xlabel("K_adh~")
 ax1.set_ylabel("D_eff")
 ax1.legend(fontsize=7)
-ax2.plot(x, [r[2] for r in rows], "s-")
 ax2.axhline(1.0, ls=":", color="grey")
-ax2.set_xlabel("K_adh / K_s")
+ax2.set_xlabel("K_adh~")
 ax2.set_ylabel("MSD exponent beta")
 for ax in (ax1, ax2):
-    if min(x) > 0:
+    if rows and min(r[0] for r in rows) > 0:
         ax.set_xscale("log")
-save(fig, a.out)
+save(fig, a.out or a.runs[0] / "plots" / "deff.png")

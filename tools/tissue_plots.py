@@ -51,3 +51,42 @@ def save(fig, out):
     fig.savefig(out, dpi=120)
     plt.close(fig)
     print(out)
+
+
+# The dimensionless groups of docs/model.md 1.1, from a run's resolved (dimensional) parameters.
+TILDE = {
+    "k_adh": ("K_adh~", lambda p: p["k_adh"] / p["k_s"]),
+    "p": ("P~", lambda p: p["pressure"] / p["k_s"]),
+    "d_r": ("D_r~", lambda p: p["d_r"] * p["drag"] / p["k_s"]),
+    "v0": ("v0~", lambda p: p["f_mot"] / (p["k_s"] * p["l0"])),
+}
+# A swept column's name (the scene path's last field) -> the group it sets.
+SWEPT = {
+    "k_adh": "k_adh", "k_adh_tilde": "k_adh",
+    "pressure": "p", "p_tilde": "p",
+    "d_r": "d_r", "d_r_tilde": "d_r",
+    "f_mot": "v0", "v0_tilde": "v0",
+}
+
+
+def sweep_points(sweep):
+    """The `points` table of a sweep directory (one row per point: ensemble D_eff, beta, phase),
+    with a column per dimensionless group (`k_adh`, `p`, `d_r`, `v0`) from the point's first run,
+    and the list of the groups the sweep varies."""
+    sweep = Path(sweep)
+    parts = sorted((sweep / "points").glob("part-*.parquet"))
+    if not parts:
+        sys.exit(f"{sweep}/points: no such table; run the sweep (or `tissue-ecs scene SWEEP "
+                 f"--out {sweep} --summarize`) first")
+    pts = pl.read_parquet(parts)
+    groups = {g: [] for g in TILDE}
+    for d in pts["dir"]:
+        p = manifest(sweep / d)["params"]
+        for g, (_, f) in TILDE.items():
+            groups[g].append(f(p))
+    varied = [SWEPT[c] for c in pts.columns if c in SWEPT]
+    return pts.with_columns(pl.Series(g, v) for g, v in groups.items()), varied
+
+
+def is_sweep(path):
+    return (Path(path) / "points").is_dir()

@@ -5,6 +5,7 @@ pub mod contacts;
 pub mod distributions;
 pub mod msd;
 pub mod pipeline;
+pub mod rosettes;
 pub mod run;
 pub mod tissue;
 pub mod voronoi;

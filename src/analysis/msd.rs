@@ -147,10 +147,30 @@ pub fn linear_fit(x: &[f64], y: &[f64]) -> Option<(f64, f64)> {
     (sxx > 0.0).then(|| (sxy / sxx, my - sxy / sxx * mx))
 }
 
-/// Effective diffusivity `D_eff = slope / (4 D0)` of MSD against time over lags with
-/// `window.0 <= time <= window.1`; `dt_frame` is the time between frames.
+/// The paper's effective diffusivity `D_eff = MSD(dt) / (4 D0 dt)`, averaged over the lags with
+/// `window.0 <= time <= window.1` (`docs/model.md` 5; `dt_frame` is the time between frames).
+/// Always positive: a caged tissue's plateau gives a small value that falls as `1 / dt`.
 #[must_use]
 pub fn effective_diffusivity(
+    stats: &[LagStats],
+    dt_frame: f64,
+    window: (f64, f64),
+    d0: f64,
+) -> Option<f64> {
+    let ratios: Vec<f64> = stats
+        .iter()
+        .map(|s| (s.lag as f64 * dt_frame, s.msd))
+        .filter(|(t, _)| *t > 0.0 && *t >= window.0 && *t <= window.1)
+        .map(|(t, m)| m / (4.0 * d0 * t))
+        .collect();
+    (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64)
+}
+
+/// The second estimate, `slope / (4 D0)` of MSD against time over the same lags: equal to
+/// [`effective_diffusivity`] for a diffusive tissue, near zero (and of either sign, on a noisy
+/// plateau) for a caged one.
+#[must_use]
+pub fn effective_diffusivity_slope(
     stats: &[LagStats],
     dt_frame: f64,
     window: (f64, f64),
@@ -229,6 +249,8 @@ mod tests {
         let ta = time_averaged(&track, 0);
         let deff = effective_diffusivity(&ta, dt, (5.0, 25.0), d).unwrap();
         assert!((deff - 1.0).abs() < 0.05, "{deff}");
+        let slope = effective_diffusivity_slope(&ta, dt, (5.0, 25.0), d).unwrap();
+        assert!((slope - 1.0).abs() < 0.05, "{slope}");
         let beta = msd_exponent(&ta, dt, (5.0, 25.0)).unwrap();
         assert!((beta - 1.0).abs() < 0.05, "{beta}");
     }
@@ -248,6 +270,33 @@ mod tests {
         let a2 = s[9].alpha2;
         assert!((a2 - 0.64).abs() < 0.1, "{a2}");
         assert!(alpha2_peak(&s).is_some());
+    }
+
+    /// A caged track, MSD = m (1 - exp(-t / tau)): the ratio is the mean of MSD / (4 D0 t) over
+    /// the window (here a plateau, so m / (4 D0) times the mean of 1 / t), always positive; the
+    /// slope is near zero.
+    #[test]
+    fn a_plateau_gives_a_small_positive_ratio_and_a_vanishing_slope() {
+        let (m, tau, d0, dt) = (1.6, 2.0, 0.64, 1.0);
+        let stats: Vec<LagStats> = (1..=400)
+            .map(|k| LagStats {
+                lag: k,
+                msd: m * (1.0 - (-(k as f64) * dt / tau).exp()),
+                alpha2: 0.0,
+                samples: 1,
+            })
+            .collect();
+        let window = (200.0, 400.0);
+        let ratio = effective_diffusivity(&stats, dt, window, d0).unwrap();
+        let expected: f64 = (200..=400).map(|k| m / (4.0 * d0 * k as f64)).sum::<f64>() / 201.0;
+        assert!(
+            (ratio - expected).abs() < 1e-12 * expected,
+            "{ratio} {expected}"
+        );
+        assert!(ratio > 0.0 && ratio < 0.004);
+        let slope = effective_diffusivity_slope(&stats, dt, window, d0).unwrap();
+        assert!(slope.abs() < 1e-12, "{slope}");
+        assert!(effective_diffusivity(&stats, dt, (500.0, 600.0), d0).is_none());
     }
 
     #[test]

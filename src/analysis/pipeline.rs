@@ -65,11 +65,13 @@ pub enum ProbeKind {
     Hexatic,
     /// Path length per cell normalised by the sum over cells, displacement field.
     Mobility,
+    /// Junctions of three, four, five or more cells (rosettes, Fig. S9) per frame.
+    Rosettes,
 }
 
 impl ProbeKind {
     /// Every analysis.
-    pub const ALL: [ProbeKind; 10] = [
+    pub const ALL: [ProbeKind; 11] = [
         ProbeKind::Msd,
         ProbeKind::Diffusivity,
         ProbeKind::Displacements,
@@ -80,7 +82,35 @@ impl ProbeKind {
         ProbeKind::Voronoi,
         ProbeKind::Hexatic,
         ProbeKind::Mobility,
+        ProbeKind::Rosettes,
     ];
+}
+
+/// `fluid` above the threshold, else `solid` (the paper's rule, Fig. 3).
+#[must_use]
+pub fn phase_of(d_eff: f64, threshold: f64) -> &'static str {
+    if d_eff > threshold { "fluid" } else { "solid" }
+}
+
+/// The D_eff estimate that decides the phase (`docs/model.md` 5).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+pub enum PhaseRule {
+    /// The paper's `MSD(dt) / (4 D0 dt)` averaged over the fit window (`d_eff`).
+    #[default]
+    Ratio,
+    /// The MSD's slope over the window / (4 D0) (`d_eff_slope`).
+    Slope,
+}
+
+impl PhaseRule {
+    /// The rule's name as written in the tables.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Ratio => "ratio",
+            Self::Slope => "slope",
+        }
+    }
 }
 
 /// What to analyse and how; the `analysis` section of a scene and the flags of `analyze`.
@@ -98,6 +128,8 @@ pub struct AnalysisConfig {
     pub probes: Vec<ProbeKind>,
     /// D_eff above which the tissue is called fluid (the paper: 0.001).
     pub fluid_threshold: f64,
+    /// Which D_eff estimate the phase rule uses (default the paper's ratio).
+    pub phase_rule: PhaseRule,
     /// Frames a contact change must persist to count for T1 events.
     pub t1_persist: usize,
     /// Lag of the displacement distributions in steps (`None`: dt*, the alpha2 peak).
@@ -115,6 +147,7 @@ impl Default for AnalysisConfig {
             to: None,
             probes: Vec::new(),
             fluid_threshold: 0.001,
+            phase_rule: PhaseRule::Ratio,
             t1_persist: 3,
             displacement_lag: None,
             bulk_margin: None,
@@ -474,6 +507,67 @@ impl Analyzer {
         self.push_frame_geometry(step, stage, time, beads, &geo)
     }
 
+    /// The frame's junctions (`analysis::rosettes`): counts by size into `rosettes`, and every
+    /// junction of four or more cells into `junctions`.
+    fn write_rosettes(&mut self, step: i64, beads: &Beads) -> Result<(), PipelineError> {
+        let side = self.info.side;
+        let search = crate::tissue::search_side(side, self.info.rigid, self.info.rc_adh);
+        let found = super::rosettes::junctions(beads, search, self.info.rc_adh);
+        let count = |k: usize| found.iter().filter(|j| j.cells.len() == k).count() as i32;
+        let rosettes = found.iter().filter(|j| j.is_rosette()).count() as i32;
+        let largest = found.iter().map(|j| j.cells.len()).max().unwrap_or(0) as i32;
+        self.tables.append_columns(
+            "rosettes",
+            output::schema(vec![
+                field("step", DataType::Int64, false),
+                field("junctions_3", DataType::Int32, false),
+                field("junctions_4", DataType::Int32, false),
+                field("rosettes", DataType::Int32, false),
+                field("largest", DataType::Int32, false),
+            ]),
+            vec![
+                i64_col([step]),
+                i32_col([count(3)]),
+                i32_col([count(4)]),
+                i32_col([rosettes]),
+                i32_col([largest]),
+            ],
+        )?;
+        let big: Vec<&super::rosettes::Junction> =
+            found.iter().filter(|j| j.cells.len() >= 4).collect();
+        let wrap = |v: f64| {
+            if self.info.rigid {
+                v
+            } else {
+                v.rem_euclid(side)
+            }
+        };
+        self.tables.append_columns(
+            "junctions",
+            output::schema(vec![
+                field("step", DataType::Int64, false),
+                field("x", DataType::Float64, false),
+                field("y", DataType::Float64, false),
+                field("cells", DataType::Int32, false),
+                field("members", DataType::Utf8, false),
+            ]),
+            vec![
+                i64_col(big.iter().map(|_| step)),
+                f64_col(big.iter().map(|j| wrap(j.x))),
+                f64_col(big.iter().map(|j| wrap(j.y))),
+                i32_col(big.iter().map(|j| j.cells.len() as i32)),
+                Arc::new(StringArray::from_iter_values(big.iter().map(|j| {
+                    j.cells
+                        .iter()
+                        .map(u32::to_string)
+                        .collect::<Vec<_>>()
+                        .join(",")
+                }))),
+            ],
+        )?;
+        Ok(())
+    }
+
     fn push_frame_geometry(
         &mut self,
         step: i64,
@@ -530,6 +624,9 @@ impl Analyzer {
                 ],
             )?;
             self.write_new_t1_events()?;
+        }
+        if c.wants(ProbeKind::Rosettes) {
+            self.write_rosettes(step, beads)?;
         }
         let mut vor = None;
         if c.wants(ProbeKind::Voronoi) || c.wants(ProbeKind::Hexatic) || c.wants(ProbeKind::Packing)
@@ -899,9 +996,15 @@ impl Analyzer {
         let d_a = msd::per_cell_diffusivity(track, dt_frame, window, d0);
         if self.config.wants(ProbeKind::Diffusivity) {
             let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
+            let d_eff_slope = msd::effective_diffusivity_slope(&averaged, dt_frame, window, d0);
             let beta = msd::msd_exponent(&averaged, dt_frame, window);
             let threshold = self.config.fluid_threshold;
-            let phase = d_eff.map(|d| if d > threshold { "fluid" } else { "solid" });
+            let rule = self.config.phase_rule;
+            let by = match rule {
+                PhaseRule::Ratio => d_eff,
+                PhaseRule::Slope => d_eff_slope,
+            };
+            let phase = by.map(|d| phase_of(d, threshold));
             summary.d_eff = d_eff;
             summary.beta = beta;
             summary.phase = phase;
@@ -911,8 +1014,10 @@ impl Analyzer {
                 f64_col([window.1]),
                 f64_col([d0]),
                 opt_col([d_eff]),
+                opt_col([d_eff_slope]),
                 opt_col([beta]),
                 Arc::new(StringArray::from(vec![phase])),
+                Arc::new(StringArray::from(vec![rule.name()])),
                 f64_col([threshold]),
                 Arc::new(Int64Array::from(vec![dt_star])),
             ];
@@ -924,8 +1029,10 @@ impl Analyzer {
                     field("window_to_time", DataType::Float64, false),
                     field("d0", DataType::Float64, false),
                     field("d_eff", DataType::Float64, true),
+                    field("d_eff_slope", DataType::Float64, true),
                     field("beta", DataType::Float64, true),
                     field("phase", DataType::Utf8, true),
+                    field("phase_rule", DataType::Utf8, false),
                     field("fluid_threshold", DataType::Float64, false),
                     field("dt_star_steps", DataType::Int64, true),
                 ]),

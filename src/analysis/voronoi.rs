@@ -39,7 +39,8 @@ impl VoronoiCell {
 /// Voronoi cells of `centres` (any unwrapped coordinates) in the periodic box `lx x ly`.
 ///
 /// Images are inserted within `min(L/2, 4 L / sqrt(N))` of each side, several typical
-/// spacings, which is always enough for a space-filling tissue.
+/// spacings, which is enough for a space-filling tissue; when a cell is still open (centres
+/// clustered in a dilute tissue) the tessellation is redone with all eight image boxes.
 ///
 /// # Errors
 /// Non-finite centres, two centres at the same point, or a Voronoi cell that reaches the edge
@@ -54,6 +55,24 @@ pub fn periodic_voronoi(
         return Ok(Vec::new());
     }
     let frac = (4.0 / (n as f64).sqrt()).min(0.5);
+    periodic_with_margin(centres, lx, ly, frac).or_else(|e| {
+        if e.contains("is open") {
+            // Centres clustered unevenly (a dilute tissue): every image, which closes every cell.
+            periodic_with_margin(centres, lx, ly, 1.0)
+        } else {
+            Err(e)
+        }
+    })
+}
+
+/// [`periodic_voronoi`] with images within `frac` box lengths of each side.
+fn periodic_with_margin(
+    centres: &[(f64, f64)],
+    lx: f64,
+    ly: f64,
+    frac: f64,
+) -> Result<Vec<VoronoiCell>, String> {
+    let n = centres.len();
     let (mx, my) = (frac * lx, frac * ly);
     let wrapped: Vec<(f64, f64)> = centres
         .iter()
@@ -269,6 +288,29 @@ mod tests {
         assert!((total - lx * ly).abs() < 1e-6 * lx * ly);
         let (modulus, global) = hexatic_order(&cells);
         assert!((modulus - 1.0).abs() < 1e-9 && (global - 1.0).abs() < 1e-9);
+    }
+
+    /// Sixteen centres bunched in one corner of a large box (a dilute tissue): the image margin
+    /// alone leaves cells open, every image closes them, and the cells still tile the torus.
+    #[test]
+    fn clustered_centres_in_a_large_box_still_tile_it() {
+        let (lx, ly) = (40.0, 40.0);
+        let centres: Vec<(f64, f64)> = (0..16)
+            .map(|k| {
+                (
+                    1.0 + 1.1 * (k % 4) as f64 + 0.05 * k as f64,
+                    1.0 + 0.9 * (k / 4) as f64,
+                )
+            })
+            .collect();
+        assert!(
+            periodic_with_margin(&centres, lx, ly, 0.5)
+                .unwrap_err()
+                .contains("is open")
+        );
+        let cells = periodic_voronoi(&centres, lx, ly).unwrap();
+        let total: f64 = cells.iter().map(|c| c.area).sum();
+        assert!((total - lx * ly).abs() < 1e-6 * lx * ly, "{total}");
     }
 
     /// A square lattice: squares of shape index 4, psi6 = 0 (the four bonds give exp(6 i k pi/2) = +1, -1, +1, -1).

@@ -1,0 +1,467 @@
+//! `tissue-ecs slurm` on a real single-node Slurm: munged, slurmctld and slurmd started by the
+//! test in a temporary directory (no systemd), a one-node slurm.conf from `slurmd -C`, a 4-point
+//! sweep submitted with `--submit`, one of its tasks stopped by its time limit and resubmitted.
+//!
+//! Needs Debian's `slurmctld`, `slurmd`, `slurm-client` and `munge` (`.ci/run` installs them).
+//! Without them the test fails with that message, unless `TISSUE_ECS_SKIP_SLURM=1` says to skip.
+
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use arrow_array::RecordBatch;
+
+const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
+
+/// A one-node Slurm cluster of this machine; its daemons are stopped on drop.
+struct Cluster {
+    dir: tempfile::TempDir,
+    daemons: Vec<(&'static str, Child)>,
+}
+
+fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn have(program: &str) -> bool {
+    Command::new("sh")
+        .args(["-c", &format!("command -v {program}")])
+        .stdout(Stdio::null())
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+impl Cluster {
+    fn start() -> Option<Self> {
+        let missing: Vec<&str> = ["munged", "slurmctld", "slurmd", "sbatch", "squeue"]
+            .into_iter()
+            .filter(|p| !have(p) && !Path::new("/usr/sbin").join(p).exists())
+            .collect();
+        if !missing.is_empty() {
+            if std::env::var("TISSUE_ECS_SKIP_SLURM").is_ok_and(|v| v == "1") {
+                eprintln!("SKIPPED: no {missing:?} (TISSUE_ECS_SKIP_SLURM=1)");
+                return None;
+            }
+            panic!(
+                "the Slurm test needs {missing:?}: apt-get install slurmctld slurmd slurm-client munge \
+                 (as .ci/run does), or set TISSUE_ECS_SKIP_SLURM=1 to skip it"
+            );
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let d = dir.path().to_path_buf();
+        let d = d.as_path();
+        for sub in ["munge", "state", "spool", "log"] {
+            std::fs::create_dir_all(d.join(sub)).unwrap();
+        }
+        let key = d.join("munge/munge.key");
+        let bytes: Vec<u8> = (0..1024u32)
+            .map(|i| (i.wrapping_mul(2_654_435_761) >> 13) as u8)
+            .collect();
+        std::fs::write(&key, bytes).unwrap();
+        chmod(&key, 0o400);
+        chmod(&d.join("munge"), 0o700);
+        let socket = d.join("munge/munge.socket");
+        let mut cluster = Self {
+            dir,
+            daemons: Vec::new(),
+        };
+        let munged = Command::new(sbin("munged"))
+            .args(["-F", "-f"])
+            .arg(format!("--socket={}", socket.display()))
+            .arg(format!("--key-file={}", key.display()))
+            .arg(format!(
+                "--pid-file={}",
+                d.join("munge/munged.pid").display()
+            ))
+            .arg(format!("--log-file={}", d.join("log/munged.log").display()))
+            .arg(format!("--seed-file={}", d.join("munge/seed").display()))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        cluster.daemons.push(("munged", munged));
+        wait_for(Duration::from_secs(20), "munged's socket", || {
+            socket.exists()
+        });
+        // The node as slurmd sees it: its name, CPUs, memory.
+        let c = Command::new(sbin("slurmd")).arg("-C").output().unwrap();
+        let node = String::from_utf8_lossy(&c.stdout)
+            .lines()
+            .next()
+            .unwrap()
+            .to_string();
+        let name = node
+            .split_whitespace()
+            .next()
+            .and_then(|w| w.strip_prefix("NodeName="))
+            .unwrap()
+            .to_string();
+        let conf = format!(
+            "ClusterName=tissuetest
+SlurmctldHost={name}(127.0.0.1)
+SlurmUser=root
+SlurmdUser=root
+SlurmctldPort={}
+SlurmdPort={}
+AuthType=auth/munge
+AuthInfo=socket={}
+CredType=cred/munge
+StateSaveLocation={d}/state
+SlurmdSpoolDir={d}/spool
+SlurmctldPidFile={d}/slurmctld.pid
+SlurmdPidFile={d}/slurmd.pid
+SlurmctldLogFile={d}/log/slurmctld.log
+SlurmdLogFile={d}/log/slurmd.log
+ProctrackType=proctrack/linuxproc
+TaskPlugin=task/none
+SelectType=select/cons_tres
+SelectTypeParameters=CR_CPU
+SchedulerType=sched/backfill
+MpiDefault=none
+ReturnToService=2
+JobAcctGatherType=jobacct_gather/none
+AccountingStorageType=accounting_storage/none
+JobCompType=jobcomp/filetxt
+JobCompLoc={d}/log/jobcomp.log
+KillWait=10
+MinJobAge=600
+{node} NodeAddr=127.0.0.1 State=UNKNOWN
+PartitionName=debug Nodes=ALL Default=YES MaxTime=INFINITE State=UP
+",
+            free_port(),
+            free_port(),
+            socket.display(),
+            d = d.display(),
+        );
+        std::fs::write(d.join("slurm.conf"), conf).unwrap();
+        for (daemon, args) in [("slurmctld", &["-D", "-i"][..]), ("slurmd", &["-D"][..])] {
+            let log = std::fs::File::create(d.join(format!("log/{daemon}.out"))).unwrap();
+            let child = Command::new(sbin(daemon))
+                .args(args)
+                .arg("-f")
+                .arg(d.join("slurm.conf"))
+                .stdout(log.try_clone().unwrap())
+                .stderr(log)
+                .spawn()
+                .unwrap();
+            cluster.daemons.push((daemon, child));
+        }
+        let c = &cluster;
+        wait_for(Duration::from_secs(60), "an idle node (sinfo)", || {
+            let o = c.slurm("sinfo", &["-h", "-o", "%T"]);
+            String::from_utf8_lossy(&o.stdout).trim() == "idle"
+        });
+        Some(cluster)
+    }
+
+    fn conf(&self) -> PathBuf {
+        self.dir.path().join("slurm.conf")
+    }
+
+    /// A Slurm client command against this cluster.
+    fn slurm(&self, program: &str, args: &[&str]) -> Output {
+        Command::new(program)
+            .env("SLURM_CONF", self.conf())
+            .args(args)
+            .output()
+            .unwrap()
+    }
+
+    /// `tissue-ecs ARGS` with this cluster's configuration in the environment.
+    fn tissue(&self, cwd: &Path, args: &[&str]) -> Output {
+        Command::new(BIN)
+            .current_dir(cwd)
+            .env("SLURM_CONF", self.conf())
+            .args(args)
+            .output()
+            .unwrap()
+    }
+
+    fn wait_idle(&self, timeout: Duration) {
+        wait_for(timeout, "the queue to drain", || {
+            let o = self.slurm("squeue", &["-h"]);
+            o.status.success() && o.stdout.is_empty()
+        });
+    }
+
+    /// The job-completion log: one line per finished job (array tasks included).
+    fn jobcomp(&self) -> String {
+        std::fs::read_to_string(self.dir.path().join("log/jobcomp.log")).unwrap_or_default()
+    }
+}
+
+impl Drop for Cluster {
+    fn drop(&mut self) {
+        for (_, child) in self.daemons.iter_mut().rev() {
+            let _ = Command::new("kill")
+                .args(["-TERM", &child.id().to_string()])
+                .status();
+        }
+        for (name, child) in self.daemons.iter_mut().rev() {
+            let t = Instant::now();
+            while t.elapsed() < Duration::from_secs(10) {
+                if let Ok(Some(_)) = child.try_wait() {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(50));
+            }
+            if child.try_wait().ok().flatten().is_none() {
+                eprintln!("{name} did not stop on SIGTERM; killing it");
+                let _ = child.kill();
+                let _ = child.wait();
+            }
+        }
+    }
+}
+
+fn sbin(program: &str) -> PathBuf {
+    let p = Path::new("/usr/sbin").join(program);
+    if p.exists() { p } else { program.into() }
+}
+
+fn chmod(path: &Path, mode: u32) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(mode)).unwrap();
+}
+
+fn wait_for(timeout: Duration, what: &str, mut ready: impl FnMut() -> bool) {
+    let t = Instant::now();
+    while !ready() {
+        assert!(t.elapsed() < timeout, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+/// Four points: three short, one long enough (about 65 s on one core here) that the signal 59 s
+/// before a one-minute limit always stops it (slurmctld checks limits every 30 s, so the signal
+/// comes within about 31 s).
+const SWEEP: &str = "Scene(
+    seed: 11,
+    box: Periodic(side: 11.5),
+    cells: Random(count: 16, beads: 20, radius: 0.6),
+    stages: [Passive(steps: 500), Active(steps: 20000)],
+    analysis: (from: 500),
+    output: (
+        frames: (trigger: Periodic(period: 500)),
+        observables: Periodic(period: 500),
+        checkpoint: Periodic(period: 100000),
+    ),
+    sweep: (points: [
+        [(\"params.k_adh\", 0.01), (\"stages[1].steps\", 20000)],
+        [(\"params.k_adh\", 1.0), (\"stages[1].steps\", 20000)],
+        [(\"params.k_adh\", 10.0), (\"stages[1].steps\", 20000)],
+        [(\"params.k_adh\", 3.0), (\"stages[1].steps\", 12000000)],
+    ]),
+)";
+
+fn summary(out: &Path) -> Vec<RecordBatch> {
+    tissue_ecs::output::read_table(&out.join("summary")).unwrap()
+}
+
+fn summary_column(out: &Path, name: &str) -> Vec<String> {
+    let b = summary(out);
+    let mut v = Vec::new();
+    for batch in &b {
+        let c = batch.column_by_name(name).unwrap();
+        let s = arrow_array::cast::as_string_array(c);
+        v.extend((0..arrow_array::Array::len(s)).map(|i| s.value(i).to_string()));
+    }
+    v
+}
+
+#[test]
+fn a_sweep_runs_as_a_slurm_job_array_and_survives_its_time_limit() {
+    let Some(cluster) = Cluster::start() else {
+        return;
+    };
+    let work = tempfile::tempdir().unwrap();
+    let w = work.path();
+    std::fs::write(w.join("sweep.ron"), SWEEP).unwrap();
+    // The reference: the same sweep without Slurm, one point at a time, alongside.
+    let reference = Command::new(BIN)
+        .current_dir(w)
+        .args(["scene", "sweep.ron", "--out", "local", "--threads", "1"])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let started = Instant::now();
+    // First submission: a one-minute limit, told to checkpoint 59 s before it.
+    let o = cluster.tissue(
+        w,
+        &[
+            "slurm",
+            "sweep.ron",
+            "--out",
+            "cluster",
+            "--time",
+            "1",
+            "--signal-lead",
+            "59",
+            "--submit",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let printed = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        printed.contains("array job") && printed.contains("(4 tasks)"),
+        "{printed}"
+    );
+    let array_id = printed.split_whitespace().nth(2).unwrap().to_string();
+    cluster.wait_idle(Duration::from_secs(240));
+    let first_pass = started.elapsed();
+    let out = w.join("cluster");
+    let status = summary_column(&out, "status");
+    assert_eq!(
+        status,
+        ["completed", "completed", "completed", "interrupted"],
+        "after the time limit\n{}",
+        cluster.jobcomp()
+    );
+    let summary_log = std::fs::read_to_string(out.join("slurm/logs/summary.log")).unwrap();
+    assert!(
+        summary_log.contains("3 completed, 1 interrupted"),
+        "{summary_log}"
+    );
+    // Resubmission: the completed points are skipped, the stopped one resumes on two CPUs.
+    let o = cluster.tissue(
+        w,
+        &[
+            "slurm",
+            "sweep.ron",
+            "--out",
+            "cluster",
+            "--time",
+            "10",
+            "--cpus-per-task",
+            "2",
+            "--max-parallel",
+            "1",
+            "--submit",
+        ],
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    cluster.wait_idle(Duration::from_secs(400));
+    let total = started.elapsed();
+    let r = reference.wait_with_output().unwrap();
+    assert!(r.status.success(), "{}", stderr(&r));
+    let local = w.join("local");
+    // Every point completed, each exactly once, and the stopped one resumed from a checkpoint.
+    assert_eq!(summary_column(&out, "status"), ["completed"; 4]);
+    for k in 0..4 {
+        let log = std::fs::read_to_string(out.join(format!("slurm/logs/point-{k}.log"))).unwrap();
+        assert_eq!(
+            log.matches(" completed in ").count(),
+            1,
+            "point {k}:\n{log}"
+        );
+        assert_eq!(
+            log.matches("resumed from step").count(),
+            usize::from(k == 3),
+            "point {k}:\n{log}"
+        );
+    }
+    let summary_log = std::fs::read_to_string(out.join("slurm/logs/summary.log")).unwrap();
+    assert!(summary_log.contains("4 completed"), "{summary_log}");
+    // Same rows as the sweep run without Slurm: every column but none left out.
+    let (a, b) = (summary(&out), summary(&local));
+    let rows = |t: &[RecordBatch]| t.iter().map(RecordBatch::num_rows).sum::<usize>();
+    assert_eq!(rows(&a), 4);
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        assert_eq!(x.schema(), y.schema());
+        for (k, f) in x.schema().fields().iter().enumerate() {
+            assert_eq!(
+                x.column(k).as_ref(),
+                y.column(k).as_ref(),
+                "column {}",
+                f.name()
+            );
+        }
+    }
+    // The long point's tables, bit for bit.
+    for table in [
+        "cells",
+        "observables",
+        "analysis/diffusivity",
+        "analysis/msd",
+    ] {
+        let p = Path::new("k_adh=3/steps=12000000/repeat=0").join(table);
+        let (x, y) = (
+            tissue_ecs::output::read_table(&out.join(&p)).unwrap(),
+            tissue_ecs::output::read_table(&local.join(&p)).unwrap(),
+        );
+        let cat = |t: &[RecordBatch]| arrow_select_concat(t);
+        assert_eq!(cat(&x), cat(&y), "{table}");
+    }
+    let comp = cluster.jobcomp();
+    let line = |task: usize, state: &str| {
+        comp.lines().any(|l| {
+            l.contains(&format!("ArrayJobId={array_id} ArrayTaskId={task} "))
+                && l.contains(&format!("JobState={state} "))
+        })
+    };
+    for k in 0..3 {
+        assert!(line(k, "COMPLETED"), "task {k}\n{comp}");
+    }
+    assert!(
+        !line(3, "COMPLETED"),
+        "the long task should have been stopped\n{comp}"
+    );
+    // The log the closing note quotes.
+    println!(
+        "slurm: first pass {:.0} s, whole test {:.0} s\n{comp}",
+        first_pass.as_secs_f64(),
+        total.as_secs_f64()
+    );
+}
+
+/// A table's columns as (name, values as text; floats by their bits), for whole-table equality
+/// whatever the part boundaries.
+fn arrow_select_concat(t: &[RecordBatch]) -> Vec<(String, Vec<String>)> {
+    use arrow_array::{Array, Float32Array, Float64Array, Int32Array, Int64Array, StringArray};
+    let Some(first) = t.first() else {
+        return Vec::new();
+    };
+    first
+        .schema()
+        .fields()
+        .iter()
+        .enumerate()
+        .map(|(k, f)| {
+            let mut v = Vec::new();
+            for b in t {
+                let c = b.column(k).as_any();
+                let n = b.num_rows();
+                let cell = |i: usize| -> String {
+                    if b.column(k).is_null(i) {
+                        "null".into()
+                    } else if let Some(a) = c.downcast_ref::<Float64Array>() {
+                        format!("{:x}", a.value(i).to_bits())
+                    } else if let Some(a) = c.downcast_ref::<Float32Array>() {
+                        format!("{:x}", a.value(i).to_bits())
+                    } else if let Some(a) = c.downcast_ref::<Int64Array>() {
+                        a.value(i).to_string()
+                    } else if let Some(a) = c.downcast_ref::<Int32Array>() {
+                        a.value(i).to_string()
+                    } else if let Some(a) = c.downcast_ref::<StringArray>() {
+                        a.value(i).to_string()
+                    } else {
+                        panic!("column {} of an unexpected type", f.name())
+                    }
+                };
+                v.extend((0..n).map(cell));
+            }
+            (f.name().clone(), v)
+        })
+        .collect()
+}

@@ -1,0 +1,96 @@
+"""The table behind docs/validation.md for one sweep: per point, the ensemble D_eff (the paper's
+ratio) and its slope estimate, beta and the phase (from OUT/points), and the means over repeats
+of the structural observables of each run's analysis window: phi, phi', <S>, sigma_S, <S>_Vor,
+Z, k of the k-gamma area fit, the alpha2 peak and its lag, and the area fraction at the end of
+the passive stage. Prints a Markdown table and writes it as CSV (default SWEEP/plots/table.csv).
+"""
+import argparse
+import json
+from pathlib import Path
+
+import polars as pl
+
+from tissue_plots import sweep_points
+
+p = argparse.ArgumentParser(description=__doc__)
+p.add_argument("sweep", type=Path)
+p.add_argument("--csv", type=Path)
+a = p.parse_args()
+pts, varied = sweep_points(a.sweep)
+summary = pl.read_parquet(sorted((a.sweep / "summary").glob("part-*.parquet")))
+swept = [c for c in summary.columns if c not in (
+    "run", "repeat", "seed", "status", "dir") and c in pts.columns]
+
+
+def read(run, table):
+    parts = sorted((a.sweep / run / "analysis" / table).glob("part-*.parquet"))
+    return pl.read_parquet(parts) if parts else None
+
+
+def passive_phi(run):
+    m = json.loads((a.sweep / run / "manifest.json").read_text())
+    end = m["stages"][0]["last_step"]
+    obs = pl.read_parquet(sorted((a.sweep / run / "observables").glob("part-*.parquet")))
+    row = obs.filter(pl.col("step") == end)
+    return row["area_fraction"][0] if row.height else None
+
+
+rows = []
+for pt in pts.iter_rows(named=True):
+    runs = summary
+    for c in swept:
+        runs = runs.filter(pl.col(c) == pt[c])
+    runs = runs.filter(pl.col("status") == "completed")
+    vals = {k: [] for k in ["phi", "phi_prime", "s", "sigma_s", "s_vor", "z", "k_gamma",
+                            "alpha2_peak", "dt_star", "phi_passive"]}
+    for run in runs["dir"]:
+        t = read(run, "tissue")
+        if t is not None and t.height:
+            vals["phi"].append(t["area_fraction"].mean())
+            vals["phi_prime"].append(t["area_fraction_prime"].mean())
+            vals["s"].append(t["mean_shape_index"].mean())
+            vals["sigma_s"].append(t["sigma_shape_index"].mean())
+            if t["mean_voronoi_shape_index"].null_count() < t.height:
+                vals["s_vor"].append(t["mean_voronoi_shape_index"].mean())
+            if t["mean_z"].null_count() < t.height:
+                vals["z"].append(t["mean_z"].mean())
+        s = read(run, "shape")
+        if s is not None and s.height and s["k_gamma"][0] is not None:
+            vals["k_gamma"].append(s["k_gamma"][0])
+        m = read(run, "msd")
+        if m is not None and m.height:
+            k = m["alpha2_t0"].arg_max()
+            vals["alpha2_peak"].append(m["alpha2_t0"][k])
+            vals["dt_star"].append(m["lag_steps"][k])
+        ph = passive_phi(run)
+        if ph is not None:
+            vals["phi_passive"].append(ph)
+    row = {c: pt[c] for c in swept}
+    row.update(repeats=pt["repeats"], d_eff=pt["d_eff"], d_eff_se=pt["d_eff_se"],
+               d_eff_slope=pt["d_eff_slope"], beta=pt["beta"], beta_se=pt["beta_se"],
+               phase=pt["phase"])
+    for k, v in vals.items():
+        row[k] = sum(v) / len(v) if v else None
+    rows.append(row)
+df = pl.DataFrame(rows)
+out = a.csv or a.sweep / "plots" / "table.csv"
+out.parent.mkdir(parents=True, exist_ok=True)
+df.write_csv(out)
+
+
+def fmt(v):
+    if v is None:
+        return "n/a"
+    if isinstance(v, str):
+        return v
+    if isinstance(v, int):
+        return str(v)
+    return f"{v:.4g}"
+
+
+cols = df.columns
+print("| " + " | ".join(cols) + " |")
+print("|" + "---|" * len(cols))
+for r in df.iter_rows():
+    print("| " + " | ".join(fmt(v) for v in r) + " |")
+print(f"\n{out}")
