@@ -65,6 +65,29 @@ pub struct Circles {
     pub jitter: f64,
     /// Rigid walls (else a periodic box).
     pub walls: bool,
+    /// Where the centres go.
+    pub placement: Placement,
+}
+
+/// Where random placement puts the initial centres (`docs/model.md` 4).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub enum Placement {
+    /// Uniform in the box, separations by the minimum image (the paper's text).
+    #[default]
+    Uniform,
+    /// As the published code does it: uniform in `[a + 0.05, sqrt(7.3 N)]^2`, which leaves a
+    /// strip along two edges of the paper's box empty, with a separation test that ignores the
+    /// periodic images (gap 0.2 unless given).
+    Published,
+}
+
+impl Placement {
+    /// The square the centres are drawn from, as (lowest, highest) coordinate, for `count`
+    /// circles of `radius` (the published code's `sqrt(7.3 N)`, for its box of 46 at N = 256).
+    #[must_use]
+    pub fn published_range(count: usize, radius: f64) -> (f64, f64) {
+        (radius + 0.05, (7.3 * count as f64).sqrt())
+    }
 }
 
 /// The position of the square `(x, y)` along the Hilbert curve that visits every square of a
@@ -114,15 +137,28 @@ pub fn random_circles<R: Rng>(
         gap,
         jitter,
         walls,
+        placement,
     } = *c;
     let min_d = 2.0 * radius + gap;
+    let published = placement == Placement::Published;
     // With rigid walls every circle stays `gap` clear of them (so no bead starts frozen). The
     // minimum-image test below is then exact: two centres near opposite walls are at least
     // 2 (radius + gap) > min_d apart through the boundary.
-    let (lo, span) = if walls {
+    let (lo, span) = if published {
+        let (lo, hi) = Placement::published_range(count, radius);
+        (lo, hi - lo)
+    } else if walls {
         (radius + gap, side - 2.0 * (radius + gap))
     } else {
         (0.0, side)
+    };
+    // The published code's test ignores the periodic images.
+    let image = |d: f64| {
+        if published {
+            d
+        } else {
+            d - side * (d / side).round()
+        }
     };
     let bins = ((side / min_d).floor() as usize).max(1);
     let width = side / bins as f64;
@@ -151,9 +187,7 @@ pub fn random_circles<R: Rng>(
             for ox in -1..=1 {
                 let b = ((by + oy).rem_euclid(n) * n + (bx + ox).rem_euclid(n)) as usize;
                 for &k in &grid[b] {
-                    let (mut dx, mut dy) = (centres[k].0 - cx, centres[k].1 - cy);
-                    dx -= side * (dx / side).round();
-                    dy -= side * (dy / side).round();
+                    let (dx, dy) = (image(centres[k].0 - cx), image(centres[k].1 - cy));
                     if dx * dx + dy * dy < min_d * min_d {
                         ok = false;
                         break 'scan;
@@ -164,9 +198,7 @@ pub fn random_circles<R: Rng>(
         if bins < 3 {
             // The 3x3 stencil does not cover every image with fewer than 3 bins: check all.
             ok = centres.iter().all(|&(x, y)| {
-                let (mut dx, mut dy) = (x - cx, y - cy);
-                dx -= side * (dx / side).round();
-                dy -= side * (dy / side).round();
+                let (dx, dy) = (image(x - cx), image(y - cy));
                 dx * dx + dy * dy >= min_d * min_d
             });
         }

@@ -120,6 +120,10 @@ pub enum CellsSpec {
         /// Random angular jitter of the beads, as a fraction of the bead spacing (0 to 0.5).
         #[serde(default)]
         jitter: f64,
+        /// `Uniform` (the default) or `Published`: the published code's square and separation
+        /// test (gap 0.2 unless given).
+        #[serde(default)]
+        placement: crate::init::Placement,
     },
     /// The final (or a chosen) frame of a previous run, with its polarities when available.
     FromRun {
@@ -809,8 +813,20 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             radius,
             gap,
             jitter,
+            placement,
         } => {
             need(*count >= 1, "cells.count", "must be at least 1".into());
+            if *placement == crate::init::Placement::Published {
+                let (lo, hi) = crate::init::Placement::published_range(*count as usize, *radius);
+                need(
+                    !scene.domain.is_rigid() && hi <= side && lo < hi,
+                    "cells.placement",
+                    format!(
+                        "the published placement draws centres from [{lo:.3}, {hi:.3}] (sqrt(7.3 N)) \
+                         and needs a periodic box at least that large, got side {side}"
+                    ),
+                );
+            }
             need(
                 *beads >= 3,
                 "cells.beads",

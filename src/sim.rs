@@ -1053,6 +1053,7 @@ impl Simulation {
                 radius,
                 gap,
                 jitter,
+                placement,
             } => init::random_circles(
                 &mut place_rng,
                 side,
@@ -1060,9 +1061,13 @@ impl Simulation {
                     count: *count as usize,
                     beads: *beads as usize,
                     radius: *radius,
-                    gap: gap.unwrap_or(p.rc_rep),
+                    gap: gap.unwrap_or(match placement {
+                        init::Placement::Uniform => p.rc_rep,
+                        init::Placement::Published => 0.2,
+                    }),
                     jitter: *jitter,
                     walls: scene.domain.is_rigid(),
+                    placement: *placement,
                 },
             )?,
             CellsSpec::FromRun { run, step } => {

@@ -254,6 +254,7 @@ fn crowded_placement_is_a_clear_error() {
             gap: 0.1,
             jitter: 0.0,
             walls: false,
+            placement: tissue_ecs::init::Placement::Uniform,
         },
     )
     .unwrap_err();
@@ -262,6 +263,49 @@ fn crowded_placement_is_a_clear_error() {
         m.contains("could place only") && m.contains("of 40 cells"),
         "{m}"
     );
+}
+
+/// The published code's placement: 256 centres in [1.05, sqrt(7.3 * 256) = 43.23]^2 of the 46
+/// box, so the strips beyond 43.23 on two edges start empty, and every pair is 2 r + 0.2 apart
+/// (tested without the periodic images, which at this size never come closer).
+#[test]
+fn the_published_placement_leaves_a_strip_empty_and_ignores_images() {
+    let mut r = common::rng(3);
+    let conf = tissue_ecs::init::random_circles(
+        &mut r,
+        46.0,
+        &tissue_ecs::init::Circles {
+            count: 256,
+            beads: 50,
+            radius: 1.0,
+            gap: 0.2,
+            jitter: 0.0,
+            walls: false,
+            placement: tissue_ecs::init::Placement::Published,
+        },
+    )
+    .unwrap();
+    let centres: Vec<(f64, f64)> = (0..256)
+        .map(|a| {
+            let s = conf.ring_start[a] as usize..conf.ring_start[a + 1] as usize;
+            tissue_ecs::geometry::centre(&conf.x[s.clone()], &conf.y[s])
+        })
+        .collect();
+    let hi = (7.3f64 * 256.0).sqrt();
+    for &(x, y) in &centres {
+        assert!(
+            (1.05..=hi).contains(&x) && (1.05..=hi).contains(&y),
+            "({x}, {y})"
+        );
+    }
+    for i in 0..256 {
+        for j in 0..i {
+            let d = (centres[i].0 - centres[j].0).hypot(centres[i].1 - centres[j].1);
+            assert!(d >= 2.2 - 1e-9, "cells {i} and {j} {d} apart");
+        }
+    }
+    // The strip along the far edges is empty at the start.
+    assert!(centres.iter().all(|&(x, y)| x <= hi && y <= hi));
 }
 
 /// The Hilbert index is a walk: on grids of 1 to 64 squares a side it numbers every square once,
@@ -302,6 +346,7 @@ fn random_placement_numbers_cells_in_compact_patches() {
             gap: 0.2,
             jitter: 0.0,
             walls: false,
+            placement: tissue_ecs::init::Placement::Uniform,
         },
     )
     .unwrap();

@@ -137,3 +137,34 @@ fn shipped_scenes_are_valid() {
         10_050_000
     );
 }
+
+/// Every shipped scene passes `check` (no unstable step) at every point of its sweep, and the
+/// Fig. 2 sweep holds the paper's six K_adh~ values.
+#[test]
+fn shipped_sweeps_are_valid_at_every_point() {
+    use tissue_ecs::params::{Severity, stability};
+    for s in tissue_ecs::shipped::SCENES {
+        let base = LoadedScene::from_text(s.file_name().into(), s.text, &[])
+            .unwrap_or_else(|e| panic!("{e}"));
+        let mut scenes = vec![base.clone()];
+        if let Some(spec) = &base.scene.sweep {
+            for r in tissue_ecs::sweep::runs(spec, base.scene.seed).unwrap() {
+                scenes.push(
+                    tissue_ecs::sweep::run_scene(&base, &[], &r)
+                        .unwrap_or_else(|e| panic!("{}: {}: {e}", s.name, r.label())),
+                );
+            }
+        }
+        for sc in &scenes {
+            for c in stability(&sc.params) {
+                assert_ne!(c.severity, Severity::Error, "{}: {}", s.name, c.name);
+            }
+        }
+    }
+    let fig2 = tissue_ecs::shipped::find("fig2_adhesion").unwrap();
+    let base = LoadedScene::from_text("f.ron".into(), fig2.text, &[]).unwrap();
+    let grid = &base.scene.sweep.as_ref().unwrap().grid[0].1;
+    for k in [8.3e-5, 8.3e-3, 0.025, 0.042, 0.083, 0.25] {
+        assert!(grid.contains(&k), "{k} missing from {grid:?}");
+    }
+}

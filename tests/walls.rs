@@ -166,6 +166,7 @@ fn placement_with_walls_keeps_the_circles_off_the_walls() {
             gap: 0.18,
             jitter: 0.0,
             walls: true,
+            placement: tissue_ecs::init::Placement::Uniform,
         },
     )
     .unwrap();
