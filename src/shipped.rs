@@ -119,4 +119,15 @@ mod tests {
             SceneSource::Missing(_)
         ));
     }
+
+    /// A shipped scene's relative paths (`FromRun`) resolve against the current directory.
+    #[test]
+    fn a_shipped_scene_resolves_paths_against_the_current_directory() {
+        let (scene, shipped) =
+            crate::scene::LoadedScene::load(Path::new("no/such/dir/quickstart.ron"), &[]).unwrap();
+        assert_eq!(shipped.map(|s| s.name), Some("quickstart"));
+        let cwd = std::env::current_dir().unwrap().canonicalize().unwrap();
+        assert_eq!(scene.base_dir, cwd);
+        assert_eq!(scene.file, Path::new("quickstart.ron"));
+    }
 }

@@ -137,7 +137,11 @@ fn sweep_points_and_plots() {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    for (script, png) in [("plot_phase.py", "phase.png"), ("plot_deff.py", "deff.png")] {
+    for (script, png) in [
+        ("plot_phase.py", "phase.png"),
+        ("plot_deff.py", "deff.png"),
+        ("plot_msd.py", "msd.png"),
+    ] {
         let o = Command::new(&py)
             .arg(root.join("tools").join(script))
             .arg(&sweep)
