@@ -18,8 +18,8 @@ p.add_argument("--csv", type=Path)
 a = p.parse_args()
 pts, varied = sweep_points(a.sweep)
 summary = pl.read_parquet(sorted((a.sweep / "summary").glob("part-*.parquet")))
-swept = [c for c in summary.columns if c not in (
-    "run", "repeat", "seed", "status", "dir") and c in pts.columns]
+# The swept parameters: the summary's columns between `run` and `repeat`.
+swept = summary.columns[1:summary.columns.index("repeat")]
 
 
 def read(run, table):
