@@ -189,6 +189,25 @@ type Track = Vec<(i64, Vec<(f64, f64)>)>;
 /// Per-cell values with the quantity's name.
 type PerCell = (Vec<f64>, &'static str);
 
+/// The closed polygon of a ring of beads, each mapped to pixels by `to_px`.
+fn ring_path(
+    x: &[f64],
+    y: &[f64],
+    to_px: impl Fn(f64, f64) -> (f32, f32),
+) -> Option<tiny_skia::Path> {
+    let mut pb = PathBuilder::new();
+    for (k, (px, py)) in x.iter().zip(y).enumerate() {
+        let (u, v) = to_px(*px, *py);
+        if k == 0 {
+            pb.move_to(u, v);
+        } else {
+            pb.line_to(u, v);
+        }
+    }
+    pb.close();
+    pb.finish()
+}
+
 /// One frame to draw.
 struct Frame<'a> {
     step: i64,
@@ -395,17 +414,9 @@ fn draw(
                 if wx + rx < 0.0 || wx - rx > side || wy + ry < 0.0 || wy - ry > side {
                     continue;
                 }
-                let mut pb = PathBuilder::new();
-                for (k, (px, py)) in x.iter().zip(y).enumerate() {
-                    let (u, v) = to_px(px + dx, py + dy);
-                    if k == 0 {
-                        pb.move_to(u, v);
-                    } else {
-                        pb.line_to(u, v);
-                    }
-                }
-                pb.close();
-                let Some(path) = pb.finish() else { continue };
+                let Some(path) = ring_path(x, y, |px, py| to_px(px + dx, py + dy)) else {
+                    continue;
+                };
                 pix.fill_path(
                     &path,
                     &fill,
@@ -471,17 +482,7 @@ fn draw(
                     }
                 };
                 let (dx, dy) = (ox + near(cx, j.x), oy + near(cy, j.y));
-                let mut pb = PathBuilder::new();
-                for (k, (px, py)) in x.iter().zip(y).enumerate() {
-                    let (u, v) = to_px(px + dx, py + dy);
-                    if k == 0 {
-                        pb.move_to(u, v);
-                    } else {
-                        pb.line_to(u, v);
-                    }
-                }
-                pb.close();
-                if let Some(path) = pb.finish() {
+                if let Some(path) = ring_path(x, y, |px, py| to_px(px + dx, py + dy)) {
                     pix.stroke_path(
                         &path,
                         &red,
