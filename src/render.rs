@@ -161,7 +161,7 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
     };
     let (info, _) = run_info(dir)?;
     let (step, time, beads) = read_frame(dir, opts.step)?;
-    let track = read_track(dir, &info, opts, step)?;
+    let track = read_track(dir, opts, Some(step))?;
     let pix = draw(
         &info,
         &Frame {
@@ -183,8 +183,19 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
     Ok(step)
 }
 
-/// Centre samples: (step, centre of every cell).
-type Track = Vec<(i64, Vec<(f64, f64)>)>;
+/// Centre samples in step order: the step of each and the centre of every cell.
+#[derive(Default)]
+struct Track {
+    steps: Vec<i64>,
+    centres: Vec<Vec<(f64, f64)>>,
+}
+
+impl Track {
+    /// The samples up to and including `step`.
+    fn up_to(&self, step: i64) -> &[Vec<(f64, f64)>] {
+        &self.centres[..self.steps.partition_point(|&s| s <= step)]
+    }
+}
 
 /// Per-cell values with the quantity's name.
 type PerCell = (Vec<f64>, &'static str);
@@ -220,21 +231,16 @@ fn needs_track(opts: &RenderOptions) -> bool {
 }
 
 /// The centre samples from `opts.from` to `to` when the picture needs them (mobility,
-/// trajectories, arrows): (step, centres) per sample.
-fn read_track(
-    dir: &Path,
-    info: &RunInfo,
-    opts: &RenderOptions,
-    to: i64,
-) -> Result<Track, AnalyzeError> {
-    let mut track = Vec::new();
+/// trajectories, arrows).
+fn read_track(dir: &Path, opts: &RenderOptions, to: Option<i64>) -> Result<Track, AnalyzeError> {
+    let mut track = Track::default();
     if needs_track(opts) {
-        for_each_cells_sample(dir, opts.from, Some(to), |s, c, _, _| {
-            track.push((s, c));
+        for_each_cells_sample(dir, opts.from, to, |s, c, _, _| {
+            track.steps.push(s);
+            track.centres.push(c);
             Ok(())
         })?;
     }
-    let _ = info;
     Ok(track)
 }
 
@@ -312,60 +318,47 @@ fn value_range(
 fn draw(
     info: &RunInfo,
     frame: &Frame<'_>,
-    track: &[(i64, Vec<(f64, f64)>)],
+    track: &Track,
     opts: &RenderOptions,
     range: Option<(f64, f64)>,
     movie: bool,
 ) -> Result<Pixmap, String> {
-    let fail = |m: String| m;
     let (step, beads) = (frame.step, frame.beads);
     let n = beads.cells();
     if n != info.l0.len() {
-        return Err(fail(format!(
+        return Err(format!(
             "frame at step {step} has {n} cells, the run {}",
             info.l0.len()
-        )));
+        ));
     }
     let side = info.side;
     let needs_track = needs_track(opts);
-    let track: Vec<Vec<(f64, f64)>> = track
-        .iter()
-        .filter(|(s, _)| *s <= step)
-        .map(|(_, c)| c.clone())
-        .collect();
+    let track = track.up_to(step);
     // A movie's first frames may precede the second sample: drawn without the track.
     if needs_track && track.len() < 2 && !movie {
-        return Err(fail(format!(
+        return Err(format!(
             "trajectories, arrows and mobility need at least two cell samples up to step \
              {step} (found {})",
             track.len()
-        )));
+        ));
     }
-    let (per_cell, bond_tension) = values(info, beads, &track, opts.color);
-    let values: Option<&[f64]> = per_cell
-        .as_ref()
-        .map(|v| v.0.as_slice())
-        .or(bond_tension.as_deref());
-    let range = values
-        .map(|v| {
-            let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-            let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            range.unwrap_or((lo, hi))
-        })
+    let (per_cell, bond_tension) = values(info, beads, track, opts.color);
+    let range = value_range(per_cell.as_ref(), bond_tension.as_ref())
+        .map(|own| range.unwrap_or(own))
         .map(|(lo, hi)| (lo, if hi > lo { hi } else { lo + 1.0 }));
     let unit = |v: f64| range.map_or(0.0, |(lo, hi)| (v - lo) / (hi - lo));
 
     let size = opts.size.max(200);
     let bar_h = if range.is_some() { 90 } else { 0 };
     let mut pix = Pixmap::new(size, size + bar_h)
-        .ok_or_else(|| fail(format!("cannot make a {size} x {size} image")))?;
+        .ok_or_else(|| format!("cannot make a {size} x {size} image"))?;
     pix.fill(Color::WHITE);
     let scale = f64::from(size) / side;
     // Box coordinates to pixels, y up.
     let to_px = |x: f64, y: f64| ((x * scale) as f32, (f64::from(size) - y * scale) as f32);
     let clip = {
         let mut m = tiny_skia::Mask::new(pix.width(), pix.height())
-            .ok_or_else(|| fail("cannot make a mask".into()))?;
+            .ok_or_else(|| "cannot make a mask".to_string())?;
         if let Some(r) = Rect::from_xywh(0.0, 0.0, size as f32, size as f32) {
             m.fill_path(
                 &PathBuilder::from_rect(r),
@@ -742,10 +735,7 @@ pub fn movie(
     };
     let (info, _) = run_info(dir)?;
     let every = movie.every.max(1);
-    let last = read_frame(dir, movie.to)
-        .or_else(|_| read_frame(dir, None))
-        .map(|f| f.0)?;
-    let track = read_track(dir, &info, opts, movie.to.unwrap_or(last))?;
+    let track = read_track(dir, opts, movie.to)?;
     // Pass 1: which frames, and the colour range over all of them.
     let (mut selected, mut seen) = (0usize, 0usize);
     let mut range: Option<(f64, f64)> = None;
@@ -755,15 +745,11 @@ pub fn movie(
             return Ok(());
         }
         selected += 1;
-        let prefix: Vec<Vec<(f64, f64)>> = track
-            .iter()
-            .filter(|(s, _)| *s <= step)
-            .map(|(_, c)| c.clone())
-            .collect();
+        let prefix = track.up_to(step);
         if needs_track(opts) && prefix.len() < 2 {
-            return Ok(()); // drawn with the message of `draw` below
+            return Ok(()); // drawn without the track, as `draw` does
         }
-        let (cells, bonds) = values(&info, beads, &prefix, opts.color);
+        let (cells, bonds) = values(&info, beads, prefix, opts.color);
         if let Some((lo, hi)) = value_range(cells.as_ref(), bonds.as_ref()) {
             range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
         }
