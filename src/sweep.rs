@@ -8,10 +8,13 @@
 //! the whole sweep with the parameters as columns. After the runs, `OUT/summary/` holds one row
 //! per run with its parameters, status and summary observables.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::{Array, ArrayRef, Float64Array, Int32Array, Int64Array, StringArray};
+use arrow_array::{
+    Array, ArrayRef, Float64Array, Int32Array, Int64Array, RecordBatch, StringArray,
+};
 use arrow_schema::{DataType, Field};
 use serde::{Deserialize, Serialize};
 
@@ -196,11 +199,10 @@ pub fn status(dir: &Path) -> String {
         .unwrap_or_else(|| "missing".into())
 }
 
-/// Mean over rows of a float64 column of a table (nulls skipped); `None` without values.
-fn mean_of(table: &Path, column: &str) -> Option<f64> {
-    let batches = output::read_table(table).ok()?;
+/// Mean over the rows of a float64 or int64 column (nulls skipped); `None` without values.
+fn mean_in(batches: &[RecordBatch], column: &str) -> Option<f64> {
     let (mut sum, mut n) = (0.0, 0usize);
-    for b in &batches {
+    for b in batches {
         let c = b.column_by_name(column)?;
         if let Some(a) = c.as_any().downcast_ref::<Float64Array>() {
             for i in 0..a.len() {
@@ -217,6 +219,22 @@ fn mean_of(table: &Path, column: &str) -> Option<f64> {
         }
     }
     (n > 0).then(|| sum / n as f64)
+}
+
+/// The analysis tables `names` of a run, each read once; unreadable ones are left out.
+fn analysis_tables<'a>(
+    run: &Path,
+    names: impl IntoIterator<Item = &'a str>,
+) -> BTreeMap<&'a str, Vec<RecordBatch>> {
+    let mut tables = BTreeMap::new();
+    for name in names {
+        if !tables.contains_key(name)
+            && let Ok(b) = output::read_table(&run.join("analysis").join(name))
+        {
+            tables.insert(name, b);
+        }
+    }
+    tables
 }
 
 /// Observables of the summary: (column, table, column in the table), each the mean over the
@@ -290,10 +308,15 @@ pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputErr
     cols.push(Arc::new(StringArray::from_iter_values(
         runs.iter().map(|r| r.dir.to_string_lossy().into_owned()),
     )));
+    let analysed: Vec<_> = runs
+        .iter()
+        .map(|r| analysis_tables(&out.join(&r.dir), SUMMARY_OBSERVABLES.iter().map(|o| o.1)))
+        .collect();
     for (_, table, column) in SUMMARY_OBSERVABLES {
         cols.push(Arc::new(
-            runs.iter()
-                .map(|r| mean_of(&out.join(&r.dir).join("analysis").join(table), column))
+            analysed
+                .iter()
+                .map(|t| t.get(table).and_then(|b| mean_in(b, column)))
                 .collect::<Float64Array>(),
         ));
     }
@@ -440,7 +463,9 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         "mean_voronoi_shape_index",
         "mean_z",
     ];
-    let mut rows: Vec<Vec<Option<f64>>> = Vec::new();
+    // Per point: the swept values, and the statistics in the order of the columns below.
+    let mut params: Vec<Vec<Option<f64>>> = Vec::new();
+    let mut point_stats: Vec<Vec<Option<f64>>> = Vec::new();
     let mut phases: Vec<Option<String>> = Vec::new();
     let mut rules: Vec<Option<String>> = Vec::new();
     let mut used: Vec<i32> = Vec::new();
@@ -456,36 +481,34 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
             if status(&dir) != "completed" {
                 continue;
             }
-            let analysis = dir.join("analysis");
-            let (Ok(msd), Ok(diff)) = (
-                output::read_table(&analysis.join("msd")),
-                output::read_table(&analysis.join("diffusivity")),
-            ) else {
+            let tables = analysis_tables(&dir, ["msd", "diffusivity", "tissue"]);
+            let (Some(msd), Some(diff)) = (tables.get("msd"), tables.get("diffusivity")) else {
                 continue;
             };
-            let (Some(lag), Some(m)) = (floats(&msd, "lag_time"), floats(&msd, "msd")) else {
+            let (Some(lag), Some(m)) = (floats(msd, "lag_time"), floats(msd, "msd")) else {
                 continue;
             };
-            let one = |c: &str| floats(&diff, c).and_then(|v| v.first().copied());
+            let one = |c: &str| floats(diff, c).and_then(|v| v.first().copied());
             if setup.is_none() {
                 setup = Some((
                     one("window_from_time").unwrap_or(f64::NAN),
                     one("window_to_time").unwrap_or(f64::NAN),
                     one("d0").unwrap_or(f64::NAN),
                     one("fluid_threshold").unwrap_or(0.001),
-                    first_string(&diff, "phase_rule").unwrap_or_else(|| "ratio".into()),
+                    first_string(diff, "phase_rule").unwrap_or_else(|| "ratio".into()),
                 ));
             }
             d_eff.extend(one("d_eff").filter(|v| v.is_finite()));
             d_slope.extend(one("d_eff_slope").filter(|v| v.is_finite()));
             beta.extend(one("beta").filter(|v| v.is_finite()));
             for (k, o) in observables.iter().enumerate() {
-                obs[k].extend(mean_of(&analysis.join("tissue"), o));
+                obs[k].extend(tables.get("tissue").and_then(|b| mean_in(b, o)));
             }
             curves.push((lag, m));
         }
         used.push(curves.len() as i32);
-        let mut row: Vec<Option<f64>> = r_values(g[0], &names);
+        params.push(r_values(g[0], &names));
+        let mut row: Vec<Option<f64>> = Vec::new();
         match setup {
             Some((w0, w1, d0, threshold, rule)) => {
                 let e = ensemble(&curves, (w0, w1), d0);
@@ -523,7 +546,7 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
             let (m, se) = mean_se(o);
             row.extend([m, se]);
         }
-        rows.push(row);
+        point_stats.push(row);
     }
     let mut fields = vec![Field::new("point", DataType::Int64, false)];
     fields.extend(names.iter().map(|n| Field::new(n, DataType::Float64, true)));
@@ -548,20 +571,16 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
     fields.push(Field::new("phase", DataType::Utf8, true));
     fields.push(Field::new("phase_rule", DataType::Utf8, true));
     fields.push(Field::new("dir", DataType::Utf8, false));
-    let mut cols: Vec<ArrayRef> =
-        vec![Arc::new(Int64Array::from_iter_values(0..rows.len() as i64))];
-    let width = rows.first().map_or(0, Vec::len);
-    for k in 0..width {
-        if k == names.len() {
-            cols.push(Arc::new(Int32Array::from(used.clone())));
-        }
-        cols.push(Arc::new(
-            rows.iter().map(|r| r[k]).collect::<Float64Array>(),
-        ));
-    }
-    if width == names.len() {
-        cols.push(Arc::new(Int32Array::from(used.clone())));
-    }
+    let column = |rows: &[Vec<Option<f64>>], k: usize| -> ArrayRef {
+        Arc::new(rows.iter().map(|r| r[k]).collect::<Float64Array>())
+    };
+    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from_iter_values(
+        0..groups.len() as i64,
+    ))];
+    cols.extend((0..names.len()).map(|k| column(&params, k)));
+    cols.push(Arc::new(Int32Array::from(used)));
+    let width = stats.len() + 2 * observables.len();
+    cols.extend((0..width).map(|k| column(&point_stats, k)));
     cols.push(Arc::new(StringArray::from(phases)));
     cols.push(Arc::new(StringArray::from(rules)));
     cols.push(Arc::new(StringArray::from_iter_values(
@@ -583,7 +602,7 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         cols.push(Arc::new(
             m_point
                 .iter()
-                .map(|&p| rows[p as usize][k])
+                .map(|&p| params[p as usize][k])
                 .collect::<Float64Array>(),
         ));
     }
