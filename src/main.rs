@@ -321,6 +321,35 @@ fn error_chain(e: &anyhow::Error) -> String {
     text
 }
 
+/// A progress bar on a terminal (`None` elsewhere: the callers log lines instead);
+/// `counts` is the part of the template between the bar and the ETA.
+fn terminal_bar(total: u64, counts: &str) -> Option<ProgressBar> {
+    std::io::stderr().is_terminal().then(|| {
+        let bar = ProgressBar::new(total);
+        bar.set_style(
+            ProgressStyle::with_template(&format!(
+                "{{spinner}} [{{elapsed_precise}}] {{bar:40}} {counts}, ETA {{eta}}"
+            ))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        bar
+    })
+}
+
+/// The scene of every run of a sweep, each validated; the error names the run.
+fn point_scenes(
+    base: &LoadedScene,
+    sets: &[String],
+    runs: &[tissue_ecs::sweep::SweepRun],
+) -> Result<Vec<LoadedScene>> {
+    runs.iter()
+        .map(|r| {
+            tissue_ecs::sweep::run_scene(base, sets, r)
+                .with_context(|| format!("sweep run {} ({})", r.index, r.label()))
+        })
+        .collect()
+}
+
 /// Loads the scene an argument names and says so when it is a shipped one.
 fn load_scene(file: &Path, sets: &[String]) -> Result<LoadedScene> {
     let (scene, shipped) = LoadedScene::load(file, sets)?;
@@ -346,10 +375,7 @@ fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
         )
     })?;
     let runs = sweep::runs(&spec, scene.scene.seed).map_err(|m| anyhow::anyhow!("{m}"))?;
-    for r in &runs {
-        sweep::run_scene(&scene, &a.sets, r)
-            .with_context(|| format!("sweep run {} ({})", r.index, r.label()))?;
-    }
+    point_scenes(&scene, &a.sets, &runs)?;
     anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
     let cwd = std::env::current_dir().context("the current directory")?;
     let scene_arg = match shipped {
@@ -658,17 +684,10 @@ fn drive(
     let cells = sim.world.resource::<tissue_ecs::tissue::Beads>().cells();
     eprintln!("  {cells} cells, {beads} beads, {total} steps, {threads} thread(s)");
     let first_step = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
-    let bar = std::io::stderr().is_terminal().then(|| {
-        let bar = ProgressBar::new(total);
+    let bar = terminal_bar(total, "{pos}/{len} steps, {msg}");
+    if let Some(bar) = &bar {
         bar.set_position(first_step);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps, {msg}, ETA {eta}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        bar
-    });
+    }
     let started = Instant::now();
     let mut last_line = Instant::now();
     let mut observe = |p: &Progress| {
@@ -1171,16 +1190,7 @@ fn render(a: &RenderArgs) -> Result<ExitCode> {
     if let Some(file) = &a.movie {
         anyhow::ensure!(a.every >= 1, "--every must be at least 1");
         let started = Instant::now();
-        let bar = ProgressBar::new(0);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} frames, ETA {eta}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        if !std::io::stderr().is_terminal() {
-            bar.set_draw_target(indicatif::ProgressDrawTarget::hidden());
-        }
+        let bar = terminal_bar(0, "{pos}/{len} frames");
         let m = tissue_ecs::render::MovieOptions {
             from: a.from,
             to: a.to,
@@ -1188,10 +1198,14 @@ fn render(a: &RenderArgs) -> Result<ExitCode> {
             fps: a.fps,
         };
         let report = tissue_ecs::render::movie(&a.dir, &opts, &m, file, &mut |done, total| {
-            bar.set_length(total as u64);
-            bar.set_position(done as u64);
+            if let Some(bar) = &bar {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            }
         })?;
-        bar.finish_and_clear();
+        if let Some(bar) = &bar {
+            bar.finish_and_clear();
+        }
         let bytes = std::fs::metadata(file).map_or(0, |m| m.len());
         println!(
             "{}: {} frames of {}x{} ({}), {:.1} MB in {:.1} s",
@@ -1262,13 +1276,7 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     // Every run's scene is built (and validated) before anything runs.
-    let mut scenes = Vec::with_capacity(runs.len());
-    for r in &runs {
-        scenes.push(
-            sweep::run_scene(base, &a.sets, r)
-                .with_context(|| format!("sweep run {} ({})", r.index, r.label()))?,
-        );
-    }
+    let scenes = point_scenes(base, &a.sets, &runs)?;
     let chosen: Vec<usize> = match a.point {
         Some(k) => {
             anyhow::ensure!(
@@ -1308,16 +1316,7 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     let stop = stop_flag()?;
     let progress = AtomicU64::new(0);
     let next = AtomicUsize::new(0);
-    let bar = std::io::stderr().is_terminal().then(|| {
-        let bar = ProgressBar::new(total);
-        bar.set_style(
-            ProgressStyle::with_template(
-                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} steps of all runs, {msg}, ETA {eta}",
-            )
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        bar
-    });
+    let bar = terminal_bar(total, "{pos}/{len} steps of all runs, {msg}");
     let started = Instant::now();
     let failures = std::sync::Mutex::new(Vec::<String>::new());
     let finished = AtomicUsize::new(0);
