@@ -22,9 +22,9 @@ use std::collections::{BTreeMap, BTreeSet};
 use crate::neighbour::{CellList, NeighbourList, build_verlet_list};
 use crate::tissue::Beads;
 
-/// Pairs `(a, b)`, `a < b`, of cells in contact, sorted.
-#[must_use]
-pub fn contact_pairs(beads: &Beads, side: f64, rc_adh: f64) -> Vec<(u32, u32)> {
+/// The full list of bead pairs of different cells within `cutoff` (minimum image in a box of
+/// side `side`), as the force kernels use it.
+pub(crate) fn inter_cell_list(beads: &Beads, side: f64, cutoff: f64) -> NeighbourList {
     let mut list = NeighbourList::default();
     let mut bins = CellList::default();
     build_verlet_list(
@@ -34,8 +34,15 @@ pub fn contact_pairs(beads: &Beads, side: f64, rc_adh: f64) -> Vec<(u32, u32)> {
         &beads.y,
         &beads.cell,
         side,
-        rc_adh,
+        cutoff,
     );
+    list
+}
+
+/// Pairs `(a, b)`, `a < b`, of cells in contact, sorted.
+#[must_use]
+pub fn contact_pairs(beads: &Beads, side: f64, rc_adh: f64) -> Vec<(u32, u32)> {
+    let list = inter_cell_list(beads, side, rc_adh);
     let mut pairs: Vec<(u32, u32)> = (0..beads.len())
         .flat_map(|i| {
             let a = beads.cell[i];

@@ -17,7 +17,6 @@
 //! within `r` of its centre, since their tips converge on it with gaps of about rc_rep between
 //! neighbours. The rule needs no Voronoi tessellation, so it sees what the cells themselves do.
 
-use crate::neighbour::{CellList, NeighbourList, build_verlet_list};
 use crate::tissue::Beads;
 
 /// A point, relative to a bead.
@@ -71,17 +70,7 @@ pub fn junctions(beads: &Beads, side: f64, reach: f64) -> Vec<Junction> {
         })
         .fold(0.0f64, f64::max);
     let search = 2.0 * reach + 0.5 * longest;
-    let mut list = NeighbourList::default();
-    let mut bins = CellList::default();
-    build_verlet_list(
-        &mut list,
-        &mut bins,
-        &beads.x,
-        &beads.y,
-        &beads.cell,
-        side,
-        search,
-    );
+    let list = super::contacts::inter_cell_list(beads, side, search);
     let image = |d: f64| d - side * (d / side).round();
     let ring = beads.layout();
     let mut candidates: Vec<(usize, (f64, f64), Vec<u32>)> = Vec::new();
