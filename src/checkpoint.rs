@@ -11,7 +11,6 @@
 //! Floats in the header are stored as their bit patterns, so nothing is rounded on the way.
 
 use std::fs::{self, File};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -221,18 +220,8 @@ pub fn write(run: &Path, ckpt: &Checkpoint) -> Result<PathBuf, CheckpointError> 
     let name = format!("ckpt-{:015}.bin", ckpt.header.step);
     let path = dir.join(&name);
     let tmp = dir.join(format!(".{name}.tmp"));
-    let written = File::create(&tmp)
-        .and_then(|mut f| {
-            f.write_all(&ckpt.to_bytes())?;
-            f.sync_all()
-        })
-        .map_err(io(&tmp))
-        .and_then(|()| fs::rename(&tmp, &path).map_err(io(&path)));
-    if written.is_err() {
-        // A full disk must not leave a partial temporary behind.
-        let _ = fs::remove_file(&tmp);
-    }
-    written?;
+    crate::output::write_via_temporary(&tmp, &path, &ckpt.to_bytes())
+        .map_err(|(path, source)| CheckpointError::Io { path, source })?;
     File::open(&dir)
         .and_then(|d| d.sync_all())
         .map_err(io(&dir))?;

@@ -430,17 +430,35 @@ pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), O
         .and_then(|n| n.to_str())
         .unwrap_or("manifest.json");
     let tmp = dir.join(format!(".{name}.tmp"));
-    let text = serde_json::to_string_pretty(value).unwrap_or_default();
-    let written = fs::write(&tmp, text + "\n")
-        .and_then(|()| File::open(&tmp).and_then(|f| f.sync_all()))
-        .map_err(io(&tmp))
-        .and_then(|()| fs::rename(&tmp, path).map_err(io(path)));
-    if written.is_err() {
-        // A full disk must not leave a hidden empty temporary behind.
-        let _ = fs::remove_file(&tmp);
-    }
-    written?;
+    let text = serde_json::to_string_pretty(value).unwrap_or_default() + "\n";
+    write_via_temporary(&tmp, path, text.as_bytes())
+        .map_err(|(path, source)| OutputError::Io { path, source })?;
     sync_dir(dir)
+}
+
+/// Writes `bytes` to `path` through the temporary `tmp` (written, synced, then renamed), so that
+/// `path` is complete or untouched; on failure the temporary is removed (a full disk leaves
+/// nothing behind). The error names the file that failed.
+///
+/// # Errors
+/// The failed file operation, with its file.
+pub fn write_via_temporary(
+    tmp: &Path,
+    path: &Path,
+    bytes: &[u8],
+) -> Result<(), (PathBuf, std::io::Error)> {
+    use std::io::Write;
+    let written = File::create(tmp)
+        .and_then(|mut f| {
+            f.write_all(bytes)?;
+            f.sync_all()
+        })
+        .map_err(|e| (tmp.to_path_buf(), e))
+        .and_then(|()| fs::rename(tmp, path).map_err(|e| (path.to_path_buf(), e)));
+    if written.is_err() {
+        let _ = fs::remove_file(tmp);
+    }
+    written
 }
 
 /// Shared helper: an `Arc`'d schema from fields.
