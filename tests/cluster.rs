@@ -49,6 +49,18 @@ fn spawn(dir: &Path, args: &[&str]) -> Child {
         .unwrap()
 }
 
+/// Starts [`LONG`] into `dir/run` on one thread and waits until it runs.
+fn start_long_run(dir: &Path) -> (Child, PathBuf) {
+    std::fs::write(dir.join("long.ron"), LONG).unwrap();
+    let child = spawn(
+        dir,
+        &["scene", "long.ron", "--out", "run", "--threads", "1"],
+    );
+    let run = dir.join("run");
+    wait_running(&run);
+    (child, run)
+}
+
 /// Waits until `run` holds a lock file and a checkpoint after step 0.
 fn wait_running(run: &Path) {
     let t = Instant::now();
@@ -129,13 +141,7 @@ fn shipped_scenes_run_by_name_from_any_directory_and_a_file_wins() {
 #[test]
 fn a_second_process_on_a_running_directory_is_refused_and_names_the_holder() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("long.ron"), LONG).unwrap();
-    let mut first = spawn(
-        dir.path(),
-        &["scene", "long.ron", "--out", "run", "--threads", "1"],
-    );
-    let run = dir.path().join("run");
-    wait_running(&run);
+    let (mut first, run) = start_long_run(dir.path());
     let pid = first.id().to_string();
     for args in [
         &["scene", "long.ron", "--out", "run", "--overwrite"][..],
@@ -167,13 +173,7 @@ fn a_second_process_on_a_running_directory_is_refused_and_names_the_holder() {
 #[test]
 fn a_lock_left_by_sigkill_is_taken_over_by_resume_with_a_note() {
     let dir = tempfile::tempdir().unwrap();
-    std::fs::write(dir.path().join("long.ron"), LONG).unwrap();
-    let mut first = spawn(
-        dir.path(),
-        &["scene", "long.ron", "--out", "run", "--threads", "1"],
-    );
-    let run = dir.path().join("run");
-    wait_running(&run);
+    let (mut first, run) = start_long_run(dir.path());
     let pid = first.id();
     first.kill().unwrap(); // SIGKILL: no chance to remove the lock
     first.wait().unwrap();
