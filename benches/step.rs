@@ -11,7 +11,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use tissue_ecs::kernels;
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{BEAD_CHUNK, Beads, InterCell, SimBox, Workspace};
+use tissue_ecs::tissue::{BEAD_CHUNK, Beads, InterCell, SimBox, StepConfig, Workspace};
 
 fn relaxed_paper_tissue() -> Simulation {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fluid_solid.ron");
@@ -35,6 +35,7 @@ fn bench(c: &mut Criterion) {
     let beads = sim.world.resource::<Beads>().clone();
     let law = sim.world.resource::<InterCell>().0;
     let sbox = *sim.world.resource::<SimBox>();
+    let skin = sim.world.resource::<StepConfig>().skin;
     let ws = sim.world.resource_mut::<Workspace>().into_inner();
     let (mut fx, mut fy) = (vec![0.0; beads.len()], vec![0.0; beads.len()]);
     let within = (0..beads.len())
@@ -85,7 +86,7 @@ fn bench(c: &mut Criterion) {
         });
         tissue_ecs::simd::set_enabled(true);
     });
-    let radius = law.rc_adh + ws.skin;
+    let radius = law.rc_adh + skin;
     let side = sbox.search_side(radius);
     for (name, vector) in [("list_build", true), ("list_build_scalar", false)] {
         g.bench_function(name, |b| {

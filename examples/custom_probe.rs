@@ -19,7 +19,8 @@ use arrow_schema::{DataType, Field};
 use bevy_ecs::prelude::*;
 use tissue_ecs::output::{self, Tables};
 use tissue_ecs::scene::LoadedScene;
-use tissue_ecs::sim::{Simulation, StepSet};
+use tissue_ecs::schedule::StepSet;
+use tissue_ecs::sim::Simulation;
 use tissue_ecs::tissue::{Beads, Clock, Probe, probe_due};
 use tissue_ecs::trigger::Trigger;
 

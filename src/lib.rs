@@ -6,7 +6,7 @@
 //! dynamics in a periodic box. The model is written out in `docs/model.md`.
 //!
 //! The engine is a bevy_ecs [`World`](bevy_ecs::world::World) stepped by one schedule of ordered
-//! sets ([`sim::StepSet`]): `Bin -> Forces -> Integrate -> Constrain -> Observe -> Write`. Cells
+//! sets ([`schedule::StepSet`]): `Bin -> Forces -> Integrate -> Constrain -> Observe -> Write`. Cells
 //! are entities ([`tissue::CellId`], [`tissue::Ring`], [`tissue::Polarity`],
 //! [`tissue::Mechanics`], [`tissue::Motility`]); bead positions live in the structure-of-arrays
 //! resource [`tissue::Beads`]. The force kernels ([`kernels`]) are plain functions over slices.
@@ -32,6 +32,7 @@ pub mod init;
 pub mod kernels;
 pub mod lock;
 pub mod neighbour;
+pub mod observe;
 pub mod output;
 pub mod overlap;
 pub mod par;
@@ -39,10 +40,12 @@ pub mod params;
 pub mod render;
 pub mod ronpath;
 pub mod scene;
+pub mod schedule;
 pub mod shipped;
 pub mod sim;
 pub mod simd;
 pub mod slurm;
+pub mod systems;
 pub mod sweep;
 pub mod tissue;
 pub mod trigger;

@@ -34,21 +34,18 @@ pub struct NeighbourList {
     pub ghost_source: Vec<u32>,
     /// Image shift of each ghost.
     pub ghost_shift: Vec<[f64; 2]>,
-    /// Positions at the last build (a checkpoint keeps them: the list is rebuilt from them).
-    pub ref_x: Vec<f64>,
-    /// Positions at the last build.
-    pub ref_y: Vec<f64>,
-    /// [`Self::ref_x`] rounded to `f32`: what the Euler step measures each bead's drift from
+    /// The positions of the last build rounded to `f32`: what the Euler step measures each bead's drift from
     /// (half the bytes to read per step; the tissue beyond the caches streams them from memory).
     pub ref32_x: Vec<f32>,
-    /// [`Self::ref_y`] rounded to `f32`.
+    /// The positions of the last build rounded to `f32`, y.
     pub ref32_y: Vec<f32>,
     /// A bound on the distance between a bead's position at the build and its rounded reference:
     /// the largest `|dx| + |dy|` over the beads (at most `(|x| + |y|) 2^-24`). The drift from the
     /// build is at most the drift from the rounded reference plus this, so the rebuild test
     /// allows for it.
     pub ref_error: f64,
-    /// Number of builds so far.
+    /// Number of builds of this list (a version the force pass's derived arrays are stamped
+    /// with; the run's count is [`crate::tissue::StepState::list_builds`]).
     pub builds: u64,
 }
 
@@ -655,19 +652,13 @@ pub fn build_verlet_list(
     }
     cells.chunks = chunks;
     number_ghosts_by_source(list, n, &ghost_entries);
-    // The build's positions, and the same rounded to f32 for the Euler step's drift test.
-    for (reference, rounded, v) in [
-        (&mut list.ref_x, &mut list.ref32_x, x),
-        (&mut list.ref_y, &mut list.ref32_y, y),
-    ] {
-        reference.resize(n, 0.0);
+    // The build's positions rounded to f32 for the Euler step's drift test.
+    for (rounded, v) in [(&mut list.ref32_x, x), (&mut list.ref32_y, y)] {
         rounded.resize(n, 0.0);
-        reference
+        rounded
             .par_chunks_mut(BUILD_CHUNK)
-            .zip(rounded.par_chunks_mut(BUILD_CHUNK))
             .zip(v.par_chunks(BUILD_CHUNK))
-            .for_each(|((r, q), v)| {
-                r.copy_from_slice(v);
+            .for_each(|(q, v)| {
                 for (q, &v) in q.iter_mut().zip(v) {
                     *q = v as f32;
                 }

@@ -1,5 +1,6 @@
 //! The ECS data model: what defines the tissue (components and state resources, which a checkpoint
-//! saves) apart from the scratch the step needs (the [`Workspace`], rebuilt, never saved).
+//! saves, [`StepState`] among them) apart from the configuration ([`StepConfig`]) and the scratch
+//! the step needs (the [`Workspace`], rebuilt, never saved).
 //!
 //! Cells are entities with [`CellId`], [`Ring`], [`Polarity`], [`Mechanics`] and [`Motility`].
 //! Beads are not entities: their positions live in the structure-of-arrays resource [`Beads`], each
@@ -316,8 +317,49 @@ impl Health {
     }
 }
 
+/// What the step carries from one step to the next besides the tissue itself: with the
+/// components, [`Beads`], [`Clock`] and [`NoiseRng`], all that a checkpoint saves for a resume
+/// that continues to the bit.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct StepState {
+    /// Positions the neighbour list was last built from (empty before the first build); a resume
+    /// rebuilds the list from them.
+    pub ref_x: Vec<f64>,
+    /// Positions the neighbour list was last built from.
+    pub ref_y: Vec<f64>,
+    /// Neighbour-list builds so far.
+    pub list_builds: u64,
+    /// Largest squared bead displacement since the last list build, kept up to date by every
+    /// system that moves beads (the Euler step).
+    pub max_drift_squared: f64,
+    /// Largest bead displacement of the last step.
+    pub last_max_step: f64,
+}
+
+/// How the step is computed: set up from the scene, never changed by the step.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct StepConfig {
+    /// Verlet skin of the neighbour list.
+    pub skin: f64,
+    /// Take the Euler step in the force pass ([`crate::kernels::forces_and_euler`]): one
+    /// parallel pass per step instead of two, same results. Cleared by
+    /// [`crate::sim::Simulation::add_systems`] when a system is added to the `Forces` or
+    /// `Integrate` set, which must run between the two.
+    pub fused: bool,
+}
+
+/// What the force pass tells the Euler step within one step.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct PassResult {
+    /// Net force on all beads (removed in the centre-of-mass frame; zero in the lab frame).
+    pub net_force: (f64, f64),
+    /// What the fused pass measured when it took the Euler step itself.
+    pub moved: Option<crate::kernels::StepStats>,
+}
+
 /// Scratch of the step: force buffers, per-cell constants gathered from the components, the
-/// neighbour list. Rebuilt from the state, never saved.
+/// neighbour list and its bins. All of it is rebuilt from the state ([`StepState`] and the
+/// tissue); a checkpoint saves none of it.
 #[derive(Resource, Debug, Default)]
 pub struct Workspace {
     /// Force on every bead, x.
@@ -328,35 +370,18 @@ pub struct Workspace {
     pub constants: Vec<RingConstants>,
     /// Groups of whole cells for parallel ring forces.
     pub groups: Vec<std::ops::Range<usize>>,
-    /// Neighbour list.
+    /// Neighbour list, built from [`StepState::ref_x`] and `ref_y`.
     pub list: NeighbourList,
     /// The list rearranged by group for the force pass (mutual pairs once), rederived from
-    /// `list` and `groups` by [`crate::sim::compute_forces`] whenever it is no longer current
+    /// `list` and `groups` by [`crate::systems::compute_forces`] whenever it is no longer current
     /// ([`crate::kernels::GroupPairs::is_current`]).
     pub pairs: crate::kernels::GroupPairs,
     /// Bins used to build it.
     pub bins: CellList,
     /// Buffers of the force pass.
     pub scratch: ForceScratch,
-    /// Verlet skin.
-    pub skin: f64,
     /// Gaussian draws of the polarity noise, per cell.
     pub noise: Vec<f64>,
-    /// Net force on all beads this step (removed in the centre-of-mass frame).
-    pub net_force: (f64, f64),
-    /// Largest bead displacement of the last step.
-    pub last_max_step: f64,
-    /// Largest squared bead displacement since the last neighbour-list build, kept up to date by
-    /// every system that moves beads (the Euler step).
-    pub max_drift_squared: f64,
-    /// Take the Euler step in the force pass ([`crate::kernels::forces_and_euler`]): one
-    /// parallel pass per step instead of two, same results. Set by [`crate::sim::Simulation`];
-    /// cleared by [`crate::sim::Simulation::add_systems`] when a system is added to the `Forces`
-    /// or `Integrate` set, which must run between the two.
-    pub fused: bool,
-    /// What the fused pass measured, from [`crate::sim::compute_forces`] to
-    /// [`crate::sim::euler_step`] within a step.
-    pub moved: Option<crate::kernels::StepStats>,
 }
 
 /// Bead chunk size of the parallel Euler step and reductions (fixed: results never depend on it

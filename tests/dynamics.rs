@@ -7,8 +7,9 @@ use tissue_ecs::geometry;
 use tissue_ecs::output::Tables;
 use tissue_ecs::params::Params;
 use tissue_ecs::scene::{Frame, LoadedScene};
-use tissue_ecs::sim::{Simulation, StepSet};
-use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity, Workspace};
+use tissue_ecs::schedule::StepSet;
+use tissue_ecs::sim::Simulation;
+use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity, StepConfig, StepState, Workspace};
 
 fn scene(text: &str) -> LoadedScene {
     LoadedScene::from_text("test.ron".into(), text, &[]).expect("valid scene")
@@ -401,8 +402,8 @@ fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec
         .unwrap();
     pool.install(|| {
         let mut sim = Simulation::new(&s, None, false).unwrap();
-        assert!(sim.world.resource::<Workspace>().fused, "fused by default");
-        sim.world.resource_mut::<Workspace>().fused = fused;
+        assert!(sim.world.resource::<StepConfig>().fused, "fused by default");
+        sim.world.resource_mut::<StepConfig>().fused = fused;
         if nudge == 0 {
             let r = sim.run(&mut |_| {}).unwrap();
             assert!(r.fault.is_none(), "{:?}", r.fault);
@@ -417,8 +418,8 @@ fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec
         }
         let b = sim.world.resource::<Beads>();
         // The last step's largest move and the largest drift since the list build, as bits.
-        let ws = sim.world.resource::<Workspace>();
-        let stats = [ws.last_max_step.to_bits(), ws.max_drift_squared.to_bits()];
+        let state = sim.world.resource::<StepState>();
+        let stats = [state.last_max_step.to_bits(), state.max_drift_squared.to_bits()];
         (b.x.clone(), b.y.clone(), stats)
     })
 }
@@ -445,9 +446,9 @@ fn fused_force_and_euler_pass_matches_the_separate_systems() {
     // A system between the forces and the step turns the fusion off; an observer does not.
     let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "1")), None, false).unwrap();
     sim.add_systems(StepSet::Observe, || {});
-    assert!(sim.world.resource::<Workspace>().fused);
+    assert!(sim.world.resource::<StepConfig>().fused);
     sim.add_systems(StepSet::Forces, || {});
-    assert!(!sim.world.resource::<Workspace>().fused);
+    assert!(!sim.world.resource::<StepConfig>().fused);
 }
 
 /// The fused pass's streaming stores of the next packed positions (`STREAM_BEADS_PER_WORKER`,
@@ -479,13 +480,14 @@ fn rounded_references_are_within_the_stated_error() {
     let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "7")), None, false).unwrap();
     assert!(sim.advance(300, true).is_none());
     let list = &sim.world.resource::<Workspace>().list;
-    assert!(list.builds > 0 && list.ref_x.len() == list.ref32_x.len());
+    let state = sim.world.resource::<StepState>();
+    assert!(state.list_builds > 0 && state.ref_x.len() == list.ref32_x.len());
     let mut largest = 0.0f64;
     let mut widest = 0.0f64;
-    for i in 0..list.ref_x.len() {
+    for i in 0..state.ref_x.len() {
         let (dx, dy) = (
-            list.ref_x[i] - f64::from(list.ref32_x[i]),
-            list.ref_y[i] - f64::from(list.ref32_y[i]),
+            state.ref_x[i] - f64::from(list.ref32_x[i]),
+            state.ref_y[i] - f64::from(list.ref32_y[i]),
         );
         let d = dx.hypot(dy);
         assert!(
@@ -494,7 +496,7 @@ fn rounded_references_are_within_the_stated_error() {
             list.ref_error
         );
         largest = largest.max(dx.abs() + dy.abs());
-        widest = widest.max(list.ref_x[i].abs() + list.ref_y[i].abs());
+        widest = widest.max(state.ref_x[i].abs() + state.ref_y[i].abs());
     }
     assert_eq!(
         largest, list.ref_error,

@@ -81,7 +81,7 @@ fn interpenetrating_cells_stop_the_run_with_step_and_cells() {
             name: "overlap".into(),
             trigger: tissue_ecs::trigger::Trigger::every(1),
         },
-        tissue_ecs::sim::OverlapProbe,
+        tissue_ecs::systems::OverlapProbe,
     ));
     let fault = sim.advance(5, false).expect("fault");
     match fault {

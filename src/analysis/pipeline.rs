@@ -26,7 +26,7 @@ use super::msd;
 use super::voronoi::{bounded_voronoi, hexatic_order, periodic_voronoi};
 use crate::geometry;
 use crate::output::{self, OutputError, Tables};
-use crate::sim::{cell_geometry, tissue_observables};
+use crate::observe::{cell_geometry, tissue_observables};
 use crate::tissue::Beads;
 
 /// The analyses a user can ask for (all by default).
@@ -574,7 +574,7 @@ impl Analyzer {
         stage: i32,
         time: f64,
         beads: &Beads,
-        geo: &[crate::sim::CellGeometry],
+        geo: &[crate::observe::CellGeometry],
     ) -> Result<(), PipelineError> {
         let n = beads.cells();
         let side = self.info.side;

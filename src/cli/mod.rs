@@ -1,0 +1,3 @@
+//! The command line's parts that are not a thin call into the library.
+
+pub mod bench;

@@ -1,0 +1,624 @@
+//! The built-in systems of the step: physics (list, forces, move, polarity, clock, walls),
+//! probes (observables, interpenetration, in-run analysis) and writers (frames, cells, flush,
+//! checkpoint). [`crate::schedule::step_schedule`] puts each in its set.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array};
+use arrow_schema::SchemaRef;
+use bevy_ecs::prelude::*;
+use rand_distr::{Distribution, StandardNormal};
+use rayon::prelude::*;
+
+use crate::analysis::pipeline::Analyzer;
+use crate::checkpoint::{self, Checkpoint};
+use crate::kernels::{self, RingConstants};
+use crate::neighbour::build_verlet_list;
+use crate::observe::{cell_geometry, cells_schema, frames_schema, observables_schema, tissue_observables};
+use crate::output::Tables;
+use crate::scene::Precision;
+use crate::tissue::*;
+
+/// Marker of the built-in observables probe.
+#[derive(Component)]
+pub struct ObservablesProbe;
+/// Marker of the frame writer.
+#[derive(Component)]
+pub struct FramesProbe;
+/// Marker of the per-cell table writer.
+#[derive(Component)]
+pub struct CellsProbe;
+/// Marker of the flush trigger.
+#[derive(Component)]
+pub struct FlushProbe;
+
+/// Precision of frame coordinates.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct FramePrecision(pub Precision);
+
+/// Rebuilds the Verlet list when a bead may have drifted more than half the skin since the last
+/// build (its drift from the rounded reference plus the rounding's size exceeds it).
+pub fn maintain_neighbour_list(
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    law: Res<InterCell>,
+    config: Res<StepConfig>,
+    mut state: ResMut<StepState>,
+    mut ws: ResMut<Workspace>,
+) {
+    let (ws, state) = (&mut *ws, &mut *state);
+    let skin = config.skin;
+    // The drift is measured from the references rounded to f32, which are within `ref_error`
+    // of the build's positions.
+    let allowed = (0.5 * skin - ws.list.ref_error).max(0.0);
+    if state.list_builds == 0 || state.max_drift_squared > allowed * allowed {
+        state.max_drift_squared = 0.0;
+        crate::par::region(|| {
+            build_verlet_list(
+                &mut ws.list,
+                &mut ws.bins,
+                &beads.x,
+                &beads.y,
+                &beads.cell,
+                sbox.search_side(law.0.rc_adh + skin),
+                law.0.rc_adh + skin,
+            );
+        });
+        state.ref_x.clone_from(&beads.x);
+        state.ref_y.clone_from(&beads.y);
+        state.list_builds += 1;
+    }
+}
+
+/// Rigid walls, part 1 (MODEL.md 3): a bead closer than rc_rep to a wall is not moved in this
+/// step, so its force is zeroed before the Euler step (the frame is `Lab` with walls, so a zero
+/// force is a zero move).
+pub fn freeze_wall_beads(
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    law: Res<InterCell>,
+    pass: Res<PassResult>,
+    mut ws: ResMut<Workspace>,
+) {
+    // The fused pass freezes wall beads itself (and has already moved the others).
+    if !sbox.rigid || pass.moved.is_some() {
+        return;
+    }
+    let ws = &mut *ws;
+    kernels::freeze_near_walls(
+        (&beads.x, &beads.y),
+        (&mut ws.fx, &mut ws.fy),
+        sbox.side,
+        law.0.rc_rep,
+    );
+}
+
+/// Rigid walls, part 2: a bead that left the box (a step longer than rc_rep towards a wall)
+/// stops the run with the step, cell and bead.
+pub fn check_walls(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    mut health: ResMut<Health>,
+) {
+    if !sbox.rigid {
+        return;
+    }
+    let side = sbox.side;
+    if let Some(i) = beads
+        .x
+        .iter()
+        .zip(&beads.y)
+        .position(|(x, y)| !(0.0..=side).contains(x) || !(0.0..=side).contains(y))
+    {
+        health.raise(Fault::Escaped {
+            step: clock.step,
+            bead: i,
+            cell: beads.cell[i],
+            x: beads.x[i],
+            y: beads.y[i],
+        });
+    }
+}
+
+/// Copies per-cell mechanics, the motility magnitude (zero in passive stages) and the polarity
+/// angle into the workspace (the force pass turns the angle into the motility force).
+pub fn gather_cells(
+    clock: Res<Clock>,
+    cells: Query<(&CellId, &Mechanics, &Motility, &Polarity)>,
+    mut ws: ResMut<Workspace>,
+) {
+    // One change-detection deref for the loop, not one per cell.
+    let constants = &mut ws.constants;
+    let active = clock.active;
+    for (id, m, mot, pol) in &cells {
+        constants[id.0 as usize] = RingConstants {
+            k_s: m.k_s,
+            l0: m.l0,
+            pressure: m.pressure,
+            motility: if active { mot.f_mot } else { 0.0 },
+            polarity: pol.theta,
+        };
+    }
+}
+
+/// Ring + motility forces, then the inter-cell pair forces, then the net force. When
+/// [`Workspace::fused`] is set (the default unless systems were added to the `Forces` or
+/// `Integrate` sets), it also takes the Euler step in the same parallel pass
+/// ([`kernels::forces_and_euler`]), leaving [`euler_step`] only its checks; the result is the
+/// same to the bit.
+pub fn compute_forces(
+    mut beads: ResMut<Beads>,
+    law: Res<InterCell>,
+    integ: Res<Integrator>,
+    sbox: Res<SimBox>,
+    config: Res<StepConfig>,
+    mut pass: ResMut<PassResult>,
+    mut ws: ResMut<Workspace>,
+) {
+    let ws = &mut *ws;
+    let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
+    // A parallel region only after a list build (most steps have nothing to rederive).
+    if !ws.pairs.is_current(&ws.list, &ws.groups) {
+        crate::par::region(|| ws.pairs.rebuild(&ws.list, beads.layout(), &ws.groups));
+    }
+    if config.fused {
+        // The beads' packed positions are where the last pass moved them unless something else
+        // changed the beads since (a user system, a restore: bevy's change detection sees it).
+        let packed = ws.scratch.packed && !beads.is_changed();
+        let beads = &mut *beads;
+        let layout = kernels::RingLayout {
+            starts: &beads.ring_start,
+        };
+        let euler = kernels::EulerParams {
+            scale: integ.dt / integ.drag,
+            centre_of_mass,
+            walls: sbox.rigid.then_some((sbox.side, law.0.rc_rep)),
+        };
+        // Not a region: the pass hands its shares to the waiting spinners (`par::fork`).
+        let stats = kernels::forces_and_euler(
+            &mut beads.x,
+            &mut beads.y,
+            layout,
+            &ws.constants,
+            &ws.groups,
+            &ws.list,
+            &ws.pairs,
+            &law.0,
+            &mut ws.scratch,
+            &mut ws.fx,
+            &mut ws.fy,
+            (&ws.list.ref32_x, &ws.list.ref32_y),
+            euler,
+            packed,
+        );
+        pass.net_force = if centre_of_mass {
+            stats.net
+        } else {
+            (0.0, 0.0)
+        };
+        pass.moved = Some(stats);
+        return;
+    }
+    let net = crate::par::region(|| {
+        kernels::all_forces(
+            &beads.x,
+            &beads.y,
+            beads.layout(),
+            &ws.constants,
+            &ws.groups,
+            &ws.list,
+            &ws.pairs,
+            &law.0,
+            &mut ws.scratch,
+            &mut ws.fx,
+            &mut ws.fy,
+        )
+    });
+    pass.net_force = if centre_of_mass { net } else { (0.0, 0.0) };
+}
+
+/// Overdamped Euler step `r += dt/c (F - <F>)` (unless [`compute_forces`] already took it);
+/// flags non-finite positions and jumps.
+pub fn euler_step(
+    mut beads: ResMut<Beads>,
+    ws: Res<Workspace>,
+    mut pass: ResMut<PassResult>,
+    mut state: ResMut<StepState>,
+    integ: Res<Integrator>,
+    clock: Res<Clock>,
+    mut health: ResMut<Health>,
+) {
+    let n = beads.x.len();
+    let scale = integ.dt / integ.drag;
+    let net_force = pass.net_force;
+    let (mx, my) = (net_force.0 / n as f64, net_force.1 / n as f64);
+    let stats = match pass.moved.take() {
+        Some(stats) => stats,
+        None => {
+            let beads = &mut *beads;
+            let (fx, fy) = (&ws.fx, &ws.fy);
+            let (rx, ry) = (&ws.list.ref32_x, &ws.list.ref32_y);
+            // Per chunk: (largest squared step, largest squared drift since the last list
+            // build, and a sum that is finite exactly when every new position is).
+            let chunks: Vec<(f64, f64, f64)> = crate::par::region(|| {
+                beads
+                    .x
+                    .par_chunks_mut(BEAD_CHUNK)
+                    .zip(beads.y.par_chunks_mut(BEAD_CHUNK))
+                    .enumerate()
+                    .with_max_len(crate::par::job_len(2))
+                    .map(|(k, (x, y))| {
+                        let r = k * BEAD_CHUNK..k * BEAD_CHUNK + x.len();
+                        kernels::euler_chunk::<false>(
+                            x,
+                            y,
+                            (&fx[r.clone()], &fy[r.clone()]),
+                            (&rx[r.clone()], &ry[r]),
+                            scale,
+                            (mx, my),
+                            &mut [],
+                        )
+                    })
+                    .collect()
+            });
+            kernels::StepStats::from_parts(net_force, chunks)
+        }
+    };
+    let (fx, fy) = (&ws.fx, &ws.fy);
+    let (big, finite) = (stats.max_step_squared, stats.finite);
+    let drift_max = state.max_drift_squared.max(stats.max_drift_squared);
+    if !finite {
+        let bad = (0..n)
+            .find(|&i| !(beads.x[i].is_finite() && beads.y[i].is_finite()))
+            .unwrap_or(0);
+        health.raise(Fault::NonFinite {
+            step: clock.step + 1,
+            bead: bad,
+            cell: beads.cell[bad],
+        });
+    }
+    let last_max_step = big.sqrt();
+    if last_max_step > integ.max_step {
+        // Rare: find which bead it was.
+        let at = (0..n)
+            .max_by(|&i, &j| {
+                let d = |i: usize| (scale * (fx[i] - mx)).hypot(scale * (fy[i] - my));
+                d(i).total_cmp(&d(j))
+            })
+            .unwrap_or(0);
+        health.raise(Fault::Jump {
+            step: clock.step + 1,
+            bead: at,
+            cell: beads.cell[at],
+            distance: last_max_step,
+            bound: integ.max_step,
+        });
+    }
+    state.max_drift_squared = drift_max;
+    state.last_max_step = last_max_step;
+}
+
+/// Rotational diffusion of the polarity, `theta += sqrt(2 D_r dt) xi`, in active stages only.
+/// The Gaussian draws are taken in cell order from one stream, so the result does not depend on
+/// query order or threads.
+pub fn rotate_polarity(
+    clock: Res<Clock>,
+    mut rng: ResMut<NoiseRng>,
+    mut ws: ResMut<Workspace>,
+    mut cells: Query<(&CellId, &Motility, &mut Polarity)>,
+) {
+    if !clock.active {
+        return;
+    }
+    let rng = &mut rng.0;
+    let noise = &mut ws.noise;
+    for xi in noise.iter_mut() {
+        *xi = StandardNormal.sample(rng);
+    }
+    let dt = clock.dt;
+    for (id, mot, mut pol) in &mut cells {
+        pol.theta += (2.0 * mot.d_r * dt).sqrt() * noise[id.0 as usize];
+    }
+}
+
+/// `t += 1`.
+pub fn advance_clock(mut clock: ResMut<Clock>) {
+    clock.step += 1;
+}
+
+fn rest_lengths(cells: &Query<(&CellId, &Mechanics)>, n: usize) -> Vec<f64> {
+    let mut l0 = vec![0.0; n];
+    for (id, m) in cells {
+        l0[id.0 as usize] = m.l0;
+    }
+    l0
+}
+
+fn push_batch(
+    step: u64,
+    tables: &mut Tables,
+    health: &mut Health,
+    name: &str,
+    schema: SchemaRef,
+    cols: Vec<ArrayRef>,
+) {
+    if let Err(e) = tables.append_columns(name, schema, cols) {
+        health.raise(Fault::Output {
+            step,
+            message: e.to_string(),
+        });
+    }
+}
+
+/// Appends one row of tissue observables.
+pub fn record_observables(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    state: Res<StepState>,
+    cells: Query<(&CellId, &Mechanics)>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
+    let l0 = rest_lengths(&cells, beads.cells());
+    let geo = cell_geometry(&beads, &l0);
+    let o = tissue_observables(&geo, beads.len(), sbox.side);
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![clock.step as i64])),
+        Arc::new(Int32Array::from(vec![clock.stage as i32])),
+        Arc::new(Float64Array::from(vec![clock.time()])),
+        Arc::new(Float64Array::from(vec![o.area_fraction])),
+        Arc::new(Float64Array::from(vec![o.mean_shape_index])),
+        Arc::new(Float64Array::from(vec![o.mean_tension])),
+        Arc::new(Float64Array::from(vec![state.last_max_step])),
+        Arc::new(Int64Array::from(vec![state.list_builds as i64])),
+    ];
+    push_batch(
+        clock.step,
+        &mut tables,
+        &mut health,
+        "observables",
+        observables_schema(),
+        cols,
+    );
+}
+
+/// Appends the bead positions of the current step.
+pub fn write_frames(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    precision: Res<FramePrecision>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
+    let n = beads.len();
+    let mut bead = Vec::with_capacity(n);
+    for a in 0..beads.cells() {
+        let r = beads.layout().range(a);
+        bead.extend((0..r.len()).map(|k| k as i32));
+    }
+    let (xs, ys): (ArrayRef, ArrayRef) = match precision.0 {
+        Precision::F64 => (
+            Arc::new(Float64Array::from(beads.x.clone())),
+            Arc::new(Float64Array::from(beads.y.clone())),
+        ),
+        Precision::F32 => (
+            Arc::new(Float32Array::from_iter_values(
+                beads.x.iter().map(|&v| v as f32),
+            )),
+            Arc::new(Float32Array::from_iter_values(
+                beads.y.iter().map(|&v| v as f32),
+            )),
+        ),
+    };
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
+        Arc::new(Int32Array::from(vec![clock.stage as i32; n])),
+        Arc::new(Float64Array::from(vec![clock.time(); n])),
+        Arc::new(Int32Array::from_iter_values(
+            beads.cell.iter().map(|&c| c as i32),
+        )),
+        Arc::new(Int32Array::from(bead)),
+        xs,
+        ys,
+    ];
+    push_batch(
+        clock.step,
+        &mut tables,
+        &mut health,
+        "frames",
+        frames_schema(precision.0),
+        cols,
+    );
+}
+
+/// Appends the per-cell table of the current step.
+pub fn write_cells(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    cells: Query<(&CellId, &Mechanics)>,
+    polarity: Query<(&CellId, &Polarity)>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
+    let n = beads.cells();
+    let l0 = rest_lengths(&cells, n);
+    let geo = cell_geometry(&beads, &l0);
+    let mut theta = vec![0.0; n];
+    for (id, p) in &polarity {
+        theta[id.0 as usize] = p.theta;
+    }
+    let cols: Vec<ArrayRef> = vec![
+        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
+        Arc::new(Int32Array::from(vec![clock.stage as i32; n])),
+        Arc::new(Float64Array::from(vec![clock.time(); n])),
+        Arc::new(Int32Array::from_iter_values(0..n as i32)),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.centre.0),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.centre.1),
+        )),
+        Arc::new(Float64Array::from(theta)),
+        Arc::new(Float64Array::from_iter_values(geo.iter().map(|g| g.area))),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.perimeter),
+        )),
+        Arc::new(Float64Array::from_iter_values(
+            geo.iter().map(|g| g.perimeter / g.area.abs().sqrt()),
+        )),
+    ];
+    push_batch(
+        clock.step,
+        &mut tables,
+        &mut health,
+        "cells",
+        cells_schema(),
+        cols,
+    );
+}
+
+/// Marker of the interpenetration check.
+#[derive(Component)]
+pub struct OverlapProbe;
+
+/// Margin of the interpenetration check (length).
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct OverlapMargin(pub f64);
+
+/// Stops the run when a bead is inside another cell (see [`crate::overlap`]).
+pub fn check_overlap(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    sbox: Res<SimBox>,
+    margin: Res<OverlapMargin>,
+    mut health: ResMut<Health>,
+) {
+    if let Some(o) = crate::overlap::first_overlap(&beads, sbox.search_side(margin.0), margin.0) {
+        health.raise(Fault::Overlap {
+            step: clock.step,
+            bead: o.bead,
+            cell: o.cell,
+            other: o.other,
+            depth: o.depth,
+        });
+    }
+}
+
+/// Marker of the in-run analysis probe.
+#[derive(Component)]
+pub struct AnalysisProbe;
+
+/// The in-run analysis: the [`Analyzer`] the probe feeds, and the first error it met (after
+/// which it stops sampling; the run goes on).
+#[derive(Resource, Debug, Default)]
+pub struct InRunAnalysis {
+    /// The analyzer, until the run finishes it.
+    pub analyzer: Option<Analyzer>,
+    /// Why sampling stopped early.
+    pub error: Option<String>,
+    /// A resumed run cannot continue the samples of the run before it: when it completes, this
+    /// analysis runs on its written tables instead (the same tables, [`crate::analysis::run`]).
+    pub after_resume: Option<crate::analysis::pipeline::AnalysisConfig>,
+}
+
+/// Feeds the current configuration to the in-run [`Analyzer`]: the cells (centres, areas,
+/// shape indices, as the `cells` table has them) and the bead frame.
+pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut<InRunAnalysis>) {
+    let InRunAnalysis {
+        analyzer, error, ..
+    } = &mut *analysis;
+    let Some(a) = analyzer.as_mut().filter(|_| error.is_none()) else {
+        return;
+    };
+    let step = clock.step as i64;
+    if let Err(e) = a.push_sample(step, clock.stage as i32, clock.time(), &beads) {
+        *error = Some(format!("step {step}: {e}"));
+    }
+}
+
+/// Marker of the checkpoint writer.
+#[derive(Component)]
+pub struct CheckpointProbe;
+
+/// CRC-32 of the scene text, to match checkpoints with their run.
+#[derive(Resource, Clone, Copy, Debug, Default)]
+pub struct SceneCrc(pub u32);
+
+/// Flushes every table, then writes a checkpoint of the world's state into the run directory.
+///
+/// # Errors
+/// A message when flushing or writing fails (the previous checkpoints stay).
+pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, String> {
+    world
+        .resource_mut::<Tables>()
+        .flush_all()
+        .map_err(|e| e.to_string())?;
+    let dir = world
+        .resource::<Tables>()
+        .dir()
+        .map(Path::to_path_buf)
+        .ok_or_else(|| "no run directory".to_string())?;
+    let mut q = world.query::<(&CellId, &Polarity)>();
+    let cells = world.resource::<Beads>().cells();
+    let mut theta = vec![0.0; cells];
+    for (id, p) in q.iter(world) {
+        theta[id.0 as usize] = p.theta;
+    }
+    let beads = world.resource::<Beads>();
+    let clock = world.resource::<Clock>();
+    let state = world.resource::<StepState>();
+    let rng = &world.resource::<NoiseRng>().0;
+    let ckpt = Checkpoint {
+        header: checkpoint::Header {
+            step: clock.step,
+            stage: clock.stage,
+            stage_start: clock.stage_start,
+            active: clock.active,
+            beads: beads.len() as u64,
+            cells: cells as u64,
+            rng_seed: rng.get_seed().to_vec(),
+            rng_stream: rng.get_stream(),
+            rng_word_pos: rng.get_word_pos().to_string(),
+            list_builds: state.list_builds,
+            max_drift_squared_bits: state.max_drift_squared.to_bits(),
+            last_max_step_bits: state.last_max_step.to_bits(),
+            tables: world.resource::<Tables>().summary(),
+            scene_crc: world.resource::<SceneCrc>().0,
+            ring_start: beads.ring_start.clone(),
+        },
+        x: beads.x.clone(),
+        y: beads.y.clone(),
+        ref_x: state.ref_x.clone(),
+        ref_y: state.ref_y.clone(),
+        theta,
+    };
+    checkpoint::write(&dir, &ckpt).map_err(|e| e.to_string())
+}
+
+/// The checkpoint writer as a system (exclusive: it reads the whole state).
+/// Without a run directory (output off) there is nothing to write.
+pub fn checkpoint_system(world: &mut World) {
+    if world.resource::<Tables>().dir().is_none() {
+        return;
+    }
+    if let Err(message) = write_checkpoint(world) {
+        let step = world.resource::<Clock>().step;
+        world
+            .resource_mut::<Health>()
+            .raise(Fault::Output { step, message });
+    }
+}
+
+/// Writes every table's buffered rows as a new part file.
+pub fn flush_tables(clock: Res<Clock>, mut tables: ResMut<Tables>, mut health: ResMut<Health>) {
+    if let Err(e) = tables.flush_all() {
+        health.raise(Fault::Output {
+            step: clock.step,
+            message: e.to_string(),
+        });
+    }
+}
+
