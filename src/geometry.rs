@@ -56,6 +56,24 @@ pub fn regular_polygon_shape_index(m: u32) -> f64 {
     2.0 * (f64::from(m) * (std::f64::consts::PI / f64::from(m)).tan()).sqrt()
 }
 
+/// Distance of the point (x, y) to the nearest wall of the box `[0, side]^2`.
+#[must_use]
+pub fn wall_distance(x: f64, y: f64, side: f64) -> f64 {
+    x.min(side - x).min(y.min(side - y))
+}
+
+/// The side neighbour searches use for a cut-off `cutoff` in a box of side `side`: `side` when
+/// periodic; for rigid walls a box padded by more than the cut-off, so that the minimum-image
+/// search never pairs beads across a wall.
+#[must_use]
+pub fn search_side(side: f64, rigid: bool, cutoff: f64) -> f64 {
+    if rigid {
+        side + 2.0 * cutoff + 1.0
+    } else {
+        side
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

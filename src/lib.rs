@@ -45,7 +45,7 @@ pub mod shipped;
 pub mod sim;
 pub mod simd;
 pub mod slurm;
-pub mod systems;
 pub mod sweep;
+pub mod systems;
 pub mod tissue;
 pub mod trigger;

@@ -701,7 +701,6 @@ fn drive(
     }
 }
 
-
 fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
     let config = tissue_ecs::analysis::pipeline::AnalysisConfig {
         from: a.from,

@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::geometry;
 use crate::output;
-use crate::scene::Precision;
+use crate::output::Precision;
 use crate::tissue::Beads;
 
 /// Per-cell geometry of the current configuration, in cell order.

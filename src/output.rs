@@ -461,6 +461,16 @@ pub fn write_via_temporary(
     written
 }
 
+/// Floating-point width of written coordinates.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq, Eq)]
+pub enum Precision {
+    /// float64 (default).
+    #[default]
+    F64,
+    /// float32 (half the size).
+    F32,
+}
+
 /// Shared helper: an `Arc`'d schema from fields.
 #[must_use]
 pub fn schema(fields: Vec<arrow_schema::Field>) -> SchemaRef {

@@ -268,7 +268,7 @@ fn values(
             coordination_from_pairs(
                 &contact_pairs(
                     beads,
-                    crate::tissue::search_side(side, info.rigid, info.rc_adh),
+                    crate::geometry::search_side(side, info.rigid, info.rc_adh),
                     info.rc_adh,
                 ),
                 n,
@@ -448,7 +448,7 @@ fn draw(
         bond += x.len();
     }
     if opts.rosettes {
-        let search = crate::tissue::search_side(side, info.rigid, info.rc_adh);
+        let search = crate::geometry::search_side(side, info.rigid, info.rc_adh);
         let red = paint([220, 20, 20], 255);
         let ring_stroke = Stroke {
             width: (0.06 * scale).clamp(1.5, 5.0) as f32,

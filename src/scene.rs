@@ -9,9 +9,11 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+pub use crate::output::Precision;
 use crate::params::Params;
 use crate::ronpath::{self, RonDoc, Segment};
 use crate::shipped::{self, SceneSource, ShippedScene};
+pub use crate::tissue::Frame;
 use crate::trigger::Trigger;
 
 /// A whole scene as written in RON.
@@ -51,7 +53,7 @@ pub struct Scene {
     pub analysis: Option<crate::analysis::pipeline::AnalysisConfig>,
     /// Many runs of this scene over a grid or list of parameter values (`crate::sweep`).
     #[serde(default)]
-    pub sweep: Option<crate::sweep::SweepSpec>,
+    pub sweep: Option<crate::sweep::plan::SweepSpec>,
 }
 
 impl Scene {
@@ -340,16 +342,6 @@ fn default_frames() -> Trigger {
     Trigger::every(5000)
 }
 
-/// Floating-point width of written coordinates.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
-pub enum Precision {
-    /// float64 (default).
-    #[default]
-    F64,
-    /// float32 (half the size).
-    F32,
-}
-
 /// Verlet-list settings.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -369,16 +361,6 @@ impl Default for NeighbourSpec {
 
 fn default_skin() -> f64 {
     0.2
-}
-
-/// Reference frame of the integration.
-#[derive(Clone, Copy, Debug, Default, Serialize, Deserialize, PartialEq, Eq)]
-pub enum Frame {
-    /// After each step, shift all beads so the centre of mass of all beads stays put (the paper).
-    #[default]
-    CentreOfMass,
-    /// No correction.
-    Lab,
 }
 
 /// One problem found in a scene.
@@ -762,7 +744,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             .into(),
     );
     if let Some(sw) = &scene.sweep
-        && let Err(m) = crate::sweep::runs(sw, scene.seed)
+        && let Err(m) = crate::sweep::plan::runs(sw, scene.seed)
     {
         need(false, "sweep", m);
     }

@@ -107,7 +107,6 @@ fn stepping(s: Res<SampleOnly>) -> bool {
     !s.0
 }
 
-
 /// The step schedule on the single-threaded executor: the six sets chained, with a timing mark
 /// between each two, and the built-in systems in their sets. Only `Observe` and `Write` run while
 /// [`SampleOnly`] is set.

@@ -149,7 +149,7 @@ pub struct WorldConfig {
     /// Rigid walls (else periodic).
     pub rigid: bool,
     /// Reference frame of the Euler step.
-    pub frame: crate::scene::Frame,
+    pub frame: crate::tissue::Frame,
     /// Verlet skin.
     pub skin: f64,
     /// A bead moving further than this in one step stops the run.
@@ -175,7 +175,7 @@ impl WorldConfig {
             params: *p,
             side,
             rigid: false,
-            frame: crate::scene::Frame::CentreOfMass,
+            frame: crate::tissue::Frame::CentreOfMass,
             skin,
             max_step: 0.5,
             frame_precision: Precision::F64,

@@ -15,9 +15,11 @@ use crate::analysis::pipeline::Analyzer;
 use crate::checkpoint::{self, Checkpoint};
 use crate::kernels::{self, RingConstants};
 use crate::neighbour::build_verlet_list;
-use crate::observe::{cell_geometry, cells_schema, frames_schema, observables_schema, tissue_observables};
+use crate::observe::{
+    cell_geometry, cells_schema, frames_schema, observables_schema, tissue_observables,
+};
+use crate::output::Precision;
 use crate::output::Tables;
-use crate::scene::Precision;
 use crate::tissue::*;
 
 /// Marker of the built-in observables probe.
@@ -158,7 +160,7 @@ pub fn compute_forces(
     mut ws: ResMut<Workspace>,
 ) {
     let ws = &mut *ws;
-    let centre_of_mass = integ.frame == crate::scene::Frame::CentreOfMass;
+    let centre_of_mass = integ.frame == crate::tissue::Frame::CentreOfMass;
     // A parallel region only after a list build (most steps have nothing to rederive).
     if !ws.pairs.is_current(&ws.list, &ws.groups) {
         crate::par::region(|| ws.pairs.rebuild(&ws.list, beads.layout(), &ws.groups));
@@ -621,4 +623,3 @@ pub fn flush_tables(clock: Res<Clock>, mut tables: ResMut<Tables>, mut health: R
         });
     }
 }
-

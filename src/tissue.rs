@@ -12,7 +12,6 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::kernels::{ForceScratch, PairLaw, RingConstants, RingLayout};
 use crate::neighbour::{CellList, NeighbourList};
-use crate::scene::Frame;
 use crate::trigger::Trigger;
 
 /// Index of a cell: its position in every per-cell array and table (0-based).
@@ -122,24 +121,18 @@ impl SimBox {
     /// pairs beads across a wall.
     #[must_use]
     pub fn search_side(&self, cutoff: f64) -> f64 {
-        search_side(self.side, self.rigid, cutoff)
+        crate::geometry::search_side(self.side, self.rigid, cutoff)
     }
 }
 
-/// Distance of the point (x, y) to the nearest wall of the box `[0, side]^2`.
-#[must_use]
-pub fn wall_distance(x: f64, y: f64, side: f64) -> f64 {
-    x.min(side - x).min(y.min(side - y))
-}
-
-/// [`SimBox::search_side`] for a box given by its side and kind.
-#[must_use]
-pub fn search_side(side: f64, rigid: bool, cutoff: f64) -> f64 {
-    if rigid {
-        side + 2.0 * cutoff + 1.0
-    } else {
-        side
-    }
+/// Reference frame of the integration.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq, Eq)]
+pub enum Frame {
+    /// After each step, shift all beads so the centre of mass of all beads stays put (the paper).
+    #[default]
+    CentreOfMass,
+    /// No correction.
+    Lab,
 }
 
 /// The inter-cell law (Eq. 2), tissue-wide.

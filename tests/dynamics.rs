@@ -419,7 +419,10 @@ fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec
         let b = sim.world.resource::<Beads>();
         // The last step's largest move and the largest drift since the list build, as bits.
         let state = sim.world.resource::<StepState>();
-        let stats = [state.last_max_step.to_bits(), state.max_drift_squared.to_bits()];
+        let stats = [
+            state.last_max_step.to_bits(),
+            state.max_drift_squared.to_bits(),
+        ];
         (b.x.clone(), b.y.clone(), stats)
     })
 }

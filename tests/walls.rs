@@ -46,7 +46,7 @@ fn beads_within_rc_rep_of_a_wall_are_not_moved() {
     let (mut frozen, mut moved) = (0, 0);
     for i in 0..before.len() {
         let (x, y) = (before.x[i], before.y[i]);
-        let d = tissue_ecs::tissue::wall_distance(x, y, 10.0);
+        let d = tissue_ecs::geometry::wall_distance(x, y, 10.0);
         if d < p.rc_rep {
             assert_eq!(
                 (after.x[i], after.y[i]),
@@ -173,7 +173,7 @@ fn placement_with_walls_keeps_the_circles_off_the_walls() {
     let closest =
         c.x.iter()
             .zip(&c.y)
-            .map(|(&x, &y)| tissue_ecs::tissue::wall_distance(x, y, 12.0))
+            .map(|(&x, &y)| tissue_ecs::geometry::wall_distance(x, y, 12.0))
             .fold(f64::INFINITY, f64::min);
     assert!(closest >= 0.18 - 1e-12, "{closest}");
     assert_eq!(c.ring_start.len(), 31);

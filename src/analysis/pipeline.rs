@@ -25,8 +25,8 @@ use super::distributions::{Histogram, exponential_tail, fit_k_gamma};
 use super::msd;
 use super::voronoi::{bounded_voronoi, hexatic_order, periodic_voronoi};
 use crate::geometry;
-use crate::output::{self, OutputError, Tables};
 use crate::observe::{cell_geometry, tissue_observables};
+use crate::output::{self, OutputError, Tables};
 use crate::tissue::Beads;
 
 /// The analyses a user can ask for (all by default).
@@ -511,7 +511,7 @@ impl Analyzer {
     /// junction of four or more cells into `junctions`.
     fn write_rosettes(&mut self, step: i64, beads: &Beads) -> Result<(), PipelineError> {
         let side = self.info.side;
-        let search = crate::tissue::search_side(side, self.info.rigid, self.info.rc_adh);
+        let search = crate::geometry::search_side(side, self.info.rigid, self.info.rc_adh);
         let found = super::rosettes::junctions(beads, search, self.info.rc_adh);
         let count = |k: usize| found.iter().filter(|j| j.cells.len() == k).count() as i32;
         let rosettes = found.iter().filter(|j| j.is_rosette()).count() as i32;
@@ -604,7 +604,7 @@ impl Analyzer {
         let c = self.config.clone();
         let mut z: Option<Vec<u32>> = None;
         if c.wants(ProbeKind::Contacts) {
-            let search = crate::tissue::search_side(side, self.info.rigid, self.info.rc_adh);
+            let search = crate::geometry::search_side(side, self.info.rigid, self.info.rc_adh);
             let pairs = contact_pairs(beads, search, self.info.rc_adh);
             let zz = coordination_from_pairs(&pairs, n);
             row.mean_z = Some(zz.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64);
@@ -671,7 +671,7 @@ impl Analyzer {
                     let (x, y) = beads.ring(a);
                     x.iter()
                         .zip(y)
-                        .all(|(&x, &y)| crate::tissue::wall_distance(x, y, side) >= margin)
+                        .all(|(&x, &y)| crate::geometry::wall_distance(x, y, side) >= margin)
                 }
             })
             .collect();

@@ -281,7 +281,10 @@ fn memory_line(peak: Option<u64>, before: Option<u64>, beads: usize) -> String {
 /// the fused pass.
 fn print_phases(sim: &Simulation, steps: u64, workers: usize) {
     let per_step = |d: std::time::Duration| d.as_secs_f64() * 1e6 / steps.max(1) as f64;
-    let sets = sim.world.resource::<tissue_ecs::schedule::SetTimers>().totals;
+    let sets = sim
+        .world
+        .resource::<tissue_ecs::schedule::SetTimers>()
+        .totals;
     let sections: Vec<String> = tissue_ecs::schedule::STEP_SETS
         .iter()
         .zip(sets)

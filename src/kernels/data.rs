@@ -1,0 +1,184 @@
+//! The plain data the force kernels read and write: the force laws' parameters (with the laws
+//! themselves), the ring layout, the positions a ring kernel reads, and the pair kernel's block.
+
+/// Per-cell mechanical constants used by the ring kernel, in code units.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RingConstants {
+    /// Bead-bead spring stiffness `K_s` (force / length).
+    pub k_s: f64,
+    /// Spring rest length `l0` (length).
+    pub l0: f64,
+    /// Internal pressure `P`; the force per bond normal is `P l0 / 2` per bead (force / length).
+    pub pressure: f64,
+    /// Magnitude `F_mot` of the motility force on every bead of the cell (zero in passive
+    /// stages).
+    pub motility: f64,
+    /// Polarity angle `theta` of the cell: the motility force is `F_mot (cos theta, sin theta)`.
+    /// The ring kernel takes the sine and cosine itself, once per cell, so that they are computed
+    /// by the worker threads of the force pass rather than one after another before it.
+    pub polarity: f64,
+}
+
+impl RingConstants {
+    /// The motility force `F_mot (cos theta, sin theta)` on each of the cell's beads; zero
+    /// without the sine and cosine when `F_mot` is zero (passive stages, where they took about
+    /// 3% of a step).
+    #[inline]
+    #[must_use]
+    pub fn motility_force(&self) -> (f64, f64) {
+        if self.motility == 0.0 {
+            return (0.0, 0.0);
+        }
+        let (s, c) = self.polarity.sin_cos();
+        (self.motility * c, self.motility * s)
+    }
+}
+
+/// The inter-cell pair law of Eq. 2 (`docs/model.md` 2.2).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairLaw {
+    /// Repulsion stiffness `K_rep`.
+    pub k_rep: f64,
+    /// Repulsion cut-off `rc_rep` (length).
+    pub rc_rep: f64,
+    /// Adhesion stiffness `K_adh`.
+    pub k_adh: f64,
+    /// Adhesion cut-off `rc_adh` (length), `rc_adh > rc_rep`.
+    pub rc_adh: f64,
+}
+
+impl PairLaw {
+    /// Signed magnitude `f(r)` of the force on bead i along the unit vector `u` from i to j:
+    /// negative pushes i away from j, positive pulls it towards j.
+    #[inline(always)]
+    #[must_use]
+    pub fn magnitude(&self, r: f64) -> f64 {
+        if r < self.rc_rep {
+            -self.k_rep * (self.rc_rep - r)
+        } else if r <= self.rc_adh {
+            self.k_adh * (self.rc_adh - r)
+        } else {
+            0.0
+        }
+    }
+
+    /// Force on bead i from bead j, where `(dx, dy) = r_j - r_i` (minimum image).
+    #[inline(always)]
+    #[must_use]
+    pub fn force(&self, dx: f64, dy: f64) -> (f64, f64) {
+        let r2 = dx * dx + dy * dy;
+        if r2 > self.rc_adh * self.rc_adh || r2 == 0.0 {
+            return (0.0, 0.0);
+        }
+        let r = r2.sqrt();
+        let s = self.magnitude(r) / r;
+        (s * dx, s * dy)
+    }
+}
+
+/// The ring topology: cell `a` owns beads `starts[a] .. starts[a + 1]`, counter-clockwise.
+#[derive(Clone, Copy, Debug)]
+pub struct RingLayout<'a> {
+    /// Prefix offsets, `len = cells + 1`, `starts[0] = 0`.
+    pub starts: &'a [u32],
+}
+
+impl RingLayout<'_> {
+    /// Number of cells.
+    #[must_use]
+    pub fn cells(&self) -> usize {
+        self.starts.len() - 1
+    }
+
+    /// Bead index range of cell `a`.
+    #[must_use]
+    pub fn range(&self, a: usize) -> std::ops::Range<usize> {
+        self.starts[a] as usize..self.starts[a + 1] as usize
+    }
+}
+
+/// Per-bond terms of one ring, reused from cell to cell (see [`ring_forces_range`]).
+#[derive(Clone, Debug, Default)]
+pub struct BondTerms {
+    pub(crate) tx: Vec<f64>,
+    pub(crate) ty: Vec<f64>,
+    pub(crate) nx: Vec<f64>,
+    pub(crate) ny: Vec<f64>,
+}
+
+/// Where the ring kernel reads a ring's bead positions: separate `x` and `y` slices, or packed
+/// `[x, y]` pairs (the fused pass, whose pair kernel then finds them in the cache). The same
+/// values, so the same forces.
+pub(crate) trait RingPositions: Copy {
+    /// The beads `r` of these.
+    fn slice(self, r: std::ops::Range<usize>) -> Self;
+    /// The position of bead `i`.
+    fn at(self, i: usize) -> (f64, f64);
+}
+
+impl RingPositions for (&[f64], &[f64]) {
+    #[inline(always)]
+    fn slice(self, r: std::ops::Range<usize>) -> Self {
+        (&self.0[r.clone()], &self.1[r])
+    }
+    #[inline(always)]
+    fn at(self, i: usize) -> (f64, f64) {
+        (self.0[i], self.1[i])
+    }
+}
+
+impl RingPositions for &[[f64; 2]] {
+    #[inline(always)]
+    fn slice(self, r: std::ops::Range<usize>) -> Self {
+        &self[r]
+    }
+    #[inline(always)]
+    fn at(self, i: usize) -> (f64, f64) {
+        (self[i][0], self[i][1])
+    }
+}
+
+/// Entries handled per block by [`pair_forces_range`] (fits in L1 with its buffers).
+pub(crate) const PAIR_BLOCK: usize = 512;
+
+const _: () = assert!(PAIR_BLOCK.is_power_of_two());
+
+/// Lanes of the vector pair kernel (eight f64 in an AVX-512 register).
+pub(crate) const PAIR_LANES: usize = 8;
+
+const _: () = assert!(PAIR_BLOCK.is_multiple_of(PAIR_LANES));
+
+/// Slack at the end of each [`PairBlock`] array: a vector compaction stores whole vectors of
+/// eight lanes, of which only the kept ones count.
+pub(crate) const PAIR_SLACK: usize = 8;
+
+/// The compacted entries of one block of the pair kernel: of the entries inside `rc_adh`, the
+/// separations, force coefficients and the entries `[owner, partner]` themselves (one 64-bit
+/// word each, which the vector gather compresses in one instruction where separate owner and
+/// partner arrays took two compressions and two narrowings; in one process, 200-step blocks
+/// alternated between the two, 1.02 to 1.08 faster, paper tissue, one and two threads).
+/// Computing the separations again in the scatter instead of keeping them, from the positions
+/// just gathered, was 18 to 25% slower: the scatter's additions then wait on those loads. The
+/// squared distances, though, are computed again from the kept separations (the same
+/// operations, so the same bits) rather than kept: the AVX2 gather-and-keep step, bound on Zen 1
+/// by its loads, stores and permutations, then does one permutation and one store fewer per
+/// four entries (alternated 200-step blocks in one process, paper tissue: 1.012 to 1.043 on one
+/// thread, 1.037 to 1.052 on two).
+#[derive(Clone, Debug)]
+pub struct PairBlock {
+    pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) dy: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) s: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) kept: Box<[[u32; 2]; PAIR_BLOCK + PAIR_SLACK]>,
+}
+
+impl Default for PairBlock {
+    fn default() -> Self {
+        Self {
+            dx: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            dy: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            s: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
+            kept: Box::new([[0; 2]; PAIR_BLOCK + PAIR_SLACK]),
+        }
+    }
+}

@@ -1,0 +1,158 @@
+//! A sweep's plan: the `sweep` section of a scene and the runs it expands to (each run's point,
+//! repeat, seed, directory and `--set` edits).
+
+use std::path::PathBuf;
+
+use serde::{Deserialize, Serialize};
+
+/// The `sweep` section of a scene.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSpec {
+    /// Cartesian product of values over scene paths: `[("params.p_tilde", [0.1, 0.2])]`.
+    #[serde(default)]
+    pub grid: Vec<(String, Vec<f64>)>,
+    /// Or an explicit list of points: `[[("params.k_adh", 0.01), ("params.d_r", 0.1)], ...]`.
+    #[serde(default)]
+    pub points: Vec<Vec<(String, f64)>>,
+    /// Independent repeats of every point (seeds derived from the scene seed).
+    #[serde(default = "one")]
+    pub repeats: u32,
+}
+
+fn one() -> u32 {
+    1
+}
+
+/// One run of a sweep.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SweepRun {
+    /// Index in the sweep (for `--point`).
+    pub index: usize,
+    /// (column name, scene path, value) of every swept parameter.
+    pub values: Vec<(String, String, f64)>,
+    /// Repeat number.
+    pub repeat: u32,
+    /// The run's seed.
+    pub seed: u64,
+    /// Run directory relative to the sweep's output directory.
+    pub dir: PathBuf,
+}
+
+impl SweepRun {
+    /// The `--set` edits that make this run's scene.
+    #[must_use]
+    pub fn sets(&self) -> Vec<String> {
+        let mut s: Vec<String> = self
+            .values
+            .iter()
+            .map(|(_, path, v)| format!("{path}={}", fmt_value(*v)))
+            .collect();
+        s.push(format!("seed={}", self.seed));
+        s
+    }
+
+    /// `name=value ... repeat=r`.
+    #[must_use]
+    pub fn label(&self) -> String {
+        let mut parts: Vec<String> = self
+            .values
+            .iter()
+            .map(|(n, _, v)| format!("{n}={}", fmt_value(*v)))
+            .collect();
+        parts.push(format!("repeat={}", self.repeat));
+        parts.join(" ")
+    }
+}
+
+/// A value as written in directory names and `--set`: shortest round-trip form.
+#[must_use]
+pub fn fmt_value(v: f64) -> String {
+    format!("{v}")
+}
+
+/// The seed of repeat `r` of a sweep with scene seed `seed` (SplitMix64 of both): the same at
+/// every point, so a curve across the grid compares like with like, and independent across
+/// repeats.
+#[must_use]
+pub fn repeat_seed(seed: u64, r: u32) -> u64 {
+    let mut z = seed ^ (u64::from(r) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// Column name of a scene path: its last field name (`params.p_tilde` -> `p_tilde`,
+/// `stages[1].steps` -> `steps`).
+fn column_name(path: &str) -> String {
+    let last = path.rsplit('.').next().unwrap_or(path);
+    last.split('[').next().unwrap_or(last).to_string()
+}
+
+/// Every run of the sweep, point-major, repeats innermost.
+///
+/// # Errors
+/// Both `grid` and `points`, neither, an empty value list, zero repeats, or two paths with the
+/// same column name.
+pub fn runs(spec: &SweepSpec, seed: u64) -> Result<Vec<SweepRun>, String> {
+    if spec.repeats == 0 {
+        return Err("sweep.repeats must be at least 1".into());
+    }
+    let points: Vec<Vec<(String, f64)>> = match (spec.grid.is_empty(), spec.points.is_empty()) {
+        (false, false) => return Err("give sweep.grid or sweep.points, not both".into()),
+        (true, true) => return Err("a sweep needs sweep.grid or sweep.points".into()),
+        (false, true) => {
+            let mut pts: Vec<Vec<(String, f64)>> = vec![Vec::new()];
+            for (path, values) in &spec.grid {
+                if values.is_empty() {
+                    return Err(format!("sweep.grid: no values for `{path}`"));
+                }
+                pts = pts
+                    .into_iter()
+                    .flat_map(|p| {
+                        values.iter().map(move |v| {
+                            let mut q = p.clone();
+                            q.push((path.clone(), *v));
+                            q
+                        })
+                    })
+                    .collect();
+            }
+            pts
+        }
+        (true, false) => spec.points.clone(),
+    };
+    let mut out = Vec::new();
+    for (k, point) in points.iter().enumerate() {
+        let mut names: Vec<String> = point.iter().map(|(p, _)| column_name(p)).collect();
+        names.sort();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return Err(format!(
+                "sweep point {k}: two paths end in `{}`; directory names would clash",
+                w[0]
+            ));
+        }
+        if let Some((p, v)) = point.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(format!("sweep point {k}: `{p}` = {v} is not finite"));
+        }
+        for r in 0..spec.repeats {
+            let values: Vec<(String, String, f64)> = point
+                .iter()
+                .map(|(p, v)| (column_name(p), p.clone(), *v))
+                .collect();
+            let mut dir = PathBuf::new();
+            for (n, _, v) in &values {
+                dir.push(format!("{n}={}", fmt_value(*v)));
+            }
+            dir.push(format!("repeat={r}"));
+            out.push(SweepRun {
+                index: out.len(),
+                values,
+                repeat: r,
+                seed: repeat_seed(seed, r),
+                dir,
+            });
+        }
+    }
+    Ok(out)
+}

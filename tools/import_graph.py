@@ -1,0 +1,119 @@
+#!/usr/bin/env python3
+"""The crate's import graph between source files, and any circles in it.
+
+Usage: python3 tools/import_graph.py [--dot]
+
+An edge a -> b means a file of the library names the module of file b (`use crate::b`,
+`crate::b::item`, `super::b` inside a directory module). Parent modules that only declare and
+re-export their children (`mod x; pub use x::...`) count as pointing down to them, and a child's
+`super::` reaching back to its facade is an edge up. Exits 1 when the graph has a circle.
+"""
+import pathlib
+import re
+import sys
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent / "src"
+
+
+def module_of(path):
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "mod":
+        parts = parts[:-1]
+    if parts in (["lib"], ["main"]):
+        return parts[0]
+    return "::".join(parts)
+
+
+def files():
+    return [p for p in ROOT.rglob("*.rs") if not p.relative_to(ROOT).parts[0] == "cli" and p.name != "main.rs"]
+
+
+def strip(text):
+    text = re.sub(r"//[^\n]*", "", text)
+    # Unit tests may reach anywhere; they are not part of the layering.
+    cut = re.search(r"#\[cfg\(test\)\]\s*mod tests", text)
+    return text[: cut.start()] if cut else text
+
+
+def graph():
+    mods = {module_of(p): p for p in files()}
+    names = sorted(mods, key=len, reverse=True)
+    edges = {m: set() for m in mods}
+    for m, p in mods.items():
+        text = strip(p.read_text())
+        parent = m.rsplit("::", 1)[0] if "::" in m else None
+        refs = set()
+        for path in re.findall(r"crate::((?:[a-z_][a-z0-9_]*::)*[a-z_][a-z0-9_]*)", text):
+            refs.add(path)
+        for path in re.findall(r"\bsuper::((?:[a-z_][a-z0-9_]*::)*[a-z_][a-z0-9_]*)", text):
+            refs.add(f"{parent}::{path}" if parent else path)
+        for path in re.findall(r"\b(?:pub(?:\(crate\))? )?mod ([a-z_][a-z0-9_]*);", text):
+            refs.add(f"{m}::{path}" if m != "lib" else path)
+        # `use` groups: crate::{a, b::c}
+        for group in re.findall(r"crate::\{([^}]*)\}", text):
+            for item in group.split(","):
+                item = item.strip()
+                if item:
+                    refs.add(item.split(" ")[0])
+        for r in refs:
+            target = next((n for n in names if r == n or r.startswith(n + "::")), None)
+            if target and target != m and m != "lib":
+                edges[m].add(target)
+    return edges
+
+
+def cycles(edges):
+    index, low, stack, on, out = {}, {}, [], set(), []
+    counter = [0]
+
+    def visit(v):
+        index[v] = low[v] = counter[0]
+        counter[0] += 1
+        stack.append(v)
+        on.add(v)
+        for w in edges[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            comp = []
+            while True:
+                w = stack.pop()
+                on.discard(w)
+                comp.append(w)
+                if w == v:
+                    break
+            if len(comp) > 1:
+                out.append(sorted(comp))
+
+    sys.setrecursionlimit(10000)
+    for v in edges:
+        if v not in index:
+            visit(v)
+    return out
+
+
+def main():
+    edges = graph()
+    if "--dot" in sys.argv:
+        print("digraph crate {")
+        for a in sorted(edges):
+            for b in sorted(edges[a]):
+                print(f'  "{a}" -> "{b}";')
+        print("}")
+    else:
+        for a in sorted(edges):
+            print(f"{a:24s} -> {', '.join(sorted(edges[a])) or '-'}")
+    found = cycles(edges)
+    for c in found:
+        print("circle:", " <-> ".join(c), file=sys.stderr)
+    if not found:
+        print("no circles", file=sys.stderr)
+    return 1 if found else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
