@@ -12,10 +12,7 @@
 //! lines that spawn the probe with its trigger and add the system to the `Observe` set.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array};
-use arrow_schema::{DataType, Field};
 use bevy_ecs::prelude::*;
 use tissue_ecs::output::{self, Tables};
 use tissue_ecs::scene::LoadedScene;
@@ -54,20 +51,13 @@ fn record_elongation(clock: Res<Clock>, beads: Res<Beads>, mut tables: ResMut<Ta
             elongation(x, y)
         })
         .unzip();
-    let schema = output::schema(vec![
-        Field::new("step", DataType::Int64, false),
-        Field::new("cell", DataType::Int32, false),
-        Field::new("elongation", DataType::Float64, false),
-        Field::new("orientation", DataType::Float64, false),
-    ]);
-    let cols: Vec<ArrayRef> = vec![
-        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
-        Arc::new(Int32Array::from_iter_values(0..n as i32)),
-        Arc::new(Float64Array::from(e)),
-        Arc::new(Float64Array::from(theta)),
-    ];
+    let cols = clock
+        .columns(n)
+        .i32("cell", 0..n as i32)
+        .f64("elongation", e)
+        .f64("orientation", theta);
     // A failed write is reported; a real probe could raise a run fault through `Health`.
-    if let Err(err) = tables.append_columns("elongation", schema, cols) {
+    if let Err(err) = tables.write("elongation", cols) {
         eprintln!("elongation: {err}");
     }
 }
@@ -116,7 +106,7 @@ mod tests {
             .unwrap()
             .iter()
             .flat_map(|b| {
-                output::column::<Float64Array>(b, name)
+                output::column::<arrow_array::Float64Array>(b, name)
                     .unwrap()
                     .values()
                     .to_vec()

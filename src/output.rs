@@ -471,6 +471,97 @@ pub enum Precision {
     F32,
 }
 
+/// The columns of one batch for [`Tables::write`], named and typed, each non-nullable; the schema
+/// follows from them, so a probe writes a table without building one.
+///
+/// ```
+/// use tissue_ecs::output::{Columns, Tables};
+/// let mut tables = Tables::new(None);
+/// let cols = Columns::at(100, 1, 0.1, 2).i32("cell", [0, 1]).f64("area", [3.1, 2.9]);
+/// tables.write("areas", cols).unwrap();
+/// assert_eq!(tables.summary()[0], ("areas".to_string(), 0, 2));
+/// ```
+#[derive(Debug, Default)]
+pub struct Columns {
+    fields: Vec<arrow_schema::Field>,
+    arrays: Vec<arrow_array::ArrayRef>,
+}
+
+impl Columns {
+    /// No columns yet.
+    #[must_use]
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// The `step`, `stage` and `time` columns every built-in table starts with, repeated for
+    /// `rows` rows.
+    #[must_use]
+    pub fn at(step: u64, stage: u32, time: f64, rows: usize) -> Self {
+        Self::new()
+            .i64("step", std::iter::repeat_n(step as i64, rows))
+            .i32("stage", std::iter::repeat_n(stage as i32, rows))
+            .f64("time", std::iter::repeat_n(time, rows))
+    }
+
+    fn push(
+        mut self,
+        name: &str,
+        kind: arrow_schema::DataType,
+        array: arrow_array::ArrayRef,
+    ) -> Self {
+        self.fields
+            .push(arrow_schema::Field::new(name, kind, false));
+        self.arrays.push(array);
+        self
+    }
+
+    /// A float64 column.
+    #[must_use]
+    pub fn f64(self, name: &str, values: impl IntoIterator<Item = f64>) -> Self {
+        let a = arrow_array::Float64Array::from_iter_values(values);
+        self.push(name, arrow_schema::DataType::Float64, Arc::new(a))
+    }
+
+    /// A float32 column.
+    #[must_use]
+    pub fn f32(self, name: &str, values: impl IntoIterator<Item = f32>) -> Self {
+        let a = arrow_array::Float32Array::from_iter_values(values);
+        self.push(name, arrow_schema::DataType::Float32, Arc::new(a))
+    }
+
+    /// An int64 column.
+    #[must_use]
+    pub fn i64(self, name: &str, values: impl IntoIterator<Item = i64>) -> Self {
+        let a = arrow_array::Int64Array::from_iter_values(values);
+        self.push(name, arrow_schema::DataType::Int64, Arc::new(a))
+    }
+
+    /// An int32 column.
+    #[must_use]
+    pub fn i32(self, name: &str, values: impl IntoIterator<Item = i32>) -> Self {
+        let a = arrow_array::Int32Array::from_iter_values(values);
+        self.push(name, arrow_schema::DataType::Int32, Arc::new(a))
+    }
+
+    /// The schema these columns make.
+    #[must_use]
+    pub fn schema(&self) -> SchemaRef {
+        schema(self.fields.clone())
+    }
+}
+
+impl Tables {
+    /// Buffers `columns` as a batch of table `name`, registering the table on first use.
+    ///
+    /// # Errors
+    /// Columns of different lengths, a schema that differs from the table's, or a failed write.
+    pub fn write(&mut self, name: &str, columns: Columns) -> Result<(), OutputError> {
+        let schema = columns.schema();
+        self.append_columns(name, schema, columns.arrays)
+    }
+}
+
 /// Shared helper: an `Arc`'d schema from fields.
 #[must_use]
 pub fn schema(fields: Vec<arrow_schema::Field>) -> SchemaRef {

@@ -657,16 +657,13 @@ impl Simulation {
     }
 
     /// Adds systems to one of the step's sets, e.g. a probe gated by [`probe_due`]. Adding to
-    /// `Forces` or `Integrate` clears [`Workspace::fused`], so that the force pass and the Euler
+    /// `Forces` or `Integrate` clears [`StepConfig::fused`](crate::tissue::StepConfig::fused), so that the force pass and the Euler
     /// step run as separate systems with the added ones between them (a little slower).
     ///
     /// A custom analysis: the largest cell area every 100 steps, into a table of its own written
     /// through the same [`Tables`] resource as the built-in tables.
     ///
     /// ```
-    /// use std::sync::Arc;
-    /// use arrow_array::{Float64Array, Int64Array};
-    /// use arrow_schema::{DataType, Field};
     /// use bevy_ecs::prelude::*;
     /// use tissue_ecs::{geometry, output, scene::LoadedScene, trigger::Trigger};
     /// use tissue_ecs::schedule::StepSet;
@@ -682,11 +679,7 @@ impl Simulation {
     ///         let range = r.range();
     ///         geometry::area(&beads.x[range.clone()], &beads.y[range])
     ///     }).fold(0.0, f64::max);
-    ///     let schema = output::schema(vec![Field::new("step", DataType::Int64, false),
-    ///                                      Field::new("largest_area", DataType::Float64, false)]);
-    ///     tables.append_columns("largest_cell", schema, vec![
-    ///         Arc::new(Int64Array::from(vec![clock.step as i64])),
-    ///         Arc::new(Float64Array::from(vec![biggest]))]).unwrap();
+    ///     tables.write("largest_cell", clock.columns(1).f64("largest_area", [biggest])).unwrap();
     /// }
     ///
     /// let text = "(seed: 2, box: Periodic(side: 12.0), cells: Random(count: 2, beads: 30),
@@ -747,7 +740,7 @@ impl Simulation {
 
     /// Runs every stage of the scene, calling `observe` about every second of wall time, and
     /// finishes (flushes tables, writes the manifest) whether or not a fault stopped it: setup
-    /// ([`Self::new`], [`Self::resume`]), then [`Self::start`], the steps, and [`Self::finish`],
+    /// ([`Self::new`], [`Self::resume`]), then `start`, the steps, and `finish`,
     /// which a normal end, an interrupt and a fault all go through.
     ///
     /// # Errors

@@ -3,10 +3,7 @@
 //! checkpoint). [`crate::schedule::step_schedule`] puts each in its set.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, Float32Array, Float64Array, Int32Array, Int64Array};
-use arrow_schema::SchemaRef;
 use bevy_ecs::prelude::*;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
@@ -15,11 +12,9 @@ use crate::analysis::pipeline::Analyzer;
 use crate::checkpoint::{self, Checkpoint};
 use crate::kernels::{self, RingConstants};
 use crate::neighbour::build_verlet_list;
-use crate::observe::{
-    cell_geometry, cells_schema, frames_schema, observables_schema, tissue_observables,
-};
+use crate::observe::{cell_geometry, tissue_observables};
 use crate::output::Precision;
-use crate::output::Tables;
+use crate::output::{Columns, Tables};
 use crate::tissue::*;
 
 /// Marker of the built-in observables probe.
@@ -146,7 +141,7 @@ pub fn gather_cells(
 }
 
 /// Ring + motility forces, then the inter-cell pair forces, then the net force. When
-/// [`Workspace::fused`] is set (the default unless systems were added to the `Forces` or
+/// [`StepConfig::fused`](crate::tissue::StepConfig::fused) is set (the default unless systems were added to the `Forces` or
 /// `Integrate` sets), it also takes the Euler step in the same parallel pass
 /// ([`kernels::forces_and_euler`]), leaving [`euler_step`] only its checks; the result is the
 /// same to the bit.
@@ -338,17 +333,11 @@ fn rest_lengths(cells: &Query<(&CellId, &Mechanics)>, n: usize) -> Vec<f64> {
     l0
 }
 
-fn push_batch(
-    step: u64,
-    tables: &mut Tables,
-    health: &mut Health,
-    name: &str,
-    schema: SchemaRef,
-    cols: Vec<ArrayRef>,
-) {
-    if let Err(e) = tables.append_columns(name, schema, cols) {
+/// Writes a batch of a built-in table; a failure is a fault of the run.
+fn write_table(clock: &Clock, tables: &mut Tables, health: &mut Health, name: &str, cols: Columns) {
+    if let Err(e) = tables.write(name, cols) {
         health.raise(Fault::Output {
-            step,
+            step: clock.step,
             message: e.to_string(),
         });
     }
@@ -367,24 +356,14 @@ pub fn record_observables(
     let l0 = rest_lengths(&cells, beads.cells());
     let geo = cell_geometry(&beads, &l0);
     let o = tissue_observables(&geo, beads.len(), sbox.side);
-    let cols: Vec<ArrayRef> = vec![
-        Arc::new(Int64Array::from(vec![clock.step as i64])),
-        Arc::new(Int32Array::from(vec![clock.stage as i32])),
-        Arc::new(Float64Array::from(vec![clock.time()])),
-        Arc::new(Float64Array::from(vec![o.area_fraction])),
-        Arc::new(Float64Array::from(vec![o.mean_shape_index])),
-        Arc::new(Float64Array::from(vec![o.mean_tension])),
-        Arc::new(Float64Array::from(vec![state.last_max_step])),
-        Arc::new(Int64Array::from(vec![state.list_builds as i64])),
-    ];
-    push_batch(
-        clock.step,
-        &mut tables,
-        &mut health,
-        "observables",
-        observables_schema(),
-        cols,
-    );
+    let cols = clock
+        .columns(1)
+        .f64("area_fraction", [o.area_fraction])
+        .f64("mean_shape_index", [o.mean_shape_index])
+        .f64("mean_tension", [o.mean_tension])
+        .f64("max_bead_step", [state.last_max_step])
+        .i64("list_builds", [state.list_builds as i64]);
+    write_table(&clock, &mut tables, &mut health, "observables", cols);
 }
 
 /// Appends the bead positions of the current step.
@@ -395,45 +374,20 @@ pub fn write_frames(
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
 ) {
-    let n = beads.len();
-    let mut bead = Vec::with_capacity(n);
-    for a in 0..beads.cells() {
-        let r = beads.layout().range(a);
-        bead.extend((0..r.len()).map(|k| k as i32));
-    }
-    let (xs, ys): (ArrayRef, ArrayRef) = match precision.0 {
-        Precision::F64 => (
-            Arc::new(Float64Array::from(beads.x.clone())),
-            Arc::new(Float64Array::from(beads.y.clone())),
-        ),
-        Precision::F32 => (
-            Arc::new(Float32Array::from_iter_values(
-                beads.x.iter().map(|&v| v as f32),
-            )),
-            Arc::new(Float32Array::from_iter_values(
-                beads.y.iter().map(|&v| v as f32),
-            )),
-        ),
+    let bead = (0..beads.cells()).flat_map(|a| 0..beads.layout().range(a).len() as i32);
+    let cols = clock
+        .columns(beads.len())
+        .i32("cell", beads.cell.iter().map(|&c| c as i32))
+        .i32("bead", bead);
+    let cols = match precision.0 {
+        Precision::F64 => cols
+            .f64("x", beads.x.iter().copied())
+            .f64("y", beads.y.iter().copied()),
+        Precision::F32 => cols
+            .f32("x", beads.x.iter().map(|&v| v as f32))
+            .f32("y", beads.y.iter().map(|&v| v as f32)),
     };
-    let cols: Vec<ArrayRef> = vec![
-        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
-        Arc::new(Int32Array::from(vec![clock.stage as i32; n])),
-        Arc::new(Float64Array::from(vec![clock.time(); n])),
-        Arc::new(Int32Array::from_iter_values(
-            beads.cell.iter().map(|&c| c as i32),
-        )),
-        Arc::new(Int32Array::from(bead)),
-        xs,
-        ys,
-    ];
-    push_batch(
-        clock.step,
-        &mut tables,
-        &mut health,
-        "frames",
-        frames_schema(precision.0),
-        cols,
-    );
+    write_table(&clock, &mut tables, &mut health, "frames", cols);
 }
 
 /// Appends the per-cell table of the current step.
@@ -452,34 +406,19 @@ pub fn write_cells(
     for (id, p) in &polarity {
         theta[id.0 as usize] = p.theta;
     }
-    let cols: Vec<ArrayRef> = vec![
-        Arc::new(Int64Array::from(vec![clock.step as i64; n])),
-        Arc::new(Int32Array::from(vec![clock.stage as i32; n])),
-        Arc::new(Float64Array::from(vec![clock.time(); n])),
-        Arc::new(Int32Array::from_iter_values(0..n as i32)),
-        Arc::new(Float64Array::from_iter_values(
-            geo.iter().map(|g| g.centre.0),
-        )),
-        Arc::new(Float64Array::from_iter_values(
-            geo.iter().map(|g| g.centre.1),
-        )),
-        Arc::new(Float64Array::from(theta)),
-        Arc::new(Float64Array::from_iter_values(geo.iter().map(|g| g.area))),
-        Arc::new(Float64Array::from_iter_values(
-            geo.iter().map(|g| g.perimeter),
-        )),
-        Arc::new(Float64Array::from_iter_values(
+    let cols = clock
+        .columns(n)
+        .i32("cell", 0..n as i32)
+        .f64("x", geo.iter().map(|g| g.centre.0))
+        .f64("y", geo.iter().map(|g| g.centre.1))
+        .f64("polarity", theta)
+        .f64("area", geo.iter().map(|g| g.area))
+        .f64("perimeter", geo.iter().map(|g| g.perimeter))
+        .f64(
+            "shape_index",
             geo.iter().map(|g| g.perimeter / g.area.abs().sqrt()),
-        )),
-    ];
-    push_batch(
-        clock.step,
-        &mut tables,
-        &mut health,
-        "cells",
-        cells_schema(),
-        cols,
-    );
+        );
+    write_table(&clock, &mut tables, &mut health, "cells", cols);
 }
 
 /// Marker of the interpenetration check.

@@ -173,6 +173,12 @@ impl Clock {
     pub fn time(&self) -> f64 {
         (self.step - self.stage_start) as f64 * self.dt
     }
+
+    /// The `step`, `stage` and `time` columns of `rows` rows of a table written now.
+    #[must_use]
+    pub fn columns(&self, rows: usize) -> crate::output::Columns {
+        crate::output::Columns::at(self.step, self.stage, self.time(), rows)
+    }
 }
 
 /// The random stream of the polarity noise (serialisable state).
@@ -389,31 +395,12 @@ pub const BEAD_CHUNK: usize = 512;
 /// count.
 ///
 /// Small groups compute most pairs as one-sided entries, so fewer, larger groups do less work;
-/// but with few groups two threads have little to balance: with two, each takes one and the
-/// other waits for the slower (a core the host slows holds up the step). Measured with the
-/// force pass handing its shares to waiting workers ([`crate::par::fork`]) and prefetching its
-/// groups' partners, each rule against the one before in one process (`tissue-ecs bench --cells
-/// N --against N`):
-/// - 64 cells, two groups of 32 against four of 16: 1.004 to 1.064 on two threads (six runs,
-///   mean 1.04), 1.048 and 1.051 on one (an earlier pass had measured 0.89 on two threads);
-/// - 256 cells, four groups of 3200 beads against eight of 1600: 1.015 to 1.039 on two threads
-///   (four runs), 1.066 and 1.073 on one; two groups of 6400 gave 1.050 on two;
-/// - 1,024 cells, groups of 8192 against 6400: 0.979 on two threads, 1.004 on one, so 1/8 stays
-///   the rule above the paper size.
-///
-/// Between 3200 and 6400 beads a quarter means groups under 1600 beads, as groups of 1600 would
-/// give two workers three groups. A tissue of fewer than 800 beads is one group, computed by one
-/// worker.
-///
-/// Large groups hold most contacts inside one group, where the pair kernel computes each pair
-/// once ([`crate::kernels::GroupPairs`]: 78% of the list at the paper size in groups of 1/8;
-/// with the cells numbered in strips of rows, two thirds, against 30% with groups of 1/32, which
-/// was 8% slower on one thread and 4% on two). The cap keeps what a group reads and writes
-/// (positions, forces, packed positions, reference positions, list entries: under 1 MiB at 8192
-/// beads) in one core's L2 cache from its ring kernel to its move. With the cells numbered along
-/// a Hilbert curve a group is a compact patch: at 16,384 cells, groups of 8192 beads hold 1.8
-/// mutual pairs and 0.5 one-sided entries per bead (groups of 4096 beads cut from strips of rows
-/// held 0.8 and 2.5).
+/// but with few groups two threads have little to balance. Groups of at most 8192 beads keep
+/// what a group reads and writes (under 1 MiB) in one core's L2 from its ring kernel to its move.
+/// With the cells numbered along a Hilbert curve a group is a compact patch, so most contacts
+/// are inside one group, where the pair kernel computes each pair once
+/// ([`crate::kernels::GroupPairs`]). The rule was chosen by alternated measurements of the
+/// neighbouring rules (`docs/performance.md`).
 #[must_use]
 pub fn force_group_beads(beads: usize) -> usize {
     if beads <= 3200 {

@@ -340,3 +340,35 @@ end program stand_in
         assert!(line.contains("(steps 2000 to 5000;"), "{line}");
     }
 }
+
+/// The library's import graph between source files has no circle (`docs/architecture.md`), and
+/// the script that says so finds one in a crate that has it.
+#[test]
+fn the_import_graph_has_no_circle() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/import_graph.py");
+    let py = pyenv::python();
+    let o = Command::new(&py).arg(&script).output().unwrap();
+    let graph = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{}{graph}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        graph.contains("simd::avx2") && graph.contains("kernels::portable"),
+        "{graph}"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let src = dir.path();
+    std::fs::write(src.join("lib.rs"), "mod a;\nmod b;\nmod c;\n").unwrap();
+    std::fs::write(src.join("a.rs"), "use crate::b::B;\npub struct A;\n").unwrap();
+    std::fs::write(src.join("b.rs"), "pub struct B(crate::a::A);\n").unwrap();
+    std::fs::write(src.join("c.rs"), "use crate::a::A;\n").unwrap();
+    let o = Command::new(&py).arg(&script).arg(src).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("circle: a <-> b"),
+        "{err}"
+    );
+    assert!(!err.contains("<-> c") && !err.contains("c <->"), "{err}");
+}

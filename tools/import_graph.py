@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """The crate's import graph between source files, and any circles in it.
 
-Usage: python3 tools/import_graph.py [--dot]
+Usage: python3 tools/import_graph.py [--dot] [SRC_DIR]
 
 An edge a -> b means a file of the library names the module of file b (`use crate::b`,
 `crate::b::item`, `super::b` inside a directory module). Parent modules that only declare and
@@ -12,7 +12,8 @@ import pathlib
 import re
 import sys
 
-ROOT = pathlib.Path(__file__).resolve().parent.parent / "src"
+ROOT = next((pathlib.Path(a) for a in sys.argv[1:] if not a.startswith("--")),
+            pathlib.Path(__file__).resolve().parent.parent / "src")
 
 
 def module_of(path):

@@ -97,7 +97,7 @@ impl RingLayout<'_> {
     }
 }
 
-/// Per-bond terms of one ring, reused from cell to cell (see [`ring_forces_range`]).
+/// Per-bond terms of one ring, reused from cell to cell (see [`ring_forces_range`](crate::kernels::ring_forces_range)).
 #[derive(Clone, Debug, Default)]
 pub struct BondTerms {
     pub(crate) tx: Vec<f64>,

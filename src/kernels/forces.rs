@@ -58,17 +58,17 @@ pub fn ring_forces(
 /// that core's cache from group to group.
 #[derive(Clone, Debug, Default)]
 pub struct ForceScratch {
-    /// Packed positions of beads and ghosts: after a [`forces_and_euler`], the positions it
+    /// Packed positions of beads and ghosts: after a [`forces_and_euler`](crate::kernels::forces_and_euler), the positions it
     /// moved the beads to, with their ghost images (which it writes too unless the list was
     /// rebuilt since); otherwise packed again from the beads by the next force pass.
     pub pos: Vec<[f64; 2]>,
-    /// The beads' packed positions after the moves of [`forces_and_euler`], written by the
+    /// The beads' packed positions after the moves of [`forces_and_euler`](crate::kernels::forces_and_euler), written by the
     /// worker that moved them (so the next pass need not pack them again); swapped with `pos`.
     pub(crate) next: Vec<[f64; 2]>,
-    /// Whether the beads' part of `pos` holds the positions the last [`forces_and_euler`] moved
+    /// Whether the beads' part of `pos` holds the positions the last [`forces_and_euler`](crate::kernels::forces_and_euler) moved
     /// the beads to.
     pub packed: bool,
-    /// The list build whose ghosts the last [`forces_and_euler`] wrote into `pos` with the moves
+    /// The list build whose ghosts the last [`forces_and_euler`](crate::kernels::forces_and_euler) wrote into `pos` with the moves
     /// (valid only with `packed`).
     pub(crate) ghosts_of_build: Option<u64>,
 }
@@ -122,7 +122,7 @@ pub fn all_forces(
         .fold((0.0, 0.0), |acc, p| (acc.0 + p.0, acc.1 + p.1))
 }
 
-/// The Euler half of [`forces_and_euler`]: `r += scale (F - <F>)`, `scale = dt / drag`.
+/// The Euler half of [`forces_and_euler`](crate::kernels::forces_and_euler): `r += scale (F - <F>)`, `scale = dt / drag`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EulerParams {
     /// `dt / drag`.
@@ -134,7 +134,7 @@ pub struct EulerParams {
     pub walls: Option<(f64, f64)>,
 }
 
-/// What one step of [`forces_and_euler`] (or of the separate force pass and Euler step) measured.
+/// What one step of [`forces_and_euler`](crate::kernels::forces_and_euler) (or of the separate force pass and Euler step) measured.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct StepStats {
     /// Net force on all beads, summed in group order (before any wall freeze).
@@ -385,7 +385,7 @@ impl GroupPairs {
     /// The partners of group `g`'s one-sided entries (in other groups, or ghosts), one for each
     /// run of four beads `4k .. 4k + 4` that holds any (the packed positions' 64-byte lines),
     /// in increasing order: what the force pass prefetches for a small tissue (see
-    /// [`PARTNER_PREFETCH_BEADS`]).
+    /// [`PARTNER_PREFETCH_BEADS`](crate::kernels::PARTNER_PREFETCH_BEADS)).
     #[must_use]
     pub fn partner_lines(&self, g: usize) -> &[u32] {
         self.partner_lines.get(g).map_or(&[], Vec::as_slice)

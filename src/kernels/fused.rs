@@ -294,17 +294,8 @@ pub fn forces_and_euler(
 pub static STREAM_BEADS_PER_WORKER: std::sync::atomic::AtomicUsize =
     std::sync::atomic::AtomicUsize::new(usize::MAX);
 
-/// The threshold in force: [`STREAM_BEADS_PER_WORKER`] if set, else by the vector level.
-/// - AVX-512: 2^19. On the Sapphire Rapids-class machine of 2026-12-15 (L2 2 MiB per core,
-///   about 32 MiB of L3 in effect: a read-and-write loop falls from 25 to 12 GB/s between 32 and
-///   64 MiB), alternated 200-step blocks with and without gave 1.047, 1.053 and 1.068 at 16,384
-///   cells on one thread (819,200 beads), but 0.988 on two (409,600 per worker), 0.982 at 4,096
-///   cells and 0.931 at 256 on one.
-/// - Otherwise 2^18. On the AMD EPYC (Zen 1, 512 KiB of L2 per core, 8 MiB of L3) of 2026-12-17,
-///   AVX2: 1.019 at 16,384 cells on one thread and 1.026 on two (409,600 per worker); 1.007 at
-///   4,096 cells on one (204,800 beads, which then do not stream) and 1.020 and 1.041 at 4,096
-///   on two in the biased block order of the time (`tissue-ecs bench --compare-*` before
-///   e4fe37a), so within noise there.
+/// The threshold in force: [`STREAM_BEADS_PER_WORKER`] if set, else 2^19 beads at AVX-512 (a
+/// 2 MiB L2) and 2^18 otherwise, where streaming began to gain (`docs/performance.md`).
 #[must_use]
 pub fn stream_beads_per_worker() -> usize {
     match STREAM_BEADS_PER_WORKER.load(std::sync::atomic::Ordering::Relaxed) {
@@ -344,15 +335,11 @@ enum Lookahead<'a> {
 /// instruction that uses the gathered positions, against 12% at the paper size). The same
 /// forces, bit for bit (the ring kernel works cell by cell).
 ///
-/// In one process, 200-step blocks alternated with and without the prefetches: 1.075 on one
-/// thread and 1.032 on two at 16,384 cells, 1.019 on one at 256, for those of the next batch;
-/// with those of the next group as well, 1.018, 1.052 and 1.024 more.
+/// The prefetches gain most on tissues beyond the caches (`docs/performance.md`).
 ///
 /// Reading the packed positions rather than the beads' `x`, `y` (the same values, so the same
-/// bits) leaves the force phase one copy of the positions to fetch instead of two. In one
-/// process, 200-step blocks alternated against the `x`, `y` version on the AMD EPYC of
-/// 2026-12-17: 1.076 at 16,384 cells on two threads, 1.039 at 4,096 on two and 1.024 on one;
-/// 0.985 to 1.002 at the paper size (six runs on one and two threads, within noise).
+/// bits) leaves the force phase one copy of the positions to fetch instead of two, which gains
+/// on large tissues.
 ///
 /// Each batch also claims for writing the lines of `claim` (the group's packed positions of the
 /// next pass, which its move writes; empty with one worker) with

@@ -365,56 +365,6 @@ impl NeighbourList {
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::{
-        CellList, TABLE_BELOW, floor_integer, nearest_integer, stencil_table, table_stencil,
-    };
-
-    /// The stencil computed from a bin's row and column is the table's, for every bin of grids
-    /// from one bin a side (all tabled) to well past the table's limit.
-    #[test]
-    fn computed_stencils_match_the_table() {
-        for bins in 1..=TABLE_BELOW + 9 {
-            let cl = CellList {
-                bins,
-                stencils: stencil_table(bins),
-                ..CellList::default()
-            };
-            for b in 0..bins * bins {
-                let (runs, count) = table_stencil(bins, b);
-                let (got, got_count) = cl.stencil(b);
-                assert_eq!(
-                    &got[..got_count],
-                    &runs[..count as usize],
-                    "bin {b} of {bins} a side"
-                );
-            }
-        }
-    }
-
-    /// The rounding trick against libm: whole numbers, halves (ties to even), values next to
-    /// whole numbers, negative and large unwrapped coordinates.
-    #[test]
-    fn the_rounding_trick_matches_libm() {
-        let mut values = vec![0.0, 0.5, 1.5, 2.5, -0.5, -1.5, 1e12 + 0.5, -3e14 - 0.25];
-        for k in -300i32..300 {
-            let k = f64::from(k) * 7.3;
-            values.extend([
-                k,
-                k.next_up(),
-                k.next_down(),
-                k.round(),
-                k.round().next_down(),
-            ]);
-        }
-        for v in values {
-            assert_eq!(floor_integer(v), v.floor(), "floor of {v}");
-            assert_eq!(nearest_integer(v), v.round_ties_even(), "nearest of {v}");
-        }
-    }
-}
-
 impl CellList {
     /// Sorts the beads (positions `x`, `y`, cells `cell_of`) into bins of width at least `radius`
     /// over a box of side `side`.
@@ -468,5 +418,55 @@ impl CellList {
                     (sx, sy, sc),
                 );
             });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{
+        CellList, TABLE_BELOW, floor_integer, nearest_integer, stencil_table, table_stencil,
+    };
+
+    /// The stencil computed from a bin's row and column is the table's, for every bin of grids
+    /// from one bin a side (all tabled) to well past the table's limit.
+    #[test]
+    fn computed_stencils_match_the_table() {
+        for bins in 1..=TABLE_BELOW + 9 {
+            let cl = CellList {
+                bins,
+                stencils: stencil_table(bins),
+                ..CellList::default()
+            };
+            for b in 0..bins * bins {
+                let (runs, count) = table_stencil(bins, b);
+                let (got, got_count) = cl.stencil(b);
+                assert_eq!(
+                    &got[..got_count],
+                    &runs[..count as usize],
+                    "bin {b} of {bins} a side"
+                );
+            }
+        }
+    }
+
+    /// The rounding trick against libm: whole numbers, halves (ties to even), values next to
+    /// whole numbers, negative and large unwrapped coordinates.
+    #[test]
+    fn the_rounding_trick_matches_libm() {
+        let mut values = vec![0.0, 0.5, 1.5, 2.5, -0.5, -1.5, 1e12 + 0.5, -3e14 - 0.25];
+        for k in -300i32..300 {
+            let k = f64::from(k) * 7.3;
+            values.extend([
+                k,
+                k.next_up(),
+                k.next_down(),
+                k.round(),
+                k.round().next_down(),
+            ]);
+        }
+        for v in values {
+            assert_eq!(floor_integer(v), v.floor(), "floor of {v}");
+            assert_eq!(nearest_integer(v), v.round_ties_even(), "nearest of {v}");
+        }
     }
 }

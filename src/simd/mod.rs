@@ -30,12 +30,8 @@
 //! two-lane subtraction, unpacked into four-lane vectors, and the kept lanes moved to the front
 //! by a permutation looked up from their mask (AVX2 has no compression). Its Euler step and the
 //! list build's candidate test are written with intrinsics too; the ring kernel and the binning
-//! are the portable code compiled for AVX2. On the AMD EPYC (Zen 1) of 2026-12-17 it ran the
-//! paper tissue at 1.254 and 1.319 times the portable code's rate on one thread and 1.252 on two
-//! (`tissue-ecs bench --compare-scalar`). There the ring kernel and the force coefficients wait
-//! on a square root and a division per bond and per kept entry, which four-lane vectors do little
-//! for on that core; an f32 seed and two Newton steps in their place (no f64 square root or
-//! division) was slower still, 0.81 and 0.85 of the rate on one and two threads.
+//! are the portable code compiled for AVX2. `tissue-ecs bench --compare-scalar` measures a level
+//! against the portable code; `docs/performance.md` has the figures.
 //!
 //! Each entry point here runs the vector code of the [`level`] (the highest the processor supports,
 //! unless capped by [`set_max_level`]), else the portable code it mirrors.
