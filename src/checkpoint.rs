@@ -93,6 +93,12 @@ pub enum CheckpointError {
         /// What is wrong with it.
         reason: String,
     },
+    /// The tables could not be flushed before the checkpoint.
+    #[error(transparent)]
+    Flush(#[from] crate::output::OutputError),
+    /// The run writes no directory.
+    #[error("no run directory")]
+    NoRunDir,
 }
 
 fn push_f64s(out: &mut Vec<u8>, v: &[f64]) {

@@ -1,13 +1,12 @@
 //! What is measured of a configuration (cell geometry, tissue observables) and the schemas of
 //! the run's tables; the in-run writers and `analysis` both use them.
 
-use arrow_schema::{DataType, Field, SchemaRef};
+use arrow_schema::SchemaRef;
 use rayon::prelude::*;
 
 use crate::geometry;
-use crate::output;
-use crate::output::Precision;
-use crate::tissue::Beads;
+use crate::output::{Columns, Precision};
+use crate::tissue::{Beads, Clock, StepState};
 
 /// Per-cell geometry of the current configuration, in cell order.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -40,7 +39,7 @@ pub fn cell_geometry(beads: &Beads, l0: &[f64]) -> Vec<CellGeometry> {
 }
 
 /// Tissue-level observables of one configuration.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct TissueObservables {
     /// `phi = sum A / L^2`.
     pub area_fraction: f64,
@@ -64,52 +63,68 @@ pub fn tissue_observables(geo: &[CellGeometry], bonds: usize, side: f64) -> Tiss
         mean_tension: geo.iter().map(|g| g.tension_sum).sum::<f64>() / bonds as f64,
     }
 }
-/// Schema of the `observables` table.
+/// The `observables` row: the tissue's observables `o`, the last step's largest bead move and
+/// the list builds so far.
 #[must_use]
-pub fn observables_schema() -> SchemaRef {
-    output::schema(vec![
-        Field::new("step", DataType::Int64, false),
-        Field::new("stage", DataType::Int32, false),
-        Field::new("time", DataType::Float64, false),
-        Field::new("area_fraction", DataType::Float64, false),
-        Field::new("mean_shape_index", DataType::Float64, false),
-        Field::new("mean_tension", DataType::Float64, false),
-        Field::new("max_bead_step", DataType::Float64, false),
-        Field::new("list_builds", DataType::Int64, false),
-    ])
+pub fn observables_columns(clock: &Clock, o: &TissueObservables, state: &StepState) -> Columns {
+    clock
+        .columns(1)
+        .f64("area_fraction", [o.area_fraction])
+        .f64("mean_shape_index", [o.mean_shape_index])
+        .f64("mean_tension", [o.mean_tension])
+        .f64("max_bead_step", [state.last_max_step])
+        .i64("list_builds", [state.list_builds as i64])
 }
 
-/// Schema of the `frames` table.
+/// The `frames` rows: every bead's cell, index in its ring and position.
 #[must_use]
-pub fn frames_schema(precision: Precision) -> SchemaRef {
-    let float = match precision {
-        Precision::F64 => DataType::Float64,
-        Precision::F32 => DataType::Float32,
-    };
-    output::schema(vec![
-        Field::new("step", DataType::Int64, false),
-        Field::new("stage", DataType::Int32, false),
-        Field::new("time", DataType::Float64, false),
-        Field::new("cell", DataType::Int32, false),
-        Field::new("bead", DataType::Int32, false),
-        Field::new("x", float.clone(), false),
-        Field::new("y", float, false),
-    ])
+pub fn frames_columns(clock: &Clock, beads: &Beads, precision: Precision) -> Columns {
+    let bead = (0..beads.cells()).flat_map(|a| 0..beads.layout().range(a).len() as i32);
+    let cols = clock
+        .columns(beads.len())
+        .i32("cell", beads.cell.iter().map(|&c| c as i32))
+        .i32("bead", bead);
+    match precision {
+        Precision::F64 => cols
+            .f64("x", beads.x.iter().copied())
+            .f64("y", beads.y.iter().copied()),
+        Precision::F32 => cols
+            .f32("x", beads.x.iter().map(|&v| v as f32))
+            .f32("y", beads.y.iter().map(|&v| v as f32)),
+    }
 }
 
-/// Schema of the `cells` table.
+/// The `cells` rows: every cell's centre, polarity angle `theta`, area, perimeter and shape index.
 #[must_use]
-pub fn cells_schema() -> SchemaRef {
-    output::schema(vec![
-        Field::new("step", DataType::Int64, false),
-        Field::new("stage", DataType::Int32, false),
-        Field::new("time", DataType::Float64, false),
-        Field::new("cell", DataType::Int32, false),
-        Field::new("x", DataType::Float64, false),
-        Field::new("y", DataType::Float64, false),
-        Field::new("polarity", DataType::Float64, false),
-        Field::new("area", DataType::Float64, false),
-        Field::new("perimeter", DataType::Float64, false),
-        Field::new("shape_index", DataType::Float64, false),
-    ])
+pub fn cells_columns(clock: &Clock, geo: &[CellGeometry], theta: &[f64]) -> Columns {
+    clock
+        .columns(geo.len())
+        .i32("cell", 0..geo.len() as i32)
+        .f64("x", geo.iter().map(|g| g.centre.0))
+        .f64("y", geo.iter().map(|g| g.centre.1))
+        .f64("polarity", theta.iter().copied())
+        .f64("area", geo.iter().map(|g| g.area))
+        .f64("perimeter", geo.iter().map(|g| g.perimeter))
+        .f64(
+            "shape_index",
+            geo.iter().map(|g| g.perimeter / g.area.abs().sqrt()),
+        )
+}
+
+/// The schemas of the built-in per-step tables, to register them before their first rows.
+#[must_use]
+pub fn builtin_schemas(precision: Precision) -> [(&'static str, SchemaRef); 3] {
+    let clock = Clock::default();
+    let o = TissueObservables::default();
+    [
+        (
+            "observables",
+            observables_columns(&clock, &o, &StepState::default()).schema(),
+        ),
+        (
+            "frames",
+            frames_columns(&clock, &Beads::default(), precision).schema(),
+        ),
+        ("cells", cells_columns(&clock, &[], &[]).schema()),
+    ]
 }

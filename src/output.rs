@@ -51,6 +51,14 @@ pub enum OutputError {
         /// What is wrong.
         message: String,
     },
+    /// A column that should be in a batch is missing or of another type.
+    #[error("column `{column}` {}", if *.missing { "is missing" } else { "has an unexpected type" })]
+    Column {
+        /// The column.
+        column: String,
+        /// Missing (else of another type).
+        missing: bool,
+    },
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
@@ -411,12 +419,16 @@ pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
 ///
 /// # Errors
 /// The column is missing or of another type.
-pub fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, String> {
+pub fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, OutputError> {
+    let err = |missing| OutputError::Column {
+        column: name.into(),
+        missing,
+    };
     b.column_by_name(name)
-        .ok_or_else(|| format!("column `{name}` is missing"))?
+        .ok_or_else(|| err(true))?
         .as_any()
         .downcast_ref::<T>()
-        .ok_or_else(|| format!("column `{name}` has an unexpected type"))
+        .ok_or_else(|| err(false))
 }
 
 /// Writes `value` as pretty JSON to `path` atomically (temporary file, sync, rename).
@@ -542,6 +554,63 @@ impl Columns {
     pub fn i32(self, name: &str, values: impl IntoIterator<Item = i32>) -> Self {
         let a = arrow_array::Int32Array::from_iter_values(values);
         self.push(name, arrow_schema::DataType::Int32, Arc::new(a))
+    }
+
+    /// A float64 column with nulls (`None`).
+    #[must_use]
+    pub fn opt_f64(self, name: &str, values: impl IntoIterator<Item = Option<f64>>) -> Self {
+        let a: arrow_array::Float64Array = values.into_iter().collect();
+        self.push_nullable(name, arrow_schema::DataType::Float64, Arc::new(a))
+    }
+
+    /// An int64 column with nulls.
+    #[must_use]
+    pub fn opt_i64(self, name: &str, values: impl IntoIterator<Item = Option<i64>>) -> Self {
+        let a: arrow_array::Int64Array = values.into_iter().collect();
+        self.push_nullable(name, arrow_schema::DataType::Int64, Arc::new(a))
+    }
+
+    /// An int32 column with nulls.
+    #[must_use]
+    pub fn opt_i32(self, name: &str, values: impl IntoIterator<Item = Option<i32>>) -> Self {
+        let a: arrow_array::Int32Array = values.into_iter().collect();
+        self.push_nullable(name, arrow_schema::DataType::Int32, Arc::new(a))
+    }
+
+    /// A string column.
+    #[must_use]
+    pub fn str<S: AsRef<str>>(self, name: &str, values: impl IntoIterator<Item = S>) -> Self {
+        let a = arrow_array::StringArray::from_iter_values(values);
+        self.push(name, arrow_schema::DataType::Utf8, Arc::new(a))
+    }
+
+    /// A string column with nulls.
+    #[must_use]
+    pub fn opt_str<S: AsRef<str>>(
+        self,
+        name: &str,
+        values: impl IntoIterator<Item = Option<S>>,
+    ) -> Self {
+        let a: arrow_array::StringArray = values.into_iter().collect();
+        self.push_nullable(name, arrow_schema::DataType::Utf8, Arc::new(a))
+    }
+
+    /// A boolean column.
+    #[must_use]
+    pub fn bool(self, name: &str, values: impl IntoIterator<Item = bool>) -> Self {
+        let a = arrow_array::BooleanArray::from(values.into_iter().collect::<Vec<bool>>());
+        self.push(name, arrow_schema::DataType::Boolean, Arc::new(a))
+    }
+
+    fn push_nullable(
+        mut self,
+        name: &str,
+        kind: arrow_schema::DataType,
+        array: arrow_array::ArrayRef,
+    ) -> Self {
+        self.fields.push(arrow_schema::Field::new(name, kind, true));
+        self.arrays.push(array);
+        self
     }
 
     /// The schema these columns make.

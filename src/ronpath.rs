@@ -58,25 +58,69 @@ pub enum Segment {
     Index(usize),
 }
 
+/// Why a `--set` path could not be parsed or set.
+#[derive(Clone, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum PathError {
+    /// No path at all.
+    #[error("empty field path")]
+    Empty,
+    /// A `[` without its `]`.
+    #[error("unclosed `[` in path `{0}`")]
+    Unclosed(String),
+    /// What is between `[` and `]` is not a number.
+    #[error("`{index}` is not an index in path `{path}`")]
+    Index {
+        /// The text in brackets.
+        index: String,
+        /// The whole path.
+        path: String,
+    },
+    /// A segment is not a field name.
+    #[error("`{name}` is not a field name in path `{path}`")]
+    Field {
+        /// The segment.
+        name: String,
+        /// The whole path.
+        path: String,
+    },
+    /// The scene text does not parse.
+    #[error("{line}:{column}: {message}")]
+    Parse {
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong.
+        message: String,
+    },
+    /// The path leads through something that cannot take it (no such field, not a list, an
+    /// index out of range, a list element to create).
+    #[error("{0}")]
+    Target(String),
+}
+
 /// Parses `a.b[2].c` into segments.
 ///
 /// # Errors
-/// A message when the path is empty or malformed.
-pub fn parse_path(path: &str) -> Result<Vec<Segment>, String> {
+/// The path is empty or malformed.
+pub fn parse_path(path: &str) -> Result<Vec<Segment>, PathError> {
     let mut out = Vec::new();
     let mut rest = path.trim();
     if rest.is_empty() {
-        return Err("empty field path".into());
+        return Err(PathError::Empty);
     }
     while !rest.is_empty() {
         if let Some(r) = rest.strip_prefix('[') {
             let close = r
                 .find(']')
-                .ok_or_else(|| format!("unclosed `[` in path `{path}`"))?;
+                .ok_or_else(|| PathError::Unclosed(path.into()))?;
             let idx = r[..close]
                 .trim()
                 .parse::<usize>()
-                .map_err(|_| format!("`{}` is not an index in path `{path}`", &r[..close]))?;
+                .map_err(|_| PathError::Index {
+                    index: r[..close].into(),
+                    path: path.into(),
+                })?;
             out.push(Segment::Index(idx));
             rest = &r[close + 1..];
         } else {
@@ -84,7 +128,10 @@ pub fn parse_path(path: &str) -> Result<Vec<Segment>, String> {
             let end = r.find(['.', '[']).unwrap_or(r.len());
             let name = &r[..end];
             if name.is_empty() || !name.chars().all(|c| c.is_alphanumeric() || c == '_') {
-                return Err(format!("`{name}` is not a field name in path `{path}`"));
+                return Err(PathError::Field {
+                    name: name.into(),
+                    path: path.into(),
+                });
             }
             out.push(Segment::Field(name.to_string()));
             rest = &r[end..];
@@ -226,12 +273,15 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
 /// leaves out is inserted into its struct, creating parent structs `name: (...)` as needed.
 ///
 /// # Errors
-/// A message when the text does not parse, when the path runs through a non-struct, or when an
-/// index is out of range.
-pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, String> {
-    let doc = RonDoc::parse(text).map_err(|(at, m)| {
-        let (l, c) = line_col(text, at);
-        format!("{l}:{c}: {m}")
+/// The text does not parse, the path runs through a non-struct, or an index is out of range.
+pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, PathError> {
+    let doc = RonDoc::parse(text).map_err(|(at, message)| {
+        let (line, column) = line_col(text, at);
+        PathError::Parse {
+            line,
+            column,
+            message,
+        }
     })?;
     let mut node = &doc.root;
     for (depth, seg) in path.iter().enumerate() {
@@ -266,10 +316,10 @@ pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, Str
                     match s {
                         Segment::Field(f) => insert = format!("({f}: {insert})"),
                         Segment::Index(_) => {
-                            return Err(format!(
+                            return Err(PathError::Target(format!(
                                 "cannot create list element `{}`: {where_} has no such list",
                                 format_path(path)
-                            ));
+                            )));
                         }
                     }
                 }
@@ -283,12 +333,16 @@ pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, Str
                 out.push_str(&text[open..]);
                 Ok(out)
             }
-            (_, Kind::Seq(items), Segment::Index(i)) => Err(format!(
+            (_, Kind::Seq(items), Segment::Index(i)) => Err(PathError::Target(format!(
                 "index {i} is out of range: {where_} has {} element(s)",
                 items.len()
-            )),
-            (_, _, Segment::Field(f)) => Err(format!("{where_} has no field `{f}` to set")),
-            (_, _, Segment::Index(i)) => Err(format!("{where_} is not a list (index [{i}])")),
+            ))),
+            (_, _, Segment::Field(f)) => Err(PathError::Target(format!(
+                "{where_} has no field `{f}` to set"
+            ))),
+            (_, _, Segment::Index(i)) => Err(PathError::Target(format!(
+                "{where_} is not a list (index [{i}])"
+            ))),
         };
     }
     let mut out = String::with_capacity(text.len() + value.len());
@@ -629,7 +683,7 @@ mod tests {
         assert!(out.contains("output: (cells: Never )"), "{out}");
         // An empty list is not a struct.
         let err = set_path("(a: [])", &parse_path("a.b").unwrap(), "1").unwrap_err();
-        assert!(err.contains("has no field `b`"), "{err}");
+        assert!(err.to_string().contains("has no field `b`"), "{err}");
     }
 
     #[test]

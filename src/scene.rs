@@ -511,11 +511,12 @@ impl LoadedScene {
             let (path, value) = arg
                 .split_once('=')
                 .ok_or_else(|| set_err("expected path=value, e.g. params.k_adh=30".into()))?;
-            let path = ronpath::parse_path(path).map_err(set_err)?;
+            let path = ronpath::parse_path(path).map_err(|e| set_err(e.to_string()))?;
             if value.trim().is_empty() {
                 return Err(set_err("the value is empty".into()));
             }
-            text = ronpath::set_path(&text, &path, value.trim()).map_err(set_err)?;
+            text = ronpath::set_path(&text, &path, value.trim())
+                .map_err(|e| set_err(e.to_string()))?;
         }
         let invalid = |errors: Vec<FieldError>| SceneError::Invalid {
             file: file.clone(),
@@ -686,12 +687,33 @@ fn resolve_params(s: &ParamSpec) -> (Params, Vec<(String, String)>) {
 pub const RSA_JAMMING_COVERAGE: f64 = 0.547;
 
 fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
-    let mut e: Vec<(String, String)> = Vec::new();
-    let mut need = |ok: bool, path: &str, msg: String| {
+    let mut e = Problems::default();
+    params_problems(&mut e, scene, p);
+    domain_problems(&mut e, scene, p);
+    sweep_problems(&mut e, scene);
+    analysis_problems(&mut e, scene);
+    cells_problems(&mut e, scene, p);
+    overrides_problems(&mut e, scene);
+    protocol_problems(&mut e, scene);
+    output_problems(&mut e, scene);
+    e.0
+}
+
+/// The problems found in a scene, each with the path of the field it concerns.
+#[derive(Default)]
+struct Problems(Vec<(String, String)>);
+
+impl Problems {
+    /// Records `msg` against `path` unless `ok`.
+    fn need(&mut self, ok: bool, path: &str, msg: String) {
         if !ok {
-            e.push((path.to_string(), msg));
+            self.0.push((path.to_string(), msg));
         }
-    };
+    }
+}
+
+/// The tissue-wide parameters: positive and non-negative values, and rc_adh above rc_rep.
+fn params_problems(e: &mut Problems, scene: &Scene, p: &Params) {
     let positive = [
         ("k_s", p.k_s),
         ("l0", p.l0),
@@ -702,7 +724,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
         ("dt", p.dt),
     ];
     for (name, v) in positive {
-        need(
+        e.need(
             v.is_finite() && v > 0.0,
             &format!("params.{name}"),
             format!("must be a finite number > 0, got {v}"),
@@ -722,13 +744,13 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             _ => scene.params.d_r_tilde.is_some(),
         };
         let path = if given_tilde { tilde } else { name };
-        need(
+        e.need(
             v.is_finite() && v >= 0.0,
             &format!("params.{path}"),
             format!("must be a finite number >= 0, got {v}"),
         );
     }
-    need(
+    e.need(
         p.rc_adh > p.rc_rep || p.rc_adh.is_nan() || p.rc_rep.is_nan(),
         "params.rc_adh",
         format!(
@@ -736,51 +758,33 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             p.rc_adh, p.rc_rep
         ),
     );
-    need(
+}
+
+/// The box and its frame, and the neighbour list's skin that must fit in it.
+fn domain_problems(e: &mut Problems, scene: &Scene, p: &Params) {
+    e.need(
         !(scene.domain.is_rigid() && scene.frame == Some(Frame::CentreOfMass)),
         "frame",
         "CentreOfMass shifts every bead each step, including the beads a rigid wall holds \
          still; use Lab (the default with Rigid walls)"
             .into(),
     );
-    if let Some(sw) = &scene.sweep
-        && let Err(m) = crate::sweep::plan::runs(sw, scene.seed)
-    {
-        need(false, "sweep", m);
-    }
-    if let Some(a) = &scene.analysis {
-        need(
-            a.t1_persist >= 1,
-            "analysis.t1_persist",
-            format!("must be at least 1 frame, got {}", a.t1_persist),
-        );
-        need(
-            a.fluid_threshold.is_finite() && a.fluid_threshold >= 0.0,
-            "analysis.fluid_threshold",
-            format!("must be a finite number >= 0, got {}", a.fluid_threshold),
-        );
-        need(
-            a.displacement_lag.is_none_or(|l| l > 0),
-            "analysis.displacement_lag",
-            "must be a positive number of steps".into(),
-        );
-    }
     let side = scene.domain.side();
     let skin = scene.neighbour.skin;
-    need(
+    e.need(
         skin.is_finite() && skin > 0.0,
         "neighbour.skin",
         format!("must be a finite number > 0, got {skin}"),
     );
     let list_radius = p.rc_adh + skin.max(0.0);
     if !(side.is_finite() && side > 0.0) {
-        need(
+        e.need(
             false,
             "box.side",
             format!("must be a finite number > 0, got {side}"),
         );
     } else {
-        need(
+        e.need(
             side >= 2.0 * list_radius,
             "box.side",
             format!(
@@ -788,6 +792,41 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             ),
         );
     }
+}
+
+/// The sweep section expands to runs.
+fn sweep_problems(e: &mut Problems, scene: &Scene) {
+    if let Some(sw) = &scene.sweep
+        && let Err(m) = crate::sweep::plan::runs(sw, scene.seed)
+    {
+        e.need(false, "sweep", m.to_string());
+    }
+}
+
+/// The analysis settings.
+fn analysis_problems(e: &mut Problems, scene: &Scene) {
+    if let Some(a) = &scene.analysis {
+        e.need(
+            a.t1_persist >= 1,
+            "analysis.t1_persist",
+            format!("must be at least 1 frame, got {}", a.t1_persist),
+        );
+        e.need(
+            a.fluid_threshold.is_finite() && a.fluid_threshold >= 0.0,
+            "analysis.fluid_threshold",
+            format!("must be a finite number >= 0, got {}", a.fluid_threshold),
+        );
+        e.need(
+            a.displacement_lag.is_none_or(|l| l > 0),
+            "analysis.displacement_lag",
+            "must be a positive number of steps".into(),
+        );
+    }
+}
+
+/// The initial cells: counts, sizes, and whether random placement can fit them.
+fn cells_problems(e: &mut Problems, scene: &Scene, p: &Params) {
+    let side = scene.domain.side();
     match &scene.cells {
         CellsSpec::Random {
             count,
@@ -797,10 +836,10 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             jitter,
             placement,
         } => {
-            need(*count >= 1, "cells.count", "must be at least 1".into());
+            e.need(*count >= 1, "cells.count", "must be at least 1".into());
             if *placement == crate::init::Placement::Published {
                 let (lo, hi) = crate::init::Placement::published_range(*count as usize, *radius);
-                need(
+                e.need(
                     !scene.domain.is_rigid() && hi <= side && lo < hi,
                     "cells.placement",
                     format!(
@@ -809,23 +848,23 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
                     ),
                 );
             }
-            need(
+            e.need(
                 *beads >= 3,
                 "cells.beads",
                 format!("a ring needs at least 3 beads, got {beads}"),
             );
-            need(
+            e.need(
                 radius.is_finite() && *radius > 0.0,
                 "cells.radius",
                 format!("must be a finite number > 0, got {radius}"),
             );
             let gap_v = gap.unwrap_or(p.rc_rep);
-            need(
+            e.need(
                 gap_v.is_finite() && gap_v >= 0.0,
                 "cells.gap",
                 format!("must be a finite number >= 0, got {gap_v}"),
             );
-            need(
+            e.need(
                 (0.0..0.5).contains(jitter),
                 "cells.jitter",
                 format!("must lie in [0, 0.5) (a fraction of the bead spacing), got {jitter}"),
@@ -840,7 +879,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
                 };
                 let coverage =
                     f64::from(*count) * std::f64::consts::PI * disk * disk / (free * free);
-                need(
+                e.need(
                     coverage <= RSA_JAMMING_COVERAGE,
                     "cells.count",
                     format!(
@@ -849,7 +888,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
                          smaller cells or a larger box"
                     ),
                 );
-                need(
+                e.need(
                     2.0 * disk < side / 2.0,
                     "cells.radius",
                     format!(
@@ -859,33 +898,37 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             }
         }
         CellsSpec::FromRun { run, .. } => {
-            need(
+            e.need(
                 !run.is_empty(),
                 "cells.run",
                 "must name a run directory".into(),
             );
         }
         CellsSpec::FromCheckpoint { file } => {
-            need(
+            e.need(
                 !file.is_empty(),
                 "cells.file",
                 "must name a checkpoint file".into(),
             );
         }
     }
+}
+
+/// Per-cell overrides: cells that exist, values in range.
+fn overrides_problems(e: &mut Problems, scene: &Scene) {
     let cell_count = match &scene.cells {
         CellsSpec::Random { count, .. } => Some(*count),
         CellsSpec::FromRun { .. } | CellsSpec::FromCheckpoint { .. } => None,
     };
     for (k, o) in scene.overrides.iter().enumerate() {
         let base = format!("overrides[{k}]");
-        need(
+        e.need(
             o.count >= 1,
             &format!("{base}.count"),
             "must be at least 1".into(),
         );
         if let Some(n) = cell_count {
-            need(
+            e.need(
                 u64::from(o.first) + u64::from(o.count) <= u64::from(n),
                 &format!("{base}.count"),
                 format!(
@@ -903,7 +946,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             ("d_r", o.d_r, false),
         ] {
             if let Some(v) = v {
-                need(
+                e.need(
                     v.is_finite() && (v > 0.0 || (!strict && v == 0.0)),
                     &format!("{base}.{name}"),
                     format!(
@@ -914,31 +957,39 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
             }
         }
     }
-    need(
+}
+
+/// The stages and the run's safety bounds.
+fn protocol_problems(e: &mut Problems, scene: &Scene) {
+    e.need(
         !scene.stages.is_empty(),
         "stages",
         "a scene needs at least one stage".into(),
     );
     for (k, s) in scene.stages.iter().enumerate() {
-        need(
+        e.need(
             s.steps() >= 1,
             &format!("stages[{k}].steps"),
             "must be at least 1".into(),
         );
     }
     let max_step = scene.safety.max_step;
-    need(
+    e.need(
         max_step.is_finite() && max_step > 0.0,
         "safety.max_step",
         format!("must be a finite number > 0, got {max_step}"),
     );
     if let Some(m) = scene.safety.overlap_margin {
-        need(
+        e.need(
             m.is_finite() && m >= 0.0,
             "safety.overlap_margin",
             format!("must be a finite number >= 0, got {m}"),
         );
     }
+}
+
+/// Every trigger of the output and the safety checks.
+fn output_problems(e: &mut Problems, scene: &Scene) {
     let o = &scene.output;
     let mut triggers = vec![
         ("output.frames.trigger", &o.frames.trigger),
@@ -952,10 +1003,9 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
     }
     for (path, t) in triggers {
         if let Err(m) = t.validate() {
-            need(false, path, m);
+            e.need(false, path, m.to_string());
         }
     }
-    e
 }
 
 impl fmt::Display for LoadedScene {

@@ -10,12 +10,13 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::analysis::pipeline::{Analyzer, RunInfo, Summary, default_from};
+use crate::analysis::run::AnalyzeError;
 use crate::checkpoint::{self, Checkpoint};
 use crate::init::{self, Configuration, InitError};
 use crate::kernels::{self, PairLaw, RingConstants};
 use crate::lock::{LockError, RunLock};
 use crate::neighbour::build_verlet_list;
-use crate::observe::{cells_schema, frames_schema, observables_schema};
+use crate::observe::builtin_schemas;
 use crate::output::{self, OutputError, Tables};
 use crate::params::Params;
 use crate::scene::{CellsSpec, LoadedScene, Precision, Stage};
@@ -48,7 +49,7 @@ pub enum SetupError {
     Locked(#[from] Box<LockError>),
     /// The in-run analysis cannot start.
     #[error("analysis: {0}")]
-    Analysis(String),
+    Analysis(#[source] crate::analysis::pipeline::PipelineError),
 }
 
 /// Progress of a running simulation, passed to the observer callback.
@@ -76,7 +77,7 @@ pub enum Status {
 }
 
 /// What a finished run reports.
-#[derive(Clone, Debug)]
+#[derive(Debug)]
 pub struct RunReport {
     /// How it ended.
     pub status: Status,
@@ -101,7 +102,7 @@ pub struct RunReport {
     /// The run directory, when output is on.
     pub dir: Option<PathBuf>,
     /// The in-run analysis, when the scene has one: its summary or why it failed.
-    pub analysis: Option<Result<Summary, String>>,
+    pub analysis: Option<Result<Summary, AnalyzeError>>,
 }
 
 impl RunReport {
@@ -509,7 +510,7 @@ impl Simulation {
                 };
                 let dir = out.map(|d| d.join("analysis"));
                 let analyzer = Analyzer::new(config.clone(), info, default_from(&stages), dir)
-                    .map_err(|e| SetupError::Analysis(e.to_string()))?;
+                    .map_err(SetupError::Analysis)?;
                 sim.world.resource_mut::<InRunAnalysis>().analyzer = Some(analyzer);
                 sim.world.spawn((
                     Probe {
@@ -637,9 +638,9 @@ impl Simulation {
         world.insert_resource(FramePrecision(config.frame_precision));
         world.insert_resource(SceneCrc(config.scene_crc));
         world.insert_resource(OverlapMargin(config.overlap_margin));
-        tables.register("observables", observables_schema())?;
-        tables.register("cells", cells_schema())?;
-        tables.register("frames", frames_schema(config.frame_precision))?;
+        for (name, schema) in builtin_schemas(config.frame_precision) {
+            tables.register(name, schema)?;
+        }
         world.insert_resource(tables);
         let schedule = step_schedule();
         Ok(Self {
@@ -783,12 +784,13 @@ impl Simulation {
     /// Writes a checkpoint now (when the run has a directory); a failure is a fault in [`Health`].
     fn checkpoint_now(&mut self) {
         if self.world.resource::<Tables>().dir().is_some()
-            && let Err(message) = write_checkpoint(&mut self.world)
+            && let Err(e) = write_checkpoint(&mut self.world)
         {
             let step = self.world.resource::<Clock>().step;
-            self.world
-                .resource_mut::<Health>()
-                .raise(Fault::Output { step, message });
+            self.world.resource_mut::<Health>().raise(Fault::Output {
+                step,
+                message: e.to_string(),
+            });
         }
     }
 
@@ -856,7 +858,11 @@ impl Simulation {
             let mut a = self.world.resource_mut::<InRunAnalysis>();
             match (a.analyzer.take(), a.error.take()) {
                 (_, Some(e)) => Some(Err(e)),
-                (Some(analyzer), None) => Some(analyzer.finish().map_err(|e| e.to_string())),
+                (Some(analyzer), None) => Some(
+                    analyzer
+                        .finish()
+                        .map_err(|source| AnalyzeError::InRun { step: None, source }),
+                ),
                 (None, None) => None,
             }
         };
@@ -878,8 +884,7 @@ impl Simulation {
             interrupted,
             self.world.resource::<Tables>().dir().map(Path::to_path_buf),
         ) {
-            analysis =
-                Some(crate::analysis::run::analyze(&dir, config, None).map_err(|e| e.to_string()));
+            analysis = Some(crate::analysis::run::analyze(&dir, config, None));
         }
         let clock = *self.world.resource::<Clock>();
         let status = match (&fault, interrupted) {

@@ -12,7 +12,9 @@ use crate::analysis::pipeline::Analyzer;
 use crate::checkpoint::{self, Checkpoint};
 use crate::kernels::{self, RingConstants};
 use crate::neighbour::build_verlet_list;
-use crate::observe::{cell_geometry, tissue_observables};
+use crate::observe::{
+    cell_geometry, cells_columns, frames_columns, observables_columns, tissue_observables,
+};
 use crate::output::Precision;
 use crate::output::{Columns, Tables};
 use crate::tissue::*;
@@ -356,13 +358,7 @@ pub fn record_observables(
     let l0 = rest_lengths(&cells, beads.cells());
     let geo = cell_geometry(&beads, &l0);
     let o = tissue_observables(&geo, beads.len(), sbox.side);
-    let cols = clock
-        .columns(1)
-        .f64("area_fraction", [o.area_fraction])
-        .f64("mean_shape_index", [o.mean_shape_index])
-        .f64("mean_tension", [o.mean_tension])
-        .f64("max_bead_step", [state.last_max_step])
-        .i64("list_builds", [state.list_builds as i64]);
+    let cols = observables_columns(&clock, &o, &state);
     write_table(&clock, &mut tables, &mut health, "observables", cols);
 }
 
@@ -374,19 +370,7 @@ pub fn write_frames(
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
 ) {
-    let bead = (0..beads.cells()).flat_map(|a| 0..beads.layout().range(a).len() as i32);
-    let cols = clock
-        .columns(beads.len())
-        .i32("cell", beads.cell.iter().map(|&c| c as i32))
-        .i32("bead", bead);
-    let cols = match precision.0 {
-        Precision::F64 => cols
-            .f64("x", beads.x.iter().copied())
-            .f64("y", beads.y.iter().copied()),
-        Precision::F32 => cols
-            .f32("x", beads.x.iter().map(|&v| v as f32))
-            .f32("y", beads.y.iter().map(|&v| v as f32)),
-    };
+    let cols = frames_columns(&clock, &beads, precision.0);
     write_table(&clock, &mut tables, &mut health, "frames", cols);
 }
 
@@ -406,18 +390,7 @@ pub fn write_cells(
     for (id, p) in &polarity {
         theta[id.0 as usize] = p.theta;
     }
-    let cols = clock
-        .columns(n)
-        .i32("cell", 0..n as i32)
-        .f64("x", geo.iter().map(|g| g.centre.0))
-        .f64("y", geo.iter().map(|g| g.centre.1))
-        .f64("polarity", theta)
-        .f64("area", geo.iter().map(|g| g.area))
-        .f64("perimeter", geo.iter().map(|g| g.perimeter))
-        .f64(
-            "shape_index",
-            geo.iter().map(|g| g.perimeter / g.area.abs().sqrt()),
-        );
+    let cols = cells_columns(&clock, &geo, &theta);
     write_table(&clock, &mut tables, &mut health, "cells", cols);
 }
 
@@ -459,7 +432,7 @@ pub struct InRunAnalysis {
     /// The analyzer, until the run finishes it.
     pub analyzer: Option<Analyzer>,
     /// Why sampling stopped early.
-    pub error: Option<String>,
+    pub error: Option<crate::analysis::run::AnalyzeError>,
     /// A resumed run cannot continue the samples of the run before it: when it completes, this
     /// analysis runs on its written tables instead (the same tables, [`crate::analysis::run`]).
     pub after_resume: Option<crate::analysis::pipeline::AnalysisConfig>,
@@ -476,7 +449,10 @@ pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut
     };
     let step = clock.step as i64;
     if let Err(e) = a.push_sample(step, clock.stage as i32, clock.time(), &beads) {
-        *error = Some(format!("step {step}: {e}"));
+        *error = Some(crate::analysis::run::AnalyzeError::InRun {
+            step: Some(step),
+            source: e,
+        });
     }
 }
 
@@ -491,17 +467,14 @@ pub struct SceneCrc(pub u32);
 /// Flushes every table, then writes a checkpoint of the world's state into the run directory.
 ///
 /// # Errors
-/// A message when flushing or writing fails (the previous checkpoints stay).
-pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, String> {
-    world
-        .resource_mut::<Tables>()
-        .flush_all()
-        .map_err(|e| e.to_string())?;
+/// Flushing or writing fails (the previous checkpoints stay).
+pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, checkpoint::CheckpointError> {
+    world.resource_mut::<Tables>().flush_all()?;
     let dir = world
         .resource::<Tables>()
         .dir()
         .map(Path::to_path_buf)
-        .ok_or_else(|| "no run directory".to_string())?;
+        .ok_or(checkpoint::CheckpointError::NoRunDir)?;
     let mut q = world.query::<(&CellId, &Polarity)>();
     let cells = world.resource::<Beads>().cells();
     let mut theta = vec![0.0; cells];
@@ -536,7 +509,7 @@ pub fn write_checkpoint(world: &mut World) -> Result<PathBuf, String> {
         ref_y: state.ref_y.clone(),
         theta,
     };
-    checkpoint::write(&dir, &ckpt).map_err(|e| e.to_string())
+    checkpoint::write(&dir, &ckpt)
 }
 
 /// The checkpoint writer as a system (exclusive: it reads the whole state).
@@ -545,11 +518,12 @@ pub fn checkpoint_system(world: &mut World) {
     if world.resource::<Tables>().dir().is_none() {
         return;
     }
-    if let Err(message) = write_checkpoint(world) {
+    if let Err(e) = write_checkpoint(world) {
         let step = world.resource::<Clock>().step;
-        world
-            .resource_mut::<Health>()
-            .raise(Fault::Output { step, message });
+        world.resource_mut::<Health>().raise(Fault::Output {
+            step,
+            message: e.to_string(),
+        });
     }
 }
 

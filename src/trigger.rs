@@ -60,18 +60,26 @@ impl Trigger {
         }
     }
 
-    /// Checks the trigger's own values; returns a message for the first bad one.
+    /// Checks the trigger's own values.
     ///
     /// # Errors
     /// A period of zero anywhere in the trigger.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), TriggerError> {
         match self {
-            Self::Periodic { period: 0, .. } => Err("a Periodic trigger needs period >= 1".into()),
+            Self::Periodic { period: 0, .. } => Err(TriggerError::ZeroPeriod),
             Self::And(v) | Self::Or(v) => v.iter().try_for_each(Self::validate),
             Self::Not(x) => x.validate(),
             _ => Ok(()),
         }
     }
+}
+
+/// A trigger that can never be valid.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, thiserror::Error)]
+pub enum TriggerError {
+    /// `Periodic(period: 0)`.
+    #[error("a Periodic trigger needs period >= 1")]
+    ZeroPeriod,
 }
 
 #[cfg(test)]

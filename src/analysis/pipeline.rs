@@ -14,19 +14,16 @@
 
 use std::fmt;
 use std::path::PathBuf;
-use std::sync::Arc;
 
-use arrow_array::{ArrayRef, Float64Array, Int32Array, Int64Array, StringArray};
-use arrow_schema::{DataType, Field, SchemaRef};
 use serde::{Deserialize, Serialize};
 
-use super::contacts::{T1Detector, contact_pairs, coordination_from_pairs};
+use super::contacts::{T1Detector, T1Event, contact_pairs, coordination_from_pairs};
 use super::distributions::{Histogram, exponential_tail, fit_k_gamma};
 use super::msd;
 use super::voronoi::{bounded_voronoi, hexatic_order, periodic_voronoi};
 use crate::geometry;
 use crate::observe::{cell_geometry, tissue_observables};
-use crate::output::{self, OutputError, Tables};
+use crate::output::{Columns, OutputError, Tables};
 use crate::tissue::Beads;
 
 /// The analyses a user can ask for (all by default).
@@ -323,35 +320,6 @@ pub struct Analyzer {
 
 const S_RANGE: (f64, f64, usize) = (3.4, 5.0, 80);
 
-fn f64_col(v: impl IntoIterator<Item = f64>) -> ArrayRef {
-    Arc::new(Float64Array::from_iter_values(v))
-}
-
-fn opt_col(v: impl IntoIterator<Item = Option<f64>>) -> ArrayRef {
-    Arc::new(v.into_iter().collect::<Float64Array>())
-}
-
-fn i64_col(v: impl IntoIterator<Item = i64>) -> ArrayRef {
-    Arc::new(Int64Array::from_iter_values(v))
-}
-
-fn i32_col(v: impl IntoIterator<Item = i32>) -> ArrayRef {
-    Arc::new(Int32Array::from_iter_values(v))
-}
-
-fn field(name: &str, t: DataType, nullable: bool) -> Field {
-    Field::new(name, t, nullable)
-}
-
-fn histogram_schema() -> SchemaRef {
-    output::schema(vec![
-        field("quantity", DataType::Utf8, false),
-        field("low", DataType::Float64, false),
-        field("high", DataType::Float64, false),
-        field("density", DataType::Float64, false),
-    ])
-}
-
 impl Analyzer {
     /// An analyzer writing into `dir` (its old contents are removed) or nowhere (`None`).
     ///
@@ -516,22 +484,14 @@ impl Analyzer {
         let count = |k: usize| found.iter().filter(|j| j.cells.len() == k).count() as i32;
         let rosettes = found.iter().filter(|j| j.is_rosette()).count() as i32;
         let largest = found.iter().map(|j| j.cells.len()).max().unwrap_or(0) as i32;
-        self.tables.append_columns(
+        self.tables.write(
             "rosettes",
-            output::schema(vec![
-                field("step", DataType::Int64, false),
-                field("junctions_3", DataType::Int32, false),
-                field("junctions_4", DataType::Int32, false),
-                field("rosettes", DataType::Int32, false),
-                field("largest", DataType::Int32, false),
-            ]),
-            vec![
-                i64_col([step]),
-                i32_col([count(3)]),
-                i32_col([count(4)]),
-                i32_col([rosettes]),
-                i32_col([largest]),
-            ],
+            Columns::new()
+                .i64("step", [step])
+                .i32("junctions_3", [count(3)])
+                .i32("junctions_4", [count(4)])
+                .i32("rosettes", [rosettes])
+                .i32("largest", [largest]),
         )?;
         let big: Vec<&super::rosettes::Junction> =
             found.iter().filter(|j| j.cells.len() >= 4).collect();
@@ -542,28 +502,23 @@ impl Analyzer {
                 v.rem_euclid(side)
             }
         };
-        self.tables.append_columns(
+        self.tables.write(
             "junctions",
-            output::schema(vec![
-                field("step", DataType::Int64, false),
-                field("x", DataType::Float64, false),
-                field("y", DataType::Float64, false),
-                field("cells", DataType::Int32, false),
-                field("members", DataType::Utf8, false),
-            ]),
-            vec![
-                i64_col(big.iter().map(|_| step)),
-                f64_col(big.iter().map(|j| wrap(j.x))),
-                f64_col(big.iter().map(|j| wrap(j.y))),
-                i32_col(big.iter().map(|j| j.cells.len() as i32)),
-                Arc::new(StringArray::from_iter_values(big.iter().map(|j| {
-                    j.cells
-                        .iter()
-                        .map(u32::to_string)
-                        .collect::<Vec<_>>()
-                        .join(",")
-                }))),
-            ],
+            Columns::new()
+                .i64("step", big.iter().map(|_| step))
+                .f64("x", big.iter().map(|j| wrap(j.x)))
+                .f64("y", big.iter().map(|j| wrap(j.y)))
+                .i32("cells", big.iter().map(|j| j.cells.len() as i32))
+                .str(
+                    "members",
+                    big.iter().map(|j| {
+                        j.cells
+                            .iter()
+                            .map(u32::to_string)
+                            .collect::<Vec<_>>()
+                            .join(",")
+                    }),
+                ),
         )?;
         Ok(())
     }
@@ -610,18 +565,12 @@ impl Analyzer {
             row.mean_z = Some(zz.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64);
             z = Some(zz);
             self.t1.push(step, &pairs);
-            self.tables.append_columns(
+            self.tables.write(
                 "contacts",
-                output::schema(vec![
-                    field("step", DataType::Int64, false),
-                    field("cell_a", DataType::Int32, false),
-                    field("cell_b", DataType::Int32, false),
-                ]),
-                vec![
-                    i64_col(pairs.iter().map(|_| step)),
-                    i32_col(pairs.iter().map(|p| p.0 as i32)),
-                    i32_col(pairs.iter().map(|p| p.1 as i32)),
-                ],
+                Columns::new()
+                    .i64("step", pairs.iter().map(|_| step))
+                    .i32("cell_a", pairs.iter().map(|p| p.0 as i32))
+                    .i32("cell_b", pairs.iter().map(|p| p.1 as i32)),
             )?;
             self.write_new_t1_events()?;
         }
@@ -700,63 +649,43 @@ impl Analyzer {
                 h
             };
             let edges = h.edges();
-            self.tables.append_columns(
+            self.tables.write(
                 "shape_histograms",
-                output::schema(vec![
-                    field("step", DataType::Int64, false),
-                    field("low", DataType::Float64, false),
-                    field("high", DataType::Float64, false),
-                    field("density", DataType::Float64, false),
-                ]),
-                vec![
-                    i64_col(edges.iter().map(|_| step)),
-                    f64_col(edges.iter().map(|e| e.0)),
-                    f64_col(edges.iter().map(|e| e.1)),
-                    f64_col(h.density()),
-                ],
+                Columns::new()
+                    .i64("step", edges.iter().map(|_| step))
+                    .f64("low", edges.iter().map(|e| e.0))
+                    .f64("high", edges.iter().map(|e| e.1))
+                    .f64("density", h.density()),
             )?;
         }
-        let cols: Vec<ArrayRef> = vec![
-            i64_col((0..n).map(|_| step)),
-            i32_col(0..n as i32),
-            f64_col(geo.iter().map(|g| g.area)),
-            f64_col(geo.iter().map(|g| g.perimeter)),
-            f64_col(s.iter().copied()),
-            opt_col(cell_tension.iter().map(|&t| want_tension.then_some(t))),
-            Arc::new(
-                (0..n)
-                    .map(|a| z.as_ref().map(|z| z[a] as i32))
-                    .collect::<Int32Array>(),
-            ),
-            Arc::new(
-                (0..n)
-                    .map(|a| vor.as_ref().map(|v| v[a].sides as i32))
-                    .collect::<Int32Array>(),
-            ),
-            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].area))),
-            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].shape_index()))),
-            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.0))),
-            opt_col((0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.1))),
-            Arc::new(arrow_array::BooleanArray::from(bulk.clone())),
-        ];
-        self.tables.append_columns(
+        self.tables.write(
             "cell_structure",
-            output::schema(vec![
-                field("step", DataType::Int64, false),
-                field("cell", DataType::Int32, false),
-                field("area", DataType::Float64, false),
-                field("perimeter", DataType::Float64, false),
-                field("shape_index", DataType::Float64, false),
-                field("tension", DataType::Float64, true),
-                field("z", DataType::Int32, true),
-                field("voronoi_sides", DataType::Int32, true),
-                field("voronoi_area", DataType::Float64, true),
-                field("voronoi_shape_index", DataType::Float64, true),
-                field("psi6_re", DataType::Float64, true),
-                field("psi6_im", DataType::Float64, true),
-                field("bulk", DataType::Boolean, false),
-            ]),
-            cols,
+            Columns::new()
+                .i64("step", (0..n).map(|_| step))
+                .i32("cell", 0..n as i32)
+                .f64("area", geo.iter().map(|g| g.area))
+                .f64("perimeter", geo.iter().map(|g| g.perimeter))
+                .f64("shape_index", s.iter().copied())
+                .opt_f64(
+                    "tension",
+                    cell_tension.iter().map(|&t| want_tension.then_some(t)),
+                )
+                .opt_i32("z", (0..n).map(|a| z.as_ref().map(|z| z[a] as i32)))
+                .opt_i32(
+                    "voronoi_sides",
+                    (0..n).map(|a| vor.as_ref().map(|v| v[a].sides as i32)),
+                )
+                .opt_f64(
+                    "voronoi_area",
+                    (0..n).map(|a| vor.as_ref().map(|v| v[a].area)),
+                )
+                .opt_f64(
+                    "voronoi_shape_index",
+                    (0..n).map(|a| vor.as_ref().map(|v| v[a].shape_index())),
+                )
+                .opt_f64("psi6_re", (0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.0)))
+                .opt_f64("psi6_im", (0..n).map(|a| vor.as_ref().map(|v| v[a].psi6.1)))
+                .bool("bulk", bulk.clone()),
         )?;
         self.rows.push(row);
         if want_tension {
@@ -770,16 +699,9 @@ impl Analyzer {
         if new.is_empty() {
             return Ok(());
         }
-        let cols: Vec<ArrayRef> = vec![
-            i64_col(new.iter().map(|e| e.step)),
-            i64_col(new.iter().map(|e| e.gain_step)),
-            i32_col(new.iter().map(|e| e.lost.0 as i32)),
-            i32_col(new.iter().map(|e| e.lost.1 as i32)),
-            i32_col(new.iter().map(|e| e.gained.0 as i32)),
-            i32_col(new.iter().map(|e| e.gained.1 as i32)),
-        ];
+        let cols = t1_columns(new);
         self.t1_events_written += new.len();
-        self.tables.append_columns("t1_events", t1_schema(), cols)?;
+        self.tables.write("t1_events", cols)?;
         Ok(())
     }
 
@@ -807,7 +729,8 @@ impl Analyzer {
         if self.config.wants(ProbeKind::Contacts) && !self.rows.is_empty() {
             summary.t1_events = Some(self.t1.events().len());
             // An empty events table is still a table: register it.
-            self.tables.register("t1_events", t1_schema())?;
+            self.tables
+                .register("t1_events", t1_columns(&[]).schema())?;
         }
         self.write_tissue()?;
         self.write_window_histograms()?;
@@ -838,59 +761,37 @@ impl Analyzer {
             return Ok(());
         }
         let r = &self.rows;
-        let cols: Vec<ArrayRef> = vec![
-            i64_col(r.iter().map(|r| r.step)),
-            i32_col(r.iter().map(|r| r.stage)),
-            f64_col(r.iter().map(|r| r.time)),
-            f64_col(r.iter().map(|r| r.phi)),
-            f64_col(r.iter().map(|r| r.phi_prime)),
-            f64_col(r.iter().map(|r| r.mean_s)),
-            f64_col(r.iter().map(|r| r.sigma_s)),
-            f64_col(r.iter().map(|r| r.mean_tension)),
-            opt_col(r.iter().map(|r| r.mean_z)),
-            opt_col(r.iter().map(|r| r.voronoi_s)),
-            opt_col(r.iter().map(|r| r.psi6)),
-            opt_col(r.iter().map(|r| r.psi6_global)),
-            i64_col(r.iter().map(|r| r.bulk_cells)),
-            opt_col(r.iter().map(|r| r.bulk_phi)),
-            opt_col(r.iter().map(|r| r.bulk_s)),
-            opt_col(r.iter().map(|r| r.bulk_z)),
-        ];
-        self.tables.append_columns(
+        self.tables.write(
             "tissue",
-            output::schema(vec![
-                field("step", DataType::Int64, false),
-                field("stage", DataType::Int32, false),
-                field("time", DataType::Float64, false),
-                field("area_fraction", DataType::Float64, false),
-                field("area_fraction_prime", DataType::Float64, false),
-                field("mean_shape_index", DataType::Float64, false),
-                field("sigma_shape_index", DataType::Float64, false),
-                field("mean_tension", DataType::Float64, false),
-                field("mean_z", DataType::Float64, true),
-                field("mean_voronoi_shape_index", DataType::Float64, true),
-                field("mean_psi6_modulus", DataType::Float64, true),
-                field("psi6_global", DataType::Float64, true),
-                field("bulk_cells", DataType::Int64, false),
-                field("bulk_area_fraction", DataType::Float64, true),
-                field("bulk_mean_shape_index", DataType::Float64, true),
-                field("bulk_mean_z", DataType::Float64, true),
-            ]),
-            cols,
+            Columns::new()
+                .i64("step", r.iter().map(|r| r.step))
+                .i32("stage", r.iter().map(|r| r.stage))
+                .f64("time", r.iter().map(|r| r.time))
+                .f64("area_fraction", r.iter().map(|r| r.phi))
+                .f64("area_fraction_prime", r.iter().map(|r| r.phi_prime))
+                .f64("mean_shape_index", r.iter().map(|r| r.mean_s))
+                .f64("sigma_shape_index", r.iter().map(|r| r.sigma_s))
+                .f64("mean_tension", r.iter().map(|r| r.mean_tension))
+                .opt_f64("mean_z", r.iter().map(|r| r.mean_z))
+                .opt_f64("mean_voronoi_shape_index", r.iter().map(|r| r.voronoi_s))
+                .opt_f64("mean_psi6_modulus", r.iter().map(|r| r.psi6))
+                .opt_f64("psi6_global", r.iter().map(|r| r.psi6_global))
+                .i64("bulk_cells", r.iter().map(|r| r.bulk_cells))
+                .opt_f64("bulk_area_fraction", r.iter().map(|r| r.bulk_phi))
+                .opt_f64("bulk_mean_shape_index", r.iter().map(|r| r.bulk_s))
+                .opt_f64("bulk_mean_z", r.iter().map(|r| r.bulk_z)),
         )?;
         Ok(())
     }
 
     fn append_histogram(&mut self, name: &str, h: &Histogram) -> Result<(), PipelineError> {
         let edges = h.edges();
-        let cols: Vec<ArrayRef> = vec![
-            Arc::new(StringArray::from(vec![name; edges.len()])),
-            f64_col(edges.iter().map(|e| e.0)),
-            f64_col(edges.iter().map(|e| e.1)),
-            f64_col(h.density()),
-        ];
-        self.tables
-            .append_columns("histograms", histogram_schema(), cols)?;
+        let cols = Columns::new()
+            .str("quantity", std::iter::repeat_n(name, edges.len()))
+            .f64("low", edges.iter().map(|e| e.0))
+            .f64("high", edges.iter().map(|e| e.1))
+            .f64("density", h.density());
+        self.tables.write("histograms", cols)?;
         Ok(())
     }
 
@@ -921,25 +822,18 @@ impl Analyzer {
                 l0s.push(self.info.l0[a]);
             }
         }
-        let cols: Vec<ArrayRef> = vec![
-            i64_col(cell.iter().map(|_| step)),
-            i32_col(cell.iter().copied()),
-            i32_col(bond.iter().copied()),
-            f64_col(len.iter().copied()),
-            f64_col(len.iter().zip(&l0s).map(|(l, l0)| l - l0)),
-            f64_col(len.iter().zip(&l0s).map(|(l, l0)| (l - l0).abs())),
-        ];
-        self.tables.append_columns(
+        self.tables.write(
             "bonds",
-            output::schema(vec![
-                field("step", DataType::Int64, false),
-                field("cell", DataType::Int32, false),
-                field("bond", DataType::Int32, false),
-                field("length", DataType::Float64, false),
-                field("stretch", DataType::Float64, false),
-                field("tension", DataType::Float64, false),
-            ]),
-            cols,
+            Columns::new()
+                .i64("step", cell.iter().map(|_| step))
+                .i32("cell", cell.iter().copied())
+                .i32("bond", bond.iter().copied())
+                .f64("length", len.iter().copied())
+                .f64("stretch", len.iter().zip(&l0s).map(|(l, l0)| l - l0))
+                .f64(
+                    "tension",
+                    len.iter().zip(&l0s).map(|(l, l0)| (l - l0).abs()),
+                ),
         )?;
         Ok(())
     }
@@ -961,27 +855,16 @@ impl Analyzer {
         let dt_star = msd::alpha2_peak(&single).map(|k| k as i64 * spacing);
         summary.dt_star = dt_star;
         if self.config.wants(ProbeKind::Msd) {
-            let cols: Vec<ArrayRef> = vec![
-                i64_col(averaged.iter().map(|s| s.lag as i64 * spacing)),
-                f64_col(averaged.iter().map(|s| s.lag as f64 * dt_frame)),
-                f64_col(single.iter().map(|s| s.msd)),
-                f64_col(single.iter().map(|s| s.alpha2)),
-                f64_col(averaged.iter().map(|s| s.msd)),
-                f64_col(averaged.iter().map(|s| s.alpha2)),
-                i64_col(averaged.iter().map(|s| s.samples as i64)),
-            ];
-            self.tables.append_columns(
+            self.tables.write(
                 "msd",
-                output::schema(vec![
-                    field("lag_steps", DataType::Int64, false),
-                    field("lag_time", DataType::Float64, false),
-                    field("msd_t0", DataType::Float64, false),
-                    field("alpha2_t0", DataType::Float64, false),
-                    field("msd", DataType::Float64, false),
-                    field("alpha2", DataType::Float64, false),
-                    field("samples", DataType::Int64, false),
-                ]),
-                cols,
+                Columns::new()
+                    .i64("lag_steps", averaged.iter().map(|s| s.lag as i64 * spacing))
+                    .f64("lag_time", averaged.iter().map(|s| s.lag as f64 * dt_frame))
+                    .f64("msd_t0", single.iter().map(|s| s.msd))
+                    .f64("alpha2_t0", single.iter().map(|s| s.alpha2))
+                    .f64("msd", averaged.iter().map(|s| s.msd))
+                    .f64("alpha2", averaged.iter().map(|s| s.alpha2))
+                    .i64("samples", averaged.iter().map(|s| s.samples as i64)),
             )?;
         }
         // Fit window: the paper's 5e6 - 1e7 steps when the lags reach that far, else the last
@@ -1008,45 +891,26 @@ impl Analyzer {
             summary.d_eff = d_eff;
             summary.beta = beta;
             summary.phase = phase;
-            let cols: Vec<ArrayRef> = vec![
-                i64_col([self.steps[0]]),
-                f64_col([window.0]),
-                f64_col([window.1]),
-                f64_col([d0]),
-                opt_col([d_eff]),
-                opt_col([d_eff_slope]),
-                opt_col([beta]),
-                Arc::new(StringArray::from(vec![phase])),
-                Arc::new(StringArray::from(vec![rule.name()])),
-                f64_col([threshold]),
-                Arc::new(Int64Array::from(vec![dt_star])),
-            ];
-            self.tables.append_columns(
+            self.tables.write(
                 "diffusivity",
-                output::schema(vec![
-                    field("t0_step", DataType::Int64, false),
-                    field("window_from_time", DataType::Float64, false),
-                    field("window_to_time", DataType::Float64, false),
-                    field("d0", DataType::Float64, false),
-                    field("d_eff", DataType::Float64, true),
-                    field("d_eff_slope", DataType::Float64, true),
-                    field("beta", DataType::Float64, true),
-                    field("phase", DataType::Utf8, true),
-                    field("phase_rule", DataType::Utf8, false),
-                    field("fluid_threshold", DataType::Float64, false),
-                    field("dt_star_steps", DataType::Int64, true),
-                ]),
-                cols,
+                Columns::new()
+                    .i64("t0_step", [self.steps[0]])
+                    .f64("window_from_time", [window.0])
+                    .f64("window_to_time", [window.1])
+                    .f64("d0", [d0])
+                    .opt_f64("d_eff", [d_eff])
+                    .opt_f64("d_eff_slope", [d_eff_slope])
+                    .opt_f64("beta", [beta])
+                    .opt_str("phase", [phase])
+                    .str("phase_rule", [rule.name()])
+                    .f64("fluid_threshold", [threshold])
+                    .opt_i64("dt_star_steps", [dt_star]),
             )?;
-            let cols: Vec<ArrayRef> =
-                vec![i32_col(0..d_a.len() as i32), f64_col(d_a.iter().copied())];
-            self.tables.append_columns(
+            self.tables.write(
                 "cell_diffusivity",
-                output::schema(vec![
-                    field("cell", DataType::Int32, false),
-                    field("d_a", DataType::Float64, false),
-                ]),
-                cols,
+                Columns::new()
+                    .i32("cell", 0..d_a.len() as i32)
+                    .f64("d_a", d_a.iter().copied()),
             )?;
             let finite: Vec<f64> = d_a.iter().copied().filter(|v| v.is_finite()).collect();
             let hi = finite.iter().copied().fold(0.0f64, f64::max).max(1e-12) * 1.0001;
@@ -1108,54 +972,35 @@ impl Analyzer {
             let centre = |e: &(f64, f64)| 0.5 * (e.0 + e.1);
             let gauss =
                 |x: f64| (-x * x / (2.0 * s * s)).exp() / (s * std::f64::consts::TAU.sqrt());
-            let cols: Vec<ArrayRef> = vec![
-                i64_col(edges.iter().map(|_| k as i64 * spacing)),
-                Arc::new(StringArray::from(vec![kind; edges.len()])),
-                f64_col(edges.iter().map(|e| e.0)),
-                f64_col(edges.iter().map(|e| e.1)),
-                f64_col(h.density()),
-                f64_col(edges.iter().map(|e| gauss(centre(e)))),
-                opt_col(edges.iter().map(|e| {
-                    let x = centre(e).abs();
-                    tail.filter(|_| x >= s).map(|(len, c)| c * (-x / len).exp())
-                })),
-            ];
-            self.tables.append_columns(
+            self.tables.write(
                 "displacements",
-                output::schema(vec![
-                    field("lag_steps", DataType::Int64, false),
-                    field("kind", DataType::Utf8, false),
-                    field("low", DataType::Float64, false),
-                    field("high", DataType::Float64, false),
-                    field("density", DataType::Float64, false),
-                    field("gaussian", DataType::Float64, false),
-                    field("exponential_tail", DataType::Float64, true),
-                ]),
-                cols,
+                Columns::new()
+                    .i64("lag_steps", edges.iter().map(|_| k as i64 * spacing))
+                    .str("kind", std::iter::repeat_n(kind, edges.len()))
+                    .f64("low", edges.iter().map(|e| e.0))
+                    .f64("high", edges.iter().map(|e| e.1))
+                    .f64("density", h.density())
+                    .f64("gaussian", edges.iter().map(|e| gauss(centre(e))))
+                    .opt_f64(
+                        "exponential_tail",
+                        edges.iter().map(|e| {
+                            let x = centre(e).abs();
+                            tail.filter(|_| x >= s).map(|(len, c)| c * (-x / len).exp())
+                        }),
+                    ),
             )?;
             fit_rows.push((kind, s, tail));
         }
-        let cols: Vec<ArrayRef> = vec![
-            i64_col(fit_rows.iter().map(|_| k as i64 * spacing)),
-            Arc::new(StringArray::from_iter_values(fit_rows.iter().map(|r| r.0))),
-            i64_col(fit_rows.iter().map(|_| dx.len() as i64)),
-            f64_col(fit_rows.iter().map(|_| d_bar)),
-            f64_col(fit_rows.iter().map(|_| scale)),
-            f64_col(fit_rows.iter().map(|r| r.1)),
-            opt_col(fit_rows.iter().map(|r| r.2.map(|t| t.0))),
-        ];
-        self.tables.append_columns(
+        self.tables.write(
             "displacement_fit",
-            output::schema(vec![
-                field("lag_steps", DataType::Int64, false),
-                field("kind", DataType::Utf8, false),
-                field("samples", DataType::Int64, false),
-                field("d_bar", DataType::Float64, false),
-                field("diffusion_length", DataType::Float64, false),
-                field("gaussian_sigma", DataType::Float64, false),
-                field("tail_length", DataType::Float64, true),
-            ]),
-            cols,
+            Columns::new()
+                .i64("lag_steps", fit_rows.iter().map(|_| k as i64 * spacing))
+                .str("kind", fit_rows.iter().map(|r| r.0))
+                .i64("samples", fit_rows.iter().map(|_| dx.len() as i64))
+                .f64("d_bar", fit_rows.iter().map(|_| d_bar))
+                .f64("diffusion_length", fit_rows.iter().map(|_| scale))
+                .f64("gaussian_sigma", fit_rows.iter().map(|r| r.1))
+                .opt_f64("tail_length", fit_rows.iter().map(|r| r.2.map(|t| t.0))),
         )?;
         Ok(())
     }
@@ -1175,21 +1020,13 @@ impl Analyzer {
         let n = shapes.len() as f64;
         let s_mean = shapes.iter().sum::<f64>() / n;
         let s_sigma = (shapes.iter().map(|v| (v - s_mean).powi(2)).sum::<f64>() / n).sqrt();
-        let cols: Vec<ArrayRef> = vec![
-            i64_col([self.steps.len() as i64]),
-            f64_col([s_mean]),
-            f64_col([s_sigma]),
-            opt_col([k_gamma]),
-        ];
-        self.tables.append_columns(
+        self.tables.write(
             "shape",
-            output::schema(vec![
-                field("frames", DataType::Int64, false),
-                field("mean_shape_index", DataType::Float64, false),
-                field("sigma_shape_index", DataType::Float64, false),
-                field("k_gamma", DataType::Float64, true),
-            ]),
-            cols,
+            Columns::new()
+                .i64("frames", [self.steps.len() as i64])
+                .f64("mean_shape_index", [s_mean])
+                .f64("sigma_shape_index", [s_sigma])
+                .opt_f64("k_gamma", [k_gamma]),
         )?;
         for (name, values, lo, hi) in [
             ("shape_index", &shapes, S_RANGE.0, S_RANGE.1),
@@ -1209,43 +1046,30 @@ impl Analyzer {
         let total: f64 = path.iter().sum();
         let (first, last) = (&track[0], &track[track.len() - 1]);
         let moving = total > 0.0;
-        let cols: Vec<ArrayRef> = vec![
-            i32_col(0..n as i32),
-            i64_col((0..n).map(|_| self.steps[0])),
-            i64_col((0..n).map(|_| self.steps[self.steps.len() - 1])),
-            f64_col(first.iter().map(|c| c.0)),
-            f64_col(first.iter().map(|c| c.1)),
-            f64_col(first.iter().zip(last).map(|(a, b)| b.0 - a.0)),
-            f64_col(first.iter().zip(last).map(|(a, b)| b.1 - a.1)),
-            f64_col(path.iter().copied()),
-            opt_col(path.iter().map(|p| moving.then(|| p / total))),
-        ];
-        self.tables.append_columns(
+        self.tables.write(
             "mobility",
-            output::schema(vec![
-                field("cell", DataType::Int32, false),
-                field("from_step", DataType::Int64, false),
-                field("to_step", DataType::Int64, false),
-                field("x0", DataType::Float64, false),
-                field("y0", DataType::Float64, false),
-                field("dx", DataType::Float64, false),
-                field("dy", DataType::Float64, false),
-                field("path_length", DataType::Float64, false),
-                field("mobility", DataType::Float64, true),
-            ]),
-            cols,
+            Columns::new()
+                .i32("cell", 0..n as i32)
+                .i64("from_step", (0..n).map(|_| self.steps[0]))
+                .i64("to_step", (0..n).map(|_| self.steps[self.steps.len() - 1]))
+                .f64("x0", first.iter().map(|c| c.0))
+                .f64("y0", first.iter().map(|c| c.1))
+                .f64("dx", first.iter().zip(last).map(|(a, b)| b.0 - a.0))
+                .f64("dy", first.iter().zip(last).map(|(a, b)| b.1 - a.1))
+                .f64("path_length", path.iter().copied())
+                .opt_f64("mobility", path.iter().map(|p| moving.then(|| p / total))),
         )?;
         Ok(())
     }
 }
 
-fn t1_schema() -> SchemaRef {
-    output::schema(vec![
-        field("step", DataType::Int64, false),
-        field("gain_step", DataType::Int64, false),
-        field("lost_a", DataType::Int32, false),
-        field("lost_b", DataType::Int32, false),
-        field("gained_a", DataType::Int32, false),
-        field("gained_b", DataType::Int32, false),
-    ])
+/// The `t1_events` rows of `events`.
+fn t1_columns(events: &[T1Event]) -> Columns {
+    Columns::new()
+        .i64("step", events.iter().map(|e| e.step))
+        .i64("gain_step", events.iter().map(|e| e.gain_step))
+        .i32("lost_a", events.iter().map(|e| e.lost.0 as i32))
+        .i32("lost_b", events.iter().map(|e| e.lost.1 as i32))
+        .i32("gained_a", events.iter().map(|e| e.gained.0 as i32))
+        .i32("gained_b", events.iter().map(|e| e.gained.1 as i32))
 }

@@ -22,6 +22,14 @@ pub enum AnalyzeError {
         /// What went wrong.
         source: PipelineError,
     },
+    /// The in-run analysis failed: sampling at `step`, or when it finished (`None`).
+    #[error("{}{source}", step.map(|s| format!("step {s}: ")).unwrap_or_default())]
+    InRun {
+        /// The sample that failed.
+        step: Option<i64>,
+        /// What went wrong.
+        source: PipelineError,
+    },
     /// The run directory lacks what the analysis needs.
     #[error("{dir}: {message}")]
     Run {
@@ -83,12 +91,13 @@ pub fn for_each_cells_sample(
     };
     for part in output::table_parts(&dir.join("cells"))? {
         for b in output::read_part(&part)? {
-            let s = column::<Int64Array>(&b, "step").map_err(fail)?;
-            let c = column::<Int32Array>(&b, "cell").map_err(fail)?;
-            let x = column::<Float64Array>(&b, "x").map_err(fail)?;
-            let y = column::<Float64Array>(&b, "y").map_err(fail)?;
-            let area = column::<Float64Array>(&b, "area").map_err(fail)?;
-            let shape = column::<Float64Array>(&b, "shape_index").map_err(fail)?;
+            let s = column::<Int64Array>(&b, "step").map_err(|e| fail(e.to_string()))?;
+            let c = column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
+            let x = column::<Float64Array>(&b, "x").map_err(|e| fail(e.to_string()))?;
+            let y = column::<Float64Array>(&b, "y").map_err(|e| fail(e.to_string()))?;
+            let area = column::<Float64Array>(&b, "area").map_err(|e| fail(e.to_string()))?;
+            let shape =
+                column::<Float64Array>(&b, "shape_index").map_err(|e| fail(e.to_string()))?;
             for r in 0..b.num_rows() {
                 let step = s.value(r);
                 if from.is_some_and(|f| step < f) || to.is_some_and(|t| step > t) {
@@ -175,11 +184,11 @@ pub fn for_each_frame_in(
         };
     for part in parts {
         for b in output::read_part(part)? {
-            let s = column::<Int64Array>(&b, "step").map_err(fail)?;
-            let g = column::<Int32Array>(&b, "stage").map_err(fail)?;
-            let t = column::<Float64Array>(&b, "time").map_err(fail)?;
-            let c = column::<Int32Array>(&b, "cell").map_err(fail)?;
-            let k = column::<Int32Array>(&b, "bead").map_err(fail)?;
+            let s = column::<Int64Array>(&b, "step").map_err(|e| fail(e.to_string()))?;
+            let g = column::<Int32Array>(&b, "stage").map_err(|e| fail(e.to_string()))?;
+            let t = column::<Float64Array>(&b, "time").map_err(|e| fail(e.to_string()))?;
+            let c = column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
+            let k = column::<Int32Array>(&b, "bead").map_err(|e| fail(e.to_string()))?;
             let (x, y) = (
                 float_column(&b, "x").map_err(fail)?,
                 float_column(&b, "y").map_err(fail)?,

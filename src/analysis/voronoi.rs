@@ -36,6 +36,37 @@ impl VoronoiCell {
     }
 }
 
+/// Why a tessellation failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum VoronoiError {
+    /// A centre outside a bounded box.
+    #[error("the centre of cell {0} is outside the box")]
+    Outside(usize),
+    /// The triangulation refused a centre (not finite).
+    #[error("centre of cell {cell} at ({}, {}): {message}", .at.0, .at.1)]
+    Insert {
+        /// The cell.
+        cell: u32,
+        /// Its centre.
+        at: (f64, f64),
+        /// The triangulation's message.
+        message: String,
+    },
+    /// Two centres at the same point.
+    #[error("cell {cell} has its centre at the same point as cell {other}")]
+    Coincident {
+        /// The cell.
+        cell: usize,
+        /// The cell already there.
+        other: u32,
+    },
+    /// A Voronoi cell reaches the edge of the image region.
+    #[error(
+        "the Voronoi cell of cell {0} is open: its centres are too sparse for the image margin"
+    )]
+    Open(usize),
+}
+
 /// Voronoi cells of `centres` (any unwrapped coordinates) in the periodic box `lx x ly`.
 ///
 /// Images are inserted within `min(L/2, 4 L / sqrt(N))` of each side, several typical
@@ -49,14 +80,14 @@ pub fn periodic_voronoi(
     centres: &[(f64, f64)],
     lx: f64,
     ly: f64,
-) -> Result<Vec<VoronoiCell>, String> {
+) -> Result<Vec<VoronoiCell>, VoronoiError> {
     let n = centres.len();
     if n == 0 {
         return Ok(Vec::new());
     }
     let frac = (4.0 / (n as f64).sqrt()).min(0.5);
     periodic_with_margin(centres, lx, ly, frac).or_else(|e| {
-        if e.contains("is open") {
+        if matches!(e, VoronoiError::Open(_)) {
             // Centres clustered unevenly (a dilute tissue): every image, which closes every cell.
             periodic_with_margin(centres, lx, ly, 1.0)
         } else {
@@ -71,7 +102,7 @@ fn periodic_with_margin(
     lx: f64,
     ly: f64,
     frac: f64,
-) -> Result<Vec<VoronoiCell>, String> {
+) -> Result<Vec<VoronoiCell>, VoronoiError> {
     let n = centres.len();
     let (mx, my) = (frac * lx, frac * ly);
     let wrapped: Vec<(f64, f64)> = centres
@@ -108,7 +139,7 @@ fn periodic_with_margin(
 ///
 /// # Errors
 /// A centre outside the box, or two centres at the same point.
-pub fn bounded_voronoi(centres: &[(f64, f64)], l: f64) -> Result<Vec<VoronoiCell>, String> {
+pub fn bounded_voronoi(centres: &[(f64, f64)], l: f64) -> Result<Vec<VoronoiCell>, VoronoiError> {
     let n = centres.len();
     if n == 0 {
         return Ok(Vec::new());
@@ -117,7 +148,7 @@ pub fn bounded_voronoi(centres: &[(f64, f64)], l: f64) -> Result<Vec<VoronoiCell
         .iter()
         .position(|&(x, y)| !(0.0..=l).contains(&x) || !(0.0..=l).contains(&y))
     {
-        return Err(format!("the centre of cell {a} is outside the box"));
+        return Err(VoronoiError::Outside(a));
     }
     let mut points = Vec::with_capacity(9 * n);
     let mirror = |v: f64, k: i32| match k {
@@ -155,7 +186,7 @@ fn tessellate(
     points: &[(f64, f64, u32)],
     n: usize,
     spacing: f64,
-) -> Result<Vec<VoronoiCell>, String> {
+) -> Result<Vec<VoronoiCell>, VoronoiError> {
     let mut tri: DelaunayTriangulation<Point2<f64>> = DelaunayTriangulation::new();
     let mut owner: Vec<u32> = Vec::with_capacity(points.len());
     let mut originals = Vec::with_capacity(n);
@@ -163,17 +194,20 @@ fn tessellate(
         let before = tri.num_vertices();
         let h = tri
             .insert(Point2::new(px, py))
-            .map_err(|e| format!("centre of cell {a} at ({px}, {py}): {e:?}"))?;
+            .map_err(|e| VoronoiError::Insert {
+                cell: a,
+                at: (px, py),
+                message: format!("{e:?}"),
+            })?;
         if tri.num_vertices() == before {
-            return Err(format!(
-                "cell {} has its centre at the same point as cell {}",
-                if a == u32::MAX {
+            return Err(VoronoiError::Coincident {
+                cell: if a == u32::MAX {
                     k % n.max(1)
                 } else {
                     a as usize
                 },
-                owner[h.index()]
-            ));
+                other: owner[h.index()],
+            });
         }
         debug_assert_eq!(h.index(), owner.len());
         owner.push(a);
@@ -188,12 +222,7 @@ fn tessellate(
         let mut corners = Vec::new();
         let mut across = Vec::new();
         for e in v.out_edges() {
-            let face = e.face().as_inner().ok_or_else(|| {
-                format!(
-                    "the Voronoi cell of cell {a} is open: its centres are too sparse for \
-                     the image margin"
-                )
-            })?;
+            let face = e.face().as_inner().ok_or(VoronoiError::Open(a))?;
             let c = face.circumcenter();
             corners.push((c.x, c.y));
             let q = e.to().position();
@@ -306,6 +335,7 @@ mod tests {
         assert!(
             periodic_with_margin(&centres, lx, ly, 0.5)
                 .unwrap_err()
+                .to_string()
                 .contains("is open")
         );
         let cells = periodic_voronoi(&centres, lx, ly).unwrap();
@@ -367,7 +397,7 @@ mod tests {
     #[test]
     fn coincident_centres_are_an_error() {
         let e = periodic_voronoi(&[(1.0, 1.0), (3.0, 2.0), (1.0, 1.0)], 5.0, 5.0).unwrap_err();
-        assert!(e.contains("same point"), "{e}");
+        assert!(e.to_string().contains("same point"), "{e}");
     }
 
     /// Random centres: the Voronoi cells tile the box (areas sum to L^2) and the neighbour

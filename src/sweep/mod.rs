@@ -10,14 +10,10 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use arrow_array::{
-    Array, ArrayRef, Float64Array, Int32Array, Int64Array, RecordBatch, StringArray,
-};
-use arrow_schema::{DataType, Field};
+use arrow_array::{Array, Float64Array, Int64Array, RecordBatch, StringArray};
 
-use crate::output::{self, OutputError, Tables};
+use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 
 pub mod plan;
@@ -122,57 +118,34 @@ pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputErr
             source,
         })?;
     }
-    let mut fields = vec![Field::new("run", DataType::Int64, false)];
     let names: Vec<String> = runs
         .first()
         .map(|r| r.values.iter().map(|v| v.0.clone()).collect())
         .unwrap_or_default();
-    for n in &names {
-        fields.push(Field::new(n, DataType::Float64, true));
-    }
-    fields.push(Field::new("repeat", DataType::Int32, false));
-    fields.push(Field::new("seed", DataType::Utf8, false));
-    fields.push(Field::new("status", DataType::Utf8, false));
-    fields.push(Field::new("dir", DataType::Utf8, false));
-    for (c, _, _) in SUMMARY_OBSERVABLES {
-        fields.push(Field::new(c, DataType::Float64, true));
-    }
-    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from_iter_values(
-        runs.iter().map(|r| r.index as i64),
-    ))];
+    let mut cols = Columns::new().i64("run", runs.iter().map(|r| r.index as i64));
     for (k, n) in names.iter().enumerate() {
-        cols.push(Arc::new(
-            runs.iter()
-                .map(|r| r.values.get(k).filter(|v| &v.0 == n).map(|v| v.2))
-                .collect::<Float64Array>(),
-        ));
+        let v = runs
+            .iter()
+            .map(|r| r.values.get(k).filter(|v| &v.0 == n).map(|v| v.2));
+        cols = cols.opt_f64(n, v);
     }
-    cols.push(Arc::new(Int32Array::from_iter_values(
-        runs.iter().map(|r| r.repeat as i32),
-    )));
-    cols.push(Arc::new(StringArray::from_iter_values(
-        runs.iter().map(|r| r.seed.to_string()),
-    )));
-    cols.push(Arc::new(StringArray::from_iter_values(
-        runs.iter().map(|r| status(&out.join(&r.dir))),
-    )));
-    cols.push(Arc::new(StringArray::from_iter_values(
-        runs.iter().map(|r| r.dir.to_string_lossy().into_owned()),
-    )));
+    cols = cols
+        .i32("repeat", runs.iter().map(|r| r.repeat as i32))
+        .str("seed", runs.iter().map(|r| r.seed.to_string()))
+        .str("status", runs.iter().map(|r| status(&out.join(&r.dir))))
+        .str("dir", runs.iter().map(|r| r.dir.to_string_lossy()));
     let analysed: Vec<_> = runs
         .iter()
         .map(|r| analysis_tables(&out.join(&r.dir), SUMMARY_OBSERVABLES.iter().map(|o| o.1)))
         .collect();
-    for (_, table, column) in SUMMARY_OBSERVABLES {
-        cols.push(Arc::new(
-            analysed
-                .iter()
-                .map(|t| t.get(table).and_then(|b| mean_in(b, column)))
-                .collect::<Float64Array>(),
-        ));
+    for (c, table, column) in SUMMARY_OBSERVABLES {
+        let v = analysed
+            .iter()
+            .map(|t| t.get(table).and_then(|b| mean_in(b, column)));
+        cols = cols.opt_f64(c, v);
     }
     let mut tables = Tables::new(Some(out.to_path_buf()));
-    tables.append_columns("summary", output::schema(fields), cols)?;
+    tables.write("summary", cols)?;
     tables.finish()?;
     write_points(out, runs)?;
     Ok(dir)
@@ -399,9 +372,6 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         }
         point_stats.push(row);
     }
-    let mut fields = vec![Field::new("point", DataType::Int64, false)];
-    fields.extend(names.iter().map(|n| Field::new(n, DataType::Float64, true)));
-    fields.push(Field::new("repeats", DataType::Int32, false));
     let stats = [
         "d_eff",
         "d_eff_se",
@@ -410,57 +380,33 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         "beta",
         "beta_se",
     ];
-    fields.extend(
-        stats
-            .iter()
-            .map(|n| Field::new(*n, DataType::Float64, true)),
-    );
-    for o in observables {
-        fields.push(Field::new(o, DataType::Float64, true));
-        fields.push(Field::new(format!("{o}_se"), DataType::Float64, true));
+    let mut cols = Columns::new().i64("point", 0..groups.len() as i64);
+    for (k, n) in names.iter().enumerate() {
+        cols = cols.opt_f64(n, params.iter().map(|r| r[k]));
     }
-    fields.push(Field::new("phase", DataType::Utf8, true));
-    fields.push(Field::new("phase_rule", DataType::Utf8, true));
-    fields.push(Field::new("dir", DataType::Utf8, false));
-    let column = |rows: &[Vec<Option<f64>>], k: usize| -> ArrayRef {
-        Arc::new(rows.iter().map(|r| r[k]).collect::<Float64Array>())
-    };
-    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from_iter_values(
-        0..groups.len() as i64,
-    ))];
-    cols.extend((0..names.len()).map(|k| column(&params, k)));
-    cols.push(Arc::new(Int32Array::from(used)));
-    let width = stats.len() + 2 * observables.len();
-    cols.extend((0..width).map(|k| column(&point_stats, k)));
-    cols.push(Arc::new(StringArray::from(phases)));
-    cols.push(Arc::new(StringArray::from(rules)));
-    cols.push(Arc::new(StringArray::from_iter_values(
-        groups
-            .iter()
-            .map(|g| g[0].dir.to_string_lossy().into_owned()),
-    )));
+    cols = cols.i32("repeats", used);
+    let stat_names = stats.iter().map(|s| (*s).to_string());
+    let obs_names = observables
+        .iter()
+        .flat_map(|o| [o.to_string(), format!("{o}_se")]);
+    for (k, n) in stat_names.chain(obs_names).enumerate() {
+        cols = cols.opt_f64(&n, point_stats.iter().map(|r| r[k]));
+    }
+    cols = cols
+        .opt_str("phase", phases)
+        .opt_str("phase_rule", rules)
+        .str("dir", groups.iter().map(|g| g[0].dir.to_string_lossy()));
     let mut tables = Tables::new(Some(out.to_path_buf()));
-    tables.append_columns("points", output::schema(fields), cols)?;
-    let mut fields = vec![Field::new("point", DataType::Int64, false)];
-    fields.extend(names.iter().map(|n| Field::new(n, DataType::Float64, true)));
-    fields.extend([
-        Field::new("lag_time", DataType::Float64, false),
-        Field::new("msd", DataType::Float64, false),
-        Field::new("msd_se", DataType::Float64, true),
-    ]);
-    let mut cols: Vec<ArrayRef> = vec![Arc::new(Int64Array::from(m_point.clone()))];
-    for (k, _) in names.iter().enumerate() {
-        cols.push(Arc::new(
-            m_point
-                .iter()
-                .map(|&p| params[p as usize][k])
-                .collect::<Float64Array>(),
-        ));
+    tables.write("points", cols)?;
+    let mut cols = Columns::new().i64("point", m_point.iter().copied());
+    for (k, n) in names.iter().enumerate() {
+        cols = cols.opt_f64(n, m_point.iter().map(|&p| params[p as usize][k]));
     }
-    cols.push(Arc::new(Float64Array::from(m_lag)));
-    cols.push(Arc::new(Float64Array::from(m_msd)));
-    cols.push(Arc::new(m_se.into_iter().collect::<Float64Array>()));
-    tables.append_columns("points_msd", output::schema(fields), cols)?;
+    cols = cols
+        .f64("lag_time", m_lag)
+        .f64("msd", m_msd)
+        .opt_f64("msd_se", m_se);
+    tables.write("points_msd", cols)?;
     tables.finish()
 }
 
@@ -556,17 +502,17 @@ mod tests {
             points: vec![],
             repeats: 1,
         };
-        assert!(runs(&spec, 1).unwrap_err().contains("needs"));
+        assert!(runs(&spec, 1).unwrap_err().to_string().contains("needs"));
         spec.points = vec![vec![
             ("params.k_adh".into(), 1.0),
             ("other.k_adh".into(), 2.0),
         ]];
-        assert!(runs(&spec, 1).unwrap_err().contains("clash"));
+        assert!(runs(&spec, 1).unwrap_err().to_string().contains("clash"));
         spec.points = vec![vec![("params.k_adh".into(), 1.0)]];
         spec.repeats = 0;
-        assert!(runs(&spec, 1).unwrap_err().contains("repeats"));
+        assert!(runs(&spec, 1).unwrap_err().to_string().contains("repeats"));
         spec.repeats = 1;
         spec.grid = vec![("params.d_r".into(), vec![])];
-        assert!(runs(&spec, 1).unwrap_err().contains("not both"));
+        assert!(runs(&spec, 1).unwrap_err().to_string().contains("not both"));
     }
 }

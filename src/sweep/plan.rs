@@ -89,23 +89,58 @@ fn column_name(path: &str) -> String {
     last.split('[').next().unwrap_or(last).to_string()
 }
 
+/// Why a sweep section expands to no runs.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum SweepError {
+    /// `repeats: 0`.
+    #[error("sweep.repeats must be at least 1")]
+    NoRepeats,
+    /// Both `grid` and `points`.
+    #[error("give sweep.grid or sweep.points, not both")]
+    GridAndPoints,
+    /// Neither.
+    #[error("a sweep needs sweep.grid or sweep.points")]
+    NoPoints,
+    /// A grid path without values.
+    #[error("sweep.grid: no values for `{0}`")]
+    NoValues(String),
+    /// Two paths whose directory names would be the same.
+    #[error("sweep point {point}: two paths end in `{name}`; directory names would clash")]
+    Clash {
+        /// The point.
+        point: usize,
+        /// The shared last segment.
+        name: String,
+    },
+    /// A value that is not finite.
+    #[error("sweep point {point}: `{path}` = {value} is not finite")]
+    NotFinite {
+        /// The point.
+        point: usize,
+        /// The path.
+        path: String,
+        /// The value.
+        value: f64,
+    },
+}
+
 /// Every run of the sweep, point-major, repeats innermost.
 ///
 /// # Errors
 /// Both `grid` and `points`, neither, an empty value list, zero repeats, or two paths with the
 /// same column name.
-pub fn runs(spec: &SweepSpec, seed: u64) -> Result<Vec<SweepRun>, String> {
+pub fn runs(spec: &SweepSpec, seed: u64) -> Result<Vec<SweepRun>, SweepError> {
     if spec.repeats == 0 {
-        return Err("sweep.repeats must be at least 1".into());
+        return Err(SweepError::NoRepeats);
     }
     let points: Vec<Vec<(String, f64)>> = match (spec.grid.is_empty(), spec.points.is_empty()) {
-        (false, false) => return Err("give sweep.grid or sweep.points, not both".into()),
-        (true, true) => return Err("a sweep needs sweep.grid or sweep.points".into()),
+        (false, false) => return Err(SweepError::GridAndPoints),
+        (true, true) => return Err(SweepError::NoPoints),
         (false, true) => {
             let mut pts: Vec<Vec<(String, f64)>> = vec![Vec::new()];
             for (path, values) in &spec.grid {
                 if values.is_empty() {
-                    return Err(format!("sweep.grid: no values for `{path}`"));
+                    return Err(SweepError::NoValues(path.clone()));
                 }
                 pts = pts
                     .into_iter()
@@ -127,13 +162,17 @@ pub fn runs(spec: &SweepSpec, seed: u64) -> Result<Vec<SweepRun>, String> {
         let mut names: Vec<String> = point.iter().map(|(p, _)| column_name(p)).collect();
         names.sort();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(format!(
-                "sweep point {k}: two paths end in `{}`; directory names would clash",
-                w[0]
-            ));
+            return Err(SweepError::Clash {
+                point: k,
+                name: w[0].clone(),
+            });
         }
         if let Some((p, v)) = point.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(format!("sweep point {k}: `{p}` = {v} is not finite"));
+            return Err(SweepError::NotFinite {
+                point: k,
+                path: p.clone(),
+                value: *v,
+            });
         }
         for r in 0..spec.repeats {
             let values: Vec<(String, String, f64)> = point
