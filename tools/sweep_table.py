@@ -35,11 +35,14 @@ def passive_phi(run):
     return row["area_fraction"][0] if row.height else None
 
 
+# The swept values as the points table holds them (sweep_points replaces a swept `k_adh`, say,
+# by the dimensionless group of the same name).
+raw = pl.read_parquet(sorted((a.sweep / "points").glob("part-*.parquet")))
 rows = []
-for pt in pts.iter_rows(named=True):
+for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
     runs = summary
     for c in swept:
-        runs = runs.filter(pl.col(c) == pt[c])
+        runs = runs.filter(pl.col(c) == point[c])
     runs = runs.filter(pl.col("status") == "completed")
     vals = {k: [] for k in ["phi", "phi_prime", "s", "sigma_s", "s_vor", "z", "k_gamma",
                             "alpha2_peak", "dt_star", "phi_passive"]}
@@ -65,7 +68,7 @@ for pt in pts.iter_rows(named=True):
         ph = passive_phi(run)
         if ph is not None:
             vals["phi_passive"].append(ph)
-    row = {c: pt[c] for c in swept}
+    row = {c: point[c] for c in swept}
     row.update(repeats=pt["repeats"], d_eff=pt["d_eff"], d_eff_se=pt["d_eff_se"],
                d_eff_slope=pt["d_eff_slope"], beta=pt["beta"], beta_se=pt["beta_se"],
                phase=pt["phase"])
