@@ -350,7 +350,6 @@ enum Lookahead<'a> {
 /// fast (three runs); the paper tissue 1.04, 16,384 cells 1.05 (single runs); one thread within
 /// noise (1.01 at 64 cells, 0.97 at 256). Claiming a whole group's lines at once, before its
 /// forces, did as well for 64 cells but slowed groups of 6400 beads (1,024 cells) by up to 8%.
-#[allow(clippy::too_many_arguments)]
 fn ring_forces_prefetching(
     layout: RingLayout<'_>,
     constants: &[RingConstants],

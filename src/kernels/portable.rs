@@ -9,7 +9,6 @@ use crate::kernels::data::{
 
 /// [`ring_forces_range`] with `positions` (`(x, y)` slices or packed pairs) holding, like `fx`,
 /// `fy`, exactly the beads of `cells`.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(crate) fn ring_forces_local<P: RingPositions>(
     positions: P,

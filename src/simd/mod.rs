@@ -241,7 +241,7 @@ pub(crate) fn prefetch_for_write(points: &[[f64; 2]]) {
 }
 
 /// [`crate::kernels::ring_forces_local`], compiled for the [`level`] (AVX-512 or AVX2).
-#[allow(unsafe_code, clippy::too_many_arguments)]
+#[allow(unsafe_code)]
 pub(crate) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
     positions: P,
     layout: RingLayout<'_>,
@@ -405,7 +405,6 @@ pub(crate) fn gather_beads(
 macro_rules! shared_entry_points {
     ($features:literal) => {
         #[target_feature(enable = $features)]
-        #[allow(clippy::too_many_arguments)]
         pub(super) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
             positions: P,
             layout: crate::kernels::data::RingLayout<'_>,
