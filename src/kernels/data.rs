@@ -154,16 +154,10 @@ pub(crate) const PAIR_SLACK: usize = 8;
 
 /// The compacted entries of one block of the pair kernel: of the entries inside `rc_adh`, the
 /// separations, force coefficients and the entries `[owner, partner]` themselves (one 64-bit
-/// word each, which the vector gather compresses in one instruction where separate owner and
-/// partner arrays took two compressions and two narrowings; in one process, 200-step blocks
-/// alternated between the two, 1.02 to 1.08 faster, paper tissue, one and two threads).
-/// Computing the separations again in the scatter instead of keeping them, from the positions
-/// just gathered, was 18 to 25% slower: the scatter's additions then wait on those loads. The
-/// squared distances, though, are computed again from the kept separations (the same
-/// operations, so the same bits) rather than kept: the AVX2 gather-and-keep step, bound on Zen 1
-/// by its loads, stores and permutations, then does one permutation and one store fewer per
-/// four entries (alternated 200-step blocks in one process, paper tissue: 1.012 to 1.043 on one
-/// thread, 1.037 to 1.052 on two).
+/// word each, which the vector gather compresses in one instruction). The separations are kept
+/// because recomputing them in the scatter makes its additions wait on loads; the squared
+/// distances are recomputed from them (the same operations, so the same bits) because the
+/// gather-and-keep step is bound by its stores (`docs/performance.md`).
 #[derive(Clone, Debug)]
 pub struct PairBlock {
     pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,

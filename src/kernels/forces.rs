@@ -359,10 +359,8 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
 ///
 /// Each part is padded (`[w, w]`, a bead with itself: no force) so that every aligned run of
 /// eight entries has its owners within eight consecutive beads, which lets the vector kernel load
-/// them as one window instead of gathering them. In one run each, alternated, paper tissue: 4.1e7
-/// against 3.8e7 and 4.4e7 against 3.9e7 bead-steps/s on one thread, 6.8e7 against 6.4e7 and
-/// 7.1e7 against 6.3e7 on two, against the unpadded parts (whose mutual pairs, a few per contact
-/// stretch of a cell, often spanned a gap).
+/// them as one window instead of gathering them (unpadded, the mutual pairs of a contact
+/// stretch often span a gap).
 #[derive(Clone, Debug, Default)]
 pub struct GroupPairs {
     /// Per group: its `[owner, partner]` entries, mutual pairs first, and where they end.

@@ -307,12 +307,8 @@ pub fn stream_beads_per_worker() -> usize {
 
 /// Tissues of fewer beads than this prefetch, before a group's ring kernel, the packed positions
 /// of all its one-sided entries' partners ([`GroupPairs::partner_lines`]); larger ones a share of
-/// the next group's positions with each batch. Alternated 200-step blocks in one
-/// process, partners against next group: 1.060 and 1.062 at 64 cells on two threads, 1.009 and
-/// 1.032 at 256, 1.035 at 1,024 and 1.017 at 4,096 on two, 1.061 at 4,096 on one, 0.993 at 64
-/// on one; but 0.973 at 16,384 cells on one thread and 0.991 on two, where a group's partners
-/// (about 2,000 lines) do not stay in the first-level cache until they are used and the tissue
-/// streams from memory.
+/// the next group's positions with each batch: beyond this size a group's partners do not stay
+/// in the first-level cache until they are used (`docs/performance.md`).
 pub const PARTNER_PREFETCH_BEADS: usize = 1 << 18;
 
 /// Which packed positions [`ring_forces_prefetching`] fetches besides the next batch's beads.
@@ -329,13 +325,9 @@ enum Lookahead<'a> {
 /// The ring kernel of a group in the fused pass ([`crate::simd::ring_forces_local`]), reading
 /// the packed positions (`pos`), run in batches of [`RING_BATCH`] cells, which meanwhile asks the
 /// processor to fetch the packed positions the ring kernel and then the group's pair kernel will
-/// read next: those of the next batch's beads, and those `ahead` ([`Lookahead`]). A tissue
-/// larger than the caches otherwise has the pair kernel wait for each gathered line (at 16,384
-/// cells, with the cells numbered in strips, 31% of the gather step's samples sat on the
-/// instruction that uses the gathered positions, against 12% at the paper size). The same
+/// read next: those of the next batch's beads, and those `ahead` ([`Lookahead`]); a tissue
+/// larger than the caches otherwise has the pair kernel wait for each gathered line. The same
 /// forces, bit for bit (the ring kernel works cell by cell).
-///
-/// The prefetches gain most on tissues beyond the caches (`docs/performance.md`).
 ///
 /// Reading the packed positions rather than the beads' `x`, `y` (the same values, so the same
 /// bits) leaves the force phase one copy of the positions to fetch instead of two, which gains
@@ -345,11 +337,7 @@ enum Lookahead<'a> {
 /// next pass, which its move writes; empty with one worker) with
 /// [`crate::simd::prefetch_for_write`]: the last pass's pair kernels read those lines, on both
 /// cores, so without the claim every line the move writes waits for the other core to give up
-/// its copy. With two threads, alternated in one process: the move of a 64-cell tissue from 10.0
-/// and 6.6 us per pass (the two workers) to 3.3 and 3.4, the whole step 1.16 to 1.23 times as
-/// fast (three runs); the paper tissue 1.04, 16,384 cells 1.05 (single runs); one thread within
-/// noise (1.01 at 64 cells, 0.97 at 256). Claiming a whole group's lines at once, before its
-/// forces, did as well for 64 cells but slowed groups of 6400 beads (1,024 cells) by up to 8%.
+/// its copy (`docs/performance.md`).
 fn ring_forces_prefetching(
     layout: RingLayout<'_>,
     constants: &[RingConstants],

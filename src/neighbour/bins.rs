@@ -218,9 +218,8 @@ pub(crate) struct Candidates<'a> {
 ///
 /// The rows are the chunk's partner and shift arrays themselves, kept a whole vector longer than
 /// the entries written so far (and cut to them at the end): candidates are written once, where
-/// they stay if kept. (Writing them to a scratch row and copying each bead's kept ones out, the
-/// build took 1.07 to 1.085 times as long, alternated in one process on one and two threads;
-/// likely because the copy's loads waited on the row's overlapping vector stores.)
+/// they stay if kept (a scratch row copied out per bead was slower: the copy's loads wait on the
+/// row's overlapping vector stores).
 #[inline(always)]
 pub(crate) fn build_chunk(
     cl: &CellList,

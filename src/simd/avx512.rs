@@ -295,8 +295,7 @@ use crate::kernels::data::{PAIR_BLOCK, PairBlock};
 /// Indices are clamped to `pos` before the gathers (so no gather can read outside it), and a
 /// list with an index outside `pos` panics, as indexing does in the portable path.
 ///
-/// Not inlined: inlined into the block loop of [`pair_entries`], the pass ran at 0.74 to 1.0
-/// of this speed (paper tissue, separate runs alternated).
+/// Not inlined: inlined into the block loop of [`pair_entries`], the pass ran slower.
 #[target_feature(enable = "avx512f,popcnt")]
 #[inline(never)]
 fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
