@@ -16,7 +16,7 @@ mod cli;
 use cli::bench::{BenchArgs, bench};
 use tissue_ecs::params::{Severity, stability};
 use tissue_ecs::scene::{CellsSpec, LoadedScene};
-use tissue_ecs::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
+use tissue_ecs::sim::{Existing, OpenOptions, Progress, RunMeta, Simulation, Status};
 
 #[derive(Parser)]
 #[command(
@@ -855,129 +855,47 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     );
     let stop = stop_flag()?;
     let progress = AtomicU64::new(0);
-    let next = AtomicUsize::new(0);
     let bar = terminal_bar(total, "{pos}/{len} steps of all runs, {msg}");
     let started = Instant::now();
     let failures = std::sync::Mutex::new(Vec::<String>::new());
     let finished = AtomicUsize::new(0);
-    std::thread::scope(|scope| {
-        for _ in 0..workers {
-            scope.spawn(|| {
-                let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(per_run).build() else {
-                    return;
-                };
-                loop {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    if k >= todo.len() || stop.load(Ordering::Relaxed) {
-                        return;
-                    }
-                    let r = &runs[todo[k]];
-                    let dir = out.join(&r.dir);
-                    let result = pool.install(|| -> Result<String> {
-                        // An interrupted or killed run continues from its checkpoint when it
-                        // has a usable one; anything else starts afresh.
-                        let resumable =
-                            matches!(sweep::status(&dir).as_str(), "interrupted" | "running");
-                        let fresh = OpenOptions {
-                            existing: if a.overwrite {
-                                Existing::Replace
-                            } else {
-                                Existing::ReplaceUnlessCompleted
-                            },
-                            break_lock: a.break_lock,
-                        };
-                        let start = || Simulation::open(&scenes[r.index], Some(&dir), &fresh);
-                        let opened = if resumable {
-                            match Simulation::resume_with(&dir, a.break_lock) {
-                                Ok((sim, _)) => Ok((sim, true)),
-                                Err(e @ (SetupError::Locked(_) | SetupError::Completed(_))) => {
-                                    Err(e)
-                                }
-                                Err(_) => start().map(|sim| (sim, false)),
-                            }
-                        } else {
-                            start().map(|sim| (sim, false))
-                        };
-                        let (mut sim, resumed) = match opened {
-                            Ok(x) => x,
-                            Err(SetupError::Completed(_)) => {
-                                return Ok("skipped: completed meanwhile by another process".into());
-                            }
-                            Err(SetupError::Locked(e)) => return Ok(format!("LOCKED: {e}")),
-                            Err(e) => return Err(e.into()),
-                        };
-                        if let Some(note) = sim.lock_note() {
-                            eprintln!("note: {note}");
-                        }
-                        let first = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
-                        sim.set_meta(RunMeta {
-                            command_line: std::env::args().collect(),
-                            threads: per_run,
-                        });
-                        sim.set_stop_flag(Arc::clone(&stop));
-                        let mut last = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
-                        progress.fetch_add(last, Ordering::Relaxed);
-                        let report = sim.run(&mut |p: &Progress| {
-                            progress.fetch_add(p.step - last, Ordering::Relaxed);
-                            last = p.step;
-                            if let Some(bar) = &bar {
-                                bar.set_position(progress.load(Ordering::Relaxed));
-                                bar.set_message(format!(
-                                    "{} of {} runs done",
-                                    finished.load(Ordering::Relaxed),
-                                    todo.len()
-                                ));
-                            }
-                        })?;
-                        progress
-                            .fetch_add(report.final_step.saturating_sub(last), Ordering::Relaxed);
-                        let from = if resumed {
-                            format!(" (resumed from step {first})")
-                        } else {
-                            String::new()
-                        };
-                        let analysis = match &report.analysis {
-                            Some(Err(e)) => format!("; analysis not completed: {e}"),
-                            _ => String::new(),
-                        };
-                        Ok(match report.status {
-                            Status::Completed => format!(
-                                "completed in {:.1} s{from}{analysis}",
-                                report.wall.as_secs_f64()
-                            ),
-                            Status::Interrupted => "interrupted".into(),
-                            Status::Failed => format!(
-                                "FAILED: {}",
-                                report.fault.map_or_else(String::new, |f| f.to_string())
-                            ),
-                        })
-                    });
-                    let line = match result {
-                        Ok(s) => s,
-                        Err(e) => format!("FAILED: {e:#}"),
-                    };
-                    if (line.starts_with("FAILED") || line.starts_with("LOCKED"))
-                        && let Ok(mut f) = failures.lock()
-                    {
-                        f.push(format!("run {} ({}): {line}", r.index, r.label()));
-                    }
-                    let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
-                    let msg = format!(
-                        "run {} ({}) {line} [{n}/{}]",
-                        r.index,
-                        r.label(),
-                        todo.len()
-                    );
-                    match &bar {
-                        Some(bar) => bar.println(msg),
-                        None => {
-                            eprintln!("{msg}; {:.0} s elapsed", started.elapsed().as_secs_f64())
-                        }
-                    }
-                }
-            });
+    let options = sweep::runner::RunOptions {
+        threads,
+        overwrite: a.overwrite,
+        break_lock: a.break_lock,
+        command_line: std::env::args().collect(),
+    };
+    let advanced = |steps: u64| {
+        let at = progress.fetch_add(steps, Ordering::Relaxed) + steps;
+        if let Some(bar) = &bar {
+            bar.set_position(at);
+            let done = finished.load(Ordering::Relaxed);
+            bar.set_message(format!("{done} of {} runs done", todo.len()));
         }
-    });
+    };
+    let report = |r: &sweep::SweepRun, outcome: &sweep::runner::Outcome| {
+        let line = format!("run {} ({}) {outcome}", r.index, r.label());
+        if outcome.is_failure()
+            && let Ok(mut f) = failures.lock()
+        {
+            f.push(format!("run {} ({}): {outcome}", r.index, r.label()));
+        }
+        let n = finished.fetch_add(1, Ordering::Relaxed) + 1;
+        let msg = format!("{line} [{n}/{}]", todo.len());
+        match &bar {
+            Some(bar) => bar.println(msg),
+            None => eprintln!("{msg}; {:.0} s elapsed", started.elapsed().as_secs_f64()),
+        }
+    };
+    sweep::runner::execute(
+        (&runs, &scenes),
+        &todo,
+        &out,
+        &options,
+        &stop,
+        &advanced,
+        &report,
+    );
     if let Some(bar) = &bar {
         bar.finish_and_clear();
     }

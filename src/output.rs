@@ -483,6 +483,17 @@ pub enum Precision {
     F32,
 }
 
+/// Status of a run directory: `completed`, `failed`, `interrupted`, `running` (or killed), or
+/// `missing`.
+#[must_use]
+pub fn run_status(dir: &Path) -> String {
+    std::fs::read_to_string(dir.join("manifest.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|m| m["status"].as_str().map(str::to_string))
+        .unwrap_or_else(|| "missing".into())
+}
+
 /// The columns of one batch for [`Tables::write`], named and typed, each non-nullable; the schema
 /// follows from them, so a probe writes a table without building one.
 ///

@@ -390,7 +390,7 @@ impl Simulation {
                 })?;
                 lock = Some(RunLock::acquire(dir, break_lock).map_err(Box::new)?);
                 if dir.join("manifest.json").exists() {
-                    let completed = crate::sweep::status(dir) == "completed";
+                    let completed = output::run_status(dir) == "completed";
                     match mode {
                         OpenMode::New(Existing::Refuse) => {
                             return Err(SetupError::Exists(dir.to_path_buf()));

@@ -17,6 +17,7 @@ use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 
 pub mod plan;
+pub mod runner;
 
 pub use plan::*;
 
@@ -35,15 +36,10 @@ pub fn run_scene(
     LoadedScene::from_text(base.file.clone(), &base.text, &sets)
 }
 
-/// Status of a run directory: `completed`, `failed`, `interrupted`, `running` (or killed), or
-/// `missing`.
+/// The status in a run directory's manifest (`output::run_status`).
 #[must_use]
 pub fn status(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|m| m["status"].as_str().map(str::to_string))
-        .unwrap_or_else(|| "missing".into())
+    output::run_status(dir)
 }
 
 /// Mean over the rows of a float64 or int64 column (nulls skipped); `None` without values.

@@ -1,0 +1,186 @@
+//! Running a sweep's runs: a few at a time, each on its own rayon pool, each resumed from its
+//! checkpoint when it was interrupted or killed, skipped when another process holds or finished
+//! it. The command line draws the progress and prints the outcomes.
+
+use std::path::Path;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+
+use crate::output::run_status;
+use crate::scene::LoadedScene;
+use crate::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
+use crate::sweep::plan::SweepRun;
+
+/// How the runs are executed.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Threads in all; `runs at a time x threads per run` share them.
+    pub threads: usize,
+    /// Re-run completed runs.
+    pub overwrite: bool,
+    /// Take over locks held from another host.
+    pub break_lock: bool,
+    /// Recorded in each run's manifest.
+    pub command_line: Vec<String>,
+}
+
+/// What became of one run.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    /// All stages ran.
+    Completed {
+        /// Wall time of this call.
+        seconds: f64,
+        /// The step it resumed from, if it did.
+        resumed_from: Option<u64>,
+        /// Why its analysis did not complete, if it did not.
+        analysis_error: Option<String>,
+    },
+    /// Stopped on request, after a checkpoint.
+    Interrupted,
+    /// Stopped by a fault or an error.
+    Failed(String),
+    /// Another process writes its directory.
+    Locked(String),
+    /// Another process completed it meanwhile.
+    Skipped,
+}
+
+impl Outcome {
+    /// Whether the sweep should end with a failure for it.
+    #[must_use]
+    pub fn is_failure(&self) -> bool {
+        matches!(self, Self::Failed(_) | Self::Locked(_))
+    }
+}
+
+impl std::fmt::Display for Outcome {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Completed {
+                seconds,
+                resumed_from,
+                analysis_error,
+            } => {
+                write!(f, "completed in {seconds:.1} s")?;
+                if let Some(step) = resumed_from {
+                    write!(f, " (resumed from step {step})")?;
+                }
+                if let Some(e) = analysis_error {
+                    write!(f, "; analysis not completed: {e}")?;
+                }
+                Ok(())
+            }
+            Self::Interrupted => write!(f, "interrupted"),
+            Self::Failed(m) => write!(f, "FAILED: {m}"),
+            Self::Locked(m) => write!(f, "LOCKED: {m}"),
+            Self::Skipped => write!(f, "skipped: completed meanwhile by another process"),
+        }
+    }
+}
+
+/// Runs `todo` (indices into `runs`, whose scenes are `scenes`) into `out`, `runs at a time =
+/// min(threads, todo)` with the threads shared out, until they are done or `stop` is set.
+/// `advanced` is told every step count a run advances by; `finished` each run's outcome.
+pub fn execute(
+    (runs, scenes): (&[SweepRun], &[LoadedScene]),
+    todo: &[usize],
+    out: &Path,
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+    advanced: &(dyn Fn(u64) + Sync),
+    finished: &(dyn Fn(&SweepRun, &Outcome) + Sync),
+) {
+    let workers = options.threads.min(todo.len()).max(1);
+    let per_run = (options.threads / workers).max(1);
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| {
+                let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(per_run).build() else {
+                    return;
+                };
+                loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    if k >= todo.len() || stop.load(Ordering::Relaxed) {
+                        return;
+                    }
+                    let r = &runs[todo[k]];
+                    let dir = out.join(&r.dir);
+                    let scene = &scenes[r.index];
+                    let outcome =
+                        pool.install(|| run_one(scene, &dir, options, per_run, stop, advanced));
+                    finished(r, &outcome);
+                }
+            });
+        }
+    });
+}
+
+/// One run: resumed when it was interrupted or killed and has a usable checkpoint, else started
+/// afresh (replacing a run that did not complete).
+fn run_one(
+    scene: &LoadedScene,
+    dir: &Path,
+    options: &RunOptions,
+    threads: usize,
+    stop: &Arc<AtomicBool>,
+    advanced: &(dyn Fn(u64) + Sync),
+) -> Outcome {
+    let fresh = OpenOptions {
+        existing: if options.overwrite {
+            Existing::Replace
+        } else {
+            Existing::ReplaceUnlessCompleted
+        },
+        break_lock: options.break_lock,
+    };
+    let start = || Simulation::open(scene, Some(dir), &fresh);
+    let opened = if matches!(run_status(dir).as_str(), "interrupted" | "running") {
+        match Simulation::resume_with(dir, options.break_lock) {
+            Ok((sim, _)) => Ok((sim, true)),
+            Err(e @ (SetupError::Locked(_) | SetupError::Completed(_))) => Err(e),
+            Err(_) => start().map(|sim| (sim, false)),
+        }
+    } else {
+        start().map(|sim| (sim, false))
+    };
+    let (mut sim, resumed) = match opened {
+        Ok(x) => x,
+        Err(SetupError::Completed(_)) => return Outcome::Skipped,
+        Err(SetupError::Locked(e)) => return Outcome::Locked(e.to_string()),
+        Err(e) => return Outcome::Failed(e.to_string()),
+    };
+    if let Some(note) = sim.lock_note() {
+        eprintln!("note: {note}");
+    }
+    let first = sim.world.resource::<crate::tissue::Clock>().step;
+    sim.set_meta(RunMeta {
+        command_line: options.command_line.clone(),
+        threads,
+    });
+    sim.set_stop_flag(Arc::clone(stop));
+    advanced(first);
+    let mut last = first;
+    let report = sim.run(&mut |p: &Progress| {
+        advanced(p.step - last);
+        last = p.step;
+    });
+    let report = match report {
+        Ok(r) => r,
+        Err(e) => return Outcome::Failed(e.to_string()),
+    };
+    advanced(report.final_step.saturating_sub(last));
+    match report.status {
+        Status::Completed => Outcome::Completed {
+            seconds: report.wall.as_secs_f64(),
+            resumed_from: resumed.then_some(first),
+            analysis_error: match &report.analysis {
+                Some(Err(e)) => Some(e.to_string()),
+                _ => None,
+            },
+        },
+        Status::Interrupted => Outcome::Interrupted,
+        Status::Failed => Outcome::Failed(report.fault.map_or_else(String::new, |f| f.to_string())),
+    }
+}
