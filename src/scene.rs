@@ -710,6 +710,18 @@ impl Problems {
             self.0.push((path.to_string(), msg));
         }
     }
+
+    /// `v` at `path` must be a finite number > 0.
+    fn positive(&mut self, path: &str, v: f64) {
+        let msg = format!("must be a finite number > 0, got {v}");
+        self.need(v.is_finite() && v > 0.0, path, msg);
+    }
+
+    /// `v` at `path` must be a finite number >= 0.
+    fn non_negative(&mut self, path: &str, v: f64) {
+        let msg = format!("must be a finite number >= 0, got {v}");
+        self.need(v.is_finite() && v >= 0.0, path, msg);
+    }
 }
 
 /// The tissue-wide parameters: positive and non-negative values, and rc_adh above rc_rep.
@@ -724,11 +736,7 @@ fn params_problems(e: &mut Problems, scene: &Scene, p: &Params) {
         ("dt", p.dt),
     ];
     for (name, v) in positive {
-        e.need(
-            v.is_finite() && v > 0.0,
-            &format!("params.{name}"),
-            format!("must be a finite number > 0, got {v}"),
-        );
+        e.positive(&format!("params.{name}"), v);
     }
     let non_negative = [
         ("pressure", p.pressure, "p_tilde"),
@@ -744,11 +752,7 @@ fn params_problems(e: &mut Problems, scene: &Scene, p: &Params) {
             _ => scene.params.d_r_tilde.is_some(),
         };
         let path = if given_tilde { tilde } else { name };
-        e.need(
-            v.is_finite() && v >= 0.0,
-            &format!("params.{path}"),
-            format!("must be a finite number >= 0, got {v}"),
-        );
+        e.non_negative(&format!("params.{path}"), v);
     }
     e.need(
         p.rc_adh > p.rc_rep || p.rc_adh.is_nan() || p.rc_rep.is_nan(),
@@ -771,11 +775,7 @@ fn domain_problems(e: &mut Problems, scene: &Scene, p: &Params) {
     );
     let side = scene.domain.side();
     let skin = scene.neighbour.skin;
-    e.need(
-        skin.is_finite() && skin > 0.0,
-        "neighbour.skin",
-        format!("must be a finite number > 0, got {skin}"),
-    );
+    e.positive("neighbour.skin", skin);
     let list_radius = p.rc_adh + skin.max(0.0);
     if !(side.is_finite() && side > 0.0) {
         e.need(
@@ -811,11 +811,7 @@ fn analysis_problems(e: &mut Problems, scene: &Scene) {
             "analysis.t1_persist",
             format!("must be at least 1 frame, got {}", a.t1_persist),
         );
-        e.need(
-            a.fluid_threshold.is_finite() && a.fluid_threshold >= 0.0,
-            "analysis.fluid_threshold",
-            format!("must be a finite number >= 0, got {}", a.fluid_threshold),
-        );
+        e.non_negative("analysis.fluid_threshold", a.fluid_threshold);
         e.need(
             a.displacement_lag.is_none_or(|l| l > 0),
             "analysis.displacement_lag",
@@ -859,11 +855,7 @@ fn cells_problems(e: &mut Problems, scene: &Scene, p: &Params) {
                 format!("must be a finite number > 0, got {radius}"),
             );
             let gap_v = gap.unwrap_or(p.rc_rep);
-            e.need(
-                gap_v.is_finite() && gap_v >= 0.0,
-                "cells.gap",
-                format!("must be a finite number >= 0, got {gap_v}"),
-            );
+            e.non_negative("cells.gap", gap_v);
             e.need(
                 (0.0..0.5).contains(jitter),
                 "cells.jitter",
@@ -974,17 +966,9 @@ fn protocol_problems(e: &mut Problems, scene: &Scene) {
         );
     }
     let max_step = scene.safety.max_step;
-    e.need(
-        max_step.is_finite() && max_step > 0.0,
-        "safety.max_step",
-        format!("must be a finite number > 0, got {max_step}"),
-    );
+    e.positive("safety.max_step", max_step);
     if let Some(m) = scene.safety.overlap_margin {
-        e.need(
-            m.is_finite() && m >= 0.0,
-            "safety.overlap_margin",
-            format!("must be a finite number >= 0, got {m}"),
-        );
+        e.non_negative("safety.overlap_margin", m);
     }
 }
 
