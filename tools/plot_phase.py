@@ -43,5 +43,6 @@ if y != "v0":
     ax.set_yscale("log")
 ax.set_xlabel(xl)
 ax.set_ylabel(yl)
-ax.legend(fontsize=7)
+# Above the axes, so that it hides no point of the grid.
+ax.legend(fontsize=7, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, frameon=False)
 save(fig, a.out or a.sweep / "plots" / "phase.png")
