@@ -787,7 +787,7 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                 out.join(&r.dir).display(),
                 r.label(),
                 r.seed,
-                sweep::status(&out.join(&r.dir))
+                tissue_ecs::output::run_status(&out.join(&r.dir))
             );
         }
         return Ok(ExitCode::SUCCESS);
@@ -796,7 +796,9 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
         let summary = sweep::write_summary(&out, &runs)?;
         let mut counts = std::collections::BTreeMap::<String, usize>::new();
         for r in &runs {
-            *counts.entry(sweep::status(&out.join(&r.dir))).or_default() += 1;
+            *counts
+                .entry(tissue_ecs::output::run_status(&out.join(&r.dir)))
+                .or_default() += 1;
         }
         let list: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
         eprintln!(
@@ -829,9 +831,9 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
         }
         None => (0..runs.len()).collect(),
     };
-    let (todo, done): (Vec<usize>, Vec<usize>) = chosen
-        .into_iter()
-        .partition(|&k| a.overwrite || sweep::status(&out.join(&runs[k].dir)) != "completed");
+    let (todo, done): (Vec<usize>, Vec<usize>) = chosen.into_iter().partition(|&k| {
+        a.overwrite || tissue_ecs::output::run_status(&out.join(&runs[k].dir)) != "completed"
+    });
     if !done.is_empty() {
         eprintln!(
             "{}: skipping {} run(s) already completed (--overwrite re-runs them)",
@@ -843,8 +845,7 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
         .threads
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
     anyhow::ensure!(threads >= 1, "--threads must be at least 1");
-    let workers = threads.min(todo.len()).max(1);
-    let per_run = (threads / workers).max(1);
+    let (workers, per_run) = sweep::runner::shares(threads, todo.len());
     let steps_per_run: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
     let total = steps_per_run * todo.len() as u64;
     eprintln!(

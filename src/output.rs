@@ -483,6 +483,17 @@ pub enum Precision {
     F32,
 }
 
+/// Removes the directory `dir` and everything in it, if it exists.
+///
+/// # Errors
+/// The removal failed, with the directory.
+pub fn remove_dir(dir: &Path) -> Result<(), OutputError> {
+    if dir.exists() {
+        fs::remove_dir_all(dir).map_err(io(dir))?;
+    }
+    Ok(())
+}
+
 /// Status of a run directory: `completed`, `failed`, `interrupted`, `running` (or killed), or
 /// `missing`.
 #[must_use]

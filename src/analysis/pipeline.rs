@@ -331,13 +331,8 @@ impl Analyzer {
         default_t0: i64,
         dir: Option<PathBuf>,
     ) -> Result<Self, PipelineError> {
-        if let Some(d) = &dir
-            && d.exists()
-        {
-            std::fs::remove_dir_all(d).map_err(|source| OutputError::Io {
-                path: d.clone(),
-                source,
-            })?;
+        if let Some(d) = &dir {
+            crate::output::remove_dir(d)?;
         }
         let from = config.from.unwrap_or(default_t0);
         let persist = config.t1_persist;

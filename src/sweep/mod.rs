@@ -36,10 +36,11 @@ pub fn run_scene(
     LoadedScene::from_text(base.file.clone(), &base.text, &sets)
 }
 
-/// The status in a run directory's manifest (`output::run_status`).
-#[must_use]
-pub fn status(dir: &Path) -> String {
-    output::run_status(dir)
+/// The swept parameters' paths, in the order of every run's values.
+fn swept_names(runs: &[SweepRun]) -> Vec<String> {
+    runs.first()
+        .map(|r| r.values.iter().map(|v| v.0.clone()).collect())
+        .unwrap_or_default()
 }
 
 /// Mean over the rows of a float64 or int64 column (nulls skipped); `None` without values.
@@ -108,16 +109,8 @@ pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 11] = [
 /// A failed write.
 pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputError> {
     let dir = out.join("summary");
-    if dir.exists() {
-        std::fs::remove_dir_all(&dir).map_err(|source| OutputError::Io {
-            path: dir.clone(),
-            source,
-        })?;
-    }
-    let names: Vec<String> = runs
-        .first()
-        .map(|r| r.values.iter().map(|v| v.0.clone()).collect())
-        .unwrap_or_default();
+    output::remove_dir(&dir)?;
+    let names = swept_names(runs);
     let mut cols = Columns::new().i64("run", runs.iter().map(|r| r.index as i64));
     for (k, n) in names.iter().enumerate() {
         let v = runs
@@ -128,7 +121,10 @@ pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputErr
     cols = cols
         .i32("repeat", runs.iter().map(|r| r.repeat as i32))
         .str("seed", runs.iter().map(|r| r.seed.to_string()))
-        .str("status", runs.iter().map(|r| status(&out.join(&r.dir))))
+        .str(
+            "status",
+            runs.iter().map(|r| output::run_status(&out.join(&r.dir))),
+        )
         .str("dir", runs.iter().map(|r| r.dir.to_string_lossy()));
     let analysed: Vec<_> = runs
         .iter()
@@ -258,18 +254,9 @@ fn first_string(batches: &[arrow_array::RecordBatch], column: &str) -> Option<St
 #[allow(clippy::too_many_lines)]
 pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
     for t in ["points", "points_msd"] {
-        let dir = out.join(t);
-        if dir.exists() {
-            std::fs::remove_dir_all(&dir).map_err(|source| OutputError::Io {
-                path: dir.clone(),
-                source,
-            })?;
-        }
+        output::remove_dir(&out.join(t))?;
     }
-    let names: Vec<String> = runs
-        .first()
-        .map(|r| r.values.iter().map(|v| v.0.clone()).collect())
-        .unwrap_or_default();
+    let names = swept_names(runs);
     let mut groups: Vec<Vec<&SweepRun>> = Vec::new();
     for r in runs {
         match groups.last_mut() {
@@ -298,7 +285,7 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         let mut setup = None;
         for r in g {
             let dir = out.join(&r.dir);
-            if status(&dir) != "completed" {
+            if output::run_status(&dir) != "completed" {
                 continue;
             }
             let tables = analysis_tables(&dir, ["msd", "diffusivity", "tissue"]);

@@ -91,8 +91,7 @@ pub fn execute(
     advanced: &(dyn Fn(u64) + Sync),
     finished: &(dyn Fn(&SweepRun, &Outcome) + Sync),
 ) {
-    let workers = options.threads.min(todo.len()).max(1);
-    let per_run = (options.threads / workers).max(1);
+    let (workers, per_run) = shares(options.threads, todo.len());
     let next = AtomicUsize::new(0);
     std::thread::scope(|scope| {
         for _ in 0..workers {
@@ -115,6 +114,13 @@ pub fn execute(
             });
         }
     });
+}
+
+/// How `threads` are shared out over `runs` runs: (runs at a time, threads per run).
+#[must_use]
+pub fn shares(threads: usize, runs: usize) -> (usize, usize) {
+    let workers = threads.min(runs).max(1);
+    (workers, (threads / workers).max(1))
 }
 
 /// One run: resumed when it was interrupted or killed and has a usable checkpoint, else started
