@@ -66,10 +66,7 @@ fn record_elongation(clock: Res<Clock>, beads: Res<Beads>, mut tables: ResMut<Ta
 fn run(scene: &LoadedScene, out: &Path, period: u64) -> anyhow::Result<()> {
     let mut sim = Simulation::new(scene, Some(out), true)?;
     sim.world.spawn((
-        Probe {
-            name: "elongation".into(),
-            trigger: Trigger::every(period),
-        },
+        Probe::new("elongation", Trigger::every(period)),
         ElongationProbe,
     ));
     sim.add_systems(

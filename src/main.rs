@@ -590,7 +590,7 @@ fn resume(a: &ResumeArgs) -> Result<ExitCode> {
         return Ok(ExitCode::SUCCESS);
     }
     let (pool, threads) = worker_pool(a.threads)?;
-    let (sim, refused) = pool.install(|| Simulation::resume_with(&a.dir, a.break_lock))?;
+    let (sim, refused) = pool.install(|| Simulation::resume(&a.dir, a.break_lock))?;
     if let Some(note) = sim.lock_note() {
         eprintln!("note: {note}");
     }

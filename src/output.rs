@@ -13,7 +13,10 @@ use std::fs::{self, File};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use arrow_array::RecordBatch;
+use arrow_array::{
+    Array, BooleanArray, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch,
+    StringArray,
+};
 use arrow_schema::SchemaRef;
 use bevy_ecs::prelude::Resource;
 use parquet::arrow::ArrowWriter;
@@ -538,72 +541,59 @@ impl Columns {
             .f64("time", std::iter::repeat_n(time, rows))
     }
 
-    fn push(
-        mut self,
-        name: &str,
-        kind: arrow_schema::DataType,
-        array: arrow_array::ArrayRef,
-    ) -> Self {
-        self.fields
-            .push(arrow_schema::Field::new(name, kind, false));
-        self.arrays.push(array);
+    fn push(mut self, name: &str, array: impl Array + 'static, nullable: bool) -> Self {
+        let field = arrow_schema::Field::new(name, array.data_type().clone(), nullable);
+        self.fields.push(field);
+        self.arrays.push(Arc::new(array));
         self
     }
 
     /// A float64 column.
     #[must_use]
     pub fn f64(self, name: &str, values: impl IntoIterator<Item = f64>) -> Self {
-        let a = arrow_array::Float64Array::from_iter_values(values);
-        self.push(name, arrow_schema::DataType::Float64, Arc::new(a))
+        self.push(name, Float64Array::from_iter_values(values), false)
     }
 
     /// A float32 column.
     #[must_use]
     pub fn f32(self, name: &str, values: impl IntoIterator<Item = f32>) -> Self {
-        let a = arrow_array::Float32Array::from_iter_values(values);
-        self.push(name, arrow_schema::DataType::Float32, Arc::new(a))
+        self.push(name, Float32Array::from_iter_values(values), false)
     }
 
     /// An int64 column.
     #[must_use]
     pub fn i64(self, name: &str, values: impl IntoIterator<Item = i64>) -> Self {
-        let a = arrow_array::Int64Array::from_iter_values(values);
-        self.push(name, arrow_schema::DataType::Int64, Arc::new(a))
+        self.push(name, Int64Array::from_iter_values(values), false)
     }
 
     /// An int32 column.
     #[must_use]
     pub fn i32(self, name: &str, values: impl IntoIterator<Item = i32>) -> Self {
-        let a = arrow_array::Int32Array::from_iter_values(values);
-        self.push(name, arrow_schema::DataType::Int32, Arc::new(a))
+        self.push(name, Int32Array::from_iter_values(values), false)
     }
 
     /// A float64 column with nulls (`None`).
     #[must_use]
     pub fn opt_f64(self, name: &str, values: impl IntoIterator<Item = Option<f64>>) -> Self {
-        let a: arrow_array::Float64Array = values.into_iter().collect();
-        self.push_nullable(name, arrow_schema::DataType::Float64, Arc::new(a))
+        self.push(name, values.into_iter().collect::<Float64Array>(), true)
     }
 
     /// An int64 column with nulls.
     #[must_use]
     pub fn opt_i64(self, name: &str, values: impl IntoIterator<Item = Option<i64>>) -> Self {
-        let a: arrow_array::Int64Array = values.into_iter().collect();
-        self.push_nullable(name, arrow_schema::DataType::Int64, Arc::new(a))
+        self.push(name, values.into_iter().collect::<Int64Array>(), true)
     }
 
     /// An int32 column with nulls.
     #[must_use]
     pub fn opt_i32(self, name: &str, values: impl IntoIterator<Item = Option<i32>>) -> Self {
-        let a: arrow_array::Int32Array = values.into_iter().collect();
-        self.push_nullable(name, arrow_schema::DataType::Int32, Arc::new(a))
+        self.push(name, values.into_iter().collect::<Int32Array>(), true)
     }
 
     /// A string column.
     #[must_use]
     pub fn str<S: AsRef<str>>(self, name: &str, values: impl IntoIterator<Item = S>) -> Self {
-        let a = arrow_array::StringArray::from_iter_values(values);
-        self.push(name, arrow_schema::DataType::Utf8, Arc::new(a))
+        self.push(name, StringArray::from_iter_values(values), false)
     }
 
     /// A string column with nulls.
@@ -611,28 +601,16 @@ impl Columns {
     pub fn opt_str<S: AsRef<str>>(
         self,
         name: &str,
-        values: impl IntoIterator<Item = Option<S>>,
+        v: impl IntoIterator<Item = Option<S>>,
     ) -> Self {
-        let a: arrow_array::StringArray = values.into_iter().collect();
-        self.push_nullable(name, arrow_schema::DataType::Utf8, Arc::new(a))
+        self.push(name, v.into_iter().collect::<StringArray>(), true)
     }
 
     /// A boolean column.
     #[must_use]
     pub fn bool(self, name: &str, values: impl IntoIterator<Item = bool>) -> Self {
-        let a = arrow_array::BooleanArray::from(values.into_iter().collect::<Vec<bool>>());
-        self.push(name, arrow_schema::DataType::Boolean, Arc::new(a))
-    }
-
-    fn push_nullable(
-        mut self,
-        name: &str,
-        kind: arrow_schema::DataType,
-        array: arrow_array::ArrayRef,
-    ) -> Self {
-        self.fields.push(arrow_schema::Field::new(name, kind, true));
-        self.arrays.push(array);
-        self
+        let values: Vec<bool> = values.into_iter().collect();
+        self.push(name, BooleanArray::from(values), false)
     }
 
     /// The schema these columns make.

@@ -162,19 +162,12 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
     let (info, _) = run_info(dir)?;
     let (step, time, beads) = read_frame(dir, opts.step)?;
     let track = read_track(dir, opts, Some(step))?;
-    let pix = draw(
-        &info,
-        &Frame {
-            step,
-            time,
-            beads: &beads,
-        },
-        &track,
-        opts,
-        None,
-        false,
-    )
-    .map_err(fail)?;
+    let frame = Frame {
+        step,
+        time,
+        beads: &beads,
+    };
+    let pix = draw(&info, &frame, &track, opts, None, false).map_err(fail)?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| fail(format!("{}: {e}", parent.display())))?;
     }
@@ -199,25 +192,6 @@ impl Track {
 
 /// Per-cell values with the quantity's name.
 type PerCell = (Vec<f64>, &'static str);
-
-/// The closed polygon of a ring of beads, each mapped to pixels by `to_px`.
-fn ring_path(
-    x: &[f64],
-    y: &[f64],
-    to_px: impl Fn(f64, f64) -> (f32, f32),
-) -> Option<tiny_skia::Path> {
-    let mut pb = PathBuilder::new();
-    for (k, (px, py)) in x.iter().zip(y).enumerate() {
-        let (u, v) = to_px(*px, *py);
-        if k == 0 {
-            pb.move_to(u, v);
-        } else {
-            pb.line_to(u, v);
-        }
-    }
-    pb.close();
-    pb.finish()
-}
 
 /// One frame to draw.
 struct Frame<'a> {
@@ -252,32 +226,17 @@ fn values(
     color: ColorBy,
 ) -> (Option<PerCell>, Option<Vec<f64>>) {
     let n = beads.cells();
-    let side = info.side;
-    // Per-cell or per-bond values.
-    let per_cell: Option<(Vec<f64>, &str)> = match color {
-        ColorBy::Shape => Some((
-            (0..n)
-                .map(|a| {
-                    let (x, y) = beads.ring(a);
-                    crate::geometry::shape_index(x, y)
-                })
-                .collect(),
-            "shape index",
-        )),
-        ColorBy::Z => Some((
-            coordination_from_pairs(
-                &contact_pairs(
-                    beads,
-                    crate::geometry::search_side(side, info.rigid, info.rc_adh),
-                    info.rc_adh,
-                ),
-                n,
-            )
-            .iter()
-            .map(|&z| f64::from(z))
-            .collect(),
-            "Z",
-        )),
+    let rings = || (0..n).map(|a| (a, beads.ring(a)));
+    let per_cell: Option<PerCell> = match color {
+        ColorBy::Shape => {
+            let shape = rings().map(|(_, (x, y))| crate::geometry::shape_index(x, y));
+            Some((shape.collect(), "shape index"))
+        }
+        ColorBy::Z => {
+            let search = crate::geometry::search_side(info.side, info.rigid, info.rc_adh);
+            let z = coordination_from_pairs(&contact_pairs(beads, search, info.rc_adh), n);
+            Some((z.iter().map(|&z| f64::from(z)).collect(), "Z"))
+        }
         ColorBy::Mobility => {
             let path = crate::analysis::msd::path_lengths(track);
             let path = if path.len() == n { path } else { vec![0.0; n] };
@@ -286,14 +245,11 @@ fn values(
         }
         ColorBy::Tension | ColorBy::None => None,
     };
-    let bond_tension: Option<Vec<f64>> = (color == ColorBy::Tension).then(|| {
-        (0..n)
-            .flat_map(|a| {
-                let (x, y) = beads.ring(a);
-                let l0 = info.l0[a];
-                crate::geometry::bond_lengths(x, y).map(move |l| (l - l0).abs())
-            })
-            .collect()
+    let bond_tension = (color == ColorBy::Tension).then(|| {
+        let bonds = rings().flat_map(|(a, (x, y))| {
+            crate::geometry::bond_lengths(x, y).map(move |l| (l - info.l0[a]).abs())
+        });
+        bonds.collect()
     });
     (per_cell, bond_tension)
 }
@@ -311,6 +267,37 @@ fn value_range(
         let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         (lo, hi)
     })
+}
+
+/// A picture being drawn: the image and the mask that clips drawing to the box.
+struct Canvas {
+    pix: Pixmap,
+    clip: tiny_skia::Mask,
+}
+
+impl Canvas {
+    fn fill(&mut self, path: &tiny_skia::Path, paint: &Paint<'_>) {
+        let t = Transform::identity();
+        self.pix
+            .fill_path(path, paint, FillRule::EvenOdd, t, Some(&self.clip));
+    }
+
+    fn stroke(&mut self, path: Option<tiny_skia::Path>, paint: &Paint<'_>, stroke: &Stroke) {
+        if let Some(path) = path {
+            let t = Transform::identity();
+            self.pix
+                .stroke_path(&path, paint, stroke, t, Some(&self.clip));
+        }
+    }
+}
+
+/// A stroke `width` box units wide at `scale` pixels a unit, clamped to `[lo, hi]` pixels.
+fn stroke(width: f64, scale: f64, lo: f64, hi: f64) -> Stroke {
+    let width = (width * scale).clamp(lo, hi) as f32;
+    Stroke {
+        width,
+        ..Stroke::default()
+    }
 }
 
 /// Draws a frame; `range` fixes the colour bar (a movie's, over all its frames), else the frame's
@@ -331,11 +318,9 @@ fn draw(
             info.l0.len()
         ));
     }
-    let side = info.side;
-    let needs_track = needs_track(opts);
     let track = track.up_to(step);
     // A movie's first frames may precede the second sample: drawn without the track.
-    if needs_track && track.len() < 2 && !movie {
+    if needs_track(opts) && track.len() < 2 && !movie {
         return Err(format!(
             "trajectories, arrows and mobility need at least two cell samples up to step \
              {step} (found {})",
@@ -346,60 +331,122 @@ fn draw(
     let range = value_range(per_cell.as_ref(), bond_tension.as_ref())
         .map(|own| range.unwrap_or(own))
         .map(|(lo, hi)| (lo, if hi > lo { hi } else { lo + 1.0 }));
-    let unit = |v: f64| range.map_or(0.0, |(lo, hi)| (v - lo) / (hi - lo));
-
     let size = opts.size.max(200);
     let bar_h = if range.is_some() { 90 } else { 0 };
     let mut pix = Pixmap::new(size, size + bar_h)
         .ok_or_else(|| format!("cannot make a {size} x {size} image"))?;
     pix.fill(Color::WHITE);
-    let scale = f64::from(size) / side;
-    // Box coordinates to pixels, y up.
-    let to_px = |x: f64, y: f64| ((x * scale) as f32, (f64::from(size) - y * scale) as f32);
-    let clip = {
-        let mut m = tiny_skia::Mask::new(pix.width(), pix.height())
-            .ok_or_else(|| "cannot make a mask".to_string())?;
-        if let Some(r) = Rect::from_xywh(0.0, 0.0, size as f32, size as f32) {
-            m.fill_path(
-                &PathBuilder::from_rect(r),
-                FillRule::Winding,
-                false,
-                Transform::identity(),
-            );
-        }
-        m
+    let mut clip = tiny_skia::Mask::new(pix.width(), pix.height())
+        .ok_or_else(|| "cannot make a mask".to_string())?;
+    if let Some(r) = Rect::from_xywh(0.0, 0.0, size as f32, size as f32) {
+        let box_path = PathBuilder::from_rect(r);
+        clip.fill_path(&box_path, FillRule::Winding, false, Transform::identity());
+    }
+    let mut canvas = Canvas { pix, clip };
+    let view = View {
+        side: info.side,
+        rigid: info.rigid,
+        size: f64::from(size),
+        scale: f64::from(size) / info.side,
     };
-    let outline = paint([40, 40, 40], 255);
-    let thin = Stroke {
-        width: (0.02 * scale).clamp(0.6, 2.0) as f32,
-        ..Stroke::default()
-    };
-    let thick = Stroke {
-        width: (0.05 * scale).clamp(1.0, 4.0) as f32,
-        ..Stroke::default()
-    };
-    let mut bond = 0usize;
-    for a in 0..n {
-        let (x, y) = beads.ring(a);
-        let (cx, cy) = crate::geometry::centre(x, y);
-        // Periodic: wrap by the centre and draw the copies across edges; walls: as is.
-        let (ox, oy) = if info.rigid {
+    let unit = |v: f64| range.map_or(0.0, |(lo, hi)| (v - lo) / (hi - lo));
+    let colours = (
+        per_cell.as_ref().map(|v| v.0.as_slice()),
+        bond_tension.as_deref(),
+    );
+    draw_cells(&mut canvas, &view, beads, colours, unit);
+    if opts.rosettes {
+        draw_rosettes(&mut canvas, &view, beads, info.rc_adh);
+    }
+    if track.len() >= 2 && (opts.trajectories || opts.arrows) {
+        draw_track(&mut canvas, &view, track, opts);
+    }
+    let mut pix = canvas.pix;
+    if let Some((lo, hi)) = range {
+        let name = per_cell.as_ref().map_or("bond tension |l - l0|", |v| v.1);
+        let title = format!("{name}, step {step}, t = {}", label(frame.time));
+        draw_colour_bar(&mut pix, size as f32, (lo, hi), &title);
+    }
+    Ok(pix)
+}
+
+/// The box as the picture shows it.
+struct View {
+    side: f64,
+    rigid: bool,
+    size: f64,
+    scale: f64,
+}
+
+impl View {
+    /// Box coordinates to pixels, y up.
+    fn px(&self, x: f64, y: f64) -> (f32, f32) {
+        ((x * self.scale) as f32, (self.size - y * self.scale) as f32)
+    }
+
+    /// The shift that wraps a point into the box (none with walls).
+    fn wrap(&self, x: f64, y: f64) -> (f64, f64) {
+        if self.rigid {
             (0.0, 0.0)
         } else {
-            (cx.rem_euclid(side) - cx, cy.rem_euclid(side) - cy)
-        };
-        let copies: &[f64] = if info.rigid {
-            &[0.0]
-        } else {
-            &[-1.0, 0.0, 1.0]
-        };
+            (x.rem_euclid(self.side) - x, y.rem_euclid(self.side) - y)
+        }
+    }
+
+    /// The open or closed line through `points` (box coordinates), shifted by `d`.
+    fn line(
+        &self,
+        points: impl IntoIterator<Item = (f64, f64)>,
+        d: (f64, f64),
+        close: bool,
+    ) -> Option<tiny_skia::Path> {
+        let mut pb = PathBuilder::new();
+        for (k, (x, y)) in points.into_iter().enumerate() {
+            let (u, v) = self.px(x + d.0, y + d.1);
+            if k == 0 {
+                pb.move_to(u, v);
+            } else {
+                pb.line_to(u, v);
+            }
+        }
+        if close {
+            pb.close();
+        }
+        pb.finish()
+    }
+}
+
+/// The cells, each wrapped into the box by its centre with its periodic copies across edges,
+/// filled by `colours.0` (per cell) or outlined by `colours.1` (per bond).
+fn draw_cells(
+    canvas: &mut Canvas,
+    view: &View,
+    beads: &Beads,
+    colours: (Option<&[f64]>, Option<&[f64]>),
+    unit: impl Fn(f64) -> f64,
+) {
+    let side = view.side;
+    let outline = paint([40, 40, 40], 255);
+    let thin = stroke(0.02, view.scale, 0.6, 2.0);
+    let thick = stroke(0.05, view.scale, 1.0, 4.0);
+    let copies: &[f64] = if view.rigid {
+        &[0.0]
+    } else {
+        &[-1.0, 0.0, 1.0]
+    };
+    let mut bond = 0usize;
+    for a in 0..beads.cells() {
+        let (x, y) = beads.ring(a);
+        let (cx, cy) = crate::geometry::centre(x, y);
+        let (ox, oy) = view.wrap(cx, cy);
         let (rx, ry) = x.iter().zip(y).fold((0.0f64, 0.0f64), |m, (px, py)| {
             (m.0.max((px - cx).abs()), m.1.max((py - cy).abs()))
         });
-        let fill = match per_cell.as_ref() {
-            Some((v, _)) => paint(viridis(unit(v[a])), 255),
+        let fill = match colours.0 {
+            Some(v) => paint(viridis(unit(v[a])), 255),
             None => paint([205, 205, 205], 255),
         };
+        let ring = || x.iter().copied().zip(y.iter().copied());
         for &sx in copies {
             for &sy in copies {
                 let (dx, dy) = (ox + sx * side, oy + sy * side);
@@ -407,174 +454,111 @@ fn draw(
                 if wx + rx < 0.0 || wx - rx > side || wy + ry < 0.0 || wy - ry > side {
                     continue;
                 }
-                let Some(path) = ring_path(x, y, |px, py| to_px(px + dx, py + dy)) else {
+                let Some(path) = view.line(ring(), (dx, dy), true) else {
                     continue;
                 };
-                pix.fill_path(
-                    &path,
-                    &fill,
-                    FillRule::EvenOdd,
-                    Transform::identity(),
-                    Some(&clip),
-                );
-                match bond_tension.as_ref() {
-                    Some(t) => {
-                        let m = x.len();
-                        for i in 0..m {
-                            let j = (i + 1) % m;
-                            let mut pb = PathBuilder::new();
-                            let (u0, v0) = to_px(x[i] + dx, y[i] + dy);
-                            let (u1, v1) = to_px(x[j] + dx, y[j] + dy);
-                            pb.move_to(u0, v0);
-                            pb.line_to(u1, v1);
-                            if let Some(seg) = pb.finish() {
-                                let p = paint(viridis(unit(t[bond + i])), 255);
-                                pix.stroke_path(
-                                    &seg,
-                                    &p,
-                                    &thick,
-                                    Transform::identity(),
-                                    Some(&clip),
-                                );
-                            }
-                        }
-                    }
-                    None => {
-                        pix.stroke_path(&path, &outline, &thin, Transform::identity(), Some(&clip));
-                    }
+                canvas.fill(&path, &fill);
+                let Some(t) = colours.1 else {
+                    canvas.stroke(Some(path), &outline, &thin);
+                    continue;
+                };
+                let m = x.len();
+                for i in 0..m {
+                    let j = (i + 1) % m;
+                    let seg = view.line([(x[i], y[i]), (x[j], y[j])], (dx, dy), false);
+                    canvas.stroke(seg, &paint(viridis(unit(t[bond + i])), 255), &thick);
                 }
             }
         }
         bond += x.len();
     }
-    if opts.rosettes {
-        let search = crate::geometry::search_side(side, info.rigid, info.rc_adh);
-        let red = paint([220, 20, 20], 255);
-        let ring_stroke = Stroke {
-            width: (0.06 * scale).clamp(1.5, 5.0) as f32,
-            ..Stroke::default()
+}
+
+/// The rosettes: each member cell outlined (its image nearest the junction) and the junction
+/// circled, in red.
+fn draw_rosettes(canvas: &mut Canvas, view: &View, beads: &Beads, rc_adh: f64) {
+    let side = view.side;
+    let search = crate::geometry::search_side(side, view.rigid, rc_adh);
+    let red = paint([220, 20, 20], 255);
+    let ring_stroke = stroke(0.06, view.scale, 1.5, 5.0);
+    let junctions = crate::analysis::rosettes::junctions(beads, search, rc_adh);
+    for j in junctions.iter().filter(|j| j.is_rosette()) {
+        let (ox, oy) = view.wrap(j.x, j.y);
+        let near = |c: f64, p: f64| {
+            if view.rigid {
+                0.0
+            } else {
+                side * ((p - c) / side).round()
+            }
         };
-        for j in crate::analysis::rosettes::junctions(beads, search, info.rc_adh)
-            .iter()
-            .filter(|j| j.is_rosette())
-        {
-            let (ox, oy) = if info.rigid {
-                (0.0, 0.0)
-            } else {
-                (j.x.rem_euclid(side) - j.x, j.y.rem_euclid(side) - j.y)
-            };
-            for &a in &j.cells {
-                let (x, y) = beads.ring(a as usize);
-                // The member's image nearest the junction.
-                let (cx, cy) = crate::geometry::centre(x, y);
-                let near = |c: f64, p: f64| {
-                    if info.rigid {
-                        0.0
-                    } else {
-                        side * ((p - c) / side).round()
-                    }
-                };
-                let (dx, dy) = (ox + near(cx, j.x), oy + near(cy, j.y));
-                if let Some(path) = ring_path(x, y, |px, py| to_px(px + dx, py + dy)) {
-                    pix.stroke_path(
-                        &path,
-                        &red,
-                        &ring_stroke,
-                        Transform::identity(),
-                        Some(&clip),
-                    );
-                }
+        for &a in &j.cells {
+            let (x, y) = beads.ring(a as usize);
+            let (cx, cy) = crate::geometry::centre(x, y);
+            let d = (ox + near(cx, j.x), oy + near(cy, j.y));
+            let ring = x.iter().copied().zip(y.iter().copied());
+            canvas.stroke(view.line(ring, d, true), &red, &ring_stroke);
+        }
+        let (u, v) = view.px(j.x + ox, j.y + oy);
+        let circle = PathBuilder::from_circle(u, v, (0.4 * view.scale) as f32);
+        canvas.stroke(circle, &red, &ring_stroke);
+    }
+}
+
+/// Each centre's trajectory and its displacement as an arrow, shifted so that the centre at
+/// the frame is inside the box.
+fn draw_track(canvas: &mut Canvas, view: &View, track: &[Vec<(f64, f64)>], opts: &RenderOptions) {
+    let red = paint([200, 30, 30], 255);
+    let thin = stroke(0.02, view.scale, 0.6, 2.0);
+    let thick = stroke(0.05, view.scale, 1.0, 4.0);
+    let last = track.len() - 1;
+    for a in 0..track[last].len() {
+        let (ex, ey) = track[last][a];
+        let d = view.wrap(ex, ey);
+        if opts.trajectories {
+            let path = view.line(track.iter().map(|f| f[a]), d, false);
+            canvas.stroke(path, &red, &thin);
+        }
+        if opts.arrows {
+            let (sx, sy) = track[0][a];
+            let (u0, v0) = view.px(sx + d.0, sy + d.1);
+            let (u1, v1) = view.px(ex + d.0, ey + d.1);
+            let (ddx, ddy) = (u1 - u0, v1 - v0);
+            let len = ddx.hypot(ddy);
+            if len < 0.5 {
+                continue;
             }
-            let (u, v) = to_px(j.x + ox, j.y + oy);
-            if let Some(c) = PathBuilder::from_circle(u, v, (0.4 * scale) as f32) {
-                pix.stroke_path(&c, &red, &ring_stroke, Transform::identity(), Some(&clip));
-            }
+            let head = (0.3 * len).min(0.25 * view.scale as f32).max(2.0);
+            let (ux, uy) = (ddx / len, ddy / len);
+            let mut pb = PathBuilder::new();
+            pb.move_to(u0, v0);
+            pb.line_to(u1, v1);
+            pb.move_to(u1 - head * (ux - 0.5 * uy), v1 - head * (uy + 0.5 * ux));
+            pb.line_to(u1, v1);
+            pb.line_to(u1 - head * (ux + 0.5 * uy), v1 - head * (uy - 0.5 * ux));
+            canvas.stroke(pb.finish(), &red, &thick);
         }
     }
-    if needs_track && track.len() >= 2 && (opts.trajectories || opts.arrows) {
-        let red = paint([200, 30, 30], 255);
-        let last = track.len() - 1;
-        for a in 0..n {
-            // Shift so that the centre at the frame is inside the box.
-            let (ex, ey) = track[last][a];
-            let (dx, dy) = if info.rigid {
-                (0.0, 0.0)
-            } else {
-                (ex.rem_euclid(side) - ex, ey.rem_euclid(side) - ey)
-            };
-            if opts.trajectories {
-                let mut pb = PathBuilder::new();
-                for (k, f) in track.iter().enumerate() {
-                    let (u, v) = to_px(f[a].0 + dx, f[a].1 + dy);
-                    if k == 0 {
-                        pb.move_to(u, v);
-                    } else {
-                        pb.line_to(u, v);
-                    }
-                }
-                if let Some(p) = pb.finish() {
-                    pix.stroke_path(&p, &red, &thin, Transform::identity(), Some(&clip));
-                }
-            }
-            if opts.arrows {
-                let (sx, sy) = track[0][a];
-                let (u0, v0) = to_px(sx + dx, sy + dy);
-                let (u1, v1) = to_px(ex + dx, ey + dy);
-                let (ddx, ddy) = (u1 - u0, v1 - v0);
-                let len = ddx.hypot(ddy);
-                if len < 0.5 {
-                    continue;
-                }
-                let head = (0.3 * len).min(0.25 * scale as f32).max(2.0);
-                let (ux, uy) = (ddx / len, ddy / len);
-                let mut pb = PathBuilder::new();
-                pb.move_to(u0, v0);
-                pb.line_to(u1, v1);
-                pb.move_to(u1 - head * (ux - 0.5 * uy), v1 - head * (uy + 0.5 * ux));
-                pb.line_to(u1, v1);
-                pb.line_to(u1 - head * (ux + 0.5 * uy), v1 - head * (uy - 0.5 * ux));
-                if let Some(p) = pb.finish() {
-                    pix.stroke_path(&p, &red, &thick, Transform::identity(), Some(&clip));
-                }
-            }
+}
+
+/// The colour bar under the box of a `size`-pixel picture: the map from `lo` to `hi`, labelled,
+/// and the title.
+fn draw_colour_bar(pix: &mut Pixmap, size: f32, (lo, hi): (f64, f64), title: &str) {
+    let (x0, y0) = (40.0f32, size + 12.0);
+    let w = size - 80.0;
+    let steps = 256;
+    for k in 0..steps {
+        let t = k as f64 / f64::from(steps - 1);
+        let x = x0 + w * k as f32 / steps as f32;
+        if let Some(r) = Rect::from_xywh(x, y0, w / steps as f32 + 1.0, 24.0) {
+            pix.fill_rect(r, &paint(viridis(t), 255), Transform::identity(), None);
         }
     }
-    if let Some((lo, hi)) = range {
-        let name = per_cell.as_ref().map_or("bond tension |l - l0|", |v| v.1);
-        let (x0, y0) = (40.0f32, size as f32 + 12.0);
-        let w = size as f32 - 80.0;
-        let steps = 256;
-        for k in 0..steps {
-            let t = k as f64 / f64::from(steps - 1);
-            if let Some(r) = Rect::from_xywh(
-                x0 + w * k as f32 / steps as f32,
-                y0,
-                w / steps as f32 + 1.0,
-                24.0,
-            ) {
-                pix.fill_rect(r, &paint(viridis(t), 255), Transform::identity(), None);
-            }
-        }
-        draw_text(&mut pix, &label(lo), x0, y0 + 32.0, 2.0);
-        let hl = label(hi);
-        draw_text(
-            &mut pix,
-            &hl,
-            x0 + w - 16.0 * hl.len() as f32,
-            y0 + 32.0,
-            2.0,
-        );
-        let title = format!("{name}, step {step}, t = {}", label(frame.time));
-        let ts = (w / (8.0 * title.len() as f32)).clamp(1.0, 2.0);
-        draw_text(
-            &mut pix,
-            &title,
-            x0 + 0.5 * w - 4.0 * ts * title.len() as f32,
-            y0 + 56.0,
-            ts,
-        );
-    }
-    Ok(pix)
+    draw_text(pix, &label(lo), x0, y0 + 32.0, 2.0);
+    let hl = label(hi);
+    draw_text(pix, &hl, x0 + w - 16.0 * hl.len() as f32, y0 + 32.0, 2.0);
+    let ts = (w / (8.0 * title.len() as f32)).clamp(1.0, 2.0);
+    let tx = x0 + 0.5 * w - 4.0 * ts * title.len() as f32;
+    draw_text(pix, title, tx, y0 + 56.0, ts);
 }
 
 /// Which frames a movie shows, and how fast.
@@ -778,15 +762,8 @@ pub fn movie(
         if (seen - 1) % every != 0 {
             return Ok(());
         }
-        let pix = draw(
-            &info,
-            &Frame { step, time, beads },
-            &track,
-            opts,
-            range,
-            true,
-        )
-        .map_err(fail)?;
+        let frame = Frame { step, time, beads };
+        let pix = draw(&info, &frame, &track, opts, range, true).map_err(fail)?;
         if encoder.is_none() {
             size = (pix.width(), pix.height());
             encoder = Some(Encoder::open(out, &tmp, size, movie.fps).map_err(fail)?);

@@ -288,19 +288,8 @@ impl Simulation {
         out: Option<&Path>,
         overwrite: bool,
     ) -> Result<Self, SetupError> {
-        let existing = if overwrite {
-            Existing::Replace
-        } else {
-            Existing::Refuse
-        };
-        Self::open(
-            loaded,
-            out,
-            &OpenOptions {
-                existing,
-                break_lock: false,
-            },
-        )
+        let existing = [Existing::Refuse, Existing::Replace][usize::from(overwrite)];
+        Self::build(loaded, out, OpenMode::New(existing), false)
     }
 
     /// As [`Self::new`], with the handling of an existing run and of a foreign lock spelled out.
@@ -312,14 +301,9 @@ impl Simulation {
     pub fn open(
         loaded: &LoadedScene,
         out: Option<&Path>,
-        options: &OpenOptions,
+        o: &OpenOptions,
     ) -> Result<Self, SetupError> {
-        Self::build(
-            loaded,
-            out,
-            OpenMode::New(options.existing),
-            options.break_lock,
-        )
+        Self::build(loaded, out, OpenMode::New(o.existing), o.break_lock)
     }
 
     /// A note when a stale lock was taken over (its holder no longer runs).
@@ -428,50 +412,22 @@ impl Simulation {
             sim.lock = Some(lock);
             sim.lock_note = note;
         }
-        let frames = scene.output.frames.trigger.clone();
-        let cells = scene.output.cells.clone().unwrap_or_else(|| frames.clone());
-        sim.world.spawn((
-            Probe {
-                name: "frames".into(),
-                trigger: frames,
-            },
-            FramesProbe,
-        ));
-        sim.world.spawn((
-            Probe {
-                name: "cells".into(),
-                trigger: cells,
-            },
-            CellsProbe,
-        ));
-        sim.world.spawn((
-            Probe {
-                name: "observables".into(),
-                trigger: scene.output.observables.clone(),
-            },
+        let o = &scene.output;
+        let cells = o.cells.clone().unwrap_or_else(|| o.frames.trigger.clone());
+        let w = &mut sim.world;
+        w.spawn((Probe::new("frames", o.frames.trigger.clone()), FramesProbe));
+        w.spawn((Probe::new("cells", cells), CellsProbe));
+        w.spawn((
+            Probe::new("observables", o.observables.clone()),
             ObservablesProbe,
         ));
-        sim.world.spawn((
-            Probe {
-                name: "flush".into(),
-                trigger: scene.output.flush.clone(),
-            },
-            FlushProbe,
-        ));
-        sim.world.spawn((
-            Probe {
-                name: "checkpoint".into(),
-                trigger: scene.output.checkpoint.clone(),
-            },
+        w.spawn((Probe::new("flush", o.flush.clone()), FlushProbe));
+        w.spawn((
+            Probe::new("checkpoint", o.checkpoint.clone()),
             CheckpointProbe,
         ));
-        sim.world.spawn((
-            Probe {
-                name: "overlap_check".into(),
-                trigger: scene.safety.overlap_check.clone(),
-            },
-            OverlapProbe,
-        ));
+        let overlap = scene.safety.overlap_check.clone();
+        w.spawn((Probe::new("overlap_check", overlap), OverlapProbe));
         if let Some(config) = &scene.analysis {
             if matches!(mode, OpenMode::Resume) {
                 // The tables of the interrupted part's analysis would be stale: they are made
@@ -512,37 +468,15 @@ impl Simulation {
                 let analyzer = Analyzer::new(config.clone(), info, default_from(&stages), dir)
                     .map_err(SetupError::Analysis)?;
                 sim.world.resource_mut::<InRunAnalysis>().analyzer = Some(analyzer);
-                sim.world.spawn((
-                    Probe {
-                        name: "analysis".into(),
-                        trigger: config
-                            .trigger
-                            .clone()
-                            .unwrap_or_else(|| scene.output.frames.trigger.clone()),
-                    },
-                    AnalysisProbe,
-                ));
+                let trigger = config.trigger.clone();
+                let trigger = trigger.unwrap_or_else(|| scene.output.frames.trigger.clone());
+                sim.world
+                    .spawn((Probe::new("analysis", trigger), AnalysisProbe));
             }
         }
         sim.stages = scene.stages.clone();
         sim.scene = Some(loaded.clone());
         Ok(sim)
-    }
-
-    /// A world from an explicit configuration with uniform parameters `p`, no stages and no
-    /// probes; handy in tests and benchmarks ([`Self::with_config`] with
-    /// [`WorldConfig::uniform`]).
-    ///
-    /// # Errors
-    /// Registering the built-in tables fails (only with output on).
-    pub fn from_configuration(
-        conf: Configuration,
-        p: &Params,
-        side: f64,
-        skin: f64,
-        tables: Tables,
-    ) -> Result<Self, SetupError> {
-        Self::with_config(conf, &WorldConfig::uniform(p, side, skin), tables)
     }
 
     /// The world of cells `conf` as `config` describes it, with the step schedule but no stages
@@ -687,7 +621,7 @@ impl Simulation {
     ///              stages: [Passive(steps: 300)])";
     /// let scene = LoadedScene::from_text("doc.ron".into(), text, &[]).unwrap();
     /// let mut sim = Simulation::new(&scene, None, false).unwrap();
-    /// sim.world.spawn((Probe { name: "largest_cell".into(), trigger: Trigger::every(100) }, LargestCell));
+    /// sim.world.spawn((Probe::new("largest_cell", Trigger::every(100)), LargestCell));
     /// sim.add_systems(StepSet::Observe, largest_cell.run_if(probe_due::<LargestCell>));
     /// let report = sim.run(&mut |_| {}).unwrap();
     /// let rows = report.tables.iter().find(|t| t.0 == "largest_cell").unwrap().2;
@@ -926,19 +860,13 @@ impl Simulation {
     /// Reopens the run in `dir` at its newest intact checkpoint: the scene is rebuilt from the
     /// manifest, the state restored, and every table cut back to the rows of that checkpoint, so
     /// that [`Self::run`] continues exactly where the checkpoint was taken. Returns the simulation
-    /// and one message per newer checkpoint that was refused (damaged, or of another scene).
+    /// and one message per newer checkpoint that was refused (damaged, or of another scene);
+    /// `break_lock` takes over a lock held from another host.
     ///
     /// # Errors
-    /// No manifest, a manifest without its scene, no intact checkpoint, or unusable files.
-    pub fn resume(dir: &Path) -> Result<(Self, Vec<String>), SetupError> {
-        Self::resume_with(dir, false)
-    }
-
-    /// As [`Self::resume`]; `break_lock` takes over a lock held from another host.
-    ///
-    /// # Errors
-    /// As [`Self::resume`], and [`SetupError::Locked`] when another process writes the run.
-    pub fn resume_with(dir: &Path, break_lock: bool) -> Result<(Self, Vec<String>), SetupError> {
+    /// No manifest, a manifest without its scene, no intact checkpoint, unusable files, or
+    /// [`SetupError::Locked`] when another process writes the run.
+    pub fn resume(dir: &Path, break_lock: bool) -> Result<(Self, Vec<String>), SetupError> {
         let resume_err = |m: String| SetupError::Resume(dir.to_path_buf(), m);
         let text = std::fs::read_to_string(dir.join("manifest.json"))
             .map_err(|e| resume_err(format!("cannot read manifest.json: {e}")))?;

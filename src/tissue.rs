@@ -195,6 +195,15 @@ pub struct Probe {
     pub trigger: Trigger,
 }
 
+impl Probe {
+    /// A probe called `name` that runs when `trigger` fires.
+    #[must_use]
+    pub fn new(name: &str, trigger: Trigger) -> Self {
+        let name = name.to_string();
+        Self { name, trigger }
+    }
+}
+
 /// Run condition: true when the trigger of the (first) [`Probe`] marked with `P` fires now.
 pub fn probe_due<P: Component>(clock: Res<Clock>, probes: Query<&Probe, With<P>>) -> bool {
     probes.iter().any(|p| p.trigger.fires(clock.step))

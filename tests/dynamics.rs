@@ -8,7 +8,7 @@ use tissue_ecs::output::Tables;
 use tissue_ecs::params::Params;
 use tissue_ecs::scene::{Frame, LoadedScene};
 use tissue_ecs::schedule::StepSet;
-use tissue_ecs::sim::Simulation;
+use tissue_ecs::sim::{Simulation, WorldConfig};
 use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity, StepConfig, StepState, Workspace};
 
 fn scene(text: &str) -> LoadedScene {
@@ -59,7 +59,7 @@ fn jittered_isolated_cell_also_becomes_regular() {
 fn isolated_cells(per_side: usize, p: &Params, theta: impl Fn(usize) -> f64) -> Simulation {
     let conf = common::lattice_of_rings(per_side, 3.0, 10, 0.2, theta);
     let side = 3.0 * per_side as f64;
-    Simulation::from_configuration(conf, p, side, 0.2, Tables::new(None)).unwrap()
+    Simulation::with_config(conf, &WorldConfig::uniform(p, side, 0.2), Tables::new(None)).unwrap()
 }
 
 fn centres(sim: &Simulation) -> Vec<(f64, f64)> {

@@ -9,7 +9,7 @@ use tissue_ecs::output::Tables;
 use tissue_ecs::overlap::first_overlap;
 use tissue_ecs::params::Params;
 use tissue_ecs::scene::LoadedScene;
-use tissue_ecs::sim::{Simulation, Status};
+use tissue_ecs::sim::{Simulation, Status, WorldConfig};
 use tissue_ecs::tissue::{Beads, Fault};
 
 fn two_rings(shift: (f64, f64)) -> Beads {
@@ -67,7 +67,9 @@ fn interpenetrating_cells_stop_the_run_with_step_and_cells() {
         ..Params::default()
     };
     let conf = common::lattice_of_rings(2, 4.0, 30, 1.0, |_| 0.0);
-    let mut sim = Simulation::from_configuration(conf, &p, 8.0, 0.2, Tables::new(None)).unwrap();
+    let mut sim =
+        Simulation::with_config(conf, &WorldConfig::uniform(&p, 8.0, 0.2), Tables::new(None))
+            .unwrap();
     // Push cell 3's beads into cell 0 over a few steps.
     {
         let mut b = sim.world.resource_mut::<Beads>();
@@ -77,10 +79,7 @@ fn interpenetrating_cells_stop_the_run_with_step_and_cells() {
         }
     }
     sim.world.spawn((
-        tissue_ecs::tissue::Probe {
-            name: "overlap".into(),
-            trigger: tissue_ecs::trigger::Trigger::every(1),
-        },
+        tissue_ecs::tissue::Probe::new("overlap", tissue_ecs::trigger::Trigger::every(1)),
         tissue_ecs::systems::OverlapProbe,
     ));
     let fault = sim.advance(5, false).expect("fault");

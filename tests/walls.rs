@@ -7,7 +7,7 @@ use tissue_ecs::init::Configuration;
 use tissue_ecs::output::Tables;
 use tissue_ecs::params::Params;
 use tissue_ecs::scene::Frame;
-use tissue_ecs::sim::Simulation;
+use tissue_ecs::sim::{Simulation, WorldConfig};
 use tissue_ecs::tissue::{Beads, Integrator, SimBox};
 
 /// One ring of `m` beads of radius `r` centred at (cx, cy), polarity `theta`.
@@ -27,7 +27,9 @@ fn ring(m: usize, r: f64, cx: f64, cy: f64, theta: f64) -> Configuration {
 }
 
 fn walled(conf: Configuration, p: &Params, side: f64) -> Simulation {
-    let mut sim = Simulation::from_configuration(conf, p, side, 0.2, Tables::new(None)).unwrap();
+    let mut sim =
+        Simulation::with_config(conf, &WorldConfig::uniform(p, side, 0.2), Tables::new(None))
+            .unwrap();
     sim.world.resource_mut::<SimBox>().rigid = true;
     sim.world.resource_mut::<Integrator>().frame = Frame::Lab;
     sim

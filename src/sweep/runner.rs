@@ -143,7 +143,7 @@ fn run_one(
     };
     let start = || Simulation::open(scene, Some(dir), &fresh);
     let opened = if matches!(run_status(dir).as_str(), "interrupted" | "running") {
-        match Simulation::resume_with(dir, options.break_lock) {
+        match Simulation::resume(dir, options.break_lock) {
             Ok((sim, _)) => Ok((sim, true)),
             Err(e @ (SetupError::Locked(_) | SetupError::Completed(_))) => Err(e),
             Err(_) => start().map(|sim| (sim, false)),
