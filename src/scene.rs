@@ -616,18 +616,16 @@ fn resolve_params(s: &ParamSpec) -> (Params, Vec<(String, String)>) {
     let k_s = s.k_s.unwrap_or(d.k_s);
     let l0 = s.l0.unwrap_or(d.l0);
     let drag = s.drag.unwrap_or(d.drag);
-    let mut pick = |dim: Option<f64>,
-                    dim_name: &str,
-                    tilde: Option<f64>,
-                    tilde_name: &str,
+    // A dimensional value or its dimensionless form (converted by `from_tilde`), not both.
+    let mut pick = |(dim, dim_name): (Option<f64>, &str),
+                    (tilde, tilde_name): (Option<f64>, &str),
                     from_tilde: &dyn Fn(f64) -> f64,
                     default: f64| match (dim, tilde) {
         (Some(_), Some(_)) => {
+            let message = format!("both params.{dim_name} and params.{tilde_name} are given");
             problems.push((
                 format!("params.{tilde_name}"),
-                format!(
-                    "both params.{dim_name} and params.{tilde_name} are given; give one of them"
-                ),
+                message + "; give one of them",
             ));
             default
         }
@@ -636,34 +634,26 @@ fn resolve_params(s: &ParamSpec) -> (Params, Vec<(String, String)>) {
         (None, None) => default,
     };
     let pressure = pick(
-        s.pressure,
-        "pressure",
-        s.p_tilde,
-        "p_tilde",
+        (s.pressure, "pressure"),
+        (s.p_tilde, "p_tilde"),
         &|t| t * k_s,
         d.pressure,
     );
     let k_adh = pick(
-        s.k_adh,
-        "k_adh",
-        s.k_adh_tilde,
-        "k_adh_tilde",
+        (s.k_adh, "k_adh"),
+        (s.k_adh_tilde, "k_adh_tilde"),
         &|t| t * k_s,
         d.k_adh,
     );
     let f_mot = pick(
-        s.f_mot,
-        "f_mot",
-        s.v0_tilde,
-        "v0_tilde",
+        (s.f_mot, "f_mot"),
+        (s.v0_tilde, "v0_tilde"),
         &|t| t * k_s * l0,
         d.f_mot,
     );
     let d_r = pick(
-        s.d_r,
-        "d_r",
-        s.d_r_tilde,
-        "d_r_tilde",
+        (s.d_r, "d_r"),
+        (s.d_r_tilde, "d_r_tilde"),
         &|t| t * k_s / drag,
         d.d_r,
     );

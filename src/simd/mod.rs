@@ -151,6 +151,22 @@ fn detected() -> Level {
     Level::Portable
 }
 
+/// Calls `$f` of the [`level`]'s module (`avx512` or `avx2`) and returns what it returns; at
+/// [`Level::Portable`] (or off x86-64) it does nothing, and the caller's portable code follows.
+/// The one place the level is dispatched.
+macro_rules! at_level {
+    ($f:ident $(::<$g:ident>)? ($($a:expr),* $(,)?)) => {
+        #[cfg(target_arch = "x86_64")]
+        match level() {
+            // SAFETY: `level` has checked at run time that the processor supports the target
+            // features the level's functions are compiled for.
+            Level::Avx512 => return unsafe { avx512::$f$(::<$g>)?($($a),*) },
+            Level::Avx2 => return unsafe { avx2::$f$(::<$g>)?($($a),*) },
+            Level::Portable => {}
+        }
+    };
+}
+
 /// Name of the pair kernel that [`level`] selects, for reports.
 #[must_use]
 pub fn pair_kernel_name() -> &'static str {
@@ -169,21 +185,9 @@ pub(crate) fn pair_entries<const MUTUAL: bool>(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    match level() {
-        Level::Avx512 => {
-            // SAFETY: `level` has checked at run time that the processor supports AVX-512 F and
-            // POPCNT, the target features `avx512::pair_entries` requires.
-            unsafe { avx512::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
-            return;
-        }
-        Level::Avx2 => {
-            // SAFETY: `level` has checked that the processor supports AVX2 and POPCNT.
-            unsafe { avx2::pair_entries::<MUTUAL>(pos, entries, law, base, block, fx, fy) };
-            return;
-        }
-        Level::Portable => {}
-    }
+    at_level!(pair_entries::<MUTUAL>(
+        pos, entries, law, base, block, fx, fy
+    ));
     let compact = crate::kernels::portable::compact_scalar;
     crate::kernels::portable::pair_blocks::<MUTUAL>(
         pos, entries, law, base, block, fx, fy, compact,
@@ -251,22 +255,9 @@ pub(crate) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    #[cfg(target_arch = "x86_64")]
-    match level() {
-        Level::Avx512 => {
-            // SAFETY: `level` has checked that the processor supports the function's features.
-            unsafe {
-                avx512::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy)
-            };
-            return;
-        }
-        Level::Avx2 => {
-            // SAFETY: as above.
-            unsafe { avx2::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy) };
-            return;
-        }
-        Level::Portable => {}
-    }
+    at_level!(ring_forces_local(
+        positions, layout, constants, cells, bonds, fx, fy
+    ));
     crate::kernels::portable::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy);
 }
 
@@ -285,22 +276,9 @@ pub(crate) fn euler_chunk_packed(
     packed: &mut [[f64; 2]],
     stream: bool,
 ) -> (f64, f64, f64) {
-    #[cfg(target_arch = "x86_64")]
-    match level() {
-        Level::Avx512 => {
-            // SAFETY: `level` has checked that the processor supports the function's features.
-            return unsafe {
-                avx512::euler_chunk_packed(x, y, f, reference, scale, mean, packed, stream)
-            };
-        }
-        Level::Avx2 => {
-            // SAFETY: as above.
-            return unsafe {
-                avx2::euler_chunk_packed(x, y, f, reference, scale, mean, packed, stream)
-            };
-        }
-        Level::Portable => {}
-    }
+    at_level!(euler_chunk_packed(
+        x, y, f, reference, scale, mean, packed, stream
+    ));
     crate::kernels::portable::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
 
@@ -314,20 +292,7 @@ pub(crate) fn build_chunk(
     box_: BoxGeometry,
     chunk: &mut ChunkEntries,
 ) {
-    #[cfg(target_arch = "x86_64")]
-    match level() {
-        Level::Avx512 => {
-            // SAFETY: `level` has checked that the processor supports the function's features.
-            unsafe { avx512::build_chunk(cl, bead_of, beads, box_, chunk) };
-            return;
-        }
-        Level::Avx2 => {
-            // SAFETY: as above.
-            unsafe { avx2::build_chunk(cl, bead_of, beads, box_, chunk) };
-            return;
-        }
-        Level::Portable => {}
-    }
+    at_level!(build_chunk(cl, bead_of, beads, box_, chunk));
     let keep = crate::neighbour::bins::keep_candidates;
     crate::neighbour::bins::build_chunk(cl, bead_of, beads, box_, chunk, keep);
 }
@@ -343,20 +308,7 @@ pub(crate) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u3
         x.len() == bins_of.len() && y.len() == bins_of.len(),
         "bin indices of slices of different lengths"
     );
-    #[cfg(target_arch = "x86_64")]
-    match level() {
-        Level::Avx512 => {
-            // SAFETY: `level` has checked that the processor supports the function's features.
-            unsafe { avx512::bin_indices(x, y, grid, bins_of) };
-            return;
-        }
-        Level::Avx2 => {
-            // SAFETY: as above.
-            unsafe { avx2::bin_indices(x, y, grid, bins_of) };
-            return;
-        }
-        Level::Portable => {}
-    }
+    at_level!(bin_indices(x, y, grid, bins_of));
     crate::neighbour::bins::bin_indices(x, y, grid, bins_of);
 }
 
