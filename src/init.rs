@@ -298,8 +298,8 @@ pub fn from_run<R: Rng>(
         let s = steps(b)?;
         let c = ints(col(b, "cell")?.as_ref()).map_err(|m| fail(format!("column `cell`: {m}")))?;
         let k = ints(col(b, "bead")?.as_ref()).map_err(|m| fail(format!("column `bead`: {m}")))?;
-        let x = arrow_cast_f64(col(b, "x")?.as_ref()).map_err(fail)?;
-        let y = arrow_cast_f64(col(b, "y")?.as_ref()).map_err(fail)?;
+        let x = crate::output::floats(b, "x").map_err(fail)?;
+        let y = crate::output::floats(b, "y").map_err(fail)?;
         for r in 0..b.num_rows() {
             if s.as_ref().is_none_or(|s| s[r] == want) {
                 rows.push((c[r], k[r], x[r], y[r]));
@@ -394,17 +394,4 @@ fn ints(a: &dyn Array) -> Result<Vec<i64>, String> {
         .or_else(|| get::<UInt32Type>(a))
         .or_else(|| get::<UInt64Type>(a))
         .ok_or_else(|| format!("must be integers, not {}", a.data_type()))
-}
-
-fn arrow_cast_f64(a: &dyn Array) -> Result<Vec<f64>, String> {
-    if let Some(f) = a.as_any().downcast_ref::<Float64Array>() {
-        return Ok(f.values().to_vec());
-    }
-    if let Some(f) = a.as_any().downcast_ref::<arrow_array::Float32Array>() {
-        return Ok(f.values().iter().map(|&v| f64::from(v)).collect());
-    }
-    Err(format!(
-        "coordinates must be float64 or float32, not {}",
-        a.data_type()
-    ))
 }

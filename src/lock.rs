@@ -142,6 +142,14 @@ impl RunLock {
             let p = p.to_path_buf();
             move |source| LockError::Io { path: p, source }
         };
+        let locked = |file: File, note: Option<String>| {
+            let (path, holder) = (path.clone(), me.clone());
+            Ok((Self { path, file, holder }, note))
+        };
+        let held = |holder: Holder| LockError::Held {
+            dir: dir.to_path_buf(),
+            holder,
+        };
         // A few rounds cover a holder that releases between our looking and our taking.
         for _ in 0..8 {
             let n = TMP_COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -154,14 +162,7 @@ impl RunLock {
             let _ = fs::remove_file(&tmp);
             match linked {
                 Ok(()) => {
-                    return Ok((
-                        Self {
-                            path,
-                            file,
-                            holder: me,
-                        },
-                        None,
-                    ));
+                    return locked(file, None);
                 }
                 Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
                 Err(_) => {
@@ -172,14 +173,7 @@ impl RunLock {
                             let _ = f.try_lock();
                             f.write_all(text.as_bytes()).map_err(io(&path))?;
                             f.sync_all().map_err(io(&path))?;
-                            return Ok((
-                                Self {
-                                    path,
-                                    file: f,
-                                    holder: me,
-                                },
-                                None,
-                            ));
+                            return locked(f, None);
                         }
                         Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {}
                         Err(e) => return Err(io(&path)(e)),
@@ -196,10 +190,7 @@ impl RunLock {
                 Ok(()) => true,
                 Err(fs::TryLockError::WouldBlock) => {
                     let holder = read_holder(&mut file).unwrap_or_else(unknown_holder);
-                    return Err(LockError::Held {
-                        dir: dir.to_path_buf(),
-                        holder,
-                    });
+                    return Err(held(holder));
                 }
                 Err(fs::TryLockError::Error(_)) => false,
             };
@@ -211,10 +202,7 @@ impl RunLock {
                 None => format!("{}: took over an unreadable lock file", dir.display()),
                 Some(h) => match h.alive_here() {
                     Some(true) => {
-                        return Err(LockError::Held {
-                            dir: dir.to_path_buf(),
-                            holder: h.clone(),
-                        });
+                        return Err(held(h.clone()));
                     }
                     Some(false) => format!(
                         "{}: took over the lock of {h}, which no longer runs",
@@ -235,23 +223,13 @@ impl RunLock {
             file.rewind().map_err(io(&path))?;
             file.write_all(text.as_bytes()).map_err(io(&path))?;
             file.sync_all().map_err(io(&path))?;
-            return Ok((
-                Self {
-                    path,
-                    file,
-                    holder: me,
-                },
-                Some(note),
-            ));
+            return locked(file, Some(note));
         }
         let holder = File::open(&path)
             .ok()
             .and_then(|mut f| read_holder(&mut f))
             .unwrap_or_else(unknown_holder);
-        Err(LockError::Held {
-            dir: dir.to_path_buf(),
-            holder,
-        })
+        Err(held(holder))
     }
 
     /// Who this lock says holds it (this process).

@@ -504,10 +504,16 @@ fn default_out(file: &Path) -> PathBuf {
     PathBuf::from("runs").join(stem)
 }
 
-fn worker_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize)> {
-    let threads = threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+/// `--threads`, all cores by default.
+fn thread_count(threads: Option<usize>) -> Result<usize> {
+    let all = || std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let threads = threads.unwrap_or_else(all);
     anyhow::ensure!(threads >= 1, "--threads must be at least 1");
+    Ok(threads)
+}
+
+fn worker_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize)> {
+    let threads = thread_count(threads)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()
@@ -556,12 +562,9 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
     let (pool, threads) = worker_pool(a.threads)?;
+    let existing = [Existing::Refuse, Existing::Replace][usize::from(a.overwrite)];
     let options = OpenOptions {
-        existing: if a.overwrite {
-            Existing::Replace
-        } else {
-            Existing::Refuse
-        },
+        existing,
         break_lock: a.break_lock,
     };
     let sim = pool.install(|| Simulation::open(&scene, Some(&out), &options))?;
@@ -573,20 +576,13 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
 }
 
 fn resume(a: &ResumeArgs) -> Result<ExitCode> {
-    let manifest = std::fs::read_to_string(a.dir.join("manifest.json")).with_context(|| {
-        format!(
-            "{}: not a run directory (no manifest.json)",
-            a.dir.display()
-        )
-    })?;
-    let status = serde_json::from_str::<serde_json::Value>(&manifest)
-        .ok()
-        .and_then(|m| m["status"].as_str().map(str::to_string));
-    if status.as_deref() == Some("completed") {
-        eprintln!(
-            "{}: the run is complete; nothing to resume",
-            a.dir.display()
-        );
+    let dir = a.dir.display();
+    anyhow::ensure!(
+        a.dir.join("manifest.json").exists(),
+        "{dir}: not a run directory (no manifest.json)"
+    );
+    if tissue_ecs::output::run_status(&a.dir) == "completed" {
+        eprintln!("{dir}: the run is complete; nothing to resume");
         return Ok(ExitCode::SUCCESS);
     }
     let (pool, threads) = worker_pool(a.threads)?;
@@ -841,10 +837,7 @@ fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
             done.len()
         );
     }
-    let threads = a
-        .threads
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
-    anyhow::ensure!(threads >= 1, "--threads must be at least 1");
+    let threads = thread_count(a.threads)?;
     let (workers, per_run) = sweep::runner::shares(threads, todo.len());
     let steps_per_run: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
     let total = steps_per_run * todo.len() as u64;

@@ -64,6 +64,13 @@ pub enum OutputError {
     },
 }
 
+impl OutputError {
+    fn table(table: &str, message: impl Into<String>) -> Self {
+        let (table, message) = (table.to_string(), message.into());
+        Self::Table { table, message }
+    }
+}
+
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
     move |source| OutputError::Io {
         path: path.to_path_buf(),
@@ -186,18 +193,18 @@ impl Tables {
     pub fn register(&mut self, name: &str, schema: SchemaRef) -> Result<(), OutputError> {
         if let Some(t) = self.tables.get(name) {
             if t.schema != schema {
-                return Err(OutputError::Table {
-                    table: name.into(),
-                    message: "registered twice with different schemas".into(),
-                });
+                return Err(OutputError::table(
+                    name,
+                    "registered twice with different schemas",
+                ));
             }
             return Ok(());
         }
         if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
-            return Err(OutputError::Table {
-                table: name.into(),
-                message: "table names use letters, digits and `_` only".into(),
-            });
+            return Err(OutputError::table(
+                name,
+                "table names use letters, digits and `_` only",
+            ));
         }
         let dir = self
             .dir
@@ -230,19 +237,16 @@ impl Tables {
         let t = self
             .tables
             .get_mut(name)
-            .ok_or_else(|| OutputError::Table {
-                table: name.into(),
-                message: "not registered".into(),
-            })?;
+            .ok_or_else(|| OutputError::table(name, "not registered"))?;
         if batch.schema() != t.schema {
-            return Err(OutputError::Table {
-                table: name.into(),
-                message: format!(
+            return Err(OutputError::table(
+                name,
+                format!(
                     "batch schema {:?} differs from the table's {:?}",
                     batch.schema(),
                     t.schema
                 ),
-            });
+            ));
         }
         if !has_dir {
             t.rows_written += batch.num_rows() as u64;
@@ -268,10 +272,8 @@ impl Tables {
         columns: Vec<arrow_array::ArrayRef>,
     ) -> Result<(), OutputError> {
         self.register(name, schema.clone())?;
-        let batch = RecordBatch::try_new(schema, columns).map_err(|e| OutputError::Table {
-            table: name.into(),
-            message: e.to_string(),
-        })?;
+        let batch = RecordBatch::try_new(schema, columns)
+            .map_err(|e| OutputError::table(name, e.to_string()))?;
         self.append(name, batch)
     }
 
@@ -316,13 +318,9 @@ impl Tables {
     /// A table of the checkpoint is not registered, or a file cannot be removed.
     pub fn restore(&mut self, counts: &[(String, u32, u64)]) -> Result<(), OutputError> {
         for (name, parts, rows) in counts {
-            let t = self
-                .tables
-                .get_mut(name)
-                .ok_or_else(|| OutputError::Table {
-                    table: name.clone(),
-                    message: "is in the checkpoint but not in this run".into(),
-                })?;
+            let t = self.tables.get_mut(name).ok_or_else(|| {
+                OutputError::table(name, "is in the checkpoint but not in this run")
+            })?;
             t.pending.clear();
             t.pending_rows = 0;
             t.next_part = *parts;
@@ -628,6 +626,24 @@ impl Tables {
     pub fn write(&mut self, name: &str, columns: Columns) -> Result<(), OutputError> {
         let schema = columns.schema();
         self.append_columns(name, schema, columns.arrays)
+    }
+}
+
+/// A float column as f64 values, whether stored as float64 or float32 (frames written with
+/// `precision: F32`).
+///
+/// # Errors
+/// The column is missing or not a float column.
+pub fn floats(b: &RecordBatch, name: &str) -> Result<Vec<f64>, String> {
+    let c = b
+        .column_by_name(name)
+        .ok_or_else(|| format!("column `{name}` missing"))?;
+    if let Some(a) = c.as_any().downcast_ref::<Float64Array>() {
+        Ok(a.values().to_vec())
+    } else if let Some(a) = c.as_any().downcast_ref::<Float32Array>() {
+        Ok(a.values().iter().map(|&v| f64::from(v)).collect())
+    } else {
+        Err(format!("column `{name}` is {}, not a float", c.data_type()))
     }
 }
 

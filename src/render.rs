@@ -155,10 +155,7 @@ fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, f64, Beads), Analyz
 /// # Errors
 /// Missing run files, no such frame, or a failed write.
 pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, AnalyzeError> {
-    let fail = |message: String| AnalyzeError::Run {
-        dir: dir.to_path_buf(),
-        message,
-    };
+    let fail = AnalyzeError::run_in(dir);
     let (info, _) = run_info(dir)?;
     let (step, time, beads) = read_frame(dir, opts.step)?;
     let track = read_track(dir, opts, Some(step))?;
@@ -713,10 +710,7 @@ pub fn movie(
     out: &Path,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<MovieReport, AnalyzeError> {
-    let fail = |message: String| AnalyzeError::Run {
-        dir: dir.to_path_buf(),
-        message,
-    };
+    let fail = AnalyzeError::run_in(dir);
     let (info, _) = run_info(dir)?;
     let every = movie.every.max(1);
     let track = read_track(dir, opts, movie.to)?;

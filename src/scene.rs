@@ -695,9 +695,9 @@ struct Problems(Vec<(String, String)>);
 
 impl Problems {
     /// Records `msg` against `path` unless `ok`.
-    fn need(&mut self, ok: bool, path: &str, msg: String) {
+    fn need(&mut self, ok: bool, path: &str, msg: impl Into<String>) {
         if !ok {
-            self.0.push((path.to_string(), msg));
+            self.0.push((path.to_string(), msg.into()));
         }
     }
 
@@ -760,8 +760,7 @@ fn domain_problems(e: &mut Problems, scene: &Scene, p: &Params) {
         !(scene.domain.is_rigid() && scene.frame == Some(Frame::CentreOfMass)),
         "frame",
         "CentreOfMass shifts every bead each step, including the beads a rigid wall holds \
-         still; use Lab (the default with Rigid walls)"
-            .into(),
+         still; use Lab (the default with Rigid walls)",
     );
     let side = scene.domain.side();
     let skin = scene.neighbour.skin;
@@ -805,7 +804,7 @@ fn analysis_problems(e: &mut Problems, scene: &Scene) {
         e.need(
             a.displacement_lag.is_none_or(|l| l > 0),
             "analysis.displacement_lag",
-            "must be a positive number of steps".into(),
+            "must be a positive number of steps",
         );
     }
 }
@@ -822,7 +821,7 @@ fn cells_problems(e: &mut Problems, scene: &Scene, p: &Params) {
             jitter,
             placement,
         } => {
-            e.need(*count >= 1, "cells.count", "must be at least 1".into());
+            e.need(*count >= 1, "cells.count", "must be at least 1");
             if *placement == crate::init::Placement::Published {
                 let (lo, hi) = crate::init::Placement::published_range(*count as usize, *radius);
                 e.need(
@@ -880,17 +879,13 @@ fn cells_problems(e: &mut Problems, scene: &Scene, p: &Params) {
             }
         }
         CellsSpec::FromRun { run, .. } => {
-            e.need(
-                !run.is_empty(),
-                "cells.run",
-                "must name a run directory".into(),
-            );
+            e.need(!run.is_empty(), "cells.run", "must name a run directory");
         }
         CellsSpec::FromCheckpoint { file } => {
             e.need(
                 !file.is_empty(),
                 "cells.file",
-                "must name a checkpoint file".into(),
+                "must name a checkpoint file",
             );
         }
     }
@@ -904,11 +899,7 @@ fn overrides_problems(e: &mut Problems, scene: &Scene) {
     };
     for (k, o) in scene.overrides.iter().enumerate() {
         let base = format!("overrides[{k}]");
-        e.need(
-            o.count >= 1,
-            &format!("{base}.count"),
-            "must be at least 1".into(),
-        );
+        e.need(o.count >= 1, &format!("{base}.count"), "must be at least 1");
         if let Some(n) = cell_count {
             e.need(
                 u64::from(o.first) + u64::from(o.count) <= u64::from(n),
@@ -946,13 +937,13 @@ fn protocol_problems(e: &mut Problems, scene: &Scene) {
     e.need(
         !scene.stages.is_empty(),
         "stages",
-        "a scene needs at least one stage".into(),
+        "a scene needs at least one stage",
     );
     for (k, s) in scene.stages.iter().enumerate() {
         e.need(
             s.steps() >= 1,
             &format!("stages[{k}].steps"),
-            "must be at least 1".into(),
+            "must be at least 1",
         );
     }
     let max_step = scene.safety.max_step;

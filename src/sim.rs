@@ -709,23 +709,10 @@ impl Simulation {
             }
             self.sample_now();
             if self.world.resource::<Health>().fault.is_none() {
-                self.checkpoint_now();
+                checkpoint_system(&mut self.world);
             }
         }
         Ok(started)
-    }
-
-    /// Writes a checkpoint now (when the run has a directory); a failure is a fault in [`Health`].
-    fn checkpoint_now(&mut self) {
-        if self.world.resource::<Tables>().dir().is_some()
-            && let Err(e) = write_checkpoint(&mut self.world)
-        {
-            let step = self.world.resource::<Clock>().step;
-            self.world.resource_mut::<Health>().raise(Fault::Output {
-                step,
-                message: e.to_string(),
-            });
-        }
     }
 
     /// Steps through what is left of the stages until they end, a fault is raised, or the stop
@@ -755,7 +742,7 @@ impl Simulation {
                     .as_ref()
                     .is_some_and(|s| s.load(std::sync::atomic::Ordering::Relaxed))
                 {
-                    self.checkpoint_now();
+                    checkpoint_system(&mut self.world);
                     return match self.world.resource::<Health>().fault.clone() {
                         Some(f) => Ending::Failed(f),
                         None => Ending::Interrupted,
@@ -802,10 +789,9 @@ impl Simulation {
         };
         let flush = self.world.resource_mut::<Tables>().finish();
         if let (Err(e), None) = (&flush, &fault) {
-            fault = Some(Fault::Output {
-                step: self.world.resource::<Clock>().step,
-                message: e.to_string(),
-            });
+            let message = e.to_string();
+            let step = self.world.resource::<Clock>().step;
+            fault = Some(Fault::Output { step, message });
         }
         let after_resume = self
             .world

@@ -338,10 +338,7 @@ fn rest_lengths(cells: &Query<(&CellId, &Mechanics)>, n: usize) -> Vec<f64> {
 /// Writes a batch of a built-in table; a failure is a fault of the run.
 fn write_table(clock: &Clock, tables: &mut Tables, health: &mut Health, name: &str, cols: Columns) {
     if let Err(e) = tables.write(name, cols) {
-        health.raise(Fault::Output {
-            step: clock.step,
-            message: e.to_string(),
-        });
+        health.output_failed(clock.step, &e);
     }
 }
 
@@ -520,19 +517,13 @@ pub fn checkpoint_system(world: &mut World) {
     }
     if let Err(e) = write_checkpoint(world) {
         let step = world.resource::<Clock>().step;
-        world.resource_mut::<Health>().raise(Fault::Output {
-            step,
-            message: e.to_string(),
-        });
+        world.resource_mut::<Health>().output_failed(step, &e);
     }
 }
 
 /// Writes every table's buffered rows as a new part file.
 pub fn flush_tables(clock: Res<Clock>, mut tables: ResMut<Tables>, mut health: ResMut<Health>) {
     if let Err(e) = tables.flush_all() {
-        health.raise(Fault::Output {
-            step: clock.step,
-            message: e.to_string(),
-        });
+        health.output_failed(clock.step, &e);
     }
 }

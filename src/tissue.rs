@@ -323,6 +323,12 @@ impl Health {
     pub fn raise(&mut self, fault: Fault) {
         self.fault.get_or_insert(fault);
     }
+
+    /// Records a failed write at `step` (unless a fault is already recorded).
+    pub fn output_failed(&mut self, step: u64, error: &impl std::fmt::Display) {
+        let message = error.to_string();
+        self.raise(Fault::Output { step, message });
+    }
 }
 
 /// What the step carries from one step to the next besides the tissue itself: with the

@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use arrow_array::{Array, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch};
+use arrow_array::{Float64Array, Int32Array, Int64Array};
 
 use super::pipeline::{AnalysisConfig, Analyzer, PipelineError, RunInfo, Summary, default_from};
 use crate::output::{self, OutputError, column};
@@ -40,18 +40,13 @@ pub enum AnalyzeError {
     },
 }
 
-/// A float column as f64 values, whether stored as float64 or float32 (frames written with
-/// `precision: F32`).
-fn float_column(b: &RecordBatch, name: &str) -> Result<Vec<f64>, String> {
-    let c = b
-        .column_by_name(name)
-        .ok_or_else(|| format!("column `{name}` missing"))?;
-    if let Some(a) = c.as_any().downcast_ref::<Float64Array>() {
-        Ok(a.values().to_vec())
-    } else if let Some(a) = c.as_any().downcast_ref::<Float32Array>() {
-        Ok(a.values().iter().map(|&v| f64::from(v)).collect())
-    } else {
-        Err(format!("column `{name}` is {}, not a float", c.data_type()))
+impl AnalyzeError {
+    /// The [`AnalyzeError::Run`] of a message about the run in `dir`.
+    pub fn run_in(dir: &Path) -> impl Fn(String) -> Self + Copy + '_ {
+        move |message| Self::Run {
+            dir: dir.to_path_buf(),
+            message,
+        }
     }
 }
 
@@ -66,10 +61,7 @@ pub fn for_each_cells_sample(
     to: Option<i64>,
     mut each: impl FnMut(i64, Vec<(f64, f64)>, Vec<f64>, Vec<f64>) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
-    let fail = |message: String| AnalyzeError::Run {
-        dir: dir.to_path_buf(),
-        message,
-    };
+    let fail = AnalyzeError::run_in(dir);
     type Row = (i64, i32, f64, f64, f64, f64);
     let mut rows: Vec<Row> = Vec::new();
     let mut count = 0;
@@ -148,10 +140,7 @@ pub fn for_each_frame_in(
     to: Option<i64>,
     mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
-    let fail = |message: String| AnalyzeError::Run {
-        dir: dir.to_path_buf(),
-        message,
-    };
+    let fail = AnalyzeError::run_in(dir);
     let mut count = 0;
     let mut current: Option<(i64, i32, f64)> = None;
     let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
@@ -190,8 +179,8 @@ pub fn for_each_frame_in(
             let c = column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
             let k = column::<Int32Array>(&b, "bead").map_err(|e| fail(e.to_string()))?;
             let (x, y) = (
-                float_column(&b, "x").map_err(fail)?,
-                float_column(&b, "y").map_err(fail)?,
+                output::floats(&b, "x").map_err(fail)?,
+                output::floats(&b, "y").map_err(fail)?,
             );
             for r in 0..b.num_rows() {
                 let step = s.value(r);
@@ -217,10 +206,7 @@ pub fn for_each_frame_in(
 /// # Errors
 /// No readable manifest, or one lacking the parameters.
 pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
-    let fail = |message: String| AnalyzeError::Run {
-        dir: dir.to_path_buf(),
-        message,
-    };
+    let fail = AnalyzeError::run_in(dir);
     let manifest: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
         .ok()
         .and_then(|t| serde_json::from_str(&t).ok())
