@@ -77,22 +77,12 @@ pub struct Checkpoint {
 /// Why a checkpoint could not be written or read.
 #[derive(Debug, thiserror::Error)]
 pub enum CheckpointError {
-    /// File system error.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// The file is not a usable checkpoint.
-    #[error("{path}: {reason}")]
-    Damaged {
-        /// The file.
-        path: PathBuf,
-        /// What is wrong with it.
-        reason: String,
-    },
+    /// File system error on a file.
+    #[error("{0}: {1}")]
+    Io(PathBuf, #[source] std::io::Error),
+    /// The file is not a usable checkpoint: the file, and what is wrong with it.
+    #[error("{0}: {1}")]
+    Damaged(PathBuf, String),
     /// The tables could not be flushed before the checkpoint.
     #[error(transparent)]
     Flush(#[from] crate::output::OutputError),
@@ -134,10 +124,7 @@ impl Checkpoint {
     /// # Errors
     /// [`CheckpointError::Damaged`] for a wrong magic, version, length or checksum.
     pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<Self, CheckpointError> {
-        let damaged = |reason: String| CheckpointError::Damaged {
-            path: path.to_path_buf(),
-            reason,
-        };
+        let damaged = |reason: String| CheckpointError::Damaged(path.to_path_buf(), reason);
         if bytes.len() < 24 || &bytes[..8] != MAGIC {
             return Err(damaged(
                 "not a tissue-ecs checkpoint (bad magic or truncated)".into(),
@@ -220,14 +207,14 @@ pub fn write(run: &Path, ckpt: &Checkpoint) -> Result<PathBuf, CheckpointError> 
     let dir = dir_of(run);
     let io = |path: &Path| {
         let path = path.to_path_buf();
-        move |source| CheckpointError::Io { path, source }
+        move |source| CheckpointError::Io(path, source)
     };
     fs::create_dir_all(&dir).map_err(io(&dir))?;
     let name = format!("ckpt-{:015}.bin", ckpt.header.step);
     let path = dir.join(&name);
     let tmp = dir.join(format!(".{name}.tmp"));
     crate::output::write_via_temporary(&tmp, &path, &ckpt.to_bytes())
-        .map_err(|(path, source)| CheckpointError::Io { path, source })?;
+        .map_err(|(path, source)| CheckpointError::Io(path, source))?;
     File::open(&dir)
         .and_then(|d| d.sync_all())
         .map_err(io(&dir))?;
@@ -262,10 +249,7 @@ pub fn list(run: &Path) -> Vec<PathBuf> {
 /// # Errors
 /// The file cannot be read or is damaged.
 pub fn read(path: &Path) -> Result<Checkpoint, CheckpointError> {
-    let bytes = fs::read(path).map_err(|source| CheckpointError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let bytes = fs::read(path).map_err(|e| CheckpointError::Io(path.to_path_buf(), e))?;
     Checkpoint::from_bytes(path, &bytes)
 }
 

@@ -40,14 +40,9 @@ pub enum InitError {
         /// Attempts made.
         attempts: u64,
     },
-    /// A previous run could not be loaded.
-    #[error("cells.run `{run}`: {message}")]
-    FromRun {
-        /// The run directory.
-        run: PathBuf,
-        /// What is wrong.
-        message: String,
-    },
+    /// A previous run (its directory) could not be loaded, and why.
+    #[error("cells.run `{0}`: {1}")]
+    FromRun(PathBuf, String),
 }
 
 /// What [`random_circles`] places.
@@ -249,10 +244,7 @@ pub fn from_run<R: Rng>(
     run: &Path,
     step: Option<u64>,
 ) -> Result<Configuration, InitError> {
-    let fail = |message: String| InitError::FromRun {
-        run: run.to_path_buf(),
-        message,
-    };
+    let fail = |message: String| InitError::FromRun(run.to_path_buf(), message);
     // A run directory's frames, or one Parquet file of frames made elsewhere.
     let frames = if run.is_file() {
         read_part(run)

@@ -86,34 +86,19 @@ impl Holder {
 /// Why a run directory cannot be locked.
 #[derive(Debug, thiserror::Error)]
 pub enum LockError {
-    /// A live process holds the lock.
+    /// A live process holds the lock of the run directory.
     #[error(
-        "{dir}: another process is writing this run ({holder}; lock file {dir}/run.lock): wait for it to end or stop it"
+        "{0}: another process is writing this run ({1}; lock file {0}/run.lock): wait for it to end or stop it"
     )]
-    Held {
-        /// The run directory.
-        dir: PathBuf,
-        /// Who holds it.
-        holder: Holder,
-    },
-    /// The lock is held from another host, which cannot be checked from here.
+    Held(PathBuf, Holder),
+    /// The lock of the run directory is held from another host, which cannot be checked here.
     #[error(
-        "{dir}: the run is locked by {holder}, another host, which this host cannot check; if that process is gone, pass --break-lock"
+        "{0}: the run is locked by {1}, another host, which this host cannot check; if that process is gone, pass --break-lock"
     )]
-    OtherHost {
-        /// The run directory.
-        dir: PathBuf,
-        /// Who holds it.
-        holder: Holder,
-    },
+    OtherHost(PathBuf, Holder),
     /// A file operation failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
+    #[error("{0}: {1}")]
+    Io(PathBuf, #[source] std::io::Error),
 }
 
 /// An exclusive lock on a run directory, released (and its file removed) on drop.
@@ -140,16 +125,13 @@ impl RunLock {
         let text = serde_json::to_string_pretty(&me).unwrap_or_default() + "\n";
         let io = |p: &Path| {
             let p = p.to_path_buf();
-            move |source| LockError::Io { path: p, source }
+            move |source| LockError::Io(p, source)
         };
         let locked = |file: File, note: Option<String>| {
             let (path, holder) = (path.clone(), me.clone());
             Ok((Self { path, file, holder }, note))
         };
-        let held = |holder: Holder| LockError::Held {
-            dir: dir.to_path_buf(),
-            holder,
-        };
+        let held = |holder: Holder| LockError::Held(dir.to_path_buf(), holder);
         // A few rounds cover a holder that releases between our looking and our taking.
         for _ in 0..8 {
             let n = TMP_COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -212,10 +194,7 @@ impl RunLock {
                         format!("{}: broke the lock of {h} (--break-lock)", dir.display())
                     }
                     None => {
-                        return Err(LockError::OtherHost {
-                            dir: dir.to_path_buf(),
-                            holder: h.clone(),
-                        });
+                        return Err(LockError::OtherHost(dir.to_path_buf(), h.clone()));
                     }
                 },
             };

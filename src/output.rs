@@ -30,52 +30,28 @@ pub const MAX_PENDING_ROWS: usize = 4 << 20;
 /// Why output failed.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
-    /// A file system operation failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file or directory.
-        path: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
-    /// Parquet encoding or decoding failed.
-    #[error("{path}: {source}")]
-    Parquet {
-        /// The file.
-        path: PathBuf,
-        /// The cause.
-        source: parquet::errors::ParquetError,
-    },
-    /// A batch does not match its table.
-    #[error("table `{table}`: {message}")]
-    Table {
-        /// The table.
-        table: String,
-        /// What is wrong.
-        message: String,
-    },
-    /// A column that should be in a batch is missing or of another type.
-    #[error("column `{column}` {}", if *.missing { "is missing" } else { "has an unexpected type" })]
-    Column {
-        /// The column.
-        column: String,
-        /// Missing (else of another type).
-        missing: bool,
-    },
+    /// A file system operation on a file or directory failed.
+    #[error("{0}: {1}")]
+    Io(PathBuf, #[source] std::io::Error),
+    /// Parquet encoding or decoding of a file failed.
+    #[error("{0}: {1}")]
+    Parquet(PathBuf, #[source] parquet::errors::ParquetError),
+    /// A batch does not match its table: the table, and what is wrong.
+    #[error("table `{0}`: {1}")]
+    Table(String, String),
+    /// A column that should be in a batch is missing (`true`) or of another type (`false`).
+    #[error("column `{0}` {what}", what = if *.1 { "is missing" } else { "has an unexpected type" })]
+    Column(String, bool),
 }
 
 impl OutputError {
     fn table(table: &str, message: impl Into<String>) -> Self {
-        let (table, message) = (table.to_string(), message.into());
-        Self::Table { table, message }
+        Self::Table(table.to_string(), message.into())
     }
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io {
-        path: path.to_path_buf(),
-        source,
-    }
+    move |source| OutputError::Io(path.to_path_buf(), source)
 }
 
 /// One chunked Parquet table.
@@ -137,10 +113,7 @@ impl TableWriter {
         let props = WriterProperties::builder()
             .set_compression(Compression::SNAPPY)
             .build();
-        let parquet_err = |source| OutputError::Parquet {
-            path: tmp_path.clone(),
-            source,
-        };
+        let parquet_err = |source| OutputError::Parquet(tmp_path.clone(), source);
         let mut writer =
             ArrowWriter::try_new(file, self.schema.clone(), Some(props)).map_err(parquet_err)?;
         for b in &self.pending {
@@ -386,22 +359,12 @@ pub fn table_parts(dir: &Path) -> Result<Vec<PathBuf>, OutputError> {
 /// The file cannot be opened or decoded.
 pub fn read_part(path: &Path) -> Result<Vec<RecordBatch>, OutputError> {
     let file = File::open(path).map_err(io(path))?;
-    let perr = |source| OutputError::Parquet {
-        path: path.to_path_buf(),
-        source,
-    };
+    let perr = |source| OutputError::Parquet(path.to_path_buf(), source);
     let reader = ParquetRecordBatchReaderBuilder::try_new(file)
         .map_err(perr)?
         .build()
         .map_err(perr)?;
-    reader
-        .map(|b| {
-            b.map_err(|e| OutputError::Parquet {
-                path: path.to_path_buf(),
-                source: e.into(),
-            })
-        })
-        .collect()
+    reader.map(|b| b.map_err(|e| perr(e.into()))).collect()
 }
 
 /// Reads every part of a table directory, in part order.
@@ -421,10 +384,7 @@ pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
 /// # Errors
 /// The column is missing or of another type.
 pub fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, OutputError> {
-    let err = |missing| OutputError::Column {
-        column: name.into(),
-        missing,
-    };
+    let err = |missing| OutputError::Column(name.into(), missing);
     b.column_by_name(name)
         .ok_or_else(|| err(true))?
         .as_any()
@@ -445,7 +405,7 @@ pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), O
     let tmp = dir.join(format!(".{name}.tmp"));
     let text = serde_json::to_string_pretty(value).unwrap_or_default() + "\n";
     write_via_temporary(&tmp, path, text.as_bytes())
-        .map_err(|(path, source)| OutputError::Io { path, source })?;
+        .map_err(|(path, source)| OutputError::Io(path, source))?;
     sync_dir(dir)
 }
 

@@ -141,13 +141,10 @@ fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, f64, Beads), Analyz
             return Ok(found.unwrap_or_default());
         }
     }
-    Err(AnalyzeError::Run {
-        dir: dir.to_path_buf(),
-        message: match step {
-            Some(s) => format!("no frame at step {s} in frames/"),
-            None => "no frames in frames/".into(),
-        },
-    })
+    Err(AnalyzeError::run_in(dir)(match step {
+        Some(s) => format!("no frame at step {s} in frames/"),
+        None => "no frames in frames/".into(),
+    }))
 }
 
 /// Renders a frame of the run in `dir` into the PNG `out`; returns the step drawn.

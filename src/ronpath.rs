@@ -67,32 +67,15 @@ pub enum PathError {
     /// A `[` without its `]`.
     #[error("unclosed `[` in path `{0}`")]
     Unclosed(String),
-    /// What is between `[` and `]` is not a number.
-    #[error("`{index}` is not an index in path `{path}`")]
-    Index {
-        /// The text in brackets.
-        index: String,
-        /// The whole path.
-        path: String,
-    },
-    /// A segment is not a field name.
-    #[error("`{name}` is not a field name in path `{path}`")]
-    Field {
-        /// The segment.
-        name: String,
-        /// The whole path.
-        path: String,
-    },
-    /// The scene text does not parse.
-    #[error("{line}:{column}: {message}")]
-    Parse {
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// What is wrong.
-        message: String,
-    },
+    /// What is between `[` and `]` is not a number: the text in brackets, the whole path.
+    #[error("`{0}` is not an index in path `{1}`")]
+    Index(String, String),
+    /// A segment is not a field name: the segment, the whole path.
+    #[error("`{0}` is not a field name in path `{1}`")]
+    Field(String, String),
+    /// The scene text does not parse: 1-based line and column, and what is wrong.
+    #[error("{0}:{1}: {2}")]
+    Parse(usize, usize, String),
     /// The path leads through something that cannot take it (no such field, not a list, an
     /// index out of range, a list element to create).
     #[error("{0}")]
@@ -117,10 +100,7 @@ pub fn parse_path(path: &str) -> Result<Vec<Segment>, PathError> {
             let idx = r[..close]
                 .trim()
                 .parse::<usize>()
-                .map_err(|_| PathError::Index {
-                    index: r[..close].into(),
-                    path: path.into(),
-                })?;
+                .map_err(|_| PathError::Index(r[..close].into(), path.into()))?;
             out.push(Segment::Index(idx));
             rest = &r[close + 1..];
         } else {
@@ -128,10 +108,7 @@ pub fn parse_path(path: &str) -> Result<Vec<Segment>, PathError> {
             let end = r.find(['.', '[']).unwrap_or(r.len());
             let name = &r[..end];
             if name.is_empty() || !name.chars().all(|c| c.is_alphanumeric() || c == '_') {
-                return Err(PathError::Field {
-                    name: name.into(),
-                    path: path.into(),
-                });
+                return Err(PathError::Field(name.into(), path.into()));
             }
             out.push(Segment::Field(name.to_string()));
             rest = &r[end..];
@@ -277,11 +254,7 @@ pub fn line_col(text: &str, offset: usize) -> (usize, usize) {
 pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, PathError> {
     let doc = RonDoc::parse(text).map_err(|(at, message)| {
         let (line, column) = line_col(text, at);
-        PathError::Parse {
-            line,
-            column,
-            message,
-        }
+        PathError::Parse(line, column, message)
     })?;
     let mut node = &doc.root;
     for (depth, seg) in path.iter().enumerate() {

@@ -390,13 +390,8 @@ pub enum SceneError {
         shipped: String,
     },
     /// The file could not be read.
-    #[error("{file}: cannot read scene: {source}")]
-    Io {
-        /// The file.
-        file: PathBuf,
-        /// The cause.
-        source: std::io::Error,
-    },
+    #[error("{0}: cannot read scene: {1}")]
+    Io(PathBuf, #[source] std::io::Error),
     /// A `--set` argument is malformed or does not apply.
     #[error("{file}: --set {arg}: {message}")]
     Set {
@@ -489,10 +484,7 @@ impl LoadedScene {
     /// [`SceneError`] naming the file, the line and column, and the field.
     pub fn from_file(file: impl AsRef<Path>, sets: &[String]) -> Result<Self, SceneError> {
         let file = file.as_ref().to_path_buf();
-        let text = std::fs::read_to_string(&file).map_err(|source| SceneError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = std::fs::read_to_string(&file).map_err(|e| SceneError::Io(file.clone(), e))?;
         Self::from_text(file, &text, sets)
     }
 

@@ -353,10 +353,8 @@ impl Simulation {
             }
             CellsSpec::FromCheckpoint { file } => {
                 let path = loaded.base_dir.join(file);
-                let c = checkpoint::read(&path).map_err(|e| InitError::FromRun {
-                    run: path.clone(),
-                    message: e.to_string(),
-                })?;
+                let c = checkpoint::read(&path)
+                    .map_err(|e| InitError::FromRun(path.clone(), e.to_string()))?;
                 Configuration {
                     x: c.x,
                     y: c.y,
@@ -368,10 +366,8 @@ impl Simulation {
         let mut lock = None;
         let tables = match out {
             Some(dir) => {
-                std::fs::create_dir_all(dir).map_err(|source| OutputError::Io {
-                    path: dir.to_path_buf(),
-                    source,
-                })?;
+                let io = |e| OutputError::Io(dir.to_path_buf(), e);
+                std::fs::create_dir_all(dir).map_err(io)?;
                 lock = Some(RunLock::acquire(dir, break_lock).map_err(Box::new)?);
                 if dir.join("manifest.json").exists() {
                     let completed = output::run_status(dir) == "completed";
@@ -782,7 +778,7 @@ impl Simulation {
                 (Some(analyzer), None) => Some(
                     analyzer
                         .finish()
-                        .map_err(|source| AnalyzeError::InRun { step: None, source }),
+                        .map_err(|source| AnalyzeError::InRun(None, source)),
                 ),
                 (None, None) => None,
             }

@@ -446,10 +446,7 @@ pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut
     };
     let step = clock.step as i64;
     if let Err(e) = a.push_sample(step, clock.stage as i32, clock.time(), &beads) {
-        *error = Some(crate::analysis::run::AnalyzeError::InRun {
-            step: Some(step),
-            source: e,
-        });
+        *error = Some(crate::analysis::run::AnalyzeError::InRun(Some(step), e));
     }
 }
 

@@ -14,39 +14,21 @@ pub enum AnalyzeError {
     /// Reading or writing tables failed.
     #[error(transparent)]
     Output(#[from] OutputError),
-    /// The analysis itself failed.
-    #[error("{dir}: {source}")]
-    Pipeline {
-        /// The run directory.
-        dir: PathBuf,
-        /// What went wrong.
-        source: PipelineError,
-    },
-    /// The in-run analysis failed: sampling at `step`, or when it finished (`None`).
-    #[error("{}{source}", step.map(|s| format!("step {s}: ")).unwrap_or_default())]
-    InRun {
-        /// The sample that failed.
-        step: Option<i64>,
-        /// What went wrong.
-        source: PipelineError,
-    },
-    /// The run directory lacks what the analysis needs.
-    #[error("{dir}: {message}")]
-    Run {
-        /// The run directory.
-        dir: PathBuf,
-        /// What is missing or inconsistent.
-        message: String,
-    },
+    /// The analysis of the run in the directory failed.
+    #[error("{0}: {1}")]
+    Pipeline(PathBuf, #[source] PipelineError),
+    /// The in-run analysis failed: sampling at a step, or when it finished (`None`).
+    #[error("{at}{1}", at = .0.map(|s| format!("step {s}: ")).unwrap_or_default())]
+    InRun(Option<i64>, #[source] PipelineError),
+    /// The run directory lacks what the analysis needs: the directory, and what is missing.
+    #[error("{0}: {1}")]
+    Run(PathBuf, String),
 }
 
 impl AnalyzeError {
     /// The [`AnalyzeError::Run`] of a message about the run in `dir`.
     pub fn run_in(dir: &Path) -> impl Fn(String) -> Self + Copy + '_ {
-        move |message| Self::Run {
-            dir: dir.to_path_buf(),
-            message,
-        }
+        move |message| Self::Run(dir.to_path_buf(), message)
     }
 }
 
@@ -266,10 +248,7 @@ pub fn analyze(
     out: Option<PathBuf>,
 ) -> Result<Summary, AnalyzeError> {
     let (info, default_t0) = run_info(dir)?;
-    let pipe = |source| AnalyzeError::Pipeline {
-        dir: dir.to_path_buf(),
-        source,
-    };
+    let pipe = |source| AnalyzeError::Pipeline(dir.to_path_buf(), source);
     let out = out.unwrap_or_else(|| dir.join("analysis"));
     let mut a = Analyzer::new(config, info, default_t0, Some(out)).map_err(pipe)?;
     let (from, to) = (Some(a.from()), a.config().to);

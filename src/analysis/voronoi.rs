@@ -52,14 +52,9 @@ pub enum VoronoiError {
         /// The triangulation's message.
         message: String,
     },
-    /// Two centres at the same point.
-    #[error("cell {cell} has its centre at the same point as cell {other}")]
-    Coincident {
-        /// The cell.
-        cell: usize,
-        /// The cell already there.
-        other: u32,
-    },
+    /// Two centres at the same point: the cell, and the cell already there.
+    #[error("cell {0} has its centre at the same point as cell {1}")]
+    Coincident(usize, u32),
     /// A Voronoi cell reaches the edge of the image region.
     #[error(
         "the Voronoi cell of cell {0} is open: its centres are too sparse for the image margin"
@@ -200,14 +195,12 @@ fn tessellate(
                 message: format!("{e:?}"),
             })?;
         if tri.num_vertices() == before {
-            return Err(VoronoiError::Coincident {
-                cell: if a == u32::MAX {
-                    k % n.max(1)
-                } else {
-                    a as usize
-                },
-                other: owner[h.index()],
-            });
+            let cell = if a == u32::MAX {
+                k % n.max(1)
+            } else {
+                a as usize
+            };
+            return Err(VoronoiError::Coincident(cell, owner[h.index()]));
         }
         debug_assert_eq!(h.index(), owner.len());
         owner.push(a);

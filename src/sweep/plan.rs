@@ -104,24 +104,12 @@ pub enum SweepError {
     /// A grid path without values.
     #[error("sweep.grid: no values for `{0}`")]
     NoValues(String),
-    /// Two paths whose directory names would be the same.
-    #[error("sweep point {point}: two paths end in `{name}`; directory names would clash")]
-    Clash {
-        /// The point.
-        point: usize,
-        /// The shared last segment.
-        name: String,
-    },
-    /// A value that is not finite.
-    #[error("sweep point {point}: `{path}` = {value} is not finite")]
-    NotFinite {
-        /// The point.
-        point: usize,
-        /// The path.
-        path: String,
-        /// The value.
-        value: f64,
-    },
+    /// Two paths of a point end in the same segment, so their directory names would clash.
+    #[error("sweep point {0}: two paths end in `{1}`; directory names would clash")]
+    Clash(usize, String),
+    /// A point's value at a path is not finite.
+    #[error("sweep point {0}: `{1}` = {2} is not finite")]
+    NotFinite(usize, String, f64),
 }
 
 /// Every run of the sweep, point-major, repeats innermost.
@@ -162,17 +150,10 @@ pub fn runs(spec: &SweepSpec, seed: u64) -> Result<Vec<SweepRun>, SweepError> {
         let mut names: Vec<String> = point.iter().map(|(p, _)| column_name(p)).collect();
         names.sort();
         if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
-            return Err(SweepError::Clash {
-                point: k,
-                name: w[0].clone(),
-            });
+            return Err(SweepError::Clash(k, w[0].clone()));
         }
         if let Some((p, v)) = point.iter().find(|(_, v)| !v.is_finite()) {
-            return Err(SweepError::NotFinite {
-                point: k,
-                path: p.clone(),
-                value: *v,
-            });
+            return Err(SweepError::NotFinite(k, p.clone(), *v));
         }
         for r in 0..spec.repeats {
             let values: Vec<(String, String, f64)> = point
