@@ -167,28 +167,33 @@ pub fn compute_forces(
         // changed the beads since (a user system, a restore: bevy's change detection sees it).
         let packed = ws.scratch.packed && !beads.is_changed();
         let beads = &mut *beads;
-        let layout = kernels::RingLayout {
-            starts: &beads.ring_start,
+        let inputs = kernels::ForceInputs {
+            layout: kernels::RingLayout {
+                starts: &beads.ring_start,
+            },
+            constants: &ws.constants,
+            groups: &ws.groups,
+            list: &ws.list,
+            pairs: &ws.pairs,
+            law: &law.0,
         };
         let euler = kernels::EulerParams {
             scale: integ.dt / integ.drag,
             centre_of_mass,
             walls: sbox.rigid.then_some((sbox.side, law.0.rc_rep)),
         };
+        let (positions, forces) = (
+            (&mut beads.x[..], &mut beads.y[..]),
+            (&mut ws.fx[..], &mut ws.fy[..]),
+        );
+        let reference = (&ws.list.ref32_x[..], &ws.list.ref32_y[..]);
         // Not a region: the pass hands its shares to the waiting spinners (`par::fork`).
         let stats = kernels::forces_and_euler(
-            &mut beads.x,
-            &mut beads.y,
-            layout,
-            &ws.constants,
-            &ws.groups,
-            &ws.list,
-            &ws.pairs,
-            &law.0,
+            positions,
+            inputs,
             &mut ws.scratch,
-            &mut ws.fx,
-            &mut ws.fy,
-            (&ws.list.ref32_x, &ws.list.ref32_y),
+            forces,
+            reference,
             euler,
             packed,
         );
@@ -200,21 +205,20 @@ pub fn compute_forces(
         pass.moved = Some(stats);
         return;
     }
-    let net = crate::par::region(|| {
-        kernels::all_forces(
-            &beads.x,
-            &beads.y,
-            beads.layout(),
-            &ws.constants,
-            &ws.groups,
-            &ws.list,
-            &ws.pairs,
-            &law.0,
-            &mut ws.scratch,
-            &mut ws.fx,
-            &mut ws.fy,
-        )
-    });
+    let inputs = kernels::ForceInputs {
+        layout: beads.layout(),
+        constants: &ws.constants,
+        groups: &ws.groups,
+        list: &ws.list,
+        pairs: &ws.pairs,
+        law: &law.0,
+    };
+    let (positions, forces) = (
+        (&beads.x[..], &beads.y[..]),
+        (&mut ws.fx[..], &mut ws.fy[..]),
+    );
+    let net =
+        crate::par::region(|| kernels::all_forces(positions, inputs, &mut ws.scratch, forces));
     pass.net_force = if centre_of_mass { net } else { (0.0, 0.0) };
 }
 

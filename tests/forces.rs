@@ -39,8 +39,7 @@ fn ring_force(x: &[f64], y: &[f64], c: RingConstants) -> (Vec<f64>, Vec<f64>) {
     let layout = RingLayout { starts: &starts };
     let (mut fx, mut fy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     ring_forces_range(
-        x,
-        y,
+        (x, y),
         layout,
         &[c],
         0..1,
@@ -158,8 +157,7 @@ fn parallel_ring_kernel_is_bit_identical_to_serial() {
         .collect();
     let (mut sx, mut sy) = (vec![0.0; x.len()], vec![0.0; x.len()]);
     ring_forces_range(
-        &x,
-        &y,
+        (&x, &y),
         layout,
         &c,
         0..200,
@@ -405,19 +403,17 @@ fn grouped_force_pass_matches_the_separate_kernels() {
         let mut pairs = GroupPairs::default();
         pairs.sync(&list, layout, &groups);
         let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
-        let net = tissue_ecs::kernels::all_forces(
-            &x,
-            &y,
+        let inputs = tissue_ecs::kernels::ForceInputs {
             layout,
-            &c,
-            &groups,
-            &list,
-            &pairs,
-            &l,
-            &mut Default::default(),
-            &mut bx,
-            &mut by,
-        );
+            constants: &c,
+            groups: &groups,
+            list: &list,
+            pairs: &pairs,
+            law: &l,
+        };
+        let forces = (&mut bx[..], &mut by[..]);
+        let net =
+            tissue_ecs::kernels::all_forces((&x, &y), inputs, &mut Default::default(), forces);
         for i in 0..n {
             assert!(
                 (ax[i] - bx[i]).abs() < 1e-12 * scale && (ay[i] - by[i]).abs() < 1e-12 * scale,
@@ -441,9 +437,9 @@ fn grouped_force_pass_matches_the_separate_kernels() {
             let base = starts[cells.start] as usize;
             let len = starts[cells.end] as usize - base;
             let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
-            pair_forces_group(&pos, &pairs, g, &l, base, &mut block, &mut vx, &mut vy);
+            pair_forces_group(&pos, &pairs, g, &l, base, &mut block, (&mut vx, &mut vy));
             let (mut qx, mut qy) = (vec![0.5; len], vec![-0.25; len]);
-            pair_forces_group_scalar(&pos, &pairs, g, &l, base, &mut block, &mut qx, &mut qy);
+            pair_forces_group_scalar(&pos, &pairs, g, &l, base, &mut block, (&mut qx, &mut qy));
             let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&vx), bits(&qx), "groups of {target}, group {g}");
             assert_eq!(bits(&vy), bits(&qy), "groups of {target}, group {g}");

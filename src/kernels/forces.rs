@@ -17,10 +17,8 @@ use crate::neighbour::NeighbourList;
 /// `f_b = t_{b-1} - t_b + n_{b-1} + n_b + F_mot p`. Two passes per ring, each over contiguous
 /// slices of equal length so the compiler vectorises them (square root and division included):
 /// the bond terms into `bonds`, then the bead sums.
-#[allow(clippy::too_many_arguments)]
 pub fn ring_forces_range(
-    x: &[f64],
-    y: &[f64],
+    (x, y): (&[f64], &[f64]),
     layout: RingLayout<'_>,
     constants: &[RingConstants],
     cells: std::ops::Range<usize>,
@@ -48,7 +46,7 @@ pub fn ring_forces(
     pieces
         .into_par_iter()
         .for_each_init(BondTerms::default, |bonds, (cells, fx, fy)| {
-            ring_forces_range(x, y, layout, constants, cells, bonds, fx, fy)
+            ring_forces_range((x, y), layout, constants, cells, bonds, fx, fy)
         });
 }
 
@@ -73,6 +71,25 @@ pub struct ForceScratch {
     pub(crate) ghosts_of_build: Option<u64>,
 }
 
+/// What a force pass reads besides the positions: the rings and their constants, the cell groups
+/// ([`cell_groups`]), the neighbour list with its pairs by group ([`GroupPairs::sync`]) and the
+/// pair law.
+#[derive(Clone, Copy, Debug)]
+pub struct ForceInputs<'a> {
+    /// The rings.
+    pub layout: RingLayout<'a>,
+    /// Per-cell constants.
+    pub constants: &'a [RingConstants],
+    /// The cell groups, the pass's units of work.
+    pub groups: &'a [std::ops::Range<usize>],
+    /// The neighbour list.
+    pub list: &'a NeighbourList,
+    /// The list's pairs by group, derived from `list` and `groups`.
+    pub pairs: &'a GroupPairs,
+    /// The pair law.
+    pub law: &'a PairLaw,
+}
+
 thread_local! {
     pub(crate) static GROUP_BUFFERS: std::cell::RefCell<(PairBlock, BondTerms)> = Default::default();
 }
@@ -84,20 +101,20 @@ thread_local! {
 /// partial sums) and then over groups in order, so it is the same for any number of threads. One
 /// parallel region per call instead of one per kernel: waking the worker threads costs more than a
 /// small kernel does.
-#[allow(clippy::too_many_arguments)]
 pub fn all_forces(
-    x: &[f64],
-    y: &[f64],
-    layout: RingLayout<'_>,
-    constants: &[RingConstants],
-    groups: &[std::ops::Range<usize>],
-    list: &NeighbourList,
-    pairs: &GroupPairs,
-    law: &PairLaw,
+    (x, y): (&[f64], &[f64]),
+    inputs: ForceInputs<'_>,
     scratch: &mut ForceScratch,
-    fx: &mut [f64],
-    fy: &mut [f64],
+    (fx, fy): (&mut [f64], &mut [f64]),
 ) -> (f64, f64) {
+    let ForceInputs {
+        layout,
+        constants,
+        groups,
+        list,
+        pairs,
+        law,
+    } = inputs;
     assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
     list.pack_positions(x, y, &mut scratch.pos);
     scratch.packed = false;
@@ -111,8 +128,8 @@ pub fn all_forces(
         .map(|(g, (cells, fx, fy))| {
             let base = layout.starts[cells.start] as usize;
             GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
-                ring_forces_range(x, y, layout, constants, cells, bonds, fx, fy);
-                pair_forces_group(pos, pairs, g, law, base, block, fx, fy);
+                ring_forces_range((x, y), layout, constants, cells, bonds, fx, fy);
+                pair_forces_group(pos, pairs, g, law, base, block, (fx, fy));
             });
             (sum4(fx), sum4(fy))
         })
@@ -225,16 +242,8 @@ pub fn pair_forces_range_scalar(
     fy: &mut [f64],
 ) {
     let entries = list.entries_of(beads.clone());
-    pair_blocks::<false>(
-        pos,
-        entries,
-        law,
-        beads.start,
-        block,
-        fx,
-        fy,
-        compact_scalar,
-    );
+    let start = beads.start;
+    pair_blocks::<false>(pos, entries, law, start, block, (fx, fy), compact_scalar);
 }
 
 /// The pair forces of cell group `g` of `pairs` (whose beads `fx`, `fy` hold exactly, the first
@@ -242,7 +251,6 @@ pub fn pair_forces_range_scalar(
 /// the partner, in list order), then its one-sided entries, added to their owners. Like
 /// [`pair_forces_range`], vector code where the processor has AVX-512, with the same bits as
 /// [`pair_forces_group_scalar`].
-#[allow(clippy::too_many_arguments)]
 pub fn pair_forces_group(
     pos: &[[f64; 2]],
     pairs: &GroupPairs,
@@ -250,8 +258,7 @@ pub fn pair_forces_group(
     law: &PairLaw,
     base: usize,
     block: &mut PairBlock,
-    fx: &mut [f64],
-    fy: &mut [f64],
+    (fx, fy): (&mut [f64], &mut [f64]),
 ) {
     let (mutual, one_sided) = pairs.of_group(g);
     crate::simd::pair_entries::<true>(pos, mutual, law, base, block, fx, fy);
@@ -259,7 +266,6 @@ pub fn pair_forces_group(
 }
 
 /// [`pair_forces_group`] in portable scalar code, whatever the processor.
-#[allow(clippy::too_many_arguments)]
 pub fn pair_forces_group_scalar(
     pos: &[[f64; 2]],
     pairs: &GroupPairs,
@@ -267,12 +273,11 @@ pub fn pair_forces_group_scalar(
     law: &PairLaw,
     base: usize,
     block: &mut PairBlock,
-    fx: &mut [f64],
-    fy: &mut [f64],
+    (fx, fy): (&mut [f64], &mut [f64]),
 ) {
     let (mutual, one_sided) = pairs.of_group(g);
-    pair_blocks::<true>(pos, mutual, law, base, block, fx, fy, compact_scalar);
-    pair_blocks::<false>(pos, one_sided, law, base, block, fx, fy, compact_scalar);
+    pair_blocks::<true>(pos, mutual, law, base, block, (fx, fy), compact_scalar);
+    pair_blocks::<false>(pos, one_sided, law, base, block, (fx, fy), compact_scalar);
 }
 
 /// Pair forces of all beads in parallel chunks; bit-identical to [`pair_forces_range`] over all

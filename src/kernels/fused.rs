@@ -4,7 +4,6 @@
 use crate::kernels::data::*;
 use crate::kernels::forces::*;
 use crate::kernels::portable::*;
-use crate::neighbour::NeighbourList;
 
 /// Workers whose phase times [`PassPhases`] keeps (the others run untimed).
 pub const PHASE_WORKERS: usize = 16;
@@ -93,23 +92,23 @@ struct GroupPiece<'a> {
 /// being computed (always by a running worker), then moves first the groups it computed itself.
 /// The force on a bead near a rigid wall is zeroed before its step (`freeze_near_walls`, as
 /// `freeze_wall_beads` does in the separate systems).
-#[allow(clippy::too_many_arguments)]
 pub fn forces_and_euler(
-    x: &mut [f64],
-    y: &mut [f64],
-    layout: RingLayout<'_>,
-    constants: &[RingConstants],
-    groups: &[std::ops::Range<usize>],
-    list: &NeighbourList,
-    pairs: &GroupPairs,
-    law: &PairLaw,
+    (x, y): (&mut [f64], &mut [f64]),
+    inputs: ForceInputs<'_>,
     scratch: &mut ForceScratch,
-    fx: &mut [f64],
-    fy: &mut [f64],
+    (fx, fy): (&mut [f64], &mut [f64]),
     reference: (&[f32], &[f32]),
     euler: EulerParams,
     packed: bool,
 ) -> StepStats {
+    let ForceInputs {
+        layout,
+        constants,
+        groups,
+        list,
+        pairs,
+        law,
+    } = inputs;
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
     assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
@@ -215,7 +214,7 @@ pub fn forces_and_euler(
                         (pos, ahead),
                         claim,
                     );
-                    pair_forces_group(pos, pairs, g, law, base, block, p.fx, p.fy);
+                    pair_forces_group(pos, pairs, g, law, base, block, (p.fx, p.fy));
                 });
                 nets[g][0].store(sum4(p.fx).to_bits(), Ordering::Relaxed);
                 nets[g][1].store(sum4(p.fy).to_bits(), Ordering::Relaxed);
@@ -251,8 +250,7 @@ pub fn forces_and_euler(
                     freeze_near_walls((p.x, p.y), (p.fx, p.fy), side, rc);
                 }
                 p.stats = crate::simd::euler_chunk_packed(
-                    p.x,
-                    p.y,
+                    (p.x, p.y),
                     (p.fx, p.fy),
                     (&reference.0[beads.clone()], &reference.1[beads]),
                     euler.scale,

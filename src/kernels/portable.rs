@@ -155,15 +155,13 @@ pub(crate) fn euler_chunk<const PACK: bool>(
 /// how many it kept. With `MUTUAL` the force is also subtracted from the partner, which must then
 /// be one of `fx`'s beads.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn pair_blocks<const MUTUAL: bool>(
     pos: &[[f64; 2]],
     entries: &[[u32; 2]],
     law: &PairLaw,
     base: usize,
     block: &mut PairBlock,
-    fx: &mut [f64],
-    fy: &mut [f64],
+    (fx, fy): (&mut [f64], &mut [f64]),
     mut compact: impl FnMut(&[[f64; 2]], &[[u32; 2]], f64, &mut PairBlock) -> usize,
 ) {
     let rc2 = law.rc_adh * law.rc_adh;

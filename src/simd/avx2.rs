@@ -141,10 +141,8 @@ fn keep_candidates(
 /// `stream`, the packed positions are written by streaming stores where `packed` can be
 /// aligned to 32 bytes (a head of one bead by the portable code), then a store fence.
 #[target_feature(enable = "avx2,popcnt")]
-#[allow(clippy::too_many_arguments)]
 pub(super) fn euler_chunk_packed(
-    x: &mut [f64],
-    y: &mut [f64],
+    (x, y): (&mut [f64], &mut [f64]),
     f: (&[f64], &[f64]),
     reference: (&[f32], &[f32]),
     scale: f64,

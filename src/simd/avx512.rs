@@ -170,10 +170,8 @@ fn keep_candidates(
 }
 
 #[target_feature(enable = "avx512f,popcnt")]
-#[allow(clippy::too_many_arguments)]
 pub(super) fn euler_chunk_packed(
-    x: &mut [f64],
-    y: &mut [f64],
+    (x, y): (&mut [f64], &mut [f64]),
     f: (&[f64], &[f64]),
     reference: (&[f32], &[f32]),
     scale: f64,

@@ -190,7 +190,13 @@ pub(crate) fn pair_entries<const MUTUAL: bool>(
     ));
     let compact = crate::kernels::portable::compact_scalar;
     crate::kernels::portable::pair_blocks::<MUTUAL>(
-        pos, entries, law, base, block, fx, fy, compact,
+        pos,
+        entries,
+        law,
+        base,
+        block,
+        (fx, fy),
+        compact,
     );
 }
 
@@ -265,10 +271,9 @@ pub(crate) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
 /// AVX-512 or AVX2), the whole 64-byte (32-byte) pieces of `packed` are written with streaming
 /// stores, which do not read the lines first and leave them out of the cache (then a store
 /// fence). The same values either way.
-#[allow(unsafe_code, clippy::too_many_arguments)]
+#[allow(unsafe_code)]
 pub(crate) fn euler_chunk_packed(
-    x: &mut [f64],
-    y: &mut [f64],
+    (x, y): (&mut [f64], &mut [f64]),
     f: (&[f64], &[f64]),
     reference: (&[f32], &[f32]),
     scale: f64,
@@ -277,7 +282,13 @@ pub(crate) fn euler_chunk_packed(
     stream: bool,
 ) -> (f64, f64, f64) {
     at_level!(euler_chunk_packed(
-        x, y, f, reference, scale, mean, packed, stream
+        (x, y),
+        f,
+        reference,
+        scale,
+        mean,
+        packed,
+        stream
     ));
     crate::kernels::portable::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
@@ -381,15 +392,15 @@ macro_rules! shared_entry_points {
             fx: &mut [f64],
             fy: &mut [f64],
         ) {
+            let compact = |pos: &_, pairs: &_, rc2, block: &mut _| compact(pos, pairs, rc2, block);
             crate::kernels::portable::pair_blocks::<MUTUAL>(
                 pos,
                 entries,
                 law,
                 base,
                 block,
-                fx,
-                fy,
-                |pos, pairs, rc2, block| compact(pos, pairs, rc2, block),
+                (fx, fy),
+                compact,
             );
         }
 
