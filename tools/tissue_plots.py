@@ -40,8 +40,10 @@ def table(run, name):
 
 
 def label(run):
+    """The run's dimensionless adhesion and noise, as the paper's legends give them."""
     p = manifest(run)["params"]
-    return f"K_adh={p['k_adh']:g}, D_r={p['d_r']:g}"
+    k, d = TILDE["k_adh"][1](p), TILDE["d_r"][1](p)
+    return f"K_adh~={k:.2g}, D_r~={d:.2g}"
 
 
 def save(fig, out):
