@@ -18,7 +18,7 @@ use tissue_ecs::output::{self, Tables};
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::schedule::StepSet;
 use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{Beads, Clock, Probe, probe_due};
+use tissue_ecs::tissue::{Beads, Clock, Health, Probe, probe_due};
 use tissue_ecs::trigger::Trigger;
 
 /// Marks the probe entity that carries the trigger.
@@ -43,7 +43,12 @@ fn elongation(x: &[f64], y: &[f64]) -> (f64, f64) {
 }
 
 /// The system: one row per cell each time the probe is due.
-fn record_elongation(clock: Res<Clock>, beads: Res<Beads>, mut tables: ResMut<Tables>) {
+fn record_elongation(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    mut tables: ResMut<Tables>,
+    mut health: ResMut<Health>,
+) {
     let n = beads.cells();
     let (e, theta): (Vec<f64>, Vec<f64>) = (0..n)
         .map(|a| {
@@ -56,9 +61,9 @@ fn record_elongation(clock: Res<Clock>, beads: Res<Beads>, mut tables: ResMut<Ta
         .i32("cell", 0..n as i32)
         .f64("elongation", e)
         .f64("orientation", theta);
-    // A failed write is reported; a real probe could raise a run fault through `Health`.
+    // A failed write stops the run, as a built-in table's does.
     if let Err(err) = tables.write("elongation", cols) {
-        eprintln!("elongation: {err}");
+        health.output_failed(clock.step, &err);
     }
 }
 
