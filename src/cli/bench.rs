@@ -452,8 +452,8 @@ fn bench_against_threads(
 /// The blocks run in the order A B B A A B B A ... ([`alternate_blocks`], an even number of
 /// rounds), not A B A B: one simulation runs both settings, and its own speed drifts as it goes
 /// (right after the passive stage the list is rebuilt more and more often as the cells start to
-/// move). With A B A B, A always ran 200 steps earlier than its B, and two identical settings
-/// measured 1.033 to 1.035 (paper tissue, `--relax 2000 --steps 4000`, three runs).
+/// move), and with A B A B, A would always run 200 steps earlier than its B
+/// (`docs/performance.md` has the bias this removes).
 fn compare(
     sim: &mut Simulation,
     steps: u64,

@@ -21,8 +21,8 @@ pub struct RingConstants {
 
 impl RingConstants {
     /// The motility force `F_mot (cos theta, sin theta)` on each of the cell's beads; zero
-    /// without the sine and cosine when `F_mot` is zero (passive stages, where they took about
-    /// 3% of a step).
+    /// without the sine and cosine when `F_mot` is zero (passive stages), which would cost a
+    /// share of the step for nothing (`docs/performance.md`).
     #[inline]
     #[must_use]
     pub fn motility_force(&self) -> (f64, f64) {

@@ -359,8 +359,8 @@ pub fn cell_groups(layout: RingLayout<'_>, target_beads: usize) -> Vec<std::ops:
 /// and the groups alone, and the order of additions on every bead is the same for any number of
 /// threads.
 ///
-/// Computing each mutual pair once saves the gather and the force of its mirror entry: at the
-/// paper size, groups of 1/8 of the tissue hold 78% of the entries as mutual pairs.
+/// Computing each mutual pair once saves the gather and the force of its mirror entry, and most
+/// entries are mutual pairs inside a group (`docs/performance.md`).
 ///
 /// Each part is padded (`[w, w]`, a bead with itself: no force) so that every aligned run of
 /// eight entries has its owners within eight consecutive beads, which lets the vector kernel load

@@ -198,8 +198,7 @@ pub(crate) const CANDIDATE_PAD: usize = 3;
 /// The candidates of one run of consecutive bins (bin-sorted positions, cells, bead indices):
 /// the first `len` entries of each slice. Each slice holds [`CANDIDATE_PAD`] entries more (the
 /// next bins' beads, or padding at the end), which a vector test may read but must not keep:
-/// plain loads, where masked ones cost the AVX2 list build (on Zen 1) about a fifth of its
-/// candidate test's time.
+/// plain loads, where masked ones are slow on AVX2 (`docs/performance.md`).
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Candidates<'a> {
     /// How many candidates the run has (each slice holds [`CANDIDATE_PAD`] entries more).

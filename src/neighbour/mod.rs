@@ -269,8 +269,7 @@ pub fn build_verlet_list(
             });
     }
     // A maximum, so the same whatever the chunking. `|dx| + |dy|` bounds the distance and costs
-    // a nanosecond where `hypot` costs tens: at the paper size `hypot` took 240 to 390 us of a
-    // build's 1.2 ms (measured with throwaway timers).
+    // a nanosecond where `hypot` costs tens (`docs/performance.md`).
     list.ref_error = (0..n)
         .into_par_iter()
         .with_min_len(BUILD_CHUNK)
