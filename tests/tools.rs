@@ -111,6 +111,20 @@ fn render_draws_every_colouring() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("no frame at step 1550"));
 }
 
+/// The ensemble alpha2 of `sweep_table.py` pools the repeats' displacement moments: known
+/// answers (copies of one run, a mixture of two diffusivities) in `tests/python/check_pooled.py`.
+#[test]
+fn pooled_alpha2_has_known_answers() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_pooled.py");
+    let o = Command::new(pyenv::python()).arg(script).output().unwrap();
+    assert!(
+        o.status.success(),
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 /// A two-parameter sweep with repeats: its `points` table agrees with a recomputation in Python
 /// from the runs' own tables (ensemble MSD, D_eff, standard errors, phase), and the sweep plots
 /// (`plot_phase.py`, `plot_deff.py` on the sweep directory) and `sweep_table.py` run on it.
@@ -161,6 +175,10 @@ fn sweep_points_and_plots() {
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let table = String::from_utf8_lossy(&o.stdout);
+    let header = table.lines().next().unwrap_or_default();
+    for col in ["| s_se |", "| sigma_s_se |", "| alpha2_pooled |", "| dt_star_pooled |"] {
+        assert!(header.contains(col), "{col} missing: {header}");
+    }
     assert_eq!(
         table
             .lines()

@@ -2,7 +2,10 @@
 ratio) and its slope estimate, beta and the phase (from OUT/points), and the means over repeats
 of the structural observables of each run's analysis window: phi, phi', <S>, sigma_S, <S>_Vor,
 Z, k of the k-gamma area fit, the alpha2 peak and its lag, and the area fraction at the end of
-the passive stage. Prints a Markdown table and writes it as CSV (default SWEEP/plots/table.csv).
+the passive stage, with the standard error over repeats of phi, <S>, sigma_S and the alpha2 peak
+(columns `_se`, empty for one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its
+lag of alpha2 from the displacements of all repeats pooled (`tissue_plots.pooled_alpha2`).
+Prints a Markdown table and writes it as CSV (default SWEEP/plots/table.csv).
 """
 import argparse
 import json
@@ -10,7 +13,7 @@ from pathlib import Path
 
 import polars as pl
 
-from tissue_plots import sweep_points
+from tissue_plots import pooled_alpha2, sweep_points
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("sweep", type=Path)
@@ -35,6 +38,17 @@ def passive_phi(run):
     return row["area_fraction"][0] if row.height else None
 
 
+# The columns that also get a standard error over repeats.
+SE = ("phi", "s", "sigma_s", "alpha2_peak")
+
+
+def se(v):
+    if len(v) < 2:
+        return None
+    m = sum(v) / len(v)
+    return (sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v)) ** 0.5
+
+
 # The swept values as the points table holds them (sweep_points replaces a swept `k_adh`, say,
 # by the dimensionless group of the same name).
 raw = pl.read_parquet(sorted((a.sweep / "points").glob("part-*.parquet")))
@@ -46,6 +60,7 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
     runs = runs.filter(pl.col("status") == "completed")
     vals = {k: [] for k in ["phi", "phi_prime", "s", "sigma_s", "s_vor", "z", "k_gamma",
                             "alpha2_peak", "dt_star", "phi_passive"]}
+    msds = []
     for run in runs["dir"]:
         t = read(run, "tissue")
         if t is not None and t.height:
@@ -65,6 +80,7 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
             k = m["alpha2_t0"].arg_max()
             vals["alpha2_peak"].append(m["alpha2_t0"][k])
             vals["dt_star"].append(m["lag_steps"][k])
+            msds.append(m)
         ph = passive_phi(run)
         if ph is not None:
             vals["phi_passive"].append(ph)
@@ -74,6 +90,13 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
                phase=pt["phase"])
     for k, v in vals.items():
         row[k] = sum(v) / len(v) if v else None
+        if k in SE:
+            row[k + "_se"] = se(v)
+    row["alpha2_pooled"] = row["dt_star_pooled"] = None
+    if msds:
+        lags, a2 = pooled_alpha2(msds)
+        k = max(range(len(a2)), key=lambda i: a2[i])
+        row["alpha2_pooled"], row["dt_star_pooled"] = a2[k], lags[k]
     rows.append(row)
 df = pl.DataFrame(rows)
 out = a.csv or a.sweep / "plots" / "table.csv"

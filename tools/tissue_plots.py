@@ -92,3 +92,24 @@ def sweep_points(sweep):
 
 def is_sweep(path):
     return (Path(path) / "points").is_dir()
+
+
+def pooled_alpha2(msds, suffix="_t0"):
+    """The non-Gaussian parameter of the displacements pooled over runs of one sweep point (same
+    cell count and lags), from each run's `analysis/msd` table: a run's <dr^2> is `msd` and its
+    <dr^4> is 2 (alpha2 + 1) msd^2, both averaged over the runs, then alpha2 = <dr^4> /
+    (2 <dr^2>^2) - 1 as in docs/output.md. `suffix` "_t0" takes the single reference frame t0 (as
+    the paper), "" the average over origins. Returns the lags (steps) and alpha2 at each, over the
+    lags every run has."""
+    n = min(m.height for m in msds)
+    lags = msds[0]["lag_steps"][:n].to_list()
+    for m in msds:
+        if m["lag_steps"][:n].to_list() != lags:
+            raise ValueError("pooled_alpha2: the runs' lags differ")
+    out = []
+    for i in range(n):
+        m2 = [m["msd" + suffix][i] for m in msds]
+        m4 = [2 * (m["alpha2" + suffix][i] + 1) * v * v for m, v in zip(msds, m2)]
+        r2, r4 = sum(m2) / len(m2), sum(m4) / len(m4)
+        out.append(r4 / (2 * r2 * r2) - 1 if r2 > 0 else float("nan"))
+    return lags, out
