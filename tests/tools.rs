@@ -127,7 +127,8 @@ fn pooled_alpha2_has_known_answers() {
 
 /// A two-parameter sweep with repeats: its `points` table agrees with a recomputation in Python
 /// from the runs' own tables (ensemble MSD, D_eff, standard errors, phase), and the sweep plots
-/// (`plot_phase.py`, `plot_deff.py` on the sweep directory) and `sweep_table.py` run on it.
+/// (`plot_phase.py`, `plot_deff.py` on the sweep directory), `sweep_table.py` and, from its
+/// table, `plot_structure.py` run on it.
 #[test]
 fn sweep_points_and_plots() {
     let dir = tempfile::tempdir().unwrap();
@@ -187,6 +188,13 @@ fn sweep_points_and_plots() {
         4,
         "{table}"
     );
+    let o = Command::new(&py)
+        .arg(root.join("tools/plot_structure.py"))
+        .arg(&sweep)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(is_png(&sweep.join("plots/structure.png")));
     // A one-parameter sweep has no phase diagram: a clear refusal.
     let (one, _) = runner::run_scene_text(
         dir.path(),
