@@ -111,11 +111,12 @@ fn render_draws_every_colouring() {
     assert!(String::from_utf8_lossy(&o.stderr).contains("no frame at step 1550"));
 }
 
-/// The ensemble alpha2 of `sweep_table.py` pools the repeats' displacement moments: known
-/// answers (copies of one run, a mixture of two diffusivities) in `tests/python/check_pooled.py`.
+/// The ensemble helpers of the tools: the alpha2 of pooled repeats (copies of one run, a mixture
+/// of two diffusivities) and beta over a lag window (exact power laws), with known answers in
+/// `tests/python/check_ensemble.py`.
 #[test]
-fn pooled_alpha2_has_known_answers() {
-    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_pooled.py");
+fn ensemble_helpers_have_known_answers() {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_ensemble.py");
     let o = Command::new(pyenv::python()).arg(script).output().unwrap();
     assert!(
         o.status.success(),
@@ -172,12 +173,19 @@ fn sweep_points_and_plots() {
     let o = Command::new(&py)
         .arg(root.join("tools/sweep_table.py"))
         .arg(&sweep)
+        .args(["--beta-window", "0.2", "1.5"])
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let table = String::from_utf8_lossy(&o.stdout);
     let header = table.lines().next().unwrap_or_default();
-    for col in ["| s_se |", "| sigma_s_se |", "| alpha2_pooled |", "| dt_star_pooled |"] {
+    for col in [
+        "| s_se |",
+        "| sigma_s_se |",
+        "| alpha2_pooled |",
+        "| dt_star_pooled |",
+        "| beta_window |",
+    ] {
         assert!(header.contains(col), "{col} missing: {header}");
     }
     assert_eq!(
@@ -188,6 +196,15 @@ fn sweep_points_and_plots() {
         4,
         "{table}"
     );
+    let o = Command::new(&py)
+        .arg(root.join("tools/plot_deff.py"))
+        .arg(&sweep)
+        .args(["--beta-window", "0.2", "1.5", "--beta-cut", "0.2", "--out"])
+        .arg(sweep.join("plots/deff_window.png"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(is_png(&sweep.join("plots/deff_window.png")));
     let o = Command::new(&py)
         .arg(root.join("tools/plot_structure.py"))
         .arg(&sweep)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import polars as pl
 
-from tissue_plots import is_sweep, label, plt, save, sweep_points, table
+from tissue_plots import TILDE, is_sweep, label, plt, save, sweep_points, table
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("runs", nargs="+", type=Path, help="a sweep directory, or run directories")
@@ -24,7 +24,7 @@ if len(a.runs) == 1 and is_sweep(a.runs[0]):
         if c.height == 0:
             continue
         d0 = table(sweep / pt["dir"], "diffusivity")["d0"][0]
-        name = ", ".join(f"{g}~={pt[g]:.2g}" for g in varied)
+        name = ", ".join(f"{TILDE[g][0]}={pt[g]:.2g}" for g in varied)
         ax.loglog(c["lag_time"], c["msd"] / (4 * d0), color=cmap(k / max(1, pts.height - 1)),
                   label=name)
     t = curves["lag_time"]

@@ -5,7 +5,9 @@ Z, k of the k-gamma area fit, the alpha2 peak and its lag, and the area fraction
 the passive stage, with the standard error over repeats of phi, <S>, sigma_S and the alpha2 peak
 (columns `_se`, empty for one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its
 lag of alpha2 from the displacements of all repeats pooled (`tissue_plots.pooled_alpha2`).
-Prints a Markdown table and writes it as CSV (default SWEEP/plots/table.csv).
+With `--beta-window FROM TO`, `beta_window` is the MSD exponent of the ensemble MSD over lag
+times FROM..TO (`tissue_plots.window_beta`). Prints a Markdown table and writes it as CSV
+(default SWEEP/plots/table.csv).
 """
 import argparse
 import json
@@ -13,11 +15,13 @@ from pathlib import Path
 
 import polars as pl
 
-from tissue_plots import pooled_alpha2, sweep_points
+from tissue_plots import pooled_alpha2, sweep_points, window_beta
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("sweep", type=Path)
 p.add_argument("--csv", type=Path)
+p.add_argument("--beta-window", nargs=2, type=float, metavar=("FROM", "TO"),
+               help="also fit beta to the ensemble MSD over these lag times")
 a = p.parse_args()
 pts, varied = sweep_points(a.sweep)
 summary = pl.read_parquet(sorted((a.sweep / "summary").glob("part-*.parquet")))
@@ -99,6 +103,9 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
         row["alpha2_pooled"], row["dt_star_pooled"] = a2[k], lags[k]
     rows.append(row)
 df = pl.DataFrame(rows)
+if a.beta_window:
+    df = df.with_columns(pl.Series("beta_window", window_beta(a.sweep, *a.beta_window),
+                                   dtype=pl.Float64))
 out = a.csv or a.sweep / "plots" / "table.csv"
 out.parent.mkdir(parents=True, exist_ok=True)
 df.write_csv(out)

@@ -113,3 +113,23 @@ def pooled_alpha2(msds, suffix="_t0"):
         r2, r4 = sum(m2) / len(m2), sum(m4) / len(m4)
         out.append(r4 / (2 * r2 * r2) - 1 if r2 > 0 else float("nan"))
     return lags, out
+
+
+def window_beta(sweep, lo, hi):
+    """Per point of a sweep, the MSD exponent fitted (least squares in log-log) to the ensemble
+    MSD of `points_msd` over lag times lo..hi, in `points` order (None where fewer than two lags
+    fall in the window)."""
+    sweep = Path(sweep)
+    curves = pl.read_parquet(sorted((sweep / "points_msd").glob("part-*.parquet")))
+    points = pl.read_parquet(sorted((sweep / "points").glob("part-*.parquet")))["point"]
+    out = []
+    for k in points:
+        c = curves.filter((pl.col("point") == k) & (pl.col("lag_time") >= lo)
+                          & (pl.col("lag_time") <= hi) & (pl.col("msd") > 0))
+        if c.height < 2:
+            out.append(None)
+            continue
+        x, y = c["lag_time"].log(), c["msd"].log()
+        mx, my = x.mean(), y.mean()
+        out.append(((x - mx) * (y - my)).sum() / ((x - mx) ** 2).sum())
+    return out
