@@ -290,8 +290,8 @@ pub fn from_run<R: Rng>(
         let s = steps(b)?;
         let c = ints(col(b, "cell")?.as_ref()).map_err(|m| fail(format!("column `cell`: {m}")))?;
         let k = ints(col(b, "bead")?.as_ref()).map_err(|m| fail(format!("column `bead`: {m}")))?;
-        let x = crate::output::floats(b, "x").map_err(fail)?;
-        let y = crate::output::floats(b, "y").map_err(fail)?;
+        let x = crate::output::floats(b, "x").map_err(|e| fail(e.to_string()))?;
+        let y = crate::output::floats(b, "y").map_err(|e| fail(e.to_string()))?;
         for r in 0..b.num_rows() {
             if s.as_ref().is_none_or(|s| s[r] == want) {
                 rows.push((c[r], k[r], x[r], y[r]));

@@ -594,16 +594,16 @@ impl Tables {
 ///
 /// # Errors
 /// The column is missing or not a float column.
-pub fn floats(b: &RecordBatch, name: &str) -> Result<Vec<f64>, String> {
+pub fn floats(b: &RecordBatch, name: &str) -> Result<Vec<f64>, OutputError> {
     let c = b
         .column_by_name(name)
-        .ok_or_else(|| format!("column `{name}` missing"))?;
+        .ok_or_else(|| OutputError::Column(name.to_string(), true))?;
     if let Some(a) = c.as_any().downcast_ref::<Float64Array>() {
         Ok(a.values().to_vec())
     } else if let Some(a) = c.as_any().downcast_ref::<Float32Array>() {
         Ok(a.values().iter().map(|&v| f64::from(v)).collect())
     } else {
-        Err(format!("column `{name}` is {}, not a float", c.data_type()))
+        Err(OutputError::Column(name.to_string(), false))
     }
 }
 

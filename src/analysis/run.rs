@@ -161,8 +161,8 @@ pub fn for_each_frame_in(
             let c = column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
             let k = column::<Int32Array>(&b, "bead").map_err(|e| fail(e.to_string()))?;
             let (x, y) = (
-                output::floats(&b, "x").map_err(fail)?,
-                output::floats(&b, "y").map_err(fail)?,
+                output::floats(&b, "x").map_err(|e| fail(e.to_string()))?,
+                output::floats(&b, "y").map_err(|e| fail(e.to_string()))?,
             );
             for r in 0..b.num_rows() {
                 let step = s.value(r);
