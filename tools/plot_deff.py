@@ -6,7 +6,8 @@ squares), and `--beta-cut B` draws a cut such as Fig. S10D's 0.2."""
 import argparse
 from pathlib import Path
 
-from tissue_plots import is_sweep, manifest, plt, save, sweep_points, table, window_beta
+from tissue_plots import (PHASE_STYLE, is_sweep, manifest, plt, save, sweep_points, table,
+                          window_beta)
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("runs", nargs="+", type=Path, help="a sweep directory, or run directories")
@@ -35,8 +36,7 @@ else:
 rows = sorted(r for r in rows if r[1] is not None)
 threshold = 0.001
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3.5))
-for phase, style in [("fluid", dict(marker="o", color="tab:blue")),
-                     ("solid", dict(marker="^", color="tab:red"))]:
+for phase, style in PHASE_STYLE.items():
     sel = [r for r in rows if r[5] == phase]
     if not sel:
         continue

@@ -4,7 +4,7 @@ triangles solid by the points' ensemble D_eff (the 0.001 rule of the analysis)."
 import argparse
 from pathlib import Path
 
-from tissue_plots import TILDE, plt, save, sweep_points
+from tissue_plots import PHASE_STYLE, TILDE, plt, save, sweep_points
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("sweep", type=Path, help="the sweep's output directory")
@@ -31,9 +31,9 @@ fluid = (pts["phase"] == "fluid").to_list()
 solid = (pts["phase"] == "solid").to_list()
 fig, ax = plt.subplots(figsize=(4.5, 4))
 ax.scatter([v for v, f in zip(xv, fluid) if f], [v for v, f in zip(yv, fluid) if f],
-           marker="o", color="tab:blue", label="fluid (D_eff > 0.001)")
+           **PHASE_STYLE["fluid"], label="fluid (D_eff > 0.001)")
 ax.scatter([v for v, s in zip(xv, solid) if s], [v for v, s in zip(yv, solid) if s],
-           marker="^", color="tab:red", label="solid")
+           **PHASE_STYLE["solid"], label="solid")
 missing = [not (f or s) for f, s in zip(fluid, solid)]
 if any(missing):
     ax.scatter([v for v, m in zip(xv, missing) if m], [v for v, m in zip(yv, missing) if m],

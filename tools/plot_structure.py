@@ -8,7 +8,7 @@ from pathlib import Path
 
 import polars as pl
 
-from tissue_plots import plt, save, sweep_points
+from tissue_plots import PHASE_STYLE, plt, save, sweep_points
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("sweep", type=Path, help="a sweep directory")
@@ -26,8 +26,7 @@ t = t.with_columns(pts["k_adh"].alias("x")).sort("x")
 fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
 panels = [("s", "<S>"), ("sigma_s", "sigma_S"), ("alpha2_peak", "alpha2 peak")]
 for ax, (col, name) in zip(axes, panels):
-    for phase, style in [("fluid", dict(marker="o", color="tab:blue")),
-                         ("solid", dict(marker="^", color="tab:red"))]:
+    for phase, style in PHASE_STYLE.items():
         sel = t.filter(pl.col("phase") == phase)
         if sel.height:
             se = sel[col + "_se"].fill_null(0) if col + "_se" in sel.columns else None

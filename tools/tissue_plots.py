@@ -55,6 +55,10 @@ def save(fig, out):
     print(out)
 
 
+# The paper's phase markers (Fig. 2-3): fluid blue dots, solid red triangles.
+PHASE_STYLE = {"fluid": dict(marker="o", color="tab:blue"),
+               "solid": dict(marker="^", color="tab:red")}
+
 # The dimensionless groups of docs/model.md 1.1, from a run's resolved (dimensional) parameters.
 TILDE = {
     "k_adh": ("K_adh~", lambda p: p["k_adh"] / p["k_s"]),
