@@ -3,7 +3,8 @@
 //! sweep submitted with `--submit`, one of its tasks stopped by its time limit and resubmitted.
 //!
 //! Needs Debian's `slurmctld`, `slurmd`, `slurm-client` and `munge` (`.ci/run` installs them).
-//! Without them the test fails with that message, unless `TISSUE_ECS_SKIP_SLURM=1` says to skip.
+//! Without them the test is skipped with a one-line reason, or fails where `TISSUE_ECS_NO_SKIP=1`
+//! (as in CI).
 
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
@@ -11,6 +12,8 @@ use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 use arrow_array::RecordBatch;
+
+mod skip;
 
 const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
 
@@ -43,14 +46,13 @@ impl Cluster {
             .filter(|p| !have(p) && !Path::new("/usr/sbin").join(p).exists())
             .collect();
         if !missing.is_empty() {
-            if std::env::var("TISSUE_ECS_SKIP_SLURM").is_ok_and(|v| v == "1") {
-                eprintln!("SKIPPED: no {missing:?} (TISSUE_ECS_SKIP_SLURM=1)");
-                return None;
-            }
-            panic!(
-                "the Slurm test needs {missing:?}: apt-get install slurmctld slurmd slurm-client munge \
-                 (as .ci/run does), or set TISSUE_ECS_SKIP_SLURM=1 to skip it"
+            skip::skip(
+                "slurm",
+                &format!(
+                    "no {missing:?} (apt-get install slurmctld slurmd slurm-client munge, as .ci/run does)"
+                ),
             );
+            return None;
         }
         let dir = tempfile::tempdir().unwrap();
         let d = dir.path().to_path_buf();

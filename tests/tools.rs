@@ -3,6 +3,7 @@
 
 mod pyenv;
 mod runner;
+mod skip;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -306,7 +307,7 @@ fn render_writes_movies_frame_by_frame() {
             assert_eq!(String::from_utf8_lossy(&p.stdout).trim(), "11");
         }
     } else {
-        eprintln!("ffmpeg not installed: the MP4 path is not exercised");
+        skip::skip("render --movie MP4", "ffmpeg is not installed");
     }
 }
 
