@@ -154,8 +154,10 @@ struct AnalyzeArgs {
     /// D_eff above which the tissue is called fluid.
     #[arg(long, default_value_t = 0.001)]
     fluid_threshold: f64,
-    /// Which D_eff decides the phase: the paper's ratio MSD / (4 D0 dt) or the MSD's slope.
-    #[arg(long, value_enum, default_value = "ratio")]
+    /// Which D_eff decides the phase: the paper's estimator (slope of the MSD from t0 over lags
+    /// 5e6-1e7 iterations; the ratio where the run is shorter), the ratio MSD / (4 D0 dt) or the
+    /// time-averaged MSD's slope.
+    #[arg(long, value_enum, default_value = "paper")]
     phase_rule: tissue_ecs::analysis::pipeline::PhaseRule,
     /// Analyses to run (repeat the flag; default: all).
     #[arg(long, value_enum)]

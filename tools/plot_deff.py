@@ -1,8 +1,13 @@
 """Fig. 2D-E: effective diffusivity D_eff (log scale, with the fluid threshold) and MSD exponent
 beta against K_adh~ = K_adh / K_s. Takes a sweep directory (the points' ensemble values with
-standard errors over repeats, fluid blue dots and solid red triangles) or run directories. For a
-sweep, `--beta-window FROM TO` adds beta fitted to the ensemble MSD over those lag times (open
-squares), and `--beta-cut B` draws a cut such as Fig. S10D's 0.2."""
+standard errors over repeats) or run directories. D_eff is drawn by each estimator the runs have,
+named with its lag window: the paper's (slope of the MSD from t0 over lags 5e6-1e7 iterations,
+filled markers; only for runs as long as the paper's) and the ratio MSD / (4 D0 dt) of the
+time-averaged MSD (open markers). Markers: fluid blue dots, solid red triangles, by the phase
+the points were given (and the estimator that decided it, in the legend). The title gives the
+size, length and repeats. For a sweep, `--beta-window FROM TO` adds beta fitted to the ensemble
+MSD over those lag times (open squares), and `--beta-cut B` draws a cut such as Fig. S10D's 0.2.
+The x axis is logarithmic (a point at K_adh~ = 0 is drawn at the left edge and said so)."""
 import argparse
 from pathlib import Path
 
@@ -16,52 +21,83 @@ p.add_argument("--beta-window", nargs=2, type=float, metavar=("FROM", "TO"),
                help="a sweep: also beta over these lag times of the ensemble MSD")
 p.add_argument("--beta-cut", type=float, help="a horizontal line on the beta panel")
 a = p.parse_args()
+
+
+def window_of(run, lo, hi):
+    d = table(run, "diffusivity")
+    if d is None or lo not in d.columns or d[lo][0] is None:
+        return None
+    return f"{d[lo][0]:g}-{d[hi][0]:g}"
+
+
 windowed = []  # (K_adh~, beta over --beta-window)
-rows = []  # (K_adh~, D_eff, its error, beta, its error, phase)
+# Per point: K_adh~, D_eff paper, its error, ratio, its error, beta, its error, phase, estimator
+rows = []
 if len(a.runs) == 1 and is_sweep(a.runs[0]):
     pts, _ = sweep_points(a.runs[0])
+    first = a.runs[0] / pts["dir"][0]
     for r in pts.iter_rows(named=True):
-        rows.append((r["k_adh"], r["d_eff"], r["d_eff_se"], r["beta"], r["beta_se"], r["phase"]))
+        rows.append((r["k_adh"], r.get("d_eff_paper"), r.get("d_eff_paper_se"), r["d_eff"],
+                     r["d_eff_se"], r["beta"], r["beta_se"], r["phase"],
+                     r.get("phase_estimator") or "ratio"))
+    repeats = f"{min(pts['repeats'])}-{max(pts['repeats'])}" if pts.height else "0"
     if a.beta_window:
         windowed = sorted((x, b) for x, b in zip(pts["k_adh"], window_beta(a.runs[0], *a.beta_window))
                           if b is not None)
 elif a.beta_window:
     p.error("--beta-window needs a sweep directory")
 else:
+    first = a.runs[0]
     for run in a.runs:
-        p = manifest(run)["params"]
+        prm = manifest(run)["params"]
         d = table(run, "diffusivity")
-        rows.append((p["k_adh"] / p["k_s"], d["d_eff"][0], None, d["beta"][0], None,
-                     d["phase"][0]))
-rows = sorted(r for r in rows if r[1] is not None)
+        rows.append((prm["k_adh"] / prm["k_s"], d["d_eff_paper"][0] if "d_eff_paper" in d.columns
+                     else None, None, d["d_eff"][0], None, d["beta"][0], None, d["phase"][0],
+                     d["phase_estimator"][0] if "phase_estimator" in d.columns else "ratio"))
+    repeats = "1"
+rows = sorted(r for r in rows if r[3] is not None)
+m = manifest(first)
+active = sum(s["steps"] for s in m["stages"] if s["kind"] == "active")
+paper_w = window_of(first, "paper_from_time", "paper_to_time")
+ratio_w = window_of(first, "window_from_time", "window_to_time")
+xmin = min((r[0] for r in rows if r[0] > 0), default=1e-4)
+x_of = [r[0] if r[0] > 0 else xmin / 3 for r in rows]
 threshold = 0.001
-fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(8, 3.5))
+fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.8))
+estimators = sorted({r[8] for r in rows})
 for phase, style in PHASE_STYLE.items():
-    sel = [r for r in rows if r[5] == phase]
+    sel = [(x, r) for x, r in zip(x_of, rows) if r[7] == phase]
     if not sel:
         continue
-    x = [r[0] for r in sel]
-    ax1.errorbar(x, [r[1] for r in sel], yerr=[r[2] or 0 for r in sel], ls="none",
-                 label=phase, **style)
-    ax2.errorbar(x, [r[3] for r in sel], yerr=[r[4] or 0 for r in sel], ls="none", **style)
-ax1.plot([r[0] for r in rows], [r[1] for r in rows], "-", color="grey", lw=0.6)
-ax2.plot([r[0] for r in rows], [r[3] for r in rows], "-", color="grey", lw=0.6)
+    xs = [x for x, _ in sel]
+    paper = [(x, r) for x, r in sel if r[1] is not None]
+    if paper:
+        ax1.errorbar([x for x, _ in paper], [r[1] for _, r in paper],
+                     yerr=[r[2] or 0 for _, r in paper], ls="none", capsize=2,
+                     label=f"{phase}: paper's slope, lags {paper_w}", **style)
+    open_style = dict(style, mfc="none")
+    ax1.errorbar(xs, [r[3] for _, r in sel], yerr=[r[4] or 0 for _, r in sel], ls="none",
+                 capsize=2, label=f"{phase}: ratio, lags {ratio_w}", **open_style)
+    ax2.errorbar(xs, [r[5] for _, r in sel], yerr=[r[6] or 0 for _, r in sel], ls="none",
+                 capsize=2, label=phase, **style)
+ax1.plot(x_of, [r[3] for r in rows], "-", color="grey", lw=0.6)
+ax2.plot(x_of, [r[5] for r in rows], "-", color="grey", lw=0.6)
 ax1.set_yscale("log")
-ax1.axhline(threshold, ls="--", color="grey", label="0.001")
-ax1.set_xlabel("K_adh~")
-ax1.set_ylabel("D_eff")
-ax1.legend(fontsize=7)
-ax2.axhline(1.0, ls=":", color="grey")
+ax1.axhline(threshold, ls="--", color="grey", label="D_eff = 0.001 (the paper's boundary)")
+ax1.set_xlabel("K_adh~" + (" (0 drawn at the left edge)" if any(r[0] <= 0 for r in rows) else ""))
+ax1.set_ylabel("D_eff (D0 = v0^2 / 2 D_r, v0 = F_mot / c)")
+ax1.legend(fontsize=6, title=f"phase by: {', '.join(estimators)}", title_fontsize=6)
+ax2.axhline(1.0, ls=":", color="grey", label="diffusive")
 if windowed:
     lo, hi = a.beta_window
     ax2.plot([w[0] for w in windowed], [w[1] for w in windowed], "s--", mfc="none", color="k",
-             lw=0.6, label=f"lags {lo:g} to {hi:g}")
-    ax2.legend(fontsize=7)
+             lw=0.6, label=f"beta over lags {lo:g} to {hi:g}")
 if a.beta_cut is not None:
-    ax2.axhline(a.beta_cut, ls="--", color="tab:red", lw=0.8)
+    ax2.axhline(a.beta_cut, ls="--", color="tab:red", lw=0.8, label=f"beta = {a.beta_cut:g}")
+ax2.legend(fontsize=6)
 ax2.set_xlabel("K_adh~")
-ax2.set_ylabel("MSD exponent beta")
+ax2.set_ylabel(f"MSD exponent beta (lags {ratio_w})")
 for ax in (ax1, ax2):
-    if rows and min(r[0] for r in rows) > 0:
-        ax.set_xscale("log")
+    ax.set_xscale("log")
+fig.suptitle(f"{m['cells']} cells, {active:.3g} active steps, repeats {repeats}", fontsize=9)
 save(fig, a.out or a.runs[0] / "plots" / "deff.png")

@@ -1,13 +1,18 @@
-"""The table behind docs/validation.md for one sweep: per point, the ensemble D_eff (the paper's
-ratio) and its slope estimate, beta and the phase (from OUT/points), and the means over repeats
-of the structural observables of each run's analysis window: phi, phi', <S>, sigma_S, <S>_Vor,
-Z, k of the k-gamma area fit, the alpha2 peak and its lag, and the area fraction at the end of
-the passive stage, with the standard error over repeats of phi, <S>, sigma_S and the alpha2 peak
-(columns `_se`, empty for one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its
-lag of alpha2 from the displacements of all repeats pooled (`tissue_plots.pooled_alpha2`).
-With `--beta-window FROM TO`, `beta_window` is the MSD exponent of the ensemble MSD over lag
-times FROM..TO (`tissue_plots.window_beta`). Prints a Markdown table and writes it as CSV
-(default SWEEP/plots/table.csv).
+"""The table behind docs/validation.md for one sweep: per point, from OUT/points, D_eff by the
+paper's estimator (`d_eff_paper`: slope of the one-origin MSD from t0 over lags 5e6-1e7
+iterations, null for runs shorter than the paper's) and by the ratio of the time-averaged MSD
+(`d_eff_ratio`), each with its standard error over repeats and its lag window (`paper_window`,
+`ratio_window`, in time units), the slope estimate, beta, the phase and the estimator that decided
+it; then the means over repeats of the structural observables of each run's analysis window:
+phi, phi', <S>, sigma_S (the spread over cells, averaged over frames), sigma_S_time (the paper's
+sigma_S, SI IV E: the spread over time of the cell-averaged S), <S>_Vor, Z, k of the k-gamma area
+fit, the alpha2 peak and its lag, and the area fraction at the end of the passive stage, with the
+standard error over repeats of phi, <S>, both sigma_S and the alpha2 peak (columns `_se`, empty
+for one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its lag of alpha2 from the
+displacements of all repeats pooled (`tissue_plots.pooled_alpha2`). With `--beta-window FROM TO`,
+`beta_window` is the MSD exponent of the ensemble MSD over lag times FROM..TO
+(`tissue_plots.window_beta`). Prints a Markdown table and writes it as CSV (default
+SWEEP/plots/table.csv).
 """
 import argparse
 import json
@@ -43,7 +48,7 @@ def passive_phi(run):
 
 
 # The columns that also get a standard error over repeats.
-SE = ("phi", "s", "sigma_s", "alpha2_peak")
+SE = ("phi", "s", "sigma_s", "sigma_s_time", "alpha2_peak")
 
 
 def se(v):
@@ -62,8 +67,9 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
     for c in swept:
         runs = runs.filter(pl.col(c) == point[c])
     runs = runs.filter(pl.col("status") == "completed")
-    vals = {k: [] for k in ["phi", "phi_prime", "s", "sigma_s", "s_vor", "z", "k_gamma",
-                            "alpha2_peak", "dt_star", "phi_passive"]}
+    vals = {k: [] for k in ["phi", "phi_prime", "s", "sigma_s", "sigma_s_time", "s_vor", "z",
+                            "k_gamma", "alpha2_peak", "dt_star", "phi_passive"]}
+    windows = {"paper": None, "ratio": None}
     msds = []
     for run in runs["dir"]:
         t = read(run, "tissue")
@@ -72,6 +78,8 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
             vals["phi_prime"].append(t["area_fraction_prime"].mean())
             vals["s"].append(t["mean_shape_index"].mean())
             vals["sigma_s"].append(t["sigma_shape_index"].mean())
+            if t.height > 1:
+                vals["sigma_s_time"].append(t["mean_shape_index"].std())
             if t["mean_voronoi_shape_index"].null_count() < t.height:
                 vals["s_vor"].append(t["mean_voronoi_shape_index"].mean())
             if t["mean_z"].null_count() < t.height:
@@ -85,13 +93,23 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
             vals["alpha2_peak"].append(m["alpha2_t0"][k])
             vals["dt_star"].append(m["lag_steps"][k])
             msds.append(m)
+        d = read(run, "diffusivity")
+        if d is not None and d.height:
+            windows["ratio"] = (d["window_from_time"][0], d["window_to_time"][0])
+            if "paper_from_time" in d.columns and d["paper_from_time"][0] is not None:
+                windows["paper"] = (d["paper_from_time"][0], d["paper_to_time"][0])
         ph = passive_phi(run)
         if ph is not None:
             vals["phi_passive"].append(ph)
     row = {c: point[c] for c in swept}
-    row.update(repeats=pt["repeats"], d_eff=pt["d_eff"], d_eff_se=pt["d_eff_se"],
+    window = {k: None if w is None else f"{w[0]:g}-{w[1]:g}" for k, w in windows.items()}
+    row.update(repeats=pt["repeats"],
+               d_eff_paper=pt.get("d_eff_paper"), d_eff_paper_se=pt.get("d_eff_paper_se"),
+               paper_window=window["paper"],
+               d_eff_ratio=pt["d_eff"], d_eff_ratio_se=pt["d_eff_se"],
+               ratio_window=window["ratio"],
                d_eff_slope=pt["d_eff_slope"], beta=pt["beta"], beta_se=pt["beta_se"],
-               phase=pt["phase"])
+               phase=pt["phase"], phase_estimator=pt.get("phase_estimator", "ratio"))
     for k, v in vals.items():
         row[k] = sum(v) / len(v) if v else None
         if k in SE:

@@ -184,6 +184,33 @@ pub fn effective_diffusivity_slope(
     linear_fit(&t, &m).map(|(slope, _)| slope / (4.0 * d0))
 }
 
+/// The paper's fit window for D_eff, as times: lags of 5e6 to 1e7 iterations at its
+/// dt = 0.001 (SI IV B), so the same physical lags at any dt.
+pub const PAPER_WINDOW: (f64, f64) = (5000.0, 10000.0);
+
+/// The longest lag a run must reach for the paper's estimator: the paper's own, 1e7 active
+/// iterations from t0 = 1e5 (9.9e6 iterations at dt = 0.001). Its MSD from t0 cannot reach the
+/// window's nominal end of 1e7, so the window is cut at the longest lag.
+pub const PAPER_REACH: f64 = 9900.0;
+
+/// The paper's window cut at the longest lag `max_lag` (a time), or `None` when the run is
+/// shorter than [`PAPER_REACH`].
+#[must_use]
+pub fn paper_window(max_lag: f64) -> Option<(f64, f64)> {
+    // A thousandth of a frame's slack for lags built from frame counts times dt.
+    (max_lag >= PAPER_REACH * (1.0 - 1e-9)).then(|| (PAPER_WINDOW.0, PAPER_WINDOW.1.min(max_lag)))
+}
+
+/// The paper's estimator of D_eff: the slope of the single-origin MSD from t0 (`from_reference`)
+/// over the paper's window, divided by 4 D0 (SI IV B). `None` when the run does not reach
+/// [`PAPER_REACH`].
+#[must_use]
+pub fn paper_diffusivity(single: &[LagStats], dt_frame: f64, d0: f64) -> Option<f64> {
+    let max_lag = single.last().map_or(0.0, |s| s.lag as f64 * dt_frame);
+    let window = paper_window(max_lag)?;
+    effective_diffusivity_slope(single, dt_frame, window, d0)
+}
+
 /// MSD exponent `beta` from a log-log fit over lags with `window.0 <= time <= window.1`.
 #[must_use]
 pub fn msd_exponent(stats: &[LagStats], dt_frame: f64, window: (f64, f64)) -> Option<f64> {
@@ -297,6 +324,38 @@ mod tests {
         let slope = effective_diffusivity_slope(&stats, dt, window, d0).unwrap();
         assert!(slope.abs() < 1e-12, "{slope}");
         assert!(effective_diffusivity(&stats, dt, (500.0, 600.0), d0).is_none());
+    }
+
+    /// An MSD that is caged up to 5000 and diffusive after: the paper's estimator sees only the
+    /// diffusive part (slope 4 D0 x 0.01 gives 0.01); a run that stops short of the paper's
+    /// reach gets no paper estimate.
+    #[test]
+    fn the_paper_estimator_fits_the_window_of_the_paper_only() {
+        let (d0, dt_frame) = (0.64, 5.0);
+        let msd = |t: f64| {
+            if t < 5000.0 {
+                t.sqrt()
+            } else {
+                5000f64.sqrt() + 4.0 * d0 * 0.01 * (t - 5000.0)
+            }
+        };
+        let track = |frames: usize| -> Vec<LagStats> {
+            (1..frames)
+                .map(|k| LagStats {
+                    lag: k,
+                    msd: msd(k as f64 * dt_frame),
+                    alpha2: 0.0,
+                    samples: 1,
+                })
+                .collect()
+        };
+        // 1e7 active steps at dt 0.001 from t0 = 1e5, frames every 5000 steps: 1981 frames.
+        let paper = track(1981);
+        let d = paper_diffusivity(&paper, dt_frame, d0).unwrap();
+        assert!((d - 0.01).abs() < 1e-12, "{d}");
+        assert_eq!(paper_window(9900.0), Some((5000.0, 9900.0)));
+        assert!(paper_diffusivity(&track(1900), dt_frame, d0).is_none());
+        assert!(paper_window(9800.0).is_none());
     }
 
     #[test]

@@ -89,13 +89,16 @@ pub fn phase_of(d_eff: f64, threshold: f64) -> &'static str {
     if d_eff > threshold { "fluid" } else { "solid" }
 }
 
-/// The D_eff estimate that decides the phase (`docs/model.md` 5).
+/// The D_eff estimate that decides the phase (`docs/model.md` 6.1).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
 pub enum PhaseRule {
-    /// The paper's `MSD(dt) / (4 D0 dt)` averaged over the fit window (`d_eff`).
+    /// The paper's estimator (`d_eff_paper`: the slope of the MSD from t0 over lags of 5e6 to
+    /// 1e7 iterations, over 4 D0) where the run reaches that far, else the ratio.
     #[default]
+    Paper,
+    /// `MSD(dt) / (4 D0 dt)` of the time-origin-averaged MSD over the fit window (`d_eff`).
     Ratio,
-    /// The MSD's slope over the window / (4 D0) (`d_eff_slope`).
+    /// The time-origin-averaged MSD's slope over the fit window / (4 D0) (`d_eff_slope`).
     Slope,
 }
 
@@ -104,8 +107,35 @@ impl PhaseRule {
     #[must_use]
     pub fn name(self) -> &'static str {
         match self {
+            Self::Paper => "paper",
             Self::Ratio => "ratio",
             Self::Slope => "slope",
+        }
+    }
+
+    /// The estimate the rule picks and the name of the estimator it came from: the paper's
+    /// falls back to the ratio where the run is too short for its window.
+    #[must_use]
+    pub fn pick(
+        self,
+        paper: Option<f64>,
+        ratio: Option<f64>,
+        slope: Option<f64>,
+    ) -> (Option<f64>, &'static str) {
+        match self {
+            Self::Paper if paper.is_some() => (paper, "paper"),
+            Self::Paper | Self::Ratio => (ratio, "ratio"),
+            Self::Slope => (slope, "slope"),
+        }
+    }
+
+    /// The rule of a name written by [`PhaseRule::name`] (older tables: `ratio`).
+    #[must_use]
+    pub fn from_name(name: &str) -> Self {
+        match name {
+            "paper" => Self::Paper,
+            "slope" => Self::Slope,
+            _ => Self::Ratio,
         }
     }
 }
@@ -125,7 +155,8 @@ pub struct AnalysisConfig {
     pub probes: Vec<ProbeKind>,
     /// D_eff above which the tissue is called fluid (the paper: 0.001).
     pub fluid_threshold: f64,
-    /// Which D_eff estimate the phase rule uses (default the paper's ratio).
+    /// Which D_eff estimate the phase rule uses (default the paper's estimator where the run is
+    /// long enough for it, else the ratio).
     pub phase_rule: PhaseRule,
     /// Frames a contact change must persist to count for T1 events.
     pub t1_persist: usize,
@@ -144,7 +175,7 @@ impl Default for AnalysisConfig {
             to: None,
             probes: Vec::new(),
             fluid_threshold: 0.001,
-            phase_rule: PhaseRule::Ratio,
+            phase_rule: PhaseRule::Paper,
             t1_persist: 3,
             displacement_lag: None,
             bulk_margin: None,
@@ -194,8 +225,12 @@ pub struct RunInfo {
 /// What the analysis found, printed at the end.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Summary {
-    /// Effective diffusivity.
+    /// Effective diffusivity, the ratio estimator.
     pub d_eff: Option<f64>,
+    /// Effective diffusivity, the paper's estimator (`None` for runs too short for it).
+    pub d_eff_paper: Option<f64>,
+    /// The estimator that decided the phase (`paper`, `ratio` or `slope`).
+    pub phase_estimator: Option<&'static str>,
     /// MSD exponent.
     pub beta: Option<f64>,
     /// `fluid` or `solid`.
@@ -238,14 +273,17 @@ impl fmt::Display for Summary {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(
             f,
-            "{} cell samples and {} bead frames from step {}: D_eff {}, MSD exponent {}, \
-             phase {}, alpha2 peak at {} steps",
+            "{} cell samples and {} bead frames from step {}: D_eff {} (ratio), {} (paper's \
+             slope), MSD exponent {}, phase {} (by the {}), alpha2 peak at {} steps",
             self.frames,
             self.bead_frames,
             self.t0.unwrap_or(0),
             fmt_opt(self.d_eff),
+            self.d_eff_paper
+                .map_or("n/a, run too short".to_string(), |v| fmt_opt(Some(v))),
             self.beta.map_or("n/a".to_string(), |v| format!("{v:.3}")),
             self.phase.unwrap_or("n/a"),
+            self.phase_estimator.unwrap_or("n/a"),
             self.dt_star.map_or("n/a".to_string(), |v| v.to_string()),
         )?;
         write!(
@@ -876,14 +914,15 @@ impl Analyzer {
             let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
             let d_eff_slope = msd::effective_diffusivity_slope(&averaged, dt_frame, window, d0);
             let beta = msd::msd_exponent(&averaged, dt_frame, window);
+            let d_eff_paper = msd::paper_diffusivity(&single, dt_frame, d0);
+            let paper_window = msd::paper_window(max_lag);
             let threshold = self.config.fluid_threshold;
             let rule = self.config.phase_rule;
-            let by = match rule {
-                PhaseRule::Ratio => d_eff,
-                PhaseRule::Slope => d_eff_slope,
-            };
+            let (by, estimator) = rule.pick(d_eff_paper, d_eff, d_eff_slope);
             let phase = by.map(|d| phase_of(d, threshold));
             summary.d_eff = d_eff;
+            summary.d_eff_paper = d_eff_paper;
+            summary.phase_estimator = Some(estimator);
             summary.beta = beta;
             summary.phase = phase;
             self.tables.write(
@@ -895,9 +934,13 @@ impl Analyzer {
                     .f64("d0", [d0])
                     .opt_f64("d_eff", [d_eff])
                     .opt_f64("d_eff_slope", [d_eff_slope])
+                    .opt_f64("d_eff_paper", [d_eff_paper])
+                    .opt_f64("paper_from_time", [paper_window.map(|w| w.0)])
+                    .opt_f64("paper_to_time", [paper_window.map(|w| w.1)])
                     .opt_f64("beta", [beta])
                     .opt_str("phase", [phase])
                     .str("phase_rule", [rule.name()])
+                    .str("phase_estimator", [estimator])
                     .f64("fluid_threshold", [threshold])
                     .opt_i64("dt_star_steps", [dt_star]),
             )?;

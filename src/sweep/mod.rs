@@ -13,6 +13,8 @@ use std::path::{Path, PathBuf};
 
 use arrow_array::{Array, Float64Array, Int64Array, RecordBatch, StringArray};
 
+use crate::analysis::msd as fit;
+use crate::analysis::pipeline::{PhaseRule, phase_of};
 use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 
@@ -83,7 +85,7 @@ fn analysis_tables<'a>(
 
 /// Observables of the summary: (column, table, column in the table), each the mean over the
 /// table's rows (the analysis window's frames).
-pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 11] = [
+pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 12] = [
     ("area_fraction", "tissue", "area_fraction"),
     ("mean_shape_index", "tissue", "mean_shape_index"),
     ("mean_z", "tissue", "mean_z"),
@@ -98,6 +100,7 @@ pub const SUMMARY_OBSERVABLES: [(&str, &str, &str); 11] = [
     ("bulk_mean_z", "tissue", "bulk_mean_z"),
     ("d_eff", "diffusivity", "d_eff"),
     ("d_eff_slope", "diffusivity", "d_eff_slope"),
+    ("d_eff_paper", "diffusivity", "d_eff_paper"),
     ("beta", "diffusivity", "beta"),
 ];
 
@@ -143,6 +146,17 @@ pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputErr
     Ok(dir)
 }
 
+/// One repeat's MSD curves, as its `analysis/msd` table has them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Curve {
+    /// Lag times.
+    pub lag_time: Vec<f64>,
+    /// MSD averaged over time origins from t0.
+    pub msd: Vec<f64>,
+    /// MSD from the single origin t0, as the paper (empty where the table lacks it).
+    pub msd_t0: Vec<f64>,
+}
+
 /// Ensemble statistics of one sweep point over its repeats (the paper averages the MSD over
 /// cells and independent runs).
 #[derive(Clone, Debug, PartialEq)]
@@ -153,10 +167,16 @@ pub struct Ensemble {
     pub msd: Vec<f64>,
     /// Its standard error over repeats (null with one repeat).
     pub msd_se: Vec<Option<f64>>,
-    /// D_eff (the ratio, `docs/model.md` 5) of the ensemble MSD over the fit window.
+    /// The MSD from t0 averaged over the repeats (empty unless every repeat has it).
+    pub msd_t0: Vec<f64>,
+    /// Its standard error over repeats.
+    pub msd_t0_se: Vec<Option<f64>>,
+    /// D_eff (the ratio, `docs/model.md` 6.1) of the ensemble MSD over the fit window.
     pub d_eff: Option<f64>,
     /// The slope estimate of the ensemble MSD.
     pub d_eff_slope: Option<f64>,
+    /// The paper's estimator on the ensemble MSD from t0 (`None` for runs too short for it).
+    pub d_eff_paper: Option<f64>,
     /// The MSD exponent of the ensemble MSD.
     pub beta: Option<f64>,
 }
@@ -177,46 +197,62 @@ pub fn mean_se(v: &[f64]) -> (Option<f64>, Option<f64>) {
     (Some(m), Some((var / n as f64).sqrt()))
 }
 
-/// The ensemble of `repeats`, each `(lag_time, msd)` of one run, with the fit `window` (times)
-/// and `d0` of the analysis.
+/// Mean and standard error over the curves at each of the first `lags` lags.
+fn mean_curve<'a>(
+    curves: impl Iterator<Item = &'a [f64]> + Clone,
+    lags: usize,
+) -> (Vec<f64>, Vec<Option<f64>>) {
+    (0..lags)
+        .map(|k| {
+            let v: Vec<f64> = curves.clone().map(|c| c[k]).collect();
+            let (m, se) = mean_se(&v);
+            (m.unwrap_or(f64::NAN), se)
+        })
+        .unzip()
+}
+
+/// The ensemble of `repeats`, with the fit `window` (times) and `d0` of the analysis.
 #[must_use]
-pub fn ensemble(repeats: &[(Vec<f64>, Vec<f64>)], window: (f64, f64), d0: f64) -> Ensemble {
+pub fn ensemble(repeats: &[Curve], window: (f64, f64), d0: f64) -> Ensemble {
     let lags = repeats
         .iter()
-        .map(|r| r.0.len().min(r.1.len()))
+        .map(|r| r.lag_time.len().min(r.msd.len()))
         .min()
         .unwrap_or(0);
     let lag_time: Vec<f64> = repeats
         .first()
-        .map_or_else(Vec::new, |r| r.0[..lags].to_vec());
-    let mut msd = Vec::with_capacity(lags);
-    let mut msd_se = Vec::with_capacity(lags);
-    for k in 0..lags {
-        let v: Vec<f64> = repeats.iter().map(|r| r.1[k]).collect();
-        let (m, se) = mean_se(&v);
-        msd.push(m.unwrap_or(f64::NAN));
-        msd_se.push(se);
-    }
+        .map_or_else(Vec::new, |r| r.lag_time[..lags].to_vec());
+    let (msd, msd_se) = mean_curve(repeats.iter().map(|r| r.msd.as_slice()), lags);
+    let (msd_t0, msd_t0_se) = if repeats.iter().all(|r| r.msd_t0.len() >= lags) {
+        mean_curve(repeats.iter().map(|r| r.msd_t0.as_slice()), lags)
+    } else {
+        (Vec::new(), Vec::new())
+    };
     // The lags as frames of the first spacing, for the fits of `analysis::msd`.
     let dt_frame = lag_time.first().copied().unwrap_or(1.0);
-    let stats: Vec<crate::analysis::msd::LagStats> = lag_time
-        .iter()
-        .zip(&msd)
-        .map(|(t, m)| crate::analysis::msd::LagStats {
-            lag: (t / dt_frame).round() as usize,
-            msd: *m,
-            alpha2: 0.0,
-            samples: 0,
-        })
-        .collect();
-    use crate::analysis::msd as fit;
+    let stats = |m: &[f64]| -> Vec<fit::LagStats> {
+        lag_time
+            .iter()
+            .zip(m)
+            .map(|(t, m)| fit::LagStats {
+                lag: (t / dt_frame).round() as usize,
+                msd: *m,
+                alpha2: 0.0,
+                samples: 0,
+            })
+            .collect()
+    };
+    let averaged = stats(&msd);
     Ensemble {
-        d_eff: fit::effective_diffusivity(&stats, dt_frame, window, d0),
-        d_eff_slope: fit::effective_diffusivity_slope(&stats, dt_frame, window, d0),
-        beta: fit::msd_exponent(&stats, dt_frame, window),
+        d_eff: fit::effective_diffusivity(&averaged, dt_frame, window, d0),
+        d_eff_slope: fit::effective_diffusivity_slope(&averaged, dt_frame, window, d0),
+        d_eff_paper: fit::paper_diffusivity(&stats(&msd_t0), dt_frame, d0),
+        beta: fit::msd_exponent(&averaged, dt_frame, window),
         lag_time,
         msd,
         msd_se,
+        msd_t0,
+        msd_t0_se,
     }
 }
 
@@ -243,10 +279,11 @@ fn first_string(batches: &[arrow_array::RecordBatch], column: &str) -> Option<St
     a.is_valid(0).then(|| a.value(0).to_string())
 }
 
-/// Writes `OUT/points/` (one row per sweep point: the ensemble D_eff, slope estimate and beta
-/// from the repeats' averaged MSD, their standard errors over repeats, the phase by the
-/// analysis's rule, and means with standard errors of the summary observables) and
-/// `OUT/points_msd/` (the ensemble MSD per point and lag). Only completed runs with an
+/// Writes `OUT/points/` (one row per sweep point: the ensemble D_eff by the ratio and the slope
+/// from the repeats' averaged MSD, the paper's estimator from their averaged MSD from t0, beta,
+/// their standard errors over repeats, the phase by the analysis's rule with the estimator that
+/// decided it, and means with standard errors of the summary observables) and
+/// `OUT/points_msd/` (both ensemble MSDs per point and lag). Only completed runs with an
 /// `analysis/diffusivity` table count.
 ///
 /// # Errors
@@ -275,12 +312,15 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
     let mut point_stats: Vec<Vec<Option<f64>>> = Vec::new();
     let mut phases: Vec<Option<String>> = Vec::new();
     let mut rules: Vec<Option<String>> = Vec::new();
+    let mut estimators: Vec<Option<String>> = Vec::new();
     let mut used: Vec<i32> = Vec::new();
     let (mut m_point, mut m_lag, mut m_msd, mut m_se) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let (mut m_t0, mut m_t0_se) = (Vec::new(), Vec::new());
     for (p, g) in groups.iter().enumerate() {
         let mut curves = Vec::new();
-        let (mut d_eff, mut d_slope, mut beta) = (Vec::new(), Vec::new(), Vec::new());
+        let (mut d_eff, mut d_slope, mut d_paper, mut beta) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut obs: Vec<Vec<f64>> = vec![Vec::new(); observables.len()];
         let mut setup = None;
         for r in g {
@@ -292,8 +332,13 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
             let (Some(msd), Some(diff)) = (tables.get("msd"), tables.get("diffusivity")) else {
                 continue;
             };
-            let (Some(lag), Some(m)) = (floats(msd, "lag_time"), floats(msd, "msd")) else {
+            let (Some(lag_time), Some(m)) = (floats(msd, "lag_time"), floats(msd, "msd")) else {
                 continue;
+            };
+            let curve = Curve {
+                lag_time,
+                msd: m,
+                msd_t0: floats(msd, "msd_t0").unwrap_or_default(),
             };
             let one = |c: &str| floats(diff, c).and_then(|v| v.first().copied());
             if setup.is_none() {
@@ -307,11 +352,12 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
             }
             d_eff.extend(one("d_eff").filter(|v| v.is_finite()));
             d_slope.extend(one("d_eff_slope").filter(|v| v.is_finite()));
+            d_paper.extend(one("d_eff_paper").filter(|v| v.is_finite()));
             beta.extend(one("beta").filter(|v| v.is_finite()));
             for (k, o) in observables.iter().enumerate() {
                 obs[k].extend(tables.get("tissue").and_then(|b| mean_in(b, o)));
             }
-            curves.push((lag, m));
+            curves.push(curve);
         }
         used.push(curves.len() as i32);
         params.push(r_values(g[0], &names));
@@ -319,20 +365,21 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         match setup {
             Some((w0, w1, d0, threshold, rule)) => {
                 let e = ensemble(&curves, (w0, w1), d0);
-                let by = if rule == "slope" {
-                    e.d_eff_slope
-                } else {
-                    e.d_eff
-                };
-                phases.push(
-                    by.map(|d| crate::analysis::pipeline::phase_of(d, threshold).to_string()),
-                );
+                let (by, estimator) =
+                    PhaseRule::from_name(&rule).pick(e.d_eff_paper, e.d_eff, e.d_eff_slope);
+                phases.push(by.map(|d| phase_of(d, threshold).to_string()));
                 rules.push(Some(rule));
+                estimators.push(Some(estimator.to_string()));
                 row.extend([
                     e.d_eff,
                     mean_se(&d_eff).1,
                     e.d_eff_slope,
                     mean_se(&d_slope).1,
+                    e.d_eff_paper,
+                    // Only where every repeat has its own paper estimate.
+                    (d_paper.len() == curves.len())
+                        .then(|| mean_se(&d_paper).1)
+                        .flatten(),
                     e.beta,
                     mean_se(&beta).1,
                 ]);
@@ -341,12 +388,15 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
                     m_lag.push(e.lag_time[k]);
                     m_msd.push(e.msd[k]);
                     m_se.push(e.msd_se[k]);
+                    m_t0.push(e.msd_t0.get(k).copied());
+                    m_t0_se.push(e.msd_t0_se.get(k).copied().flatten());
                 }
             }
             None => {
                 phases.push(None);
                 rules.push(None);
-                row.extend([None; 6]);
+                estimators.push(None);
+                row.extend([None; 8]);
             }
         }
         for o in &obs {
@@ -360,6 +410,8 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         "d_eff_se",
         "d_eff_slope",
         "d_eff_slope_se",
+        "d_eff_paper",
+        "d_eff_paper_se",
         "beta",
         "beta_se",
     ];
@@ -378,6 +430,7 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
     cols = cols
         .opt_str("phase", phases)
         .opt_str("phase_rule", rules)
+        .opt_str("phase_estimator", estimators)
         .str("dir", groups.iter().map(|g| g[0].dir.to_string_lossy()));
     let mut tables = Tables::new(Some(out.to_path_buf()));
     tables.write("points", cols)?;
@@ -388,7 +441,9 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
     cols = cols
         .f64("lag_time", m_lag)
         .f64("msd", m_msd)
-        .opt_f64("msd_se", m_se);
+        .opt_f64("msd_se", m_se)
+        .opt_f64("msd_t0", m_t0)
+        .opt_f64("msd_t0_se", m_t0_se);
     tables.write("points_msd", cols)?;
     tables.finish()
 }
@@ -421,11 +476,10 @@ mod tests {
     fn the_ensemble_averages_the_msd_before_fitting() {
         let d0 = 0.64;
         let t: Vec<f64> = (1..=100).map(|k| 5.0 * k as f64).collect();
-        let run = |a: f64| {
-            (
-                t.clone(),
-                t.iter().map(|x| 4.0 * d0 * a * x).collect::<Vec<_>>(),
-            )
+        let run = |a: f64| Curve {
+            lag_time: t.clone(),
+            msd: t.iter().map(|x| 4.0 * d0 * a * x).collect(),
+            msd_t0: Vec::new(),
         };
         let e = ensemble(&[run(0.5), run(1.5)], (250.0, 500.0), d0);
         assert!((e.d_eff.unwrap() - 1.0).abs() < 1e-12, "{:?}", e.d_eff);
@@ -435,14 +489,48 @@ mod tests {
         assert!((e.msd[k] - 4.0 * d0 * t[k]).abs() < 1e-12);
         assert!((e.msd_se[k].unwrap() - 0.5 * 4.0 * d0 * t[k]).abs() < 1e-9);
         // Repeats of unequal length: the lags they share.
+        assert!(e.msd_t0.is_empty() && e.d_eff_paper.is_none());
         let mut short = run(1.0);
-        short.0.truncate(60);
-        short.1.truncate(60);
+        short.lag_time.truncate(60);
+        short.msd.truncate(60);
         assert_eq!(
             ensemble(&[run(1.0), short], (100.0, 300.0), d0)
                 .lag_time
                 .len(),
             60
+        );
+    }
+
+    /// Repeats as long as the paper's (lags to 9900 time units): the paper's estimator is the
+    /// slope of the mean one-origin MSD over lags 5000-9900, here caged (flat) before 5000 and
+    /// diffusive after with D_eff 0.002 and 0.004, so 0.003; shorter repeats get none.
+    #[test]
+    fn the_ensemble_gives_the_paper_estimator_on_the_mean_msd_from_t0() {
+        let d0 = 0.64;
+        let t: Vec<f64> = (1..=1980).map(|k| 5.0 * k as f64).collect();
+        let run = |d: f64| Curve {
+            lag_time: t.clone(),
+            msd: t.iter().map(|x| 4.0 * d0 * 0.5 * x).collect(),
+            msd_t0: t
+                .iter()
+                .map(|x| 3.0 + 4.0 * d0 * d * (x - 5000.0).max(0.0))
+                .collect(),
+        };
+        let e = ensemble(&[run(0.002), run(0.004)], (4950.0, 9900.0), d0);
+        assert!(
+            (e.d_eff_paper.unwrap() - 0.003).abs() < 1e-12,
+            "{:?}",
+            e.d_eff_paper
+        );
+        assert!((e.d_eff.unwrap() - 0.5).abs() < 1e-12);
+        let k = 1500;
+        assert!((e.msd_t0_se[k].unwrap() - 4.0 * d0 * 0.001 * (t[k] - 5000.0)).abs() < 1e-9);
+        let mut short = run(0.002);
+        short.lag_time.truncate(1900);
+        assert!(
+            ensemble(&[short], (4750.0, 9500.0), d0)
+                .d_eff_paper
+                .is_none()
         );
     }
 

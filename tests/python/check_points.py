@@ -1,6 +1,8 @@
 """Recomputes a sweep's `points` table from its runs' own tables, independently of the Rust
 code: the MSD averaged over each point's repeats, D_eff as the mean of MSD / (4 D0 t) over the
-runs' fit window, and the standard error over repeats of the runs' d_eff. Exits non-zero on a
+runs' fit window, the standard error over repeats of the runs' d_eff, the one-origin MSD averaged
+over repeats, and the paper's estimator (a slope over lags 5000-9900 time units, which these
+short runs do not reach, so null and the phase decided by the ratio). Exits non-zero on a
 mismatch.
 
 Usage: check_points.py SWEEP_DIR REPEATS
@@ -33,7 +35,12 @@ for p in pts.iter_rows(named=True):
     assert math.isclose(p["d_eff_se"], se, rel_tol=1e-9), (k, p["d_eff_se"], se)
     phase = "fluid" if d_eff > diff[0]["fluid_threshold"][0] else "solid"
     assert p["phase"] == phase, (k, p["phase"], phase)
+    assert lag[-1] < 9900 and p["d_eff_paper"] is None, (k, p["d_eff_paper"])
+    assert all(d["d_eff_paper"][0] is None for d in diff)
+    assert p["phase_rule"] == "paper" and p["phase_estimator"] == "ratio", p
     curve = pl.read_parquet(str(sweep / "points_msd" / "*.parquet")).filter(pl.col("point") == k)
     assert curve.height == len(lag), (curve.height, len(lag))
     assert all(math.isclose(a, b, rel_tol=1e-12) for a, b in zip(curve["msd"], mean))
+    mean_t0 = [sum(m["msd_t0"][i] for m in msds) / len(msds) for i in range(len(lag))]
+    assert all(math.isclose(a, b, rel_tol=1e-12) for a, b in zip(curve["msd_t0"], mean_t0))
 print("ok:", pts.height, "points")
