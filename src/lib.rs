@@ -26,6 +26,7 @@
 //! ```
 
 pub mod analysis;
+pub mod check;
 pub mod checkpoint;
 pub mod geometry;
 pub mod init;

@@ -15,7 +15,7 @@ mod cli;
 
 use cli::bench::{BenchArgs, bench};
 use tissue_ecs::params::{Severity, stability};
-use tissue_ecs::scene::{CellsSpec, LoadedScene};
+use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::{Existing, OpenOptions, Progress, RunMeta, Simulation, Status};
 
 #[derive(Parser)]
@@ -409,86 +409,11 @@ fn scenes(a: &ScenesArgs) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-fn verdict(s: Severity) -> &'static str {
-    match s {
-        Severity::Ok => "ok",
-        Severity::Warning => "WARNING",
-        Severity::Error => "ERROR",
-    }
-}
-
-/// Prints the derived quantities; returns whether any check is an error.
-fn print_check(scene: &LoadedScene) -> bool {
-    let p = &scene.params;
-    let s = &scene.scene;
-    println!("scene {}", scene.file.display());
-    match &s.cells {
-        CellsSpec::Random { count, beads, .. } => {
-            println!(
-                "  cells: {count} random circles x {beads} beads, box {}",
-                s.domain.side()
-            );
-        }
-        CellsSpec::FromCheckpoint { file } => {
-            println!("  cells: from checkpoint {file}, box {}", s.domain.side());
-        }
-        CellsSpec::FromRun { run, step } => println!(
-            "  cells: from run {run} at {}, box {}",
-            step.map_or("the last frame".to_string(), |s| format!("step {s}")),
-            s.domain.side()
-        ),
-    }
-    let steps: u64 = s.stages.iter().map(|x| x.steps()).sum();
-    let plan: Vec<String> = s
-        .stages
-        .iter()
-        .map(|x| format!("{} {}", x.name(), x.steps()))
-        .collect();
-    println!("  stages: {} ({steps} steps)", plan.join(", "));
-    println!(
-        "  parameters: K_s {} l0 {} P {} K_adh {} K_rep {} rc_adh {} rc_rep {} c {} F_mot {} D_r {} dt {}",
-        p.k_s, p.l0, p.pressure, p.k_adh, p.k_rep, p.rc_adh, p.rc_rep, p.drag, p.f_mot, p.d_r, p.dt
-    );
-    println!("dimensionless groups (length l0, time c/K_s):");
-    println!("  P~     = P / K_s           = {:.6}", p.p_tilde());
-    println!("  K_adh~ = K_adh / K_s       = {:.6e}", p.k_adh_tilde());
-    println!("  v0~    = F_mot / (K_s l0)  = {:.6e}", p.v0_tilde());
-    println!("  D_r~   = D_r c / K_s       = {:.6e}", p.d_r_tilde());
-    println!("derived:");
-    let d0 = if p.d_r > 0.0 {
-        format!("{:.6}", p.d0())
-    } else {
-        "n/a (no noise)".into()
-    };
-    println!(
-        "  v0 = F_mot / c = {:.6}, D0 = v0^2 / (2 D_r) = {d0}",
-        p.v0()
-    );
-    if let CellsSpec::Random { beads, .. } = &s.cells {
-        let l = p.isolated_bond_length(*beads);
-        println!(
-            "  isolated-cell bond length l0 (1 + P / (2 K_s tan(pi/M))) = {l:.6} (radius {:.4})",
-            l / (2.0 * (std::f64::consts::PI / f64::from(*beads)).sin())
-        );
-    }
-    println!("stability of the explicit Euler step:");
-    let mut error = false;
-    for r in stability(p) {
-        println!(
-            "  {:<20} = {:>10.4}  {:<7}  {}",
-            r.name,
-            r.value,
-            verdict(r.severity),
-            r.note
-        );
-        error |= r.severity == Severity::Error;
-    }
-    error
-}
-
 fn check(a: &CheckArgs) -> Result<ExitCode> {
     let scene = load_scene(&a.file, &a.sets)?;
-    if print_check(&scene) {
+    let report = tissue_ecs::check::report(&scene);
+    print!("{}", report.text);
+    if report.unstable {
         eprintln!(
             "error: {}: the scene is numerically unstable (see ERROR above)",
             a.file.display()

@@ -224,8 +224,12 @@ pub struct Simulation {
     scene: Option<LoadedScene>,
     meta: RunMeta,
     started: Option<chrono::DateTime<chrono::Utc>>,
+    /// The stepping under way when [`Self::run_to`] paused before the end.
+    session: Option<Started>,
     stop: Option<Arc<std::sync::atomic::AtomicBool>>,
     resumes: Vec<u64>,
+    /// Whether [`Self::finish`] ran.
+    finished: bool,
     /// Held while the run writes its directory; released on drop.
     lock: Option<RunLock>,
     lock_note: Option<String>,
@@ -242,6 +246,8 @@ struct Started {
 #[derive(Clone, Debug)]
 enum Ending {
     Completed,
+    /// [`Simulation::run_to`] reached its step before the end of the stages.
+    Paused,
     Interrupted,
     Failed(Fault),
 }
@@ -580,8 +586,10 @@ impl Simulation {
             scene: None,
             meta: RunMeta::default(),
             started: None,
+            session: None,
             stop: None,
             resumes: Vec::new(),
+            finished: false,
             lock: None,
             lock_note: None,
         })
@@ -677,12 +685,44 @@ impl Simulation {
     /// # Errors
     /// Writing the manifest failed; a fault inside the run is reported in the [`RunReport`].
     pub fn run(&mut self, observe: &mut dyn FnMut(&Progress)) -> Result<RunReport, OutputError> {
-        let started = self.start()?;
+        let report = self.run_to(None, observe)?;
+        Ok(report.expect("a run without a step limit ends"))
+    }
+
+    /// As [`Self::run`], but stops after the step `until` (a global step count) if the stages
+    /// go on past it: the tables are flushed (every row so far is readable) and `None` is
+    /// returned, and a later call continues the same stepping. With `until = None`, or once the
+    /// stages end, a fault is raised or the stop flag is set, the run finishes as in
+    /// [`Self::run`] and its report is returned.
+    ///
+    /// # Errors
+    /// Writing the manifest or flushing the tables failed.
+    pub fn run_to(
+        &mut self,
+        until: Option<u64>,
+        observe: &mut dyn FnMut(&Progress),
+    ) -> Result<Option<RunReport>, OutputError> {
+        let started = match self.session.take() {
+            Some(s) => s,
+            None => self.start()?,
+        };
         let ending = match self.world.resource::<Health>().fault.clone() {
             Some(fault) => Ending::Failed(fault),
-            None => self.step_stages(observe),
+            None => self.step_stages(until, observe),
         };
-        self.finish(started, ending)
+        if matches!(ending, Ending::Paused) {
+            self.world.resource_mut::<Tables>().flush_all()?;
+            self.session = Some(started);
+            return Ok(None);
+        }
+        self.finish(started, ending).map(Some)
+    }
+
+    /// Whether the run has ended (its report was returned), so that stepping it again does
+    /// nothing.
+    #[must_use]
+    pub fn is_finished(&self) -> bool {
+        self.finished
     }
 
     /// Marks the run `running` in its manifest and, on a fresh run, enters the first stage and
@@ -713,7 +753,7 @@ impl Simulation {
 
     /// Steps through what is left of the stages until they end, a fault is raised, or the stop
     /// flag is set (then after a checkpoint).
-    fn step_stages(&mut self, observe: &mut dyn FnMut(&Progress)) -> Ending {
+    fn step_stages(&mut self, until: Option<u64>, observe: &mut dyn FnMut(&Progress)) -> Ending {
         let total: u64 = self.stages.iter().map(Stage::steps).sum();
         let stages = self.stages.clone();
         let mut last_report = Instant::now();
@@ -729,6 +769,9 @@ impl Simulation {
                 self.enter_stage(k, stage.is_active());
             }
             while self.world.resource::<Clock>().step < stage_end {
+                if until.is_some_and(|u| self.world.resource::<Clock>().step >= u) {
+                    return Ending::Paused;
+                }
                 self.schedule.run(&mut self.world);
                 if let Some(f) = &self.world.resource::<Health>().fault {
                     return Ending::Failed(f.clone());
@@ -766,8 +809,9 @@ impl Simulation {
     /// Writing the manifest failed.
     fn finish(&mut self, started: Started, ending: Ending) -> Result<RunReport, OutputError> {
         let wall = started.at.elapsed();
+        self.finished = true;
         let (mut fault, interrupted) = match ending {
-            Ending::Completed => (None, false),
+            Ending::Completed | Ending::Paused => (None, false),
             Ending::Interrupted => (None, true),
             Ending::Failed(f) => (Some(f), false),
         };
