@@ -1,0 +1,693 @@
+//! `tissue_ecs._native`: the engine's library crate seen from Python. The Python package
+//! (`python/tissue_ecs/`) wraps these classes with progress bars, polars readers and the
+//! documented exception classes; nothing here runs a second engine or calls the binary.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
+
+use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyBool, PyByteArray, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
+
+use tissue_ecs::analysis::pipeline::{AnalysisConfig, PhaseRule, ProbeKind};
+use tissue_ecs::params::{Severity, stability};
+use tissue_ecs::scene::{LoadedScene, SceneError as EngineSceneError};
+use tissue_ecs::sim::{
+    Existing, OpenOptions, Progress, RunMeta, RunReport, SetupError, Simulation, Status,
+};
+use tissue_ecs::tissue::{Beads, CellId, Clock, Polarity};
+
+/// An instance of one of the package's exception classes (`tissue_ecs.errors`).
+fn error(py: Python<'_>, class: &str, message: String, extra: Option<Bound<'_, PyDict>>) -> PyErr {
+    let made = (|| -> PyResult<PyErr> {
+        let cls = py.import("tissue_ecs.errors")?.getattr(class)?;
+        let obj = cls.call((message.clone(),), extra.as_ref())?;
+        Ok(PyErr::from_value(obj))
+    })();
+    made.unwrap_or_else(|e| e)
+}
+
+/// A scene error as `SceneError` with the file and, for a field error, line, column and field
+/// (the first of them; `errors` holds all as dicts).
+fn scene_error(py: Python<'_>, e: &EngineSceneError) -> PyErr {
+    let kw = PyDict::new(py);
+    let fill = || -> PyResult<()> {
+        match e {
+            EngineSceneError::NotFound { file, .. } | EngineSceneError::Io(file, _) => {
+                kw.set_item("file", file.display().to_string())?;
+            }
+            EngineSceneError::Set { file, arg, .. } => {
+                kw.set_item("file", file.display().to_string())?;
+                kw.set_item("field", arg.split_once('=').map_or(arg.as_str(), |p| p.0))?;
+            }
+            EngineSceneError::Invalid { file, errors } => {
+                kw.set_item("file", file.display().to_string())?;
+                if let Some(first) = errors.first() {
+                    kw.set_item("line", first.line)?;
+                    kw.set_item("column", first.column)?;
+                    kw.set_item("field", &first.field)?;
+                }
+                let all = PyList::empty(py);
+                for f in errors {
+                    let d = PyDict::new(py);
+                    d.set_item("line", f.line)?;
+                    d.set_item("column", f.column)?;
+                    d.set_item("field", &f.field)?;
+                    d.set_item("message", &f.message)?;
+                    all.append(d)?;
+                }
+                kw.set_item("errors", all)?;
+            }
+        }
+        Ok(())
+    };
+    if let Err(e) = fill() {
+        return e;
+    }
+    error(py, "SceneError", e.to_string(), Some(kw))
+}
+
+/// A setup error under its class: a lock as `LockError`, unusable output as `OutputError`,
+/// the rest as `RunError`.
+fn setup_error(py: Python<'_>, e: &SetupError) -> PyErr {
+    let class = match e {
+        SetupError::Locked(_) => "LockError",
+        SetupError::Output(_) => "OutputError",
+        _ => "RunError",
+    };
+    error(py, class, e.to_string(), None)
+}
+
+/// A Python value as the RON text `--set` takes: numbers, booleans, lists and tuples of them;
+/// a string is RON text as it stands (`"Periodic(side: 46.0)"`, `"Paper"`).
+fn ron_value(v: &Bound<'_, PyAny>) -> PyResult<String> {
+    if v.is_instance_of::<PyBool>() {
+        return Ok(if v.extract::<bool>()? {
+            "true"
+        } else {
+            "false"
+        }
+        .into());
+    }
+    if v.is_instance_of::<PyInt>() {
+        return Ok(v.extract::<i64>()?.to_string());
+    }
+    if v.is_instance_of::<PyFloat>() {
+        let x: f64 = v.extract()?;
+        if !x.is_finite() {
+            return Err(PyValueError::new_err(format!("{x} is not a finite number")));
+        }
+        // `{:?}` keeps a decimal point (30.0, not 30), which RON's float fields need.
+        return Ok(format!("{x:?}"));
+    }
+    if v.is_instance_of::<PyString>() {
+        return v.extract::<String>();
+    }
+    if v.is_instance_of::<PyList>() || v.is_instance_of::<PyTuple>() {
+        let items: Vec<String> = v
+            .try_iter()?
+            .map(|x| x.and_then(|x| ron_value(&x)))
+            .collect::<PyResult<_>>()?;
+        return Ok(format!("[{}]", items.join(", ")));
+    }
+    Err(PyTypeError::new_err(format!(
+        "a scene value must be a bool, int, float, str (RON text) or a list of them, not {}",
+        v.get_type().name()?
+    )))
+}
+
+/// A scene: a RON scene file, a shipped scene or RON text, with `set` edits applied as the
+/// command line's `--set`.
+#[pyclass(name = "Scene", module = "tissue_ecs._native", from_py_object)]
+#[derive(Clone)]
+struct Scene {
+    /// The text before the edits.
+    original: String,
+    loaded: LoadedScene,
+}
+
+impl Scene {
+    fn reload(&self, py: Python<'_>, sets: &[String]) -> PyResult<LoadedScene> {
+        let mut next = LoadedScene::from_text(self.loaded.file.clone(), &self.original, sets)
+            .map_err(|e| scene_error(py, &e))?;
+        next.base_dir.clone_from(&self.loaded.base_dir);
+        Ok(next)
+    }
+}
+
+#[pymethods]
+impl Scene {
+    /// A shipped scene by name (`"quickstart"`), or a scene file if one of that name exists.
+    #[staticmethod]
+    fn load(py: Python<'_>, name: PathBuf) -> PyResult<Self> {
+        let (loaded, _) = LoadedScene::load(&name, &[]).map_err(|e| scene_error(py, &e))?;
+        Ok(Self {
+            original: loaded.text.clone(),
+            loaded,
+        })
+    }
+
+    /// A scene file.
+    #[staticmethod]
+    fn from_file(py: Python<'_>, path: PathBuf) -> PyResult<Self> {
+        let loaded = LoadedScene::from_file(&path, &[]).map_err(|e| scene_error(py, &e))?;
+        Ok(Self {
+            original: loaded.text.clone(),
+            loaded,
+        })
+    }
+
+    /// RON scene text; `name` names it in messages and gives the default run directory.
+    #[staticmethod]
+    #[pyo3(signature = (text, name = "scene.ron"))]
+    fn from_ron(py: Python<'_>, text: &str, name: &str) -> PyResult<Self> {
+        let loaded =
+            LoadedScene::from_text(name.into(), text, &[]).map_err(|e| scene_error(py, &e))?;
+        Ok(Self {
+            original: text.to_string(),
+            loaded,
+        })
+    }
+
+    /// Sets a scene path (`"params.k_adh_tilde"`, `"stages[1].steps"`) as `--set` does; the
+    /// edited scene is validated at once.
+    fn set(&mut self, py: Python<'_>, path: &str, value: &Bound<'_, PyAny>) -> PyResult<()> {
+        let mut sets = self.loaded.sets.clone();
+        sets.push(format!("{path}={}", ron_value(value)?));
+        self.loaded = self.reload(py, &sets)?;
+        Ok(())
+    }
+
+    /// The report of `tissue-ecs check`: raises `SceneError` when the explicit step is
+    /// unstable, else returns the report's text.
+    fn check(&self, py: Python<'_>) -> PyResult<String> {
+        let report = tissue_ecs::check::report(&self.loaded);
+        if report.unstable {
+            let kw = PyDict::new(py);
+            kw.set_item("file", self.loaded.file.display().to_string())?;
+            kw.set_item("report", &report.text)?;
+            return Err(error(
+                py,
+                "SceneError",
+                format!(
+                    "{}: the scene is numerically unstable (see ERROR in the report)\n{}",
+                    self.loaded.file.display(),
+                    report.text
+                ),
+                Some(kw),
+            ));
+        }
+        Ok(report.text)
+    }
+
+    /// The warnings of the stability check, one line each.
+    fn warnings(&self) -> Vec<String> {
+        stability(&self.loaded.params)
+            .into_iter()
+            .filter(|r| r.severity == Severity::Warning)
+            .map(|r| format!("{} = {:.4}: {}", r.name, r.value, r.note))
+            .collect()
+    }
+
+    /// The scene's RON text after the edits.
+    #[getter]
+    fn text(&self) -> String {
+        self.loaded.text.clone()
+    }
+
+    /// The file the scene came from (a shipped scene: its file name).
+    #[getter]
+    fn file(&self) -> String {
+        self.loaded.file.display().to_string()
+    }
+
+    /// The `set` edits as `path=value` strings.
+    #[getter]
+    fn sets(&self) -> Vec<String> {
+        self.loaded.sets.clone()
+    }
+
+    /// Whether the scene has a `sweep` section.
+    #[getter]
+    fn is_sweep(&self) -> bool {
+        self.loaded.scene.sweep.is_some()
+    }
+
+    /// Total steps of its stages.
+    #[getter]
+    fn steps(&self) -> u64 {
+        self.loaded.scene.stages.iter().map(|s| s.steps()).sum()
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "Scene({:?}, sets={:?})",
+            self.loaded.file.display().to_string(),
+            self.loaded.sets
+        )
+    }
+}
+
+/// The fields of a run report a Python caller uses.
+fn report_dict<'py>(py: Python<'py>, r: &RunReport) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    d.set_item(
+        "status",
+        match r.status {
+            Status::Completed => "completed",
+            Status::Interrupted => "interrupted",
+            Status::Failed => "failed",
+        },
+    )?;
+    d.set_item("steps", r.steps)?;
+    d.set_item("final_step", r.final_step)?;
+    d.set_item("wall_seconds", r.wall.as_secs_f64())?;
+    d.set_item("bead_steps_per_second", r.bead_steps_per_second())?;
+    d.set_item("fault", r.fault.as_ref().map(ToString::to_string))?;
+    d.set_item("timing", r.timing_table())?;
+    d.set_item(
+        "analysis",
+        match &r.analysis {
+            Some(Ok(s)) => Some(s.to_string()),
+            Some(Err(e)) => Some(format!("not completed: {e}")),
+            None => None,
+        },
+    )?;
+    Ok(d)
+}
+
+fn pool(threads: Option<usize>) -> PyResult<(rayon::ThreadPool, usize)> {
+    let all = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let threads = threads.unwrap_or(all);
+    if threads == 0 {
+        return Err(PyValueError::new_err("threads must be at least 1"));
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| PyValueError::new_err(format!("cannot start the worker threads: {e}")))?;
+    Ok((pool, threads))
+}
+
+/// A run of one scene, stepped from Python; see `tissue_ecs.Simulation`.
+#[pyclass(name = "Simulation", module = "tissue_ecs._native", unsendable)]
+struct Sim {
+    sim: Option<Simulation>,
+    pool: rayon::ThreadPool,
+    threads: usize,
+    out: Option<PathBuf>,
+    stop: Arc<AtomicBool>,
+    report: Option<Py<PyDict>>,
+}
+
+impl Sim {
+    fn wrap(
+        py: Python<'_>,
+        mut sim: Simulation,
+        pool: rayon::ThreadPool,
+        threads: usize,
+        out: Option<PathBuf>,
+    ) -> PyResult<Self> {
+        let argv: Vec<String> = py
+            .import("sys")?
+            .getattr("argv")?
+            .extract()
+            .unwrap_or_default();
+        let mut command_line = vec!["python".to_string()];
+        command_line.extend(argv);
+        sim.set_meta(RunMeta {
+            command_line,
+            threads,
+        });
+        let stop = Arc::new(AtomicBool::new(false));
+        sim.set_stop_flag(Arc::clone(&stop));
+        Ok(Self {
+            sim: Some(sim),
+            pool,
+            threads,
+            out,
+            stop,
+            report: None,
+        })
+    }
+
+    fn sim(&self) -> PyResult<&Simulation> {
+        self.sim
+            .as_ref()
+            .ok_or_else(|| PyValueError::new_err("the simulation is closed"))
+    }
+}
+
+#[pymethods]
+impl Sim {
+    /// Opens a new run of `scene` writing to `out` (a directory; `None` writes nothing).
+    #[new]
+    #[pyo3(signature = (scene, out = None, threads = None, overwrite = false, break_lock = false))]
+    fn new(
+        py: Python<'_>,
+        scene: &Scene,
+        out: Option<PathBuf>,
+        threads: Option<usize>,
+        overwrite: bool,
+        break_lock: bool,
+    ) -> PyResult<Self> {
+        let loaded = &scene.loaded;
+        if loaded.scene.sweep.is_some() {
+            return Err(error(
+                py,
+                "SceneError",
+                format!(
+                    "{}: the scene is a sweep; run it with tissue_ecs.sweep()",
+                    loaded.file.display()
+                ),
+                None,
+            ));
+        }
+        if let Some(r) = stability(&loaded.params)
+            .into_iter()
+            .find(|r| r.severity == Severity::Error)
+        {
+            return Err(error(
+                py,
+                "SceneError",
+                format!(
+                    "{}: {} = {:.4}: {} (Scene.check() gives every derived quantity)",
+                    loaded.file.display(),
+                    r.name,
+                    r.value,
+                    r.note
+                ),
+                None,
+            ));
+        }
+        let (pool, threads) = pool(threads)?;
+        let options = OpenOptions {
+            existing: if overwrite {
+                Existing::Replace
+            } else {
+                Existing::Refuse
+            },
+            break_lock,
+        };
+        let sim = py
+            .detach(|| pool.install(|| Simulation::open(loaded, out.as_deref(), &options)))
+            .map_err(|e| setup_error(py, &e))?;
+        Self::wrap(py, sim, pool, threads, out)
+    }
+
+    /// Reopens a killed or interrupted run at its newest intact checkpoint.
+    #[staticmethod]
+    #[pyo3(signature = (dir, threads = None, break_lock = false))]
+    fn resume(
+        py: Python<'_>,
+        dir: PathBuf,
+        threads: Option<usize>,
+        break_lock: bool,
+    ) -> PyResult<Self> {
+        if !dir.join("manifest.json").exists() {
+            return Err(error(
+                py,
+                "RunError",
+                format!("{}: not a run directory (no manifest.json)", dir.display()),
+                None,
+            ));
+        }
+        let (pool, threads) = pool(threads)?;
+        let (sim, _refused) = py
+            .detach(|| pool.install(|| Simulation::resume(&dir, break_lock)))
+            .map_err(|e| setup_error(py, &e))?;
+        Self::wrap(py, sim, pool, threads, Some(dir))
+    }
+
+    /// Steps the run: `steps` more steps (`None`: to the end of its stages), calling
+    /// `progress(step, total, stage_name)` about twice a second. The GIL is released while it
+    /// steps. Returns the run's report (a dict) when the run ended, else `None`. A
+    /// KeyboardInterrupt stops the run cleanly (checkpoint, status `interrupted`) and is raised
+    /// again; a run that fails raises `RunError` with everything written before kept.
+    #[pyo3(signature = (steps = None, progress = None))]
+    fn run(
+        &mut self,
+        py: Python<'_>,
+        steps: Option<u64>,
+        progress: Option<Py<PyAny>>,
+    ) -> PyResult<Option<Py<PyDict>>> {
+        if let Some(r) = &self.report {
+            return Ok(Some(r.clone_ref(py)));
+        }
+        let sim = self
+            .sim
+            .as_mut()
+            .ok_or_else(|| PyValueError::new_err("the simulation is closed"))?;
+        let until = steps.map(|n| sim.world.resource::<Clock>().step + n);
+        let stop = Arc::clone(&self.stop);
+        let pool = &self.pool;
+        let mut pending: Option<PyErr> = None;
+        // The stepping runs on a worker of the pool while this (the main) thread, detached from
+        // Python, wakes every 100 ms to run Python's signal handlers (they run on the main
+        // thread only) and the progress callback with the latest step.
+        let latest: Mutex<Option<(u64, u64, &'static str)>> = Mutex::new(None);
+        let result = py.detach(|| {
+            std::thread::scope(|scope| {
+                let (done, finished) = std::sync::mpsc::channel();
+                let latest = &latest;
+                scope.spawn(move || {
+                    let mut observe = |p: &Progress| {
+                        if let Ok(mut l) = latest.lock() {
+                            *l = Some((p.step, p.total, p.stage_name));
+                        }
+                    };
+                    let _ = done.send(pool.install(|| sim.run_to(until, &mut observe)));
+                });
+                loop {
+                    match finished.recv_timeout(Duration::from_millis(100)) {
+                        Ok(r) => return r,
+                        Err(RecvTimeoutError::Disconnected) => {
+                            return Err(tissue_ecs::output::OutputError::Io(
+                                PathBuf::from("(run)"),
+                                std::io::Error::other("the stepping thread panicked"),
+                            ));
+                        }
+                        Err(RecvTimeoutError::Timeout) => {}
+                    }
+                    Python::attach(|py| {
+                        if let Err(e) = py.check_signals() {
+                            stop.store(true, Ordering::Relaxed);
+                            pending.get_or_insert(e);
+                        }
+                        let now = latest.lock().ok().and_then(|mut l| l.take());
+                        if let (Some(cb), Some(p), None) = (&progress, now, &pending) {
+                            if let Err(e) = cb.call1(py, p) {
+                                stop.store(true, Ordering::Relaxed);
+                                pending = Some(e);
+                            }
+                        }
+                    });
+                }
+            })
+        });
+        let report = result.map_err(|e| error(py, "OutputError", e.to_string(), None))?;
+        // A signal between the last check and the end still counts.
+        if pending.is_none() {
+            if let Err(e) = py.check_signals() {
+                pending = Some(e);
+            }
+        }
+        let Some(report) = report else {
+            return match pending {
+                Some(e) => Err(e),
+                None => Ok(None),
+            };
+        };
+        let d = report_dict(py, &report)?;
+        self.report = Some(d.clone().unbind());
+        if let Some(e) = pending {
+            return Err(e);
+        }
+        if report.status == Status::Failed {
+            let where_ = self.out.as_ref().map_or(String::new(), |o| {
+                format!("; everything written before is in {}", o.display())
+            });
+            let kw = PyDict::new(py);
+            kw.set_item("report", &d)?;
+            return Err(error(
+                py,
+                "RunError",
+                format!(
+                    "the run stopped at {}{where_}",
+                    report
+                        .fault
+                        .map_or_else(|| "an unknown fault".into(), |f| f.to_string())
+                ),
+                Some(kw),
+            ));
+        }
+        Ok(Some(d.unbind()))
+    }
+
+    /// Global step.
+    #[getter]
+    fn step(&self) -> PyResult<u64> {
+        Ok(self.sim()?.world.resource::<Clock>().step)
+    }
+
+    /// Time since the start of the current stage (`step` in the stage times dt).
+    #[getter]
+    fn time(&self) -> PyResult<f64> {
+        Ok(self.sim()?.world.resource::<Clock>().time())
+    }
+
+    /// Total steps of the scene's stages.
+    #[getter]
+    fn total_steps(&self) -> PyResult<u64> {
+        Ok(self.sim()?.stages().iter().map(|s| s.steps()).sum())
+    }
+
+    /// Index of the current stage.
+    #[getter]
+    fn stage(&self) -> PyResult<u32> {
+        Ok(self.sim()?.world.resource::<Clock>().stage)
+    }
+
+    /// Number of cells.
+    #[getter]
+    fn n_cells(&self) -> PyResult<usize> {
+        Ok(self.sim()?.world.resource::<Beads>().cells())
+    }
+
+    /// Beads of each cell, in cell order.
+    fn beads_per_cell(&self) -> PyResult<Vec<u32>> {
+        let b = self.sim()?.world.resource::<Beads>();
+        Ok(b.ring_start.windows(2).map(|w| w[1] - w[0]).collect())
+    }
+
+    /// Worker threads.
+    #[getter]
+    fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// The run directory, if it writes one.
+    #[getter]
+    fn out(&self) -> Option<String> {
+        self.out.as_ref().map(|p| p.display().to_string())
+    }
+
+    /// The final report once the run ended.
+    #[getter]
+    fn report(&self, py: Python<'_>) -> Option<Py<PyDict>> {
+        self.report.as_ref().map(|r| r.clone_ref(py))
+    }
+
+    /// Bead positions (unwrapped) as little-endian f64 pairs x, y, bead after bead in cell
+    /// order: one copy into a new bytearray that numpy views without copying again.
+    fn _positions_bytes<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
+        let b = self.sim()?.world.resource::<Beads>();
+        let mut bytes = Vec::with_capacity(b.len() * 16);
+        for (x, y) in b.x.iter().zip(&b.y) {
+            bytes.extend_from_slice(&x.to_le_bytes());
+            bytes.extend_from_slice(&y.to_le_bytes());
+        }
+        Ok(PyByteArray::new(py, &bytes))
+    }
+
+    /// Polarity angles theta of the cells in cell order, as little-endian f64.
+    fn _polarity_bytes<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
+        let sim = self
+            .sim
+            .as_mut()
+            .ok_or_else(|| PyValueError::new_err("the simulation is closed"))?;
+        let mut q = sim.world.query::<(&CellId, &Polarity)>();
+        let mut cells: Vec<(u32, f64)> = q.iter(&sim.world).map(|(c, p)| (c.0, p.theta)).collect();
+        cells.sort_by_key(|c| c.0);
+        let bytes: Vec<u8> = cells.iter().flat_map(|c| c.1.to_le_bytes()).collect();
+        Ok(PyByteArray::new(py, &bytes))
+    }
+
+    /// Ends the run's hold on its directory (its lock); the object is unusable after.
+    fn close(&mut self) {
+        self.sim = None;
+    }
+}
+
+/// `tissue-ecs analyze` on a run directory; returns the summary's text.
+#[pyfunction]
+#[pyo3(signature = (dir, out = None, start = None, end = None, probes = None, fluid_threshold = 0.001, phase_rule = "paper", displacement_lag = None))]
+#[allow(clippy::too_many_arguments)]
+fn analyze(
+    py: Python<'_>,
+    dir: PathBuf,
+    out: Option<PathBuf>,
+    start: Option<i64>,
+    end: Option<i64>,
+    probes: Option<Vec<String>>,
+    fluid_threshold: f64,
+    phase_rule: &str,
+    displacement_lag: Option<i64>,
+) -> PyResult<String> {
+    if !dir.join("manifest.json").exists() {
+        return Err(error(
+            py,
+            "RunError",
+            format!("{}: not a run directory (no manifest.json)", dir.display()),
+            None,
+        ));
+    }
+    let phase_rule = match phase_rule {
+        "paper" => PhaseRule::Paper,
+        "ratio" => PhaseRule::Ratio,
+        "slope" => PhaseRule::Slope,
+        other => {
+            return Err(PyValueError::new_err(format!(
+                "phase_rule {other:?}: expected \"paper\", \"ratio\" or \"slope\""
+            )));
+        }
+    };
+    let mut kinds = Vec::new();
+    for p in probes.unwrap_or_default() {
+        let k = <ProbeKind as clap::ValueEnum>::from_str(&p, true)
+            .map_err(|e| PyValueError::new_err(format!("probe {p:?}: {e}")))?;
+        kinds.push(k);
+    }
+    let config = AnalysisConfig {
+        from: start,
+        to: end,
+        probes: kinds,
+        fluid_threshold,
+        phase_rule,
+        displacement_lag,
+        ..AnalysisConfig::default()
+    };
+    let summary = py
+        .detach(|| tissue_ecs::analysis::run::analyze(&dir, config, out))
+        .map_err(|e| error(py, "RunError", e.to_string(), None))?;
+    Ok(summary.to_string())
+}
+
+/// The names of the shipped scenes.
+#[pyfunction]
+fn shipped_scenes() -> Vec<String> {
+    tissue_ecs::shipped::SCENES
+        .iter()
+        .map(|s| s.name.to_string())
+        .collect()
+}
+
+/// The status of a run directory (`running`, `interrupted`, `completed`, `failed`, or
+/// `missing`).
+#[pyfunction]
+fn run_status(dir: PathBuf) -> String {
+    tissue_ecs::output::run_status(Path::new(&dir)).to_string()
+}
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<Scene>()?;
+    m.add_class::<Sim>()?;
+    m.add_function(wrap_pyfunction!(analyze, m)?)?;
+    m.add_function(wrap_pyfunction!(shipped_scenes, m)?)?;
+    m.add_function(wrap_pyfunction!(run_status, m)?)?;
+    Ok(())
+}

@@ -1,0 +1,284 @@
+"""tissue_ecs: run tissue-ecs scenes from Python and read their results as polars frames.
+
+    import tissue_ecs as te
+    scene = te.Scene.load("quickstart")
+    scene.set("params.k_adh_tilde", 0.25)
+    sim = te.Simulation(scene, out="runs/solid", threads=2)
+    sim.run()                      # progress bar in a terminal or a notebook
+    msd = sim.run_dir().analysis("msd").collect()
+
+The engine is the library crate itself (`tissue_ecs._native`), stepping with the GIL released;
+the tables are the run directory's Parquet files, read by polars (docs/output.md has their
+schemas, docs/python.md this package).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Callable, Iterable, Optional, Union
+
+import numpy as np
+import polars as pl
+
+from . import _native
+from .errors import LockError, OutputError, RunError, SceneError, TissueError
+
+__all__ = [
+    "Scene", "Simulation", "Run", "open_run", "analyze", "shipped_scenes",
+    "TissueError", "SceneError", "RunError", "OutputError", "LockError",
+]
+
+PathLike = Union[str, "os.PathLike[str]"]
+
+Scene = _native.Scene
+Scene.__doc__ = """A scene: the box, cells, parameters, stages and output of a run.
+
+- `Scene.load(name)`: a shipped scene by name (`"quickstart"`; `tissue_ecs.shipped_scenes()`
+  lists them), or a file of that name if one exists.
+- `Scene.from_file(path)`, `Scene.from_ron(text, name="scene.ron")`.
+- `scene.set(path, value)`: edits a field as `--set` does (`"params.k_adh_tilde"`,
+  `"stages[1].steps"`); numbers, booleans and lists are converted, a str is RON text. The
+  edited scene is validated at once: a bad path or value raises `SceneError`.
+- `scene.check()`: the report of `tissue-ecs check` (raises `SceneError` if unstable);
+  `scene.warnings()`: its warnings.
+- `scene.text`, `scene.file`, `scene.sets`, `scene.steps`, `scene.is_sweep`.
+"""
+
+
+def shipped_scenes() -> list[str]:
+    """The names of the scenes built into the engine."""
+    return list(_native.shipped_scenes())
+
+
+def _parts(dir_: Path) -> list[str]:
+    return sorted(str(p) for p in dir_.glob("part-*.parquet"))
+
+
+class Run:
+    """A run directory, finished, killed, interrupted or written by a Slurm task: its manifest
+    and lazy polars scans of every table (`frames`, `cells`, `observables`, and the tables under
+    `analysis/`). Tables that have no rows yet scan as empty frames with their schema where the
+    run wrote one."""
+
+    def __init__(self, dir: PathLike):
+        self.dir = Path(dir)
+        if not (self.dir / "manifest.json").is_file():
+            raise RunError(f"{self.dir}: not a run directory (no manifest.json)")
+
+    @property
+    def manifest(self) -> dict:
+        """manifest.json as a dict (status, parameters, stages, scene text, timings)."""
+        return json.loads((self.dir / "manifest.json").read_text())
+
+    @property
+    def status(self) -> str:
+        """`running` (or killed), `interrupted`, `completed` or `failed`."""
+        return _native.run_status(str(self.dir))
+
+    def tables(self) -> list[str]:
+        """The names of the tables present: `frames`, `cells`, ..., `analysis/msd`, ..."""
+        names = []
+        for d in sorted(self.dir.iterdir()):
+            if d.is_dir() and _parts(d):
+                names.append(d.name)
+        a = self.dir / "analysis"
+        if a.is_dir():
+            names += [f"analysis/{d.name}" for d in sorted(a.iterdir()) if d.is_dir() and _parts(d)]
+        return names
+
+    def scan(self, table: str) -> pl.LazyFrame:
+        """A lazy scan of one table (`"frames"`, `"analysis/msd"`)."""
+        parts = _parts(self.dir / table)
+        if not parts:
+            raise OutputError(f"{self.dir / table}: no such table (present: "
+                              f"{', '.join(self.tables()) or 'none'})")
+        return pl.scan_parquet(parts)
+
+    def frames(self) -> pl.LazyFrame:
+        """Bead positions per frame (docs/output.md, `frames`)."""
+        return self.scan("frames")
+
+    def cells(self) -> pl.LazyFrame:
+        """Per-cell rows per sample: centre, area, perimeter, shape index, polarity."""
+        return self.scan("cells")
+
+    def observables(self) -> pl.LazyFrame:
+        """The tissue's time series (area fraction, shape index, tension, ...)."""
+        return self.scan("observables")
+
+    def analysis(self, name: str) -> pl.LazyFrame:
+        """One table of `analysis/` (`"msd"`, `"diffusivity"`, `"tissue"`, ...)."""
+        return self.scan(f"analysis/{name}")
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.dir)!r}, status={self.status!r})"
+
+
+def open_run(dir: PathLike) -> Run:
+    """Opens a run directory for reading (no lock is taken; a running run can be read)."""
+    return Run(dir)
+
+
+def _tqdm(total: int, initial: int):
+    from tqdm.auto import tqdm
+
+    return tqdm(total=total, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True,
+                desc="tissue-ecs")
+
+
+class Simulation:
+    """One run of a scene, stepped from Python.
+
+    `Simulation(scene, out="runs/x", threads=2)` opens the run directory `out` (default
+    `runs/<scene name>`; `out=None` is that default, pass `write=False` to write nothing) as
+    `tissue-ecs scene` does: an existing run there is refused unless `overwrite=True`, and the
+    directory is locked while the object lives (`close()` or a `with` block ends it).
+    `Simulation.resume(dir)` reopens a killed or interrupted run at its newest checkpoint.
+    Results are the same as the command line's for the same scene and seed, whatever `threads`.
+    """
+
+    def __init__(self, scene: Scene, out: Optional[PathLike] = None, threads: Optional[int] = None,
+                 overwrite: bool = False, write: bool = True, break_lock: bool = False,
+                 _native_sim=None):
+        if _native_sim is not None:
+            self._sim = _native_sim
+            return
+        if not isinstance(scene, Scene):
+            raise TypeError(f"scene must be a tissue_ecs.Scene, not {type(scene).__name__}")
+        if write and out is None:
+            out = Path("runs") / Path(scene.file).stem
+        self._sim = _native.Simulation(scene, None if not write else str(out), threads,
+                                       overwrite, break_lock)
+
+    @classmethod
+    def resume(cls, dir: PathLike, threads: Optional[int] = None,
+               break_lock: bool = False) -> "Simulation":
+        """Reopens the run in `dir` at its newest intact checkpoint; `run()` continues it, and
+        its rows are those of a run that never stopped."""
+        return cls(None, _native_sim=_native.Simulation.resume(str(dir), threads, break_lock))
+
+    def run(self, steps: Optional[int] = None,
+            progress: Union[bool, Callable[[int, int, str], None], None] = True) -> Optional[dict]:
+        """Steps `steps` more steps, or to the end of the scene's stages (`None`).
+
+        Shows a progress bar (tqdm.auto: a terminal bar or a notebook widget) unless
+        `progress=False`; a callable gets `(step, total, stage_name)` instead. The GIL is
+        released while it steps. Returns the run's report (a dict: status, steps, wall_seconds,
+        bead_steps_per_second, timing, analysis) once the run has ended, else None.
+
+        Ctrl-C (a KeyboardInterrupt, or a notebook's interrupt) stops the run at the end of the
+        step with a checkpoint and status `interrupted`, as SIGINT does to the binary, and is
+        raised again; `Simulation.resume(dir)` continues it. A fault (a bead moving too far,
+        a non-finite position, an overlap) raises `RunError`; everything written before stays
+        readable.
+        """
+        bar, cb = None, None
+        if callable(progress):
+            cb = progress
+        elif progress:
+            bar = _tqdm(self._sim.total_steps, self._sim.step)
+
+            def cb(step, total, stage):
+                bar.set_postfix_str(stage, refresh=False)
+                bar.update(step - bar.n)
+        try:
+            return self._sim.run(steps, cb)
+        finally:
+            if bar is not None:
+                bar.update(self._sim.step - bar.n)
+                bar.close()
+
+    @property
+    def step(self) -> int:
+        """Global step (0 before the first)."""
+        return self._sim.step
+
+    @property
+    def time(self) -> float:
+        """Time since the start of the current stage."""
+        return self._sim.time
+
+    @property
+    def stage(self) -> int:
+        """Index of the current stage."""
+        return self._sim.stage
+
+    @property
+    def total_steps(self) -> int:
+        """Steps of all the scene's stages."""
+        return self._sim.total_steps
+
+    @property
+    def out(self) -> Optional[Path]:
+        """The run directory (None when nothing is written)."""
+        o = self._sim.out
+        return None if o is None else Path(o)
+
+    @property
+    def report(self) -> Optional[dict]:
+        """The final report once the run has ended."""
+        return self._sim.report
+
+    def positions(self, flat: bool = False) -> np.ndarray:
+        """Bead positions (unwrapped, float64), cells x beads x 2, a copy; `flat=True` gives
+        beads x 2 in cell order, which also serves tissues whose cells differ in bead count."""
+        xy = np.frombuffer(self._sim._positions_bytes(), dtype="<f8").reshape(-1, 2)
+        if flat:
+            return xy
+        counts = self._sim.beads_per_cell()
+        if len(set(counts)) > 1:
+            raise ValueError("the cells have different bead counts; use positions(flat=True)")
+        return xy.reshape(len(counts), counts[0] if counts else 0, 2)
+
+    def polarity(self) -> np.ndarray:
+        """Polarity angles theta of the cells (float64, in cell order), a copy."""
+        return np.frombuffer(self._sim._polarity_bytes(), dtype="<f8")
+
+    def run_dir(self) -> Run:
+        """The run directory for reading (`Run`)."""
+        if self.out is None:
+            raise RunError("this simulation writes no run directory (write=False)")
+        return Run(self.out)
+
+    def frames(self) -> pl.DataFrame:
+        """Every `frames` row written so far (bead positions per frame)."""
+        return self.run_dir().frames().collect()
+
+    def cells(self) -> pl.DataFrame:
+        """Every `cells` row written so far."""
+        return self.run_dir().cells().collect()
+
+    def observables(self) -> pl.DataFrame:
+        """Every `observables` row written so far."""
+        return self.run_dir().observables().collect()
+
+    def close(self) -> None:
+        """Releases the run directory's lock; the simulation cannot be used after."""
+        self._sim.close()
+
+    def __enter__(self) -> "Simulation":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"Simulation(step={self.step}/{self.total_steps}, out={str(self.out)!r})"
+
+
+def analyze(dir: PathLike, out: Optional[PathLike] = None, start: Optional[int] = None,
+            end: Optional[int] = None, probes: Optional[Iterable[str]] = None,
+            fluid_threshold: float = 0.001, phase_rule: str = "paper",
+            displacement_lag: Optional[int] = None) -> dict[str, pl.DataFrame]:
+    """`tissue-ecs analyze` on a finished or killed run: writes every analysis table (to
+    `out`, default `DIR/analysis`, replaced) and returns them as polars DataFrames by name.
+    `start`/`end` bound the steps used (`--from`/`--to`), `probes` picks analyses (`"msd"`,
+    `"contacts"`, ...), `phase_rule` is `"paper"`, `"ratio"` or `"slope"`."""
+    _native.analyze(str(dir), None if out is None else str(out), start, end,
+                    None if probes is None else list(probes), fluid_threshold, phase_rule,
+                    displacement_lag)
+    root = Path(out) if out is not None else Path(dir) / "analysis"
+    return {d.name: pl.read_parquet(_parts(d)) for d in sorted(root.iterdir())
+            if d.is_dir() and _parts(d)}
