@@ -666,6 +666,53 @@ fn analyze(
     Ok(summary.to_string())
 }
 
+/// `tissue-ecs render`: draws one frame of a run as a PNG at `out` (default as the CLI's) and
+/// returns its path and the step drawn.
+#[pyfunction]
+#[pyo3(signature = (dir, out = None, step = None, color = "shape", size = 900, trajectories = false, arrows = false, start = None, rosettes = false))]
+#[allow(clippy::too_many_arguments)]
+fn render(
+    py: Python<'_>,
+    dir: PathBuf,
+    out: Option<PathBuf>,
+    step: Option<i64>,
+    color: &str,
+    size: u32,
+    trajectories: bool,
+    arrows: bool,
+    start: Option<i64>,
+    rosettes: bool,
+) -> PyResult<(String, i64)> {
+    use tissue_ecs::render::{ColorBy, RenderOptions};
+    if !dir.join("manifest.json").exists() {
+        return Err(error(
+            py,
+            "RunError",
+            format!("{}: not a run directory (no manifest.json)", dir.display()),
+            None,
+        ));
+    }
+    let color = <ColorBy as clap::ValueEnum>::from_str(color, true).map_err(|_| {
+        PyValueError::new_err(format!(
+            "color {color:?}: expected tension, shape, mobility, z or none"
+        ))
+    })?;
+    let opts = RenderOptions {
+        step,
+        color,
+        size,
+        trajectories,
+        arrows,
+        from: start,
+        rosettes,
+    };
+    let out = out.unwrap_or_else(|| tissue_ecs::render::default_output(&dir, step, color));
+    let drawn = py
+        .detach(|| tissue_ecs::render::render(&dir, &opts, &out))
+        .map_err(|e| error(py, "RunError", e.to_string(), None))?;
+    Ok((out.display().to_string(), drawn))
+}
+
 /// The names of the shipped scenes.
 #[pyfunction]
 fn shipped_scenes() -> Vec<String> {
@@ -687,6 +734,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Scene>()?;
     m.add_class::<Sim>()?;
     m.add_function(wrap_pyfunction!(analyze, m)?)?;
+    m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(shipped_scenes, m)?)?;
     m.add_function(wrap_pyfunction!(run_status, m)?)?;
     Ok(())

@@ -80,3 +80,17 @@ def test_write_false_writes_nothing(tmp_path, small, monkeypatch):
     assert sim.out is None and list(tmp_path.iterdir()) == []
     with pytest.raises(te.RunError):
         sim.frames()
+
+
+def test_render_draws_a_png_that_a_notebook_shows(tmp_path, small):
+    sim = te.Simulation(te.Scene.from_ron(small), out=tmp_path / "r")
+    sim.run(progress=False)
+    img = te.render(tmp_path / "r", out=tmp_path / "last.png", color="tension", size=300)
+    assert img.step == 1000 and img.path == tmp_path / "last.png"
+    assert img._repr_png_()[:8] == b"\x89PNG\r\n\x1a\n"
+    first = te.render(tmp_path / "r", step=0, size=200)
+    assert first.step == 0 and first.path.is_file()
+    with pytest.raises(ValueError):
+        te.render(tmp_path / "r", color="rainbow")
+    with pytest.raises(te.RunError):
+        te.render(tmp_path / "nothing")

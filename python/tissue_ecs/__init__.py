@@ -26,7 +26,7 @@ from . import _native
 from .errors import LockError, OutputError, RunError, SceneError, TissueError
 
 __all__ = [
-    "Scene", "Simulation", "Run", "open_run", "analyze", "shipped_scenes",
+    "Scene", "Simulation", "Run", "open_run", "analyze", "render", "Image", "shipped_scenes",
     "TissueError", "SceneError", "RunError", "OutputError", "LockError",
 ]
 
@@ -282,3 +282,34 @@ def analyze(dir: PathLike, out: Optional[PathLike] = None, start: Optional[int] 
     root = Path(out) if out is not None else Path(dir) / "analysis"
     return {d.name: pl.read_parquet(_parts(d)) for d in sorted(root.iterdir())
             if d.is_dir() and _parts(d)}
+
+
+class Image:
+    """A rendered PNG: `path`, `step` (the frame drawn) and `data` (the bytes); Jupyter shows it
+    inline."""
+
+    def __init__(self, path: Path, step: int):
+        self.path, self.step = Path(path), step
+
+    @property
+    def data(self) -> bytes:
+        return self.path.read_bytes()
+
+    def _repr_png_(self) -> bytes:
+        return self.data
+
+    def __repr__(self) -> str:
+        return f"Image({str(self.path)!r}, step={self.step})"
+
+
+def render(dir: PathLike, out: Optional[PathLike] = None, step: Optional[int] = None,
+           color: str = "shape", size: int = 900, trajectories: bool = False,
+           arrows: bool = False, start: Optional[int] = None, rosettes: bool = False) -> Image:
+    """`tissue-ecs render`: draws a frame of a run (default the last) as a PNG, coloured by
+    `"shape"`, `"tension"`, `"mobility"`, `"z"` or `"none"`; `trajectories`/`arrows` add the
+    centres' paths or displacements from `start`, `rosettes` marks junctions of five or more
+    cells. Writes `out` (default `DIR/render-...png`, as the CLI) and returns an `Image`, which a
+    notebook shows."""
+    path, drawn = _native.render(str(dir), None if out is None else str(out), step, color, size,
+                                 trajectories, arrows, start, rosettes)
+    return Image(Path(path), drawn)
