@@ -129,7 +129,8 @@ fn ensemble_helpers_have_known_answers() {
 
 /// A two-parameter sweep with repeats: its `points` table agrees with a recomputation in Python
 /// from the runs' own tables (ensemble MSD, D_eff, standard errors, phase), and the sweep plots
-/// (`plot_phase.py`, `plot_deff.py` on the sweep directory), `sweep_table.py` and, from its
+/// (`plot_phase.py`, `plot_deff.py` on the sweep directory), `sweep_table.py`, `run_table.py`
+/// (its per-run rows average to the points' D_eff) and, from its
 /// table, `plot_structure.py` run on it.
 #[test]
 fn sweep_points_and_plots() {
@@ -197,6 +198,32 @@ fn sweep_points_and_plots() {
         4,
         "{table}"
     );
+    // run_table.py: one row per run, whose means over repeats are the points' D_eff (the
+    // ratio is linear in the MSD).
+    let o = Command::new(&py)
+        .arg(root.join("tools/run_table.py"))
+        .arg(&sweep)
+        .args(["--completed", "--msd-csv"])
+        .arg(sweep.join("plots/runs_msd.csv"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let check = "import sys, polars as pl
+runs = pl.read_csv(sys.argv[1] + '/plots/runs.csv')
+pts = pl.read_parquet(sys.argv[1] + '/points/*.parquet')
+assert runs.height == 8 and (runs['status'] == 'completed').all()
+m = runs.group_by('k_adh_tilde', 'd_r_tilde').agg(pl.col('d_eff_ratio').mean())
+j = pts.join(m, on=['k_adh_tilde', 'd_r_tilde'])
+assert j.height == 4 and ((j['d_eff'] - j['d_eff_ratio']).abs() <= 1e-12 * j['d_eff'].abs()).all(), j
+msd = pl.read_csv(sys.argv[1] + '/plots/runs_msd.csv')
+assert msd['lag_steps'].min() > 0 and msd.group_by('k_adh_tilde', 'd_r_tilde', 'repeat').len().height == 8
+";
+    let o = Command::new(&py)
+        .args(["-c", check])
+        .arg(&sweep)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let o = Command::new(&py)
         .arg(root.join("tools/plot_deff.py"))
         .arg(&sweep)
