@@ -141,6 +141,9 @@ fn sync_dir(dir: &Path) -> Result<(), OutputError> {
 pub struct Tables {
     dir: Option<PathBuf>,
     tables: BTreeMap<String, TableWriter>,
+    /// Tables of a checkpoint not registered when it was restored (a user's probe added after
+    /// the resume): (parts, rows) they continue from once registered.
+    restored: BTreeMap<String, (u32, u64)>,
 }
 
 impl Tables {
@@ -150,6 +153,7 @@ impl Tables {
         Self {
             dir,
             tables: BTreeMap::new(),
+            restored: BTreeMap::new(),
         }
     }
 
@@ -173,10 +177,10 @@ impl Tables {
             }
             return Ok(());
         }
-        if name.is_empty() || !name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_') {
+        if !valid_name(name) {
             return Err(OutputError::table(
                 name,
-                "table names use letters, digits and `_` only",
+                "table names use letters, digits and `_` only (`analysis/NAME` for a table beside the analysis tables)",
             ));
         }
         let dir = self
@@ -194,10 +198,11 @@ impl Tables {
                 schema,
                 pending: Vec::new(),
                 pending_rows: 0,
-                next_part: 0,
-                rows_written: 0,
+                next_part: self.restored.get(name).map_or(0, |r| r.0),
+                rows_written: self.restored.get(name).map_or(0, |r| r.1),
             },
         );
+        self.restored.remove(name);
         Ok(())
     }
 
@@ -287,21 +292,33 @@ impl Tables {
     /// [`Self::summary`] gave them then. Parts written after it, and hidden temporary files, are
     /// removed; numbering continues from there. Buffered rows are dropped.
     ///
+    /// A table of the checkpoint that is not registered (a probe's, added after a resume) is
+    /// cut back on disk the same way and continues from there when it is registered.
+    ///
     /// # Errors
-    /// A table of the checkpoint is not registered, or a file cannot be removed.
+    /// A table name of the checkpoint is invalid, or a file cannot be removed.
     pub fn restore(&mut self, counts: &[(String, u32, u64)]) -> Result<(), OutputError> {
         for (name, parts, rows) in counts {
-            let t = self.tables.get_mut(name).ok_or_else(|| {
-                OutputError::table(name, "is in the checkpoint but not in this run")
-            })?;
-            t.pending.clear();
-            t.pending_rows = 0;
-            t.next_part = *parts;
-            t.rows_written = *rows;
-            if self.dir.is_none() {
+            let dir = match self.tables.get_mut(name) {
+                Some(t) => {
+                    t.pending.clear();
+                    t.pending_rows = 0;
+                    t.next_part = *parts;
+                    t.rows_written = *rows;
+                    t.dir.clone()
+                }
+                None if valid_name(name) => {
+                    self.restored.insert(name.clone(), (*parts, *rows));
+                    self.dir
+                        .as_ref()
+                        .map_or_else(PathBuf::new, |d| d.join(name))
+                }
+                None => return Err(OutputError::table(name, "is not a valid table name")),
+            };
+            if self.dir.is_none() || !dir.is_dir() {
                 continue;
             }
-            let entries = fs::read_dir(&t.dir).map_err(io(&t.dir))?;
+            let entries = fs::read_dir(&dir).map_err(io(&dir))?;
             for e in entries.filter_map(Result::ok) {
                 let path = e.path();
                 let Some(file) = path.file_name().and_then(|n| n.to_str()) else {
@@ -326,11 +343,23 @@ impl Tables {
     /// Summary per table: (name, parts, rows).
     #[must_use]
     pub fn summary(&self) -> Vec<(String, u32, u64)> {
-        self.tables
+        let mut all: Vec<(String, u32, u64)> = self
+            .tables
             .values()
             .map(|t| (t.name.clone(), t.parts(), t.rows_written()))
-            .collect()
+            .collect();
+        // Restored tables not written again since: a later resume still cuts them back.
+        all.extend(self.restored.iter().map(|(n, r)| (n.clone(), r.0, r.1)));
+        all.sort();
+        all
     }
+}
+
+/// Whether `name` may name a table: letters, digits and `_`, or `analysis/` followed by such a
+/// name (a user's table beside the analysis tables).
+fn valid_name(name: &str) -> bool {
+    let word = |w: &str| !w.is_empty() && w.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+    word(name) || name.strip_prefix("analysis/").is_some_and(word)
 }
 
 /// The part files of a table directory (`part-*.parquet`), in part order; hidden temporaries

@@ -435,7 +435,7 @@ impl Simulation {
                 // The tables of the interrupted part's analysis would be stale: they are made
                 // again from the whole run when it completes.
                 if let Some(dir) = out {
-                    let _ = std::fs::remove_dir_all(dir.join("analysis"));
+                    let _ = crate::analysis::pipeline::clear_tables(&dir.join("analysis"));
                 }
                 sim.world.resource_mut::<InRunAnalysis>().after_resume = Some(config.clone());
             } else {

@@ -260,6 +260,16 @@ pub enum Fault {
         /// Its position.
         y: f64,
     },
+    /// A user's probe failed (a Python probe raised, or returned rows that do not fit its
+    /// table).
+    Probe {
+        /// Step.
+        step: u64,
+        /// The probe's name.
+        name: String,
+        /// What failed (a Python probe's traceback).
+        message: String,
+    },
     /// Writing output failed (a full disk, say).
     Output {
         /// The step at which it failed.
@@ -306,6 +316,11 @@ impl std::fmt::Display for Fault {
                 f,
                 "step {step}: bead {bead} of cell {cell} left the rigid box at ({x:.4}, {y:.4}) (a step longer than rc_rep towards a wall)"
             ),
+            Self::Probe {
+                step,
+                name,
+                message,
+            } => write!(f, "step {step}: probe `{name}` failed: {message}"),
             Self::Output { step, message } => write!(f, "step {step}: output failed: {message}"),
         }
     }

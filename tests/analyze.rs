@@ -270,6 +270,30 @@ fn in_run_analysis_and_analyze_write_identical_tables() {
             "{expected} missing from {names:?}"
         );
     }
+    // Every table the analysis writes is one it clears before writing (so that a user's table
+    // in analysis/ survives an analysis, and stale ones of the analysis do not).
+    for n in &names {
+        assert!(
+            tissue_ecs::analysis::pipeline::TABLES.contains(n),
+            "{n} is written but not in pipeline::TABLES"
+        );
+    }
+    let user = run.join("analyze_again/mine");
+    std::fs::create_dir_all(&user).unwrap();
+    std::fs::write(user.join("part-00000.parquet"), b"kept").unwrap();
+    let o = Command::new(BIN)
+        .arg("analyze")
+        .arg(&run)
+        .args(["--from", "0", "--t1-persist", "2", "--out"])
+        .arg(run.join("analyze_again"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read(user.join("part-00000.parquet")).unwrap(),
+        b"kept"
+    );
+    std::fs::remove_dir_all(&user).unwrap();
     assert_eq!(a.len(), b.len());
     for ((na, ta), (nb, tb)) in a.iter().zip(&b) {
         assert_eq!(na, nb);

@@ -12,13 +12,17 @@ use pyo3::exceptions::{PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyByteArray, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
+use bevy_ecs::prelude::{Query, Res, ResMut};
 use tissue_ecs::analysis::pipeline::{AnalysisConfig, PhaseRule, ProbeKind};
+use tissue_ecs::output::{Columns, Tables};
 use tissue_ecs::params::{Severity, stability};
 use tissue_ecs::scene::{LoadedScene, SceneError as EngineSceneError};
+use tissue_ecs::schedule::StepSet;
 use tissue_ecs::sim::{
     Existing, OpenOptions, Progress, RunMeta, RunReport, SetupError, Simulation, Status,
 };
-use tissue_ecs::tissue::{Beads, CellId, Clock, Polarity};
+use tissue_ecs::tissue::{Beads, CellId, Clock, Fault, Health, Polarity};
+use tissue_ecs::trigger::Trigger;
 
 /// An instance of one of the package's exception classes (`tissue_ecs.errors`).
 fn error(py: Python<'_>, class: &str, message: String, extra: Option<Bound<'_, PyDict>>) -> PyErr {
@@ -249,6 +253,81 @@ impl Scene {
             self.loaded.sets
         )
     }
+}
+
+/// A read-only numpy view of engine memory (`numpy.asarray(view)`), through numpy's array
+/// interface: no copy. It is valid only while the probe that received it runs.
+#[pyclass(module = "tissue_ecs._native", frozen)]
+struct ArrayView {
+    ptr: usize,
+    len: usize,
+}
+
+#[pymethods]
+impl ArrayView {
+    #[getter]
+    fn __array_interface__<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        d.set_item("shape", (self.len,))?;
+        d.set_item("typestr", "<f8")?;
+        d.set_item("data", (self.ptr, true))?;
+        d.set_item("version", 3)?;
+        Ok(d)
+    }
+}
+
+/// The rows a Python probe returned (`tissue_ecs._probe.rows`: a dict of equal-length lists
+/// of int, float, str or bool) as table columns after `step`, `stage` and `time`.
+fn probe_columns(clock: &Clock, rows: &Bound<'_, PyDict>) -> PyResult<Columns> {
+    let n = rows.values().iter().next().map_or(Ok(0), |v| v.len())?;
+    let mut cols = clock.columns(n);
+    for (k, v) in rows.iter() {
+        let name: String = k.extract()?;
+        let list = v.cast::<PyList>()?;
+        if list.len() != n {
+            return Err(PyValueError::new_err(format!(
+                "column `{name}` has {} rows, the first column {n}",
+                list.len()
+            )));
+        }
+        let all = |f: &dyn Fn(&Bound<'_, PyAny>) -> bool| list.iter().all(|x| f(&x));
+        cols = if all(&|x| x.is_instance_of::<PyBool>()) {
+            cols.i64(
+                &name,
+                list.iter()
+                    .map(|x| i64::from(x.extract::<bool>().unwrap_or(false))),
+            )
+        } else if all(&|x| x.is_instance_of::<PyInt>() && !x.is_instance_of::<PyBool>()) {
+            let v: Vec<i64> = list.extract()?;
+            cols.i64(&name, v)
+        } else if all(&|x| {
+            x.is_instance_of::<PyFloat>() || x.is_instance_of::<PyInt>() || x.is_none()
+        }) {
+            let v: Vec<Option<f64>> = list.extract()?;
+            cols.opt_f64(&name, v)
+        } else if all(&|x| x.is_instance_of::<PyString>()) {
+            let v: Vec<String> = list.extract()?;
+            cols.str(&name, v)
+        } else {
+            return Err(PyTypeError::new_err(format!(
+                "column `{name}` mixes types or holds something other than int, float, str or bool"
+            )));
+        };
+    }
+    Ok(cols)
+}
+
+/// The text of a Python exception with its traceback.
+fn traceback(py: Python<'_>, e: &PyErr) -> String {
+    let formatted = (|| -> PyResult<String> {
+        let lines: Vec<String> = py
+            .import("traceback")?
+            .getattr("format_exception")?
+            .call1((e.get_type(py), e.value(py), e.traceback(py)))?
+            .extract()?;
+        Ok(lines.concat())
+    })();
+    formatted.unwrap_or_else(|_| e.to_string())
 }
 
 /// The fields of a run report a Python caller uses.
@@ -604,6 +683,77 @@ impl Sim {
         cells.sort_by_key(|c| c.0);
         let bytes: Vec<u8> = cells.iter().flat_map(|c| c.1.to_le_bytes()).collect();
         Ok(PyByteArray::new(py, &bytes))
+    }
+
+    /// Adds a Python probe: `call(step, time, stage, x, y, polarity)` runs every `every` steps
+    /// in the `Observe` set with `x` and `y` zero-copy views of the bead coordinates and the
+    /// polarity angles as bytes; the dict of columns it returns is written to the run's table
+    /// `analysis/NAME`, which checkpoints and resumes like the others. An exception or rows that
+    /// do not fit stop the run with a fault naming the probe.
+    fn add_probe(&mut self, name: &str, every: u64, call: Py<PyAny>) -> PyResult<()> {
+        let sim = self
+            .sim
+            .as_mut()
+            .ok_or_else(|| PyValueError::new_err("the simulation is closed"))?;
+        if every == 0 {
+            return Err(PyValueError::new_err("every must be at least 1"));
+        }
+        let word = !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !word || tissue_ecs::analysis::pipeline::TABLES.contains(&name) {
+            return Err(PyValueError::new_err(format!(
+                "probe name {name:?}: letters, digits and `_`, and not one of the analysis's tables ({})",
+                tissue_ecs::analysis::pipeline::TABLES.join(", ")
+            )));
+        }
+        let table = format!("analysis/{name}");
+        let name = name.to_string();
+        let trigger = Trigger::every(every);
+        let system = move |clock: Res<Clock>,
+                           beads: Res<Beads>,
+                           cells: Query<(&CellId, &Polarity)>,
+                           mut tables: ResMut<Tables>,
+                           mut health: ResMut<Health>| {
+            if !trigger.fires(clock.step) {
+                return;
+            }
+            let mut theta: Vec<(u32, f64)> = cells.iter().map(|(c, p)| (c.0, p.theta)).collect();
+            theta.sort_by_key(|c| c.0);
+            let polarity: Vec<u8> = theta.iter().flat_map(|c| c.1.to_le_bytes()).collect();
+            let columns = Python::attach(|py| {
+                let x = ArrayView {
+                    ptr: beads.x.as_ptr() as usize,
+                    len: beads.x.len(),
+                };
+                let y = ArrayView {
+                    ptr: beads.y.as_ptr() as usize,
+                    len: beads.y.len(),
+                };
+                let pol = PyByteArray::new(py, &polarity);
+                let rows = call
+                    .call1(py, (clock.step, clock.time(), clock.stage, x, y, pol))
+                    .and_then(|r| {
+                        if r.is_none(py) {
+                            Ok(None)
+                        } else {
+                            probe_columns(&clock, r.bind(py).cast::<PyDict>()?).map(Some)
+                        }
+                    });
+                rows.map_err(|e| traceback(py, &e))
+            });
+            let result = columns.and_then(|c| match c {
+                Some(c) => tables.write(&table, c).map_err(|e| e.to_string()),
+                None => Ok(()),
+            });
+            if let Err(message) = result {
+                health.raise(Fault::Probe {
+                    step: clock.step,
+                    name: name.clone(),
+                    message,
+                });
+            }
+        };
+        sim.add_systems(StepSet::Observe, system);
+        Ok(())
     }
 
     /// Ends the run's hold on its directory (its lock); the object is unusable after.

@@ -22,11 +22,12 @@ from typing import Callable, Iterable, Optional, Union
 import numpy as np
 import polars as pl
 
-from . import _native
+from . import _native, _probe
+from ._probe import ProbeState
 from .errors import LockError, OutputError, RunError, SceneError, TissueError
 
 __all__ = [
-    "Scene", "Simulation", "Run", "open_run", "analyze", "render", "Image", "shipped_scenes",
+    "Scene", "Simulation", "ProbeState", "Run", "open_run", "analyze", "render", "Image", "shipped_scenes",
     "TissueError", "SceneError", "RunError", "OutputError", "LockError",
 ]
 
@@ -189,6 +190,23 @@ class Simulation:
             if bar is not None:
                 bar.update(self._sim.step - bar.n)
                 bar.close()
+
+    def add_probe(self, fn: Callable[[ProbeState], object], every: int = 5000,
+                  name: Optional[str] = None) -> None:
+        """Calls `fn(state)` every `every` steps (from step 0; `state` is a `ProbeState` with
+        zero-copy numpy views of the bead coordinates and the polarity) and writes the rows it
+        returns (a dict of columns or scalars, a polars or pandas DataFrame, or None) to the
+        run's table `analysis/<name>` (default: the function's name), with `step`, `stage` and
+        `time` added. The table checkpoints and resumes like the engine's own; after
+        `Simulation.resume`, add the probe again. A probe that raises, or returns rows that do
+        not fit its table, stops the run with `RunError` carrying the Python traceback; every
+        row written before stays readable."""
+        if name is None:
+            name = getattr(fn, "__name__", "probe")
+        counts = self._sim.beads_per_cell()
+        shape = (len(counts), counts[0]) if counts and len(set(counts)) == 1 else (-1,)
+        self._sim.add_probe(name, int(every),
+                            lambda *a, _fn=fn, _shape=shape: _probe.invoke(_fn, _shape, *a))
 
     @property
     def step(self) -> int:

@@ -13,7 +13,7 @@
 //! [`Analyzer::finish`].
 
 use std::fmt;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
@@ -81,6 +81,38 @@ impl ProbeKind {
         ProbeKind::Mobility,
         ProbeKind::Rosettes,
     ];
+}
+
+/// The tables the analysis writes under `analysis/`: an analysis replaces these and leaves any
+/// other table there (a user's probe's, `analysis/NAME`) alone.
+pub const TABLES: [&str; 16] = [
+    "bonds",
+    "cell_diffusivity",
+    "cell_structure",
+    "contacts",
+    "diffusivity",
+    "displacement_fit",
+    "displacements",
+    "histograms",
+    "junctions",
+    "mobility",
+    "msd",
+    "rosettes",
+    "shape",
+    "shape_histograms",
+    "t1_events",
+    "tissue",
+];
+
+/// Removes the analysis's own tables ([`TABLES`]) from `dir`.
+///
+/// # Errors
+/// A table directory cannot be removed.
+pub fn clear_tables(dir: &Path) -> Result<(), crate::output::OutputError> {
+    for t in TABLES {
+        crate::output::remove_dir(&dir.join(t))?;
+    }
+    Ok(())
 }
 
 /// `fluid` above the threshold, else `solid` (the paper's rule, Fig. 3).
@@ -359,7 +391,8 @@ pub struct Analyzer {
 const S_RANGE: (f64, f64, usize) = (3.4, 5.0, 80);
 
 impl Analyzer {
-    /// An analyzer writing into `dir` (its old contents are removed) or nowhere (`None`).
+    /// An analyzer writing into `dir` (its old tables, [`TABLES`], are removed; other tables
+    /// there are kept) or nowhere (`None`).
     ///
     /// # Errors
     /// The directory cannot be cleared.
@@ -370,7 +403,7 @@ impl Analyzer {
         dir: Option<PathBuf>,
     ) -> Result<Self, PipelineError> {
         if let Some(d) = &dir {
-            crate::output::remove_dir(d)?;
+            clear_tables(d)?;
         }
         let from = config.from.unwrap_or(default_t0);
         let persist = config.t1_persist;
