@@ -557,11 +557,11 @@ impl Sim {
                             pending.get_or_insert(e);
                         }
                         let now = latest.lock().ok().and_then(|mut l| l.take());
-                        if let (Some(cb), Some(p), None) = (&progress, now, &pending) {
-                            if let Err(e) = cb.call1(py, p) {
-                                stop.store(true, Ordering::Relaxed);
-                                pending = Some(e);
-                            }
+                        if let (Some(cb), Some(p), None) = (&progress, now, &pending)
+                            && let Err(e) = cb.call1(py, p)
+                        {
+                            stop.store(true, Ordering::Relaxed);
+                            pending = Some(e);
                         }
                     });
                 }
@@ -569,10 +569,10 @@ impl Sim {
         });
         let report = result.map_err(|e| error(py, "OutputError", e.to_string(), None))?;
         // A signal between the last check and the end still counts.
-        if pending.is_none() {
-            if let Err(e) = py.check_signals() {
-                pending = Some(e);
-            }
+        if pending.is_none()
+            && let Err(e) = py.check_signals()
+        {
+            pending = Some(e);
         }
         let Some(report) = report else {
             return match pending {
