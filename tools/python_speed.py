@@ -1,8 +1,9 @@
 """The Python package against the binary, on one scene: alternately (A B A B ...) the whole
 process of `tissue-ecs scene` and of a Python script running the same scene with
 `tissue_ecs.Simulation(...).run()`, then the Python run with a probe every 5000 steps (the
-centre of every cell, into `analysis/centres`). Prints each pair's wall times and ratio, and the
-median ratios: Python / binary, and probe / no probe.
+centre of every cell, into `analysis/centres`). Prints each pair's whole-process wall times and the
+runs' own rates (bead-steps per second of the stepping, from manifest.json, which leaves out
+process start-up and imports), and the median ratios: Python / binary, probe / no probe.
 
 Default scene: the paper tissue (256 cells of 50 beads, box 46) with the quickstart protocol cut
 to 2e3 passive + 2e4 active steps, frames every 5000, no in-run analysis.
@@ -10,6 +11,7 @@ to 2e3 passive + 2e4 active steps, frames every 5000, no in-run analysis.
 Usage: python_speed.py BINARY [--pairs N] [--threads T] [--steps S]
 """
 import argparse
+import json
 import statistics
 import subprocess
 import sys
@@ -47,9 +49,12 @@ assert r["status"] == "completed", r
 
 
 def timed(cmd):
+    """Whole-process wall seconds and the run's own bead-steps per second."""
     t = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    return time.perf_counter() - t
+    wall = time.perf_counter() - t
+    rate = json.loads((Path(out) / "manifest.json").read_text())["bead_steps_per_second"]
+    return wall, rate
 
 
 with tempfile.TemporaryDirectory() as d:
@@ -62,18 +67,22 @@ with tempfile.TemporaryDirectory() as d:
     for cmd in runs.values():  # warm-up: page cache, first import
         timed(cmd)
     times = {k: [] for k in runs}
+    rates = {k: [] for k in runs}
     for i in range(a.pairs):
         for k, cmd in runs.items():
-            times[k].append(timed(cmd))
-        print(f"pair {i}: " + ", ".join(f"{k} {v[-1]:.3f} s" for k, v in times.items()), flush=True)
-    py_vs_bin = [p / b for p, b in zip(times["python"], times["binary"])]
-    probe_vs = [q / p for q, p in zip(times["probe"], times["python"])]
-    beads = 256 * 50 * (2000 + a.steps)
-    print(f"median wall: binary {statistics.median(times['binary']):.3f} s "
-          f"({beads / statistics.median(times['binary']):.3e} bead-steps/s), python "
-          f"{statistics.median(times['python']):.3f} s, python with probe "
-          f"{statistics.median(times['probe']):.3f} s ({a.threads} thread(s))")
-    print(f"python / binary: median {statistics.median(py_vs_bin):.4f} "
-          f"(min {min(py_vs_bin):.4f}, max {max(py_vs_bin):.4f})")
-    print(f"probe / no probe: median {statistics.median(probe_vs):.4f} "
-          f"(min {min(probe_vs):.4f}, max {max(probe_vs):.4f})")
+            w, r = timed(cmd)
+            times[k].append(w)
+            rates[k].append(r)
+        print(f"pair {i}: " + ", ".join(f"{k} {times[k][-1]:.3f} s ({rates[k][-1]:.3e})"
+                                        for k in runs), flush=True)
+    med = statistics.median
+    for what, v in [("wall", times), ("rate", rates)]:
+        # Rates: higher is faster, so the ratio is binary / python to read as a slowdown.
+        inv = what == "rate"
+        py = [(b / p if inv else p / b) for p, b in zip(v["python"], v["binary"])]
+        pr = [(p / q if inv else q / p) for q, p in zip(v["probe"], v["python"])]
+        print(f"{what}: python slower than binary by x{med(py):.4f} (min {min(py):.4f}, max "
+              f"{max(py):.4f}); probe slower than no probe by x{med(pr):.4f} (min {min(pr):.4f}, "
+              f"max {max(pr):.4f})")
+    print(f"median rates ({a.threads} thread(s)): binary {med(rates['binary']):.4e}, python "
+          f"{med(rates['python']):.4e}, python with probe {med(rates['probe']):.4e} bead-steps/s")
