@@ -11,6 +11,8 @@ The x axis is logarithmic (a point at K_adh~ = 0 is drawn at the left edge and s
 import argparse
 from pathlib import Path
 
+from matplotlib.ticker import NullFormatter
+
 from tissue_plots import (PHASE_STYLE, is_sweep, manifest, plt, save, sweep_points, table,
                           window_beta)
 
@@ -65,12 +67,16 @@ x_of = [r[0] if r[0] > 0 else xmin / 3 for r in rows]
 threshold = 0.001
 fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(9, 3.8))
 estimators = sorted({r[8] for r in rows})
+nonpositive = []
 for phase, style in PHASE_STYLE.items():
     sel = [(x, r) for x, r in zip(x_of, rows) if r[7] == phase]
     if not sel:
         continue
     xs = [x for x, _ in sel]
-    paper = [(x, r) for x, r in sel if r[1] is not None]
+    paper = [(x, r) for x, r in sel if r[1] is not None and r[1] > 0]
+    below = [(x, r) for x, r in sel if r[1] is not None and r[1] <= 0]
+    if below:
+        nonpositive.extend(x for x, _ in below)
     if paper:
         ax1.errorbar([x for x, _ in paper], [r[1] for _, r in paper],
                      yerr=[r[2] or 0 for _, r in paper], ls="none", capsize=2,
@@ -80,13 +86,20 @@ for phase, style in PHASE_STYLE.items():
                  capsize=2, label=f"{phase}: ratio, lags {ratio_w}", **open_style)
     ax2.errorbar(xs, [r[5] for _, r in sel], yerr=[r[6] or 0 for _, r in sel], ls="none",
                  capsize=2, label=phase, **style)
+if nonpositive:
+    # A slope of zero or below has no place on a log axis: marked at the bottom edge.
+    positive = [v for r in rows for v in (r[1], r[3]) if v is not None and v > 0]
+    lo = min(positive, default=1e-4) / 3
+    ax1.plot(nonpositive, [lo] * len(nonpositive), "v", color="k", ms=8,
+             label="paper's slope <= 0 (drawn at the bottom)")
+    ax1.set_ylim(bottom=lo / 1.5)
 ax1.plot(x_of, [r[3] for r in rows], "-", color="grey", lw=0.6)
 ax2.plot(x_of, [r[5] for r in rows], "-", color="grey", lw=0.6)
 ax1.set_yscale("log")
 ax1.axhline(threshold, ls="--", color="grey", label="D_eff = 0.001 (the paper's boundary)")
 ax1.set_xlabel("K_adh~" + (" (0 drawn at the left edge)" if any(r[0] <= 0 for r in rows) else ""))
 ax1.set_ylabel("D_eff (D0 = v0^2 / 2 D_r, v0 = F_mot / c)")
-ax1.legend(fontsize=6, title=f"phase by: {', '.join(estimators)}", title_fontsize=6)
+ax1.legend(fontsize=6, loc="upper right", title=f"phase by: {', '.join(estimators)}", title_fontsize=6)
 ax2.axhline(1.0, ls=":", color="grey", label="diffusive")
 if windowed:
     lo, hi = a.beta_window
@@ -99,5 +112,6 @@ ax2.set_xlabel("K_adh~")
 ax2.set_ylabel(f"MSD exponent beta (lags {ratio_w})")
 for ax in (ax1, ax2):
     ax.set_xscale("log")
+    ax.xaxis.set_minor_formatter(NullFormatter())
 fig.suptitle(f"{m['cells']} cells, {active:.3g} active steps, repeats {repeats}", fontsize=9)
 save(fig, a.out or a.runs[0] / "plots" / "deff.png")

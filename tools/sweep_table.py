@@ -60,7 +60,8 @@ def se(v):
 
 # The swept values as the points table holds them (sweep_points replaces a swept `k_adh`, say,
 # by the dimensionless group of the same name).
-raw = pl.read_parquet(sorted((a.sweep / "points").glob("part-*.parquet")))
+raw = pl.read_parquet(sorted((a.sweep / "points").glob("part-*.parquet"))).filter(
+    pl.col("repeats") > 0)
 rows = []
 for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
     runs = summary

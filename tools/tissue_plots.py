@@ -76,7 +76,8 @@ SWEPT = {
 
 
 def sweep_points(sweep):
-    """The `points` table of a sweep directory (one row per point: ensemble D_eff, beta, phase),
+    """The `points` table of a sweep directory (one row per point with a completed run: ensemble
+    D_eff, beta, phase),
     with a column per dimensionless group (`k_adh`, `p`, `d_r`, `v0`) from the point's first run,
     and the list of the groups the sweep varies."""
     sweep = Path(sweep)
@@ -84,7 +85,8 @@ def sweep_points(sweep):
     if not parts:
         sys.exit(f"{sweep}/points: no such table; run the sweep (or `tissue-ecs scene SWEEP "
                  f"--out {sweep} --summarize`) first")
-    pts = pl.read_parquet(parts)
+    # Points without a completed run (a sweep still going) have no parameters to read.
+    pts = pl.read_parquet(parts).filter(pl.col("repeats") > 0)
     groups = {g: [] for g in TILDE}
     for d in pts["dir"]:
         p = manifest(sweep / d)["params"]
