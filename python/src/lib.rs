@@ -424,7 +424,7 @@ impl Sim {
 impl Sim {
     /// Opens a new run of `scene` writing to `out` (a directory; `None` writes nothing).
     #[new]
-    #[pyo3(signature = (scene, out = None, threads = None, overwrite = false, break_lock = false))]
+    #[pyo3(signature = (scene, out = None, threads = None, overwrite = false, break_lock = false, sweep_point = false))]
     fn new(
         py: Python<'_>,
         scene: &Scene,
@@ -432,9 +432,10 @@ impl Sim {
         threads: Option<usize>,
         overwrite: bool,
         break_lock: bool,
+        sweep_point: bool,
     ) -> PyResult<Self> {
         let loaded = &scene.loaded;
-        if loaded.scene.sweep.is_some() {
+        if loaded.scene.sweep.is_some() && !sweep_point {
             return Err(error(
                 py,
                 "SceneError",
@@ -464,10 +465,11 @@ impl Sim {
         }
         let (pool, threads) = pool(threads)?;
         let options = OpenOptions {
-            existing: if overwrite {
-                Existing::Replace
-            } else {
-                Existing::Refuse
+            existing: match (overwrite, sweep_point) {
+                (true, _) => Existing::Replace,
+                // A sweep's run that did not complete is replaced, a completed one kept.
+                (false, true) => Existing::ReplaceUnlessCompleted,
+                (false, false) => Existing::Refuse,
             },
             break_lock,
         };
@@ -756,6 +758,11 @@ impl Sim {
         Ok(())
     }
 
+    /// Asks the run to stop at the end of the current step, with a checkpoint (as SIGINT).
+    fn request_stop(&self) {
+        self.stop.store(true, Ordering::Relaxed);
+    }
+
     /// Ends the run's hold on its directory (its lock); the object is unusable after.
     fn close(&mut self) {
         self.sim = None;
@@ -863,6 +870,127 @@ fn render(
     Ok((out.display().to_string(), drawn))
 }
 
+/// The runs of a sweep scene, point-major with repeats innermost: dicts of `index`, `dir`
+/// (relative), `label`, `seed`, `repeat` and `values` (column name to value).
+#[pyfunction]
+fn sweep_plan<'py>(py: Python<'py>, scene: &Scene) -> PyResult<Vec<Bound<'py, PyDict>>> {
+    let runs = plan_of(py, scene)?;
+    runs.iter()
+        .map(|r| {
+            let d = PyDict::new(py);
+            d.set_item("index", r.index)?;
+            d.set_item("dir", r.dir.display().to_string())?;
+            d.set_item("label", r.label())?;
+            d.set_item("seed", r.seed)?;
+            d.set_item("repeat", r.repeat)?;
+            let values = PyDict::new(py);
+            for (name, _, v) in &r.values {
+                values.set_item(name, v)?;
+            }
+            d.set_item("values", values)?;
+            Ok(d)
+        })
+        .collect()
+}
+
+fn plan_of(py: Python<'_>, scene: &Scene) -> PyResult<Vec<tissue_ecs::sweep::SweepRun>> {
+    let loaded = &scene.loaded;
+    let spec = loaded.scene.sweep.clone().ok_or_else(|| {
+        error(
+            py,
+            "SceneError",
+            format!(
+                "{}: not a sweep (no `sweep` section)",
+                loaded.file.display()
+            ),
+            None,
+        )
+    })?;
+    tissue_ecs::sweep::runs(&spec, loaded.scene.seed).map_err(|e| {
+        error(
+            py,
+            "SceneError",
+            format!("{}: {e}", loaded.file.display()),
+            None,
+        )
+    })
+}
+
+/// The scene of run `index` of a sweep (the point's values and the repeat's seed applied).
+#[pyfunction]
+fn sweep_point(py: Python<'_>, scene: &Scene, index: usize) -> PyResult<Scene> {
+    let runs = plan_of(py, scene)?;
+    let run = runs.get(index).ok_or_else(|| {
+        PyValueError::new_err(format!("run {index}: the sweep has {} runs", runs.len()))
+    })?;
+    let loaded =
+        tissue_ecs::sweep::run_scene(&scene.loaded, &[], run).map_err(|e| scene_error(py, &e))?;
+    Ok(Scene {
+        original: scene.original.clone(),
+        loaded,
+    })
+}
+
+/// Writes a sweep's `summary/`, `points/` and `points_msd/` from the runs in `out`.
+#[pyfunction]
+fn sweep_summarize(py: Python<'_>, scene: &Scene, out: PathBuf) -> PyResult<String> {
+    let runs = plan_of(py, scene)?;
+    let dir = py
+        .detach(|| tissue_ecs::sweep::write_summary(&out, &runs))
+        .map_err(|e| error(py, "OutputError", e.to_string(), None))?;
+    Ok(dir.display().to_string())
+}
+
+/// Writes the Slurm job array of a sweep (`tissue-ecs slurm`): the scene's text goes to
+/// `OUT/slurm/scene.ron`, which every task of `binary` runs with `--point`. Returns the two
+/// scripts' paths.
+#[pyfunction]
+#[pyo3(signature = (scene, out, binary, time = "04:00:00", cpus_per_task = 1, partition = None, max_parallel = None, name = None))]
+#[allow(clippy::too_many_arguments)]
+fn sweep_slurm(
+    py: Python<'_>,
+    scene: &Scene,
+    out: PathBuf,
+    binary: PathBuf,
+    time: &str,
+    cpus_per_task: u32,
+    partition: Option<String>,
+    max_parallel: Option<u32>,
+    name: Option<String>,
+) -> PyResult<(String, String)> {
+    let runs = plan_of(py, scene)?;
+    for r in &runs {
+        tissue_ecs::sweep::run_scene(&scene.loaded, &[], r).map_err(|e| scene_error(py, &e))?;
+    }
+    let io = |e: std::io::Error| error(py, "OutputError", e.to_string(), None);
+    let cwd = std::env::current_dir().map_err(io)?;
+    let out = cwd.join(out);
+    let binary = cwd.join(binary);
+    let file = out.join("slurm").join("scene.ron");
+    std::fs::create_dir_all(out.join("slurm")).map_err(io)?;
+    std::fs::write(&file, &scene.loaded.text).map_err(io)?;
+    let stem = scene
+        .loaded
+        .file
+        .file_stem()
+        .map_or_else(|| "sweep".into(), |s| s.to_string_lossy().into_owned());
+    let job = tissue_ecs::slurm::SlurmJob {
+        binary,
+        scene: file.display().to_string(),
+        sets: Vec::new(),
+        out,
+        points: runs.len(),
+        name: name.unwrap_or_else(|| format!("tissue-{stem}")),
+        time: time.to_string(),
+        cpus_per_task: cpus_per_task.max(1),
+        partition,
+        max_parallel,
+        signal_lead: 120,
+    };
+    let (array, summary) = job.write().map_err(io)?;
+    Ok((array.display().to_string(), summary.display().to_string()))
+}
+
 /// The names of the shipped scenes.
 #[pyfunction]
 fn shipped_scenes() -> Vec<String> {
@@ -885,6 +1013,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Sim>()?;
     m.add_function(wrap_pyfunction!(analyze, m)?)?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_plan, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_point, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_summarize, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_slurm, m)?)?;
     m.add_function(wrap_pyfunction!(shipped_scenes, m)?)?;
     m.add_function(wrap_pyfunction!(run_status, m)?)?;
     Ok(())

@@ -27,7 +27,8 @@ from ._probe import ProbeState
 from .errors import LockError, OutputError, RunError, SceneError, TissueError
 
 __all__ = [
-    "Scene", "Simulation", "ProbeState", "Run", "open_run", "analyze", "render", "Image", "shipped_scenes",
+    "Scene", "Simulation", "ProbeState", "Run", "open_run", "analyze", "render", "Image",
+    "sweep", "Sweep", "shipped_scenes",
     "TissueError", "SceneError", "RunError", "OutputError", "LockError",
 ]
 
@@ -331,3 +332,159 @@ def render(dir: PathLike, out: Optional[PathLike] = None, step: Optional[int] = 
     path, drawn = _native.render(str(dir), None if out is None else str(out), step, color, size,
                                  trajectories, arrows, start, rosettes)
     return Image(Path(path), drawn)
+
+
+def _ron(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return repr(v)
+    raise TypeError(f"a swept value must be a number, not {type(v).__name__}")
+
+
+def _sweep_text(grid, points, repeats) -> str:
+    parts = []
+    if grid is not None:
+        cells = ", ".join(f'("{k}", [{", ".join(_ron(x) for x in v)}])' for k, v in grid.items())
+        parts.append(f"grid: [{cells}]")
+    if points is not None:
+        rows = ", ".join("[" + ", ".join(f'("{k}", {_ron(x)})' for k, x in p.items()) + "]"
+                         for p in points)
+        parts.append(f"points: [{rows}]")
+    parts.append(f"repeats: {int(repeats)}")
+    return "(" + ", ".join(parts) + ")"
+
+
+class Sweep:
+    """A sweep's results: `points` (one row per point: ensemble D_eff by each estimator, beta,
+    phase, observables with standard errors over repeats), `summary` (one row per run),
+    `outcomes` (what each run of this call did), `dir`. For a Slurm sweep, `scripts` holds the
+    job array's and the summary job's script paths and the tables are empty until they ran."""
+
+    def __init__(self, dir, outcomes, scripts=None):
+        self.dir, self.outcomes, self.scripts = Path(dir), outcomes, scripts
+
+    def _table(self, name) -> pl.DataFrame:
+        parts = _parts(self.dir / name)
+        return pl.read_parquet(parts) if parts else pl.DataFrame()
+
+    @property
+    def points(self) -> pl.DataFrame:
+        return self._table("points")
+
+    @property
+    def summary(self) -> pl.DataFrame:
+        return self._table("summary")
+
+    def run(self, index: int) -> Run:
+        """Run `index` of the sweep (a row of `summary`)."""
+        return Run(self.dir / self.summary.filter(pl.col("run") == index)["dir"][0])
+
+    def __repr__(self) -> str:
+        return f"Sweep({str(self.dir)!r}, {len(self.outcomes)} run(s) this call)"
+
+
+def sweep(scene: Scene, grid: Optional[dict] = None, points: Optional[list] = None,
+          repeats: Optional[int] = None, out: Optional[PathLike] = None,
+          threads: Optional[int] = None, overwrite: bool = False, progress: bool = True,
+          slurm: bool = False, binary: Optional[PathLike] = None, time: str = "04:00:00",
+          cpus_per_task: int = 1, partition: Optional[str] = None,
+          max_parallel: Optional[int] = None) -> Sweep:
+    """Runs a sweep: `scene`'s own `sweep` section, or `grid` (`{"params.k_adh_tilde": [...]}`,
+    the Cartesian product) or `points` (a list of `{path: value}`) times `repeats`, into `out`
+    (default `runs/<scene name>`), in the hive layout of `tissue-ecs scene` with the same seeds.
+
+    Runs go several at once on `threads` threads (default all cores, one thread per run while
+    there are more runs than threads); completed runs are skipped, interrupted or killed ones
+    resumed, unless `overwrite`. Ctrl-C stops every run with a checkpoint and raises
+    KeyboardInterrupt; calling again finishes them. Returns a `Sweep` with the `points` and
+    `summary` tables.
+
+    With `slurm=True` nothing runs here: the job array of `tissue-ecs slurm` is written into
+    `OUT/slurm/` for the `tissue-ecs` `binary` on the cluster (default: the one on PATH), with
+    `time`, `cpus_per_task`, `partition` and `max_parallel` as sbatch takes them; submit the
+    scripts with sbatch (`Sweep.scripts`).
+    """
+    import shutil
+    from concurrent.futures import ThreadPoolExecutor
+    from concurrent.futures import TimeoutError as FuturesTimeout
+
+    s = Scene.from_ron(scene.text, scene.file)
+    if grid is not None or points is not None or repeats is not None:
+        if grid is not None and points is not None:
+            raise ValueError("give grid or points, not both")
+        if grid is None and points is None:
+            raise ValueError("repeats needs grid or points")
+        s.set("sweep", _sweep_text(grid, points, 1 if repeats is None else repeats))
+    if not s.is_sweep:
+        raise SceneError(f"{scene.file}: not a sweep: give grid= or points=, or a scene with a "
+                         "`sweep` section")
+    out = Path(out) if out is not None else Path("runs") / Path(s.file).stem
+    plan = _native.sweep_plan(s)
+    if slurm:
+        binary = binary or shutil.which("tissue-ecs")
+        if binary is None:
+            raise RunError("no tissue-ecs binary on PATH for the Slurm tasks: give binary= "
+                           "(`cargo install --path .` puts it on PATH)")
+        scripts = _native.sweep_slurm(s, str(out), str(binary), time, cpus_per_task, partition,
+                                      max_parallel, None)
+        return Sweep(out, [], scripts)
+    todo = [r for r in plan
+            if overwrite or _native.run_status(str(out / r["dir"])) != "completed"]
+    total_threads = threads or os.cpu_count() or 1
+    workers = max(1, min(total_threads, len(todo)))
+    per_run = max(1, total_threads // workers)
+    live, outcomes = {}, {}
+    bar = _tqdm(len(todo), 0) if progress and todo else None
+
+    def one(r):
+        d = out / r["dir"]
+        if not overwrite and _native.run_status(str(d)) in ("interrupted", "running") \
+                and (d / "checkpoints").is_dir():
+            try:
+                sim = Simulation.resume(d, threads=per_run)
+            except TissueError:
+                sim = None
+        else:
+            sim = None
+        if sim is None:
+            point = _native.sweep_point(s, r["index"])
+            sim = Simulation(None, _native_sim=_native.Simulation(
+                point, str(d), per_run, overwrite, False, True))
+        live[r["index"]] = sim
+        try:
+            rep = sim._sim.run(None, None)
+            outcomes[r["index"]] = rep["status"]
+        except TissueError as e:
+            outcomes[r["index"]] = f"failed: {e}"
+        finally:
+            sim.close()
+            live.pop(r["index"], None)
+            if bar is not None:
+                bar.update(1)
+
+    try:
+        with ThreadPoolExecutor(workers) as ex:
+            futures = [ex.submit(one, r) for r in todo]
+            try:
+                for f in futures:
+                    while True:  # short waits, so that Ctrl-C reaches this thread
+                        try:
+                            f.result(timeout=0.2)
+                            break
+                        except FuturesTimeout:
+                            continue
+            except KeyboardInterrupt:
+                for f in futures:
+                    f.cancel()
+                for sim in list(live.values()):
+                    sim._sim.request_stop()
+                raise
+    finally:
+        if bar is not None:
+            bar.close()
+    _native.sweep_summarize(s, str(out))
+    return Sweep(out, [{"index": r["index"], "label": r["label"],
+                        "outcome": outcomes.get(r["index"], "not run")} for r in todo])
