@@ -330,6 +330,15 @@ fn traceback(py: Python<'_>, e: &PyErr) -> String {
     formatted.unwrap_or_else(|_| e.to_string())
 }
 
+/// `RunError` unless `dir` holds a run (its manifest.json).
+fn require_run(py: Python<'_>, dir: &Path) -> PyResult<()> {
+    if dir.join("manifest.json").exists() {
+        return Ok(());
+    }
+    let message = format!("{}: not a run directory (no manifest.json)", dir.display());
+    Err(error(py, "RunError", message, None))
+}
+
 /// The fields of a run report a Python caller uses.
 fn report_dict<'py>(py: Python<'py>, r: &RunReport) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
@@ -488,14 +497,7 @@ impl Sim {
         threads: Option<usize>,
         break_lock: bool,
     ) -> PyResult<Self> {
-        if !dir.join("manifest.json").exists() {
-            return Err(error(
-                py,
-                "RunError",
-                format!("{}: not a run directory (no manifest.json)", dir.display()),
-                None,
-            ));
-        }
+        require_run(py, &dir)?;
         let (pool, threads) = pool(threads)?;
         let (sim, _refused) = py
             .detach(|| pool.install(|| Simulation::resume(&dir, break_lock)))
@@ -784,14 +786,7 @@ fn analyze(
     phase_rule: &str,
     displacement_lag: Option<i64>,
 ) -> PyResult<String> {
-    if !dir.join("manifest.json").exists() {
-        return Err(error(
-            py,
-            "RunError",
-            format!("{}: not a run directory (no manifest.json)", dir.display()),
-            None,
-        ));
-    }
+    require_run(py, &dir)?;
     let phase_rule = match phase_rule {
         "paper" => PhaseRule::Paper,
         "ratio" => PhaseRule::Ratio,
@@ -841,14 +836,7 @@ fn render(
     rosettes: bool,
 ) -> PyResult<(String, i64)> {
     use tissue_ecs::render::{ColorBy, RenderOptions};
-    if !dir.join("manifest.json").exists() {
-        return Err(error(
-            py,
-            "RunError",
-            format!("{}: not a run directory (no manifest.json)", dir.display()),
-            None,
-        ));
-    }
+    require_run(py, &dir)?;
     let color = <ColorBy as clap::ValueEnum>::from_str(color, true).map_err(|_| {
         PyValueError::new_err(format!(
             "color {color:?}: expected tension, shape, mobility, z or none"
