@@ -433,7 +433,7 @@ impl Sim {
 impl Sim {
     /// Opens a new run of `scene` writing to `out` (a directory; `None` writes nothing).
     #[new]
-    #[pyo3(signature = (scene, out = None, threads = None, overwrite = false, break_lock = false, sweep_point = false))]
+    #[pyo3(signature = (scene, out = None, threads = None, overwrite = false, break_lock = false))]
     fn new(
         py: Python<'_>,
         scene: &Scene,
@@ -441,10 +441,9 @@ impl Sim {
         threads: Option<usize>,
         overwrite: bool,
         break_lock: bool,
-        sweep_point: bool,
     ) -> PyResult<Self> {
         let loaded = &scene.loaded;
-        if loaded.scene.sweep.is_some() && !sweep_point {
+        if loaded.scene.sweep.is_some() {
             return Err(error(
                 py,
                 "SceneError",
@@ -474,11 +473,10 @@ impl Sim {
         }
         let (pool, threads) = pool(threads)?;
         let options = OpenOptions {
-            existing: match (overwrite, sweep_point) {
-                (true, _) => Existing::Replace,
-                // A sweep's run that did not complete is replaced, a completed one kept.
-                (false, true) => Existing::ReplaceUnlessCompleted,
-                (false, false) => Existing::Refuse,
+            existing: if overwrite {
+                Existing::Replace
+            } else {
+                Existing::Refuse
             },
             break_lock,
         };
@@ -760,11 +758,6 @@ impl Sim {
         Ok(())
     }
 
-    /// Asks the run to stop at the end of the current step, with a checkpoint (as SIGINT).
-    fn request_stop(&self) {
-        self.stop.store(true, Ordering::Relaxed);
-    }
-
     /// Ends the run's hold on its directory (its lock); the object is unusable after.
     fn close(&mut self) {
         self.sim = None;
@@ -904,19 +897,98 @@ fn plan_of(py: Python<'_>, scene: &Scene) -> PyResult<Vec<tissue_ecs::sweep::Swe
     })
 }
 
-/// The scene of run `index` of a sweep (the point's values and the repeat's seed applied).
+/// Runs the sweep's runs `todo` (indices) into `out` through the library's sweep runner (the
+/// CLI's: completed runs skipped by the caller, interrupted or killed ones resumed, several at
+/// once on `threads`), calling `finished(index, status)` as each ends; returns (index, status,
+/// message) per run. The main thread runs
+/// Python's signal handlers every 100 ms; Ctrl-C stops every run with a checkpoint and raises.
 #[pyfunction]
-fn sweep_point(py: Python<'_>, scene: &Scene, index: usize) -> PyResult<Scene> {
+#[pyo3(signature = (scene, out, todo, threads, overwrite, finished = None))]
+fn sweep_run(
+    py: Python<'_>,
+    scene: &Scene,
+    out: PathBuf,
+    todo: Vec<usize>,
+    threads: usize,
+    overwrite: bool,
+    finished: Option<Py<PyAny>>,
+) -> PyResult<Vec<(usize, String, String)>> {
+    use tissue_ecs::sweep::runner::{Outcome, RunOptions, execute};
     let runs = plan_of(py, scene)?;
-    let run = runs.get(index).ok_or_else(|| {
-        PyValueError::new_err(format!("run {index}: the sweep has {} runs", runs.len()))
-    })?;
-    let loaded =
-        tissue_ecs::sweep::run_scene(&scene.loaded, &[], run).map_err(|e| scene_error(py, &e))?;
-    Ok(Scene {
-        original: scene.original.clone(),
-        loaded,
-    })
+    let scenes = runs
+        .iter()
+        .map(|r| tissue_ecs::sweep::run_scene(&scene.loaded, &[], r))
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| scene_error(py, &e))?;
+    let options = RunOptions {
+        threads: threads.max(1),
+        overwrite,
+        break_lock: false,
+        command_line: vec!["python".into(), "tissue_ecs.sweep".into()],
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let done: Mutex<Vec<(usize, String, String)>> = Mutex::new(Vec::new());
+    let mut pending: Option<PyErr> = None;
+    let mut reported = 0;
+    py.detach(|| {
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| {
+                let report = |r: &tissue_ecs::sweep::SweepRun, o: &Outcome| {
+                    let status = match o {
+                        Outcome::Completed { .. } => "completed",
+                        Outcome::Interrupted => "interrupted",
+                        Outcome::Failed(_) => "failed",
+                        Outcome::Locked(_) => "locked",
+                        Outcome::Skipped => "skipped",
+                    };
+                    if let Ok(mut d) = done.lock() {
+                        d.push((r.index, status.to_string(), o.to_string()));
+                    }
+                };
+                execute(
+                    (&runs, &scenes),
+                    &todo,
+                    &out,
+                    &options,
+                    &stop,
+                    &|_| {},
+                    &report,
+                );
+            });
+            loop {
+                let finished_now = worker.is_finished();
+                Python::attach(|py| {
+                    if pending.is_none()
+                        && let Err(e) = py.check_signals()
+                    {
+                        stop.store(true, Ordering::Relaxed);
+                        pending = Some(e);
+                    }
+                    let new: Vec<(usize, String, String)> = done
+                        .lock()
+                        .map(|d| d[reported..].to_vec())
+                        .unwrap_or_default();
+                    reported += new.len();
+                    if let Some(cb) = &finished {
+                        for (k, status, _) in new {
+                            if let Err(e) = cb.call1(py, (k, status)) {
+                                stop.store(true, Ordering::Relaxed);
+                                pending.get_or_insert(e);
+                            }
+                        }
+                    }
+                });
+                if finished_now {
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+        });
+    });
+    if let Some(e) = pending {
+        return Err(e);
+    }
+    Ok(done.into_inner().unwrap_or_default())
 }
 
 /// Writes a sweep's `summary/`, `points/` and `points_msd/` from the runs in `out`.
@@ -1002,8 +1074,8 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(analyze, m)?)?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_plan, m)?)?;
-    m.add_function(wrap_pyfunction!(sweep_point, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_summarize, m)?)?;
+    m.add_function(wrap_pyfunction!(sweep_run, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_slurm, m)?)?;
     m.add_function(wrap_pyfunction!(shipped_scenes, m)?)?;
     m.add_function(wrap_pyfunction!(run_status, m)?)?;

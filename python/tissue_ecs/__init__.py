@@ -408,8 +408,6 @@ def sweep(scene: Scene, grid: Optional[dict] = None, points: Optional[list] = No
     scripts with sbatch (`Sweep.scripts`).
     """
     import shutil
-    from concurrent.futures import ThreadPoolExecutor
-    from concurrent.futures import TimeoutError as FuturesTimeout
 
     s = Scene.from_ron(scene.text, scene.file)
     if grid is not None or points is not None or repeats is not None:
@@ -433,58 +431,16 @@ def sweep(scene: Scene, grid: Optional[dict] = None, points: Optional[list] = No
         return Sweep(out, [], scripts)
     todo = [r for r in plan
             if overwrite or _native.run_status(str(out / r["dir"])) != "completed"]
-    total_threads = threads or os.cpu_count() or 1
-    workers = max(1, min(total_threads, len(todo)))
-    per_run = max(1, total_threads // workers)
-    live, outcomes = {}, {}
     bar = _tqdm(len(todo), 0) if progress and todo else None
-
-    def one(r):
-        d = out / r["dir"]
-        if not overwrite and _native.run_status(str(d)) in ("interrupted", "running") \
-                and (d / "checkpoints").is_dir():
-            try:
-                sim = Simulation.resume(d, threads=per_run)
-            except TissueError:
-                sim = None
-        else:
-            sim = None
-        if sim is None:
-            point = _native.sweep_point(s, r["index"])
-            sim = Simulation(None, _native_sim=_native.Simulation(
-                point, str(d), per_run, overwrite, False, True))
-        live[r["index"]] = sim
-        try:
-            rep = sim._sim.run(None, None)
-            outcomes[r["index"]] = rep["status"]
-        except TissueError as e:
-            outcomes[r["index"]] = f"failed: {e}"
-        finally:
-            sim.close()
-            live.pop(r["index"], None)
-            if bar is not None:
-                bar.update(1)
-
     try:
-        with ThreadPoolExecutor(workers) as ex:
-            futures = [ex.submit(one, r) for r in todo]
-            try:
-                for f in futures:
-                    while True:  # short waits, so that Ctrl-C reaches this thread
-                        try:
-                            f.result(timeout=0.2)
-                            break
-                        except FuturesTimeout:
-                            continue
-            except KeyboardInterrupt:
-                for f in futures:
-                    f.cancel()
-                for sim in list(live.values()):
-                    sim._sim.request_stop()
-                raise
+        outcomes = _native.sweep_run(s, str(out), [r["index"] for r in todo],
+                                     threads or os.cpu_count() or 1, overwrite,
+                                     None if bar is None else lambda k, o: bar.update(1))
     finally:
         if bar is not None:
             bar.close()
+    outcomes = {k: (status, message) for k, status, message in outcomes}
     _native.sweep_summarize(s, str(out))
     return Sweep(out, [{"index": r["index"], "label": r["label"],
-                        "outcome": outcomes.get(r["index"], "not run")} for r in todo])
+                        "outcome": outcomes.get(r["index"], ("not run", ""))[0],
+                        "message": outcomes.get(r["index"], ("not run", ""))[1]} for r in todo])
