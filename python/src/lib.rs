@@ -317,6 +317,14 @@ fn probe_columns(clock: &Clock, rows: &Bound<'_, PyDict>) -> PyResult<Columns> {
     Ok(cols)
 }
 
+/// The cells' polarity angles in cell order as little-endian f64 bytes (the query's order is
+/// the ECS's, not the cells').
+fn polarity_bytes<'a>(cells: impl Iterator<Item = (&'a CellId, &'a Polarity)>) -> Vec<u8> {
+    let mut theta: Vec<(u32, f64)> = cells.map(|(c, p)| (c.0, p.theta)).collect();
+    theta.sort_by_key(|c| c.0);
+    theta.iter().flat_map(|c| c.1.to_le_bytes()).collect()
+}
+
 /// The text of a Python exception with its traceback.
 fn traceback(py: Python<'_>, e: &PyErr) -> String {
     let formatted = (|| -> PyResult<String> {
@@ -681,10 +689,7 @@ impl Sim {
             .as_mut()
             .ok_or_else(|| PyValueError::new_err("the simulation is closed"))?;
         let mut q = sim.world.query::<(&CellId, &Polarity)>();
-        let mut cells: Vec<(u32, f64)> = q.iter(&sim.world).map(|(c, p)| (c.0, p.theta)).collect();
-        cells.sort_by_key(|c| c.0);
-        let bytes: Vec<u8> = cells.iter().flat_map(|c| c.1.to_le_bytes()).collect();
-        Ok(PyByteArray::new(py, &bytes))
+        Ok(PyByteArray::new(py, &polarity_bytes(q.iter(&sim.world))))
     }
 
     /// Adds a Python probe: `call(step, time, stage, x, y, polarity)` runs every `every` steps
@@ -718,9 +723,7 @@ impl Sim {
             if !trigger.fires(clock.step) {
                 return;
             }
-            let mut theta: Vec<(u32, f64)> = cells.iter().map(|(c, p)| (c.0, p.theta)).collect();
-            theta.sort_by_key(|c| c.0);
-            let polarity: Vec<u8> = theta.iter().flat_map(|c| c.1.to_le_bytes()).collect();
+            let polarity = polarity_bytes(cells.iter());
             let columns = Python::attach(|py| {
                 let x = ArrayView {
                     ptr: beads.x.as_ptr() as usize,
