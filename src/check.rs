@@ -110,6 +110,26 @@ pub fn report(scene: &LoadedScene) -> Report {
             l / (2.0 * (std::f64::consts::PI / f64::from(*beads)).sin())
         );
     }
+    if let (Some(g), CellsSpec::Random { beads, .. }) = (&s.growth, &s.cells) {
+        let m = *beads as usize;
+        let free = crate::growth::free_area(m, p.k_s, p.l0, p.pressure);
+        let cycle = g.divide_ratio.ln() / g.rate;
+        // The ring's breathing relaxation: how fast its area follows a change of bead count.
+        let breathing = p.drag * (m * m) as f64 / (4.0 * std::f64::consts::PI.powi(2) * p.k_s);
+        say!(out, "growth (docs/model.md 8):");
+        say!(
+            out,
+            "  free area of a {m}-bead cell = {free:.4}; cycle ln(divide_ratio) / g = {cycle:.4} \
+             ({:.0} steps)",
+            cycle / p.dt
+        );
+        say!(
+            out,
+            "  ring breathing time c M^2 / (4 pi^2 K_s) = {breathing:.4}: a free cell's area lags \
+             its free area by about {:.2} %",
+            100.0 * g.rate * breathing
+        );
+    }
     say!(out, "stability of the explicit Euler step:");
     let mut error = false;
     for r in stability(p) {

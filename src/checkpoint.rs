@@ -18,7 +18,7 @@ pub use crate::state::SavedState;
 /// First bytes of every checkpoint.
 pub const MAGIC: &[u8; 8] = b"TISSCKPT";
 /// Version of the layout above; a checkpoint of another version is refused.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 /// Checkpoints kept in a run directory (the newest ones); older ones are removed.
 pub const KEEP: usize = 3;
 
@@ -72,13 +72,17 @@ pub fn from_bytes(path: &Path, bytes: &[u8]) -> Result<SavedState, CheckpointErr
         ));
     }
     let version = u32::from_le_bytes(body[8..12].try_into().unwrap_or_default());
-    if version == 1 {
-        return Err(damaged(
-            "format version 1, written by a tissue-ecs that did not save each cell's mechanics \
-             and motility; this build reads version 2: resume the run with the build that \
+    let missing = match version {
+        1 => Some("each cell's mechanics and motility, its birth and target area"),
+        2 => Some("each cell's birth and target area, and the tissue's next cell id"),
+        _ => None,
+    };
+    if let Some(missing) = missing {
+        return Err(damaged(format!(
+            "format version {version}, written by a tissue-ecs that did not save {missing}; \
+             this build reads version {FORMAT_VERSION}: resume the run with the build that \
              started it (the manifest's crate_version), or start it again"
-                .into(),
-        ));
+        )));
     }
     if version != FORMAT_VERSION {
         return Err(damaged(format!(
@@ -161,16 +165,17 @@ pub fn read(path: &Path) -> Result<SavedState, CheckpointError> {
     from_bytes(path, &bytes)
 }
 
-/// The newest checkpoint of `run` that reads back intact and belongs to a run of `scene_crc` with
-/// `beads` beads, plus a message for every newer one that was refused.
+/// The newest checkpoint of `run` that reads back intact and belongs to a run of `scene_crc`,
+/// plus a message for every newer one that was refused. (Its bead count is its own: the tissue
+/// may have grown since the run started.)
 #[must_use]
-pub fn latest_valid(run: &Path, scene_crc: u32, beads: usize) -> (Option<SavedState>, Vec<String>) {
+pub fn latest_valid(run: &Path, scene_crc: u32) -> (Option<SavedState>, Vec<String>) {
     let mut refused = Vec::new();
     for path in list(run).iter().rev() {
         match read(path) {
-            Ok(c) if c.scene_crc != scene_crc || c.beads() != beads => {
+            Ok(c) if c.scene_crc != scene_crc => {
                 refused.push(format!(
-                    "{}: belongs to another scene (scene checksum or bead count differs)",
+                    "{}: belongs to another scene (its scene checksum differs)",
                     path.display()
                 ));
             }

@@ -6,10 +6,11 @@
 //! dynamics in a periodic box. The model is written out in `docs/model.md`.
 //!
 //! The engine is a bevy_ecs [`World`](bevy_ecs::world::World) stepped by one schedule of ordered
-//! sets ([`schedule::StepSet`]): `Bin -> Forces -> Integrate -> Constrain -> Observe -> Write`. Cells
-//! are entities ([`tissue::CellId`], [`tissue::Ring`], [`tissue::Polarity`],
-//! [`tissue::Mechanics`], [`tissue::Motility`]); bead positions live in the structure-of-arrays
-//! resource [`tissue::Beads`]. The force kernels ([`kernels`]) are plain functions over slices.
+//! sets ([`schedule::StepSet`]): `Bin -> Forces -> Integrate -> Constrain -> Topology -> Observe ->
+//! Write`. Cells are entities ([`tissue::CellId`], [`tissue::Slot`], [`tissue::Ring`],
+//! [`tissue::Polarity`], [`tissue::Mechanics`], [`tissue::Motility`]); bead positions live in the
+//! structure-of-arrays resource [`tissue::Beads`]. Cells grow, divide and are removed through
+//! [`topology`] ([`growth`] holds the law). The force kernels ([`kernels`]) are plain functions over slices.
 //!
 //! A tiny run, from scene text to a relaxed cell:
 //!
@@ -29,6 +30,7 @@ pub mod analysis;
 pub mod check;
 pub mod checkpoint;
 pub mod geometry;
+pub mod growth;
 pub mod init;
 pub mod kernels;
 pub mod lock;
@@ -50,4 +52,5 @@ pub mod state;
 pub mod sweep;
 pub mod systems;
 pub mod tissue;
+pub mod topology;
 pub mod trigger;

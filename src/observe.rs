@@ -76,13 +76,13 @@ pub fn observables_columns(clock: &Clock, o: &TissueObservables, state: &StepSta
         .i64("list_builds", [state.list_builds as i64])
 }
 
-/// The `frames` rows: every bead's cell, index in its ring and position.
+/// The `frames` rows: every bead's cell (its id, `ids` per slot), index in its ring and position.
 #[must_use]
-pub fn frames_columns(clock: &Clock, beads: &Beads, precision: Precision) -> Columns {
+pub fn frames_columns(clock: &Clock, beads: &Beads, ids: &[u32], precision: Precision) -> Columns {
     let bead = (0..beads.cells()).flat_map(|a| 0..beads.layout().range(a).len() as i32);
     let cols = clock
         .columns(beads.len())
-        .i32("cell", beads.cell.iter().map(|&c| c as i32))
+        .i32("cell", beads.cell.iter().map(|&c| ids[c as usize] as i32))
         .i32("bead", bead);
     match precision {
         Precision::F64 => cols
@@ -94,12 +94,13 @@ pub fn frames_columns(clock: &Clock, beads: &Beads, precision: Precision) -> Col
     }
 }
 
-/// The `cells` rows: every cell's centre, polarity angle `theta`, area, perimeter and shape index.
+/// The `cells` rows: every cell's id (`ids` per slot), centre, polarity angle `theta`, area,
+/// perimeter and shape index.
 #[must_use]
-pub fn cells_columns(clock: &Clock, geo: &[CellGeometry], theta: &[f64]) -> Columns {
+pub fn cells_columns(clock: &Clock, geo: &[CellGeometry], theta: &[f64], ids: &[u32]) -> Columns {
     clock
         .columns(geo.len())
-        .i32("cell", 0..geo.len() as i32)
+        .i32("cell", ids.iter().map(|&c| c as i32))
         .f64("x", geo.iter().map(|g| g.centre.0))
         .f64("y", geo.iter().map(|g| g.centre.1))
         .f64("polarity", theta.iter().copied())
@@ -123,8 +124,8 @@ pub fn builtin_schemas(precision: Precision) -> [(&'static str, SchemaRef); 3] {
         ),
         (
             "frames",
-            frames_columns(&clock, &Beads::default(), precision).schema(),
+            frames_columns(&clock, &Beads::default(), &[], precision).schema(),
         ),
-        ("cells", cells_columns(&clock, &[], &[]).schema()),
+        ("cells", cells_columns(&clock, &[], &[], &[]).schema()),
     ]
 }

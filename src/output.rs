@@ -206,6 +206,12 @@ impl Tables {
         Ok(())
     }
 
+    /// Whether table `name` is registered.
+    #[must_use]
+    pub fn has(&self, name: &str) -> bool {
+        self.tables.contains_key(name)
+    }
+
     /// Buffers a batch for table `name`.
     ///
     /// # Errors

@@ -54,6 +54,9 @@ pub struct Scene {
     /// Many runs of this scene over a grid or list of parameter values (`crate::sweep`).
     #[serde(default)]
     pub sweep: Option<crate::sweep::plan::SweepSpec>,
+    /// Cells that grow, divide and are removed (`docs/model.md` 8); none by default.
+    #[serde(default)]
+    pub growth: Option<crate::growth::GrowthSpec>,
 }
 
 impl Scene {
@@ -674,6 +677,7 @@ fn validate(scene: &Scene, p: &Params) -> Vec<(String, String)> {
     domain_problems(&mut e, scene, p);
     sweep_problems(&mut e, scene);
     analysis_problems(&mut e, scene);
+    growth_problems(&mut e, scene);
     cells_problems(&mut e, scene, p);
     overrides_problems(&mut e, scene);
     protocol_problems(&mut e, scene);
@@ -782,6 +786,22 @@ fn sweep_problems(e: &mut Problems, scene: &Scene) {
     {
         e.need(false, "sweep", m.to_string());
     }
+}
+
+/// The growth law's settings, and what does not yet work with a changing tissue.
+fn growth_problems(e: &mut Problems, scene: &Scene) {
+    let Some(g) = &scene.growth else {
+        return;
+    };
+    for (field, msg) in g.problems() {
+        e.need(false, &format!("growth.{field}"), msg);
+    }
+    e.need(
+        scene.analysis.is_none(),
+        "analysis",
+        "the in-run analysis follows a fixed set of cells and cannot yet run with `growth`; \
+         leave it out (the frames, cells, observables and lineage tables are written)",
+    );
 }
 
 /// The analysis settings.

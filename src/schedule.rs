@@ -12,6 +12,7 @@
 //!                     rotate_polarity           theta += sqrt(2 D_r dt) xi   (active stages)
 //!                     advance_clock             t += 1
 //! StepSet::Constrain  check_walls               rigid walls: a bead outside the box stops the run
+//! StepSet::Topology   grow_cells, apply_edits   growth law (scene `growth`), then queued edits
 //! StepSet::Observe    check_overlap, record_observables,      on their triggers, at the new t
 //!                     user probes
 //! StepSet::Write      write_frames, write_cells, flush_tables on their triggers
@@ -37,6 +38,7 @@ use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
 
 use crate::systems::*;
 use crate::tissue::probe_due;
+use crate::topology;
 
 /// The ordered sets of one step; see the module documentation for what runs in each.
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -49,18 +51,24 @@ pub enum StepSet {
     Integrate,
     /// Position constraints (walls).
     Constrain,
+    /// Changes to the tissue: the growth law, then the queued edits ([`crate::topology`]).
+    Topology,
     /// Probes: analysis on triggers.
     Observe,
     /// Writers: output on triggers.
     Write,
 }
 
-/// The six sets in order.
-pub const STEP_SETS: [StepSet; 6] = [
+/// Number of sets of the step.
+pub const SETS: usize = 7;
+
+/// The sets in order.
+pub const STEP_SETS: [StepSet; SETS] = [
     StepSet::Bin,
     StepSet::Forces,
     StepSet::Integrate,
     StepSet::Constrain,
+    StepSet::Topology,
     StepSet::Observe,
     StepSet::Write,
 ];
@@ -82,14 +90,14 @@ pub struct SampleOnly(pub bool);
 pub struct SetTimers {
     last: Instant,
     /// Accumulated time per set, in [`STEP_SETS`] order.
-    pub totals: [Duration; 6],
+    pub totals: [Duration; SETS],
 }
 
 impl Default for SetTimers {
     fn default() -> Self {
         Self {
             last: Instant::now(),
-            totals: [Duration::ZERO; 6],
+            totals: [Duration::ZERO; SETS],
         }
     }
 }
@@ -103,11 +111,15 @@ fn mark<const K: usize>(mut t: ResMut<SetTimers>) {
     t.last = now;
 }
 
+fn edits_queued(edits: Res<topology::TissueEdits>) -> bool {
+    !edits.is_empty()
+}
+
 fn stepping(s: Res<SampleOnly>) -> bool {
     !s.0
 }
 
-/// The step schedule on the single-threaded executor: the six sets chained, with a timing mark
+/// The step schedule on the single-threaded executor: the sets chained, with a timing mark
 /// between each two, and the built-in systems in their sets. Only `Observe` and `Write` run while
 /// [`SampleOnly`] is set.
 #[must_use]
@@ -125,10 +137,12 @@ pub fn step_schedule() -> Schedule {
             Mark(3),
             StepSet::Constrain,
             Mark(4),
-            StepSet::Observe,
+            StepSet::Topology,
             Mark(5),
-            StepSet::Write,
+            StepSet::Observe,
             Mark(6),
+            StepSet::Write,
+            Mark(7),
         )
             .chain(),
     );
@@ -137,6 +151,7 @@ pub fn step_schedule() -> Schedule {
         StepSet::Forces,
         StepSet::Integrate,
         StepSet::Constrain,
+        StepSet::Topology,
     ] {
         schedule.configure_sets(set.run_if(stepping));
     }
@@ -148,6 +163,7 @@ pub fn step_schedule() -> Schedule {
         mark::<4>.in_set(Mark(4)),
         mark::<5>.in_set(Mark(5)),
         mark::<6>.in_set(Mark(6)),
+        mark::<7>.in_set(Mark(7)),
     ));
     schedule.add_systems(maintain_neighbour_list.in_set(StepSet::Bin));
     schedule.add_systems(
@@ -156,6 +172,14 @@ pub fn step_schedule() -> Schedule {
             .in_set(StepSet::Forces),
     );
     schedule.add_systems(check_walls.in_set(StepSet::Constrain));
+    schedule.add_systems(
+        (
+            topology::grow_cells.run_if(topology::growth_due),
+            topology::apply_edits.run_if(edits_queued),
+        )
+            .chain()
+            .in_set(StepSet::Topology),
+    );
     schedule.add_systems(
         (euler_step, rotate_polarity, advance_clock)
             .chain()

@@ -22,6 +22,7 @@ use crate::scene::{CellsSpec, LoadedScene, Precision, Stage};
 use crate::schedule::{STEP_SETS, SampleOnly, SetTimers, StepSet, step_schedule};
 use crate::systems::*;
 use crate::tissue::*;
+use crate::topology::{GrowthLaw, TissueEdits, TopologyRng};
 
 /// Why a simulation could not be set up.
 #[derive(Debug, thiserror::Error)]
@@ -91,7 +92,7 @@ pub struct RunReport {
     /// Wall time of the stepping loop.
     pub wall: Duration,
     /// Time per set, in [`STEP_SETS`] order.
-    pub set_times: [Duration; 6],
+    pub set_times: [Duration; crate::schedule::SETS],
     /// Neighbour-list builds.
     pub list_builds: u64,
     /// Entries per bead of the final neighbour list (each pair counts under both beads).
@@ -164,6 +165,10 @@ pub struct WorldConfig {
     pub noise: ChaCha8Rng,
     /// CRC-32 of the scene text (0 without a scene), to match checkpoints with their run.
     pub scene_crc: u32,
+    /// The growth law (`None`: the tissue changes only through a system's edits).
+    pub growth: Option<crate::growth::GrowthSpec>,
+    /// The generator of the tissue's changes (daughters' polarities, deaths).
+    pub topology: ChaCha8Rng,
 }
 
 impl WorldConfig {
@@ -183,6 +188,8 @@ impl WorldConfig {
             overrides: Vec::new(),
             noise: ChaCha8Rng::seed_from_u64(0),
             scene_crc: 0,
+            growth: None,
+            topology: ChaCha8Rng::seed_from_u64(0),
         }
     }
 
@@ -329,6 +336,8 @@ impl Simulation {
         let mut place_rng = ChaCha8Rng::seed_from_u64(scene.seed);
         let mut noise_rng = ChaCha8Rng::seed_from_u64(scene.seed);
         noise_rng.set_stream(1);
+        let mut topology_rng = ChaCha8Rng::seed_from_u64(scene.seed);
+        topology_rng.set_stream(2);
         let conf = match &scene.cells {
             CellsSpec::Random {
                 count,
@@ -406,6 +415,8 @@ impl Simulation {
             overrides: scene.overrides.clone(),
             noise: noise_rng,
             scene_crc: crc32fast::hash(loaded.text.as_bytes()),
+            growth: scene.growth.clone(),
+            topology: topology_rng,
             ..WorldConfig::uniform(&p, side, scene.neighbour.skin)
         };
         let mut sim = Self::with_config(conf, &config, tables)?;
@@ -449,7 +460,7 @@ impl Simulation {
                     })
                     .collect();
                 let l0 = {
-                    let mut q = sim.world.query::<(&CellId, &Mechanics)>();
+                    let mut q = sim.world.query::<(&Slot, &Mechanics)>();
                     let mut l0 = vec![p.l0; sim.world.resource::<Beads>().cells()];
                     for (id, m) in q.iter(&sim.world) {
                         l0[id.0 as usize] = m.l0;
@@ -499,19 +510,38 @@ impl Simulation {
             let r = conf.ring_start[a]..conf.ring_start[a + 1];
             cell_of.extend(r.map(|_| a as u32));
         }
+        let mut topology = config.topology.clone();
         for a in 0..n_cells {
             let (mechanics, motility) = config.cell(a as u32);
+            let len = conf.ring_start[a + 1] - conf.ring_start[a];
+            // A growing cell is born with the target its free ring has.
+            let target = config
+                .growth
+                .as_ref()
+                .map_or_else(TargetArea::default, |g| {
+                    let m = &mechanics;
+                    let a0 = crate::growth::free_area(len as usize, m.k_s, m.l0, m.pressure);
+                    let phase = if g.random_start {
+                        rand::RngExt::random::<f64>(&mut topology)
+                    } else {
+                        0.0
+                    };
+                    let now = a0 * g.divide_ratio.powf(phase);
+                    TargetArea { now, birth: a0 }
+                });
             world.spawn((
-                CellId(a as u32),
+                (CellId(a as u32), Slot(a as u32)),
                 Ring {
                     first: conf.ring_start[a],
-                    len: conf.ring_start[a + 1] - conf.ring_start[a],
+                    len,
                 },
                 Polarity {
                     theta: conf.theta[a],
                 },
                 mechanics,
                 motility,
+                Birth::default(),
+                target,
             ));
         }
         let beads = Beads {
@@ -566,6 +596,14 @@ impl Simulation {
             ..Clock::default()
         });
         world.insert_resource(NoiseRng(config.noise.clone()));
+        world.insert_resource(CellIds::first(n_cells));
+        world.insert_resource(TopologyRng(topology));
+        world.insert_resource(TissueEdits::default());
+        if let Some(growth) = &config.growth {
+            world.insert_resource(GrowthLaw(growth.clone()));
+            let schema = crate::topology::lineage_columns(&[], 0, &[]).schema();
+            tables.register(crate::topology::LINEAGE, schema)?;
+        }
         world.insert_resource(Health::default());
         world.insert_resource(SampleOnly(false));
         world.insert_resource(InRunAnalysis::default());
@@ -733,7 +771,7 @@ impl Simulation {
     fn start(&mut self) -> Result<Started, OutputError> {
         self.started.get_or_insert_with(chrono::Utc::now);
         self.write_manifest("running", None, None)?;
-        self.world.resource_mut::<SetTimers>().totals = [Duration::ZERO; 6];
+        self.world.resource_mut::<SetTimers>().totals = [Duration::ZERO; crate::schedule::SETS];
         let started = Started {
             at: Instant::now(),
             step: self.world.resource::<Clock>().step,
@@ -826,7 +864,8 @@ impl Simulation {
                 (None, None) => None,
             }
         };
-        let flush = self.world.resource_mut::<Tables>().finish();
+        let alive = crate::topology::write_alive(&mut self.world);
+        let flush = alive.and_then(|()| self.world.resource_mut::<Tables>().finish());
         if let (Err(e), None) = (&flush, &fault) {
             let message = e.to_string();
             let step = self.world.resource::<Clock>().step;
@@ -906,9 +945,7 @@ impl Simulation {
         if let Some(base) = field("scene_dir") {
             loaded.base_dir = PathBuf::from(base);
         }
-        let beads_expected = manifest["beads"].as_u64().unwrap_or(0) as usize;
-        let (ckpt, refused) =
-            checkpoint::latest_valid(dir, crc32fast::hash(scene_text.as_bytes()), beads_expected);
+        let (ckpt, refused) = checkpoint::latest_valid(dir, crc32fast::hash(scene_text.as_bytes()));
         let ckpt = ckpt.ok_or_else(|| {
             resume_err(format!(
                 "no intact checkpoint in {}{}",

@@ -12,9 +12,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::output::Tables;
 use crate::tissue::{
-    Beads, CellId, Clock, InterCell, Mechanics, Motility, NoiseRng, Polarity, Ring, SceneCrc,
-    SimBox, StepConfig, StepState, Workspace,
+    Beads, Birth, CellId, CellIds, Clock, InterCell, Mechanics, Motility, NoiseRng, Polarity, Ring,
+    SceneCrc, SimBox, Slot, StepConfig, StepState, TargetArea, Workspace,
 };
+use crate::topology::{CellRecord, TopologyRng};
 
 /// Where a run stands: the clock of [`Clock`] without its configuration (`dt`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -42,6 +43,10 @@ pub struct SavedCell {
     pub mechanics: Mechanics,
     /// [`Motility`].
     pub motility: Motility,
+    /// [`Birth`].
+    pub birth: Birth,
+    /// [`TargetArea`].
+    pub target: TargetArea,
 }
 
 /// Everything a run needs to continue to the bit.
@@ -51,6 +56,10 @@ pub struct SavedState {
     pub clock: SavedClock,
     /// The polarity noise's generator (seed, stream and position).
     pub noise: ChaCha8Rng,
+    /// The generator of the tissue's changes ([`TopologyRng`]).
+    pub topology: ChaCha8Rng,
+    /// The id the next new cell gets ([`CellIds::next`]).
+    pub next_id: u32,
     /// The neighbour list's reference positions, build count and drift, and the last step's
     /// largest move.
     pub step: StepState,
@@ -58,7 +67,7 @@ pub struct SavedState {
     pub tables: Vec<(String, u32, u64)>,
     /// CRC-32 of the scene text the run was started with.
     pub scene_crc: u32,
-    /// The cells, in [`CellId`] order.
+    /// The cells, in [`Slot`] order.
     pub cells: Vec<SavedCell>,
     /// Bead x, each cell's ring contiguous as its [`Ring`] says.
     pub x: Vec<f64>,
@@ -71,18 +80,33 @@ impl SavedState {
     /// checkpoint whose parts hold exactly its rows).
     #[must_use]
     pub fn capture(world: &mut World) -> Self {
-        let mut q = world.query::<(&CellId, &Ring, &Polarity, &Mechanics, &Motility)>();
-        let mut cells: Vec<SavedCell> = q
+        let mut q = world.query::<(
+            &CellId,
+            &Slot,
+            &Ring,
+            &Polarity,
+            &Mechanics,
+            &Motility,
+            &Birth,
+            &TargetArea,
+        )>();
+        let mut cells: Vec<(u32, SavedCell)> = q
             .iter(world)
-            .map(|(id, ring, p, m, mot)| SavedCell {
-                id: id.0,
-                ring: *ring,
-                theta: p.theta,
-                mechanics: *m,
-                motility: *mot,
+            .map(|(id, slot, ring, p, m, mot, birth, target)| {
+                let cell = SavedCell {
+                    id: id.0,
+                    ring: *ring,
+                    theta: p.theta,
+                    mechanics: *m,
+                    motility: *mot,
+                    birth: *birth,
+                    target: *target,
+                };
+                (slot.0, cell)
             })
             .collect();
-        cells.sort_by_key(|c| c.id);
+        cells.sort_by_key(|c| c.0);
+        let cells = cells.into_iter().map(|c| c.1).collect();
         let clock = world.resource::<Clock>();
         let beads = world.resource::<Beads>();
         Self {
@@ -93,6 +117,8 @@ impl SavedState {
                 active: clock.active,
             },
             noise: world.resource::<NoiseRng>().0.clone(),
+            topology: world.resource::<TopologyRng>().0.clone(),
+            next_id: world.resource::<CellIds>().next,
             step: world.resource::<StepState>().clone(),
             tables: world.resource::<Tables>().summary(),
             scene_crc: world.resource::<SceneCrc>().0,
@@ -116,8 +142,9 @@ impl SavedState {
         starts
     }
 
-    /// What makes the state unusable, if anything: arrays of unequal length, cells out of order,
-    /// rings that do not tile the beads (each at least 3), reference positions of another size.
+    /// What makes the state unusable, if anything: arrays of unequal length, ids repeated or not
+    /// below the next id, rings that do not tile the beads in order (each at least 3), reference
+    /// positions of another size.
     #[must_use]
     pub fn inconsistency(&self) -> Option<String> {
         let n = self.x.len();
@@ -125,9 +152,13 @@ impl SavedState {
             return Some(format!("{n} bead x but {} bead y", self.y.len()));
         }
         let mut next = 0u64;
+        let mut seen = std::collections::HashSet::new();
         for (k, c) in self.cells.iter().enumerate() {
-            if c.id as usize != k {
-                return Some(format!("cell {k} has id {}", c.id));
+            if c.id >= self.next_id || !seen.insert(c.id) {
+                return Some(format!(
+                    "cell {k} has id {}, repeated or not below the next id {}",
+                    c.id, self.next_id
+                ));
             }
             if u64::from(c.ring.first) != next || c.ring.len < 3 {
                 return Some(format!(
@@ -147,45 +178,41 @@ impl SavedState {
         None
     }
 
-    /// Puts the state into `world`, whose tissue must have the same rings (a run resumed from
-    /// its own scene), rebuilds the neighbour list from the saved reference positions (the same
+    /// Puts the state into `world`: its tissue (cells that are in both keep their entities,
+    /// others are despawned or spawned: the saved tissue may have grown), the clock and the
+    /// generators; rebuilds the neighbour list from the saved reference positions (the same
     /// entries in the same order as in the run that never stopped) and cuts the tables back.
     ///
     /// # Errors
-    /// The world's tissue differs, or a table cannot be cut back.
+    /// The state is inconsistent, or a table cannot be cut back.
     pub fn restore(&self, world: &mut World) -> Result<(), String> {
         if let Some(why) = self.inconsistency() {
             return Err(format!("the saved state is inconsistent: {why}"));
         }
-        {
-            let mut beads = world.resource_mut::<Beads>();
-            if beads.ring_start != self.ring_start() {
-                return Err(format!(
-                    "the checkpoint's tissue ({} cells, {} beads) differs from the scene's ({} \
-                     cells, {} beads)",
-                    self.cells.len(),
-                    self.x.len(),
-                    beads.cells(),
-                    beads.len()
-                ));
-            }
-            beads.x.clone_from(&self.x);
-            beads.y.clone_from(&self.y);
-        }
-        let mut q = world.query::<(
-            &CellId,
-            &mut Ring,
-            &mut Polarity,
-            &mut Mechanics,
-            &mut Motility,
-        )>();
-        for (id, mut ring, mut p, mut m, mut mot) in q.iter_mut(world) {
-            let c = &self.cells[id.0 as usize];
-            *ring = c.ring;
-            p.theta = c.theta;
-            *m = c.mechanics;
-            *mot = c.motility;
-        }
+        let by_id: std::collections::HashMap<u32, Entity> = world
+            .query::<(Entity, &CellId)>()
+            .iter(world)
+            .map(|(e, id)| (id.0, e))
+            .collect();
+        let cells = self
+            .cells
+            .iter()
+            .map(|c| {
+                let r = c.ring.range();
+                let record = CellRecord {
+                    id: c.id,
+                    theta: c.theta,
+                    mechanics: c.mechanics,
+                    motility: c.motility,
+                    birth: c.birth,
+                    target: c.target,
+                    x: self.x[r.clone()].to_vec(),
+                    y: self.y[r].to_vec(),
+                };
+                (by_id.get(&c.id).copied(), record)
+            })
+            .collect();
+        crate::topology::install(world, cells, self.next_id);
         {
             let mut clock = world.resource_mut::<Clock>();
             clock.step = self.clock.step;
@@ -194,6 +221,7 @@ impl SavedState {
             clock.active = self.clock.active;
         }
         world.insert_resource(NoiseRng(self.noise.clone()));
+        world.insert_resource(TopologyRng(self.topology.clone()));
         let radius = world.resource::<InterCell>().0.rc_adh;
         let skin = world.resource::<StepConfig>().skin;
         let side = world.resource::<SimBox>().search_side(radius + skin);

@@ -98,6 +98,7 @@ pub fn freeze_wall_beads(
 pub fn check_walls(
     clock: Res<Clock>,
     beads: Res<Beads>,
+    ids: Res<CellIds>,
     sbox: Res<SimBox>,
     mut health: ResMut<Health>,
 ) {
@@ -114,7 +115,7 @@ pub fn check_walls(
         health.raise(Fault::Escaped {
             step: clock.step,
             bead: i,
-            cell: beads.cell[i],
+            cell: ids.id(beads.cell[i]),
             x: beads.x[i],
             y: beads.y[i],
         });
@@ -125,7 +126,7 @@ pub fn check_walls(
 /// angle into the workspace (the force pass turns the angle into the motility force).
 pub fn gather_cells(
     clock: Res<Clock>,
-    cells: Query<(&CellId, &Mechanics, &Motility, &Polarity)>,
+    cells: Query<(&Slot, &Mechanics, &Motility, &Polarity)>,
     mut ws: ResMut<Workspace>,
 ) {
     // One change-detection deref for the loop, not one per cell.
@@ -230,7 +231,7 @@ pub fn euler_step(
     mut pass: ResMut<PassResult>,
     mut state: ResMut<StepState>,
     integ: Res<Integrator>,
-    clock: Res<Clock>,
+    (clock, ids): (Res<Clock>, Res<CellIds>),
     mut health: ResMut<Health>,
 ) {
     let n = beads.x.len();
@@ -279,7 +280,7 @@ pub fn euler_step(
         health.raise(Fault::NonFinite {
             step: clock.step + 1,
             bead: bad,
-            cell: beads.cell[bad],
+            cell: ids.id(beads.cell[bad]),
         });
     }
     let last_max_step = big.sqrt();
@@ -294,7 +295,7 @@ pub fn euler_step(
         health.raise(Fault::Jump {
             step: clock.step + 1,
             bead: at,
-            cell: beads.cell[at],
+            cell: ids.id(beads.cell[at]),
             distance: last_max_step,
             bound: integ.max_step,
         });
@@ -310,7 +311,7 @@ pub fn rotate_polarity(
     clock: Res<Clock>,
     mut rng: ResMut<NoiseRng>,
     mut ws: ResMut<Workspace>,
-    mut cells: Query<(&CellId, &Motility, &mut Polarity)>,
+    mut cells: Query<(&Slot, &Motility, &mut Polarity)>,
 ) {
     if !clock.active {
         return;
@@ -331,7 +332,7 @@ pub fn advance_clock(mut clock: ResMut<Clock>) {
     clock.step += 1;
 }
 
-fn rest_lengths(cells: &Query<(&CellId, &Mechanics)>, n: usize) -> Vec<f64> {
+fn rest_lengths(cells: &Query<(&Slot, &Mechanics)>, n: usize) -> Vec<f64> {
     let mut l0 = vec![0.0; n];
     for (id, m) in cells {
         l0[id.0 as usize] = m.l0;
@@ -352,7 +353,7 @@ pub fn record_observables(
     beads: Res<Beads>,
     sbox: Res<SimBox>,
     state: Res<StepState>,
-    cells: Query<(&CellId, &Mechanics)>,
+    cells: Query<(&Slot, &Mechanics)>,
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
 ) {
@@ -367,11 +368,12 @@ pub fn record_observables(
 pub fn write_frames(
     clock: Res<Clock>,
     beads: Res<Beads>,
+    ids: Res<CellIds>,
     precision: Res<FramePrecision>,
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
 ) {
-    let cols = frames_columns(&clock, &beads, precision.0);
+    let cols = frames_columns(&clock, &beads, &ids.of_slot, precision.0);
     write_table(&clock, &mut tables, &mut health, "frames", cols);
 }
 
@@ -379,8 +381,9 @@ pub fn write_frames(
 pub fn write_cells(
     clock: Res<Clock>,
     beads: Res<Beads>,
-    cells: Query<(&CellId, &Mechanics)>,
-    polarity: Query<(&CellId, &Polarity)>,
+    ids: Res<CellIds>,
+    cells: Query<(&Slot, &Mechanics)>,
+    polarity: Query<(&Slot, &Polarity)>,
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
 ) {
@@ -391,7 +394,7 @@ pub fn write_cells(
     for (id, p) in &polarity {
         theta[id.0 as usize] = p.theta;
     }
-    let cols = cells_columns(&clock, &geo, &theta);
+    let cols = cells_columns(&clock, &geo, &theta, &ids.of_slot);
     write_table(&clock, &mut tables, &mut health, "cells", cols);
 }
 
@@ -408,6 +411,7 @@ pub fn check_overlap(
     clock: Res<Clock>,
     beads: Res<Beads>,
     sbox: Res<SimBox>,
+    ids: Res<CellIds>,
     margin: Res<OverlapMargin>,
     mut health: ResMut<Health>,
 ) {
@@ -415,8 +419,8 @@ pub fn check_overlap(
         health.raise(Fault::Overlap {
             step: clock.step,
             bead: o.bead,
-            cell: o.cell,
-            other: o.other,
+            cell: ids.id(o.cell),
+            other: ids.id(o.other),
             depth: o.depth,
         });
     }

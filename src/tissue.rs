@@ -2,10 +2,12 @@
 //! saves, [`StepState`] among them) apart from the configuration ([`StepConfig`]) and the scratch
 //! the step needs (the [`Workspace`], rebuilt, never saved).
 //!
-//! Cells are entities with [`CellId`], [`Ring`], [`Polarity`], [`Mechanics`] and [`Motility`].
-//! Beads are not entities: their positions live in the structure-of-arrays resource [`Beads`], each
-//! cell's ring contiguous, so the force kernels run over plain slices. A cell's [`Ring`] says which
-//! slice is its own.
+//! Cells are entities with [`CellId`], [`Slot`], [`Ring`], [`Polarity`], [`Mechanics`],
+//! [`Motility`], [`Birth`] and [`TargetArea`]. Beads are not entities: their positions live in the
+//! structure-of-arrays resource [`Beads`], each cell's ring contiguous, so the force kernels run
+//! over plain slices. A cell's [`Ring`] says which slice is its own and its [`Slot`] which entry of
+//! every per-cell array; both change when the tissue does ([`crate::topology`]), its [`CellId`]
+//! never.
 
 use bevy_ecs::prelude::*;
 use rand_chacha::ChaCha8Rng;
@@ -14,11 +16,73 @@ use crate::kernels::{ForceScratch, PairLaw, RingConstants, RingLayout};
 use crate::neighbour::{CellList, NeighbourList};
 use crate::trigger::Trigger;
 
-/// Index of a cell: its position in every per-cell array and table (0-based).
+/// A cell's identity for the whole run: the `cell` column of every table. The cells a run starts
+/// with are 0 .. N - 1; a cell born later (a daughter, a cell a system adds) takes the next id
+/// never used ([`CellIds::next`]), so an id is never reused.
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub struct CellId(pub u32);
 
-/// The cell's beads: `first .. first + len` in [`Beads`], counter-clockwise. Fixed for the run.
+/// A cell's position in the per-cell arrays (its ring's place in [`Beads::ring_start`], its entry
+/// of the workspace's constants): dense, 0 .. cells - 1, and renumbered when cells are added or
+/// removed. Equal to the [`CellId`] while the tissue never changed.
+#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub struct Slot(pub u32);
+
+/// The [`CellId`] of every [`Slot`], and the next id to give (saved).
+#[derive(Resource, Clone, Debug, Default, PartialEq, Eq)]
+pub struct CellIds {
+    /// `of_slot[a]` is the id of the cell in slot `a`.
+    pub of_slot: Vec<u32>,
+    /// The id the next new cell gets.
+    pub next: u32,
+}
+
+impl CellIds {
+    /// The id of the cell in `slot`.
+    #[must_use]
+    pub fn id(&self, slot: u32) -> u32 {
+        self.of_slot[slot as usize]
+    }
+
+    /// The ids of a tissue that never changed: slot `a` is cell `a`.
+    #[must_use]
+    pub fn first(cells: usize) -> Self {
+        Self {
+            of_slot: (0..cells as u32).collect(),
+            next: cells as u32,
+        }
+    }
+}
+
+/// Where a cell came from (saved; written to the `lineage` table when it ends).
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize,
+)]
+pub struct Birth {
+    /// The cell it divided from (`None` for the cells a run starts with and cells a system adds
+    /// without a parent).
+    pub parent: Option<u32>,
+    /// Global step of its birth (0 for the cells a run starts with).
+    pub step: u64,
+    /// Divisions between it and a cell the run started with.
+    pub generation: u32,
+}
+
+/// The target area of a growing cell (saved; `docs/model.md`, growth and division): the growth
+/// law keeps its bead count such that its free area matches `now`, and divides it when `now`
+/// reaches the scene's ratio times `birth`. Both are 0 for a cell that does not grow.
+#[derive(
+    Component, Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize,
+)]
+pub struct TargetArea {
+    /// The target area now.
+    pub now: f64,
+    /// The target area at birth.
+    pub birth: f64,
+}
+
+/// The cell's beads: `first .. first + len` in [`Beads`], counter-clockwise. Changes only when
+/// the tissue does ([`crate::topology`]).
 #[derive(Component, Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub struct Ring {
     /// Index of the first bead.
@@ -69,7 +133,7 @@ pub struct Beads {
     pub x: Vec<f64>,
     /// y of every bead.
     pub y: Vec<f64>,
-    /// Owning cell of every bead.
+    /// Owning cell of every bead, as its [`Slot`] (the [`CellIds`] give its id).
     pub cell: Vec<u32>,
     /// `ring_start[a] .. ring_start[a + 1]` are the beads of cell `a`.
     pub ring_start: Vec<u32>,
@@ -274,6 +338,13 @@ pub enum Fault {
         /// What failed (a Python probe's traceback).
         message: String,
     },
+    /// An edit of the tissue could not be applied (`crate::topology`).
+    Topology {
+        /// Step.
+        step: u64,
+        /// What was wrong.
+        message: String,
+    },
     /// Writing output failed (a full disk, say).
     Output {
         /// The step at which it failed.
@@ -325,6 +396,9 @@ impl std::fmt::Display for Fault {
                 name,
                 message,
             } => write!(f, "step {step}: probe `{name}` failed: {message}"),
+            Self::Topology { step, message } => {
+                write!(f, "step {step}: an edit of the tissue failed: {message}")
+            }
             Self::Output { step, message } => write!(f, "step {step}: output failed: {message}"),
         }
     }

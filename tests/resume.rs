@@ -200,7 +200,7 @@ fn damaged_checkpoints_are_refused_and_the_previous_one_is_used() {
 fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
     use rand::SeedableRng;
     use tissue_ecs::state::{SavedCell, SavedClock, SavedState};
-    use tissue_ecs::tissue::{Mechanics, Motility, Ring, StepState};
+    use tissue_ecs::tissue::{Birth, Mechanics, Motility, Ring, StepState, TargetArea};
     let mut noise = rand_chacha::ChaCha8Rng::from_seed(std::array::from_fn(|k| k as u8));
     noise.set_stream(1);
     noise.set_word_pos(123_456_789_012_345_678_901_234_567);
@@ -217,6 +217,15 @@ fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
             f_mot: 0.04,
             d_r: 1e-3,
         },
+        birth: Birth {
+            parent: (id > 4).then_some(2),
+            step: 40 + u64::from(id),
+            generation: id,
+        },
+        target: TargetArea {
+            now: 3.5 + f64::from(id),
+            birth: 2.0,
+        },
     };
     let state = SavedState {
         clock: SavedClock {
@@ -225,7 +234,13 @@ fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
             stage_start: 50,
             active: true,
         },
-        noise,
+        noise: noise.clone(),
+        topology: {
+            let mut t = noise;
+            t.set_stream(2);
+            t
+        },
+        next_id: 8,
         step: StepState {
             ref_x: vec![1.0, -2.4, 3.0, 0.5, 0.6, 0.7],
             ref_y: vec![0.0, 0.2, 0.3, 0.1, 0.1, 0.1],
@@ -235,7 +250,8 @@ fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
         },
         tables: vec![("frames".into(), 2, 60)],
         scene_crc: 99,
-        cells: vec![cell(0, 0, 0.025), cell(1, 3, 0.1 + 0.2)],
+        // Slot order is not id order once cells have divided.
+        cells: vec![cell(7, 0, 0.025), cell(1, 3, 0.1 + 0.2)],
         x: vec![1.0, -2.5, 1e300, 0.5, 0.6, 0.7],
         y: vec![0.1, 0.2, f64::MIN_POSITIVE, 0.1, -0.0, 0.1],
     };
@@ -264,25 +280,36 @@ fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
     bad.cells[1].ring.first = 2;
     let err = checkpoint::from_bytes(p, &checkpoint::to_bytes(&bad)).unwrap_err();
     assert!(err.to_string().contains("inconsistent state"), "{err}");
+    // So is one with an id given twice, or one not below the next id.
+    let mut twice = state.clone();
+    twice.cells[1].id = 7;
+    let mut beyond = state.clone();
+    beyond.next_id = 7;
+    for bad in [twice, beyond] {
+        let err = checkpoint::from_bytes(p, &checkpoint::to_bytes(&bad)).unwrap_err();
+        assert!(err.to_string().contains("repeated or not below"), "{err}");
+    }
 }
 
 #[test]
-fn a_checkpoint_of_the_first_format_is_refused_with_what_to_do() {
-    // The first format's framing: magic, version 1, then anything, then the CRC of it all.
-    let mut bytes = checkpoint::MAGIC.to_vec();
-    bytes.extend_from_slice(&1u32.to_le_bytes());
-    bytes.extend_from_slice(&[0u8; 40]);
-    let crc = crc32fast::hash(&bytes);
-    bytes.extend_from_slice(&crc.to_le_bytes());
-    let err = checkpoint::from_bytes(Path::new("old.bin"), &bytes)
-        .unwrap_err()
-        .to_string();
-    assert!(
-        err.contains("old.bin")
-            && err.contains("format version 1")
-            && err.contains("resume the run with the build that"),
-        "{err}"
-    );
+fn checkpoints_of_the_older_formats_are_refused_with_what_to_do() {
+    for version in [1u32, 2] {
+        // The older formats' framing: magic, version, then anything, then the CRC of it all.
+        let mut bytes = checkpoint::MAGIC.to_vec();
+        bytes.extend_from_slice(&version.to_le_bytes());
+        bytes.extend_from_slice(&[0u8; 40]);
+        let crc = crc32fast::hash(&bytes);
+        bytes.extend_from_slice(&crc.to_le_bytes());
+        let err = checkpoint::from_bytes(Path::new("old.bin"), &bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("old.bin")
+                && err.contains(&format!("format version {version}"))
+                && err.contains("resume the run with the build that"),
+            "{err}"
+        );
+    }
 }
 
 #[test]

@@ -21,7 +21,7 @@ use tissue_ecs::schedule::StepSet;
 use tissue_ecs::sim::{
     Existing, OpenOptions, Progress, RunMeta, RunReport, SetupError, Simulation, Status,
 };
-use tissue_ecs::tissue::{Beads, CellId, Clock, Fault, Health, Polarity};
+use tissue_ecs::tissue::{Beads, Clock, Fault, Health, Polarity, Slot};
 use tissue_ecs::trigger::Trigger;
 
 /// An instance of one of the package's exception classes (`tissue_ecs.errors`).
@@ -317,9 +317,9 @@ fn probe_columns(clock: &Clock, rows: &Bound<'_, PyDict>) -> PyResult<Columns> {
     Ok(cols)
 }
 
-/// The cells' polarity angles in cell order as little-endian f64 bytes (the query's order is
+/// The cells' polarity angles in slot order (the beads' order) as little-endian f64 bytes (the query's order is
 /// the ECS's, not the cells').
-fn polarity_bytes<'a>(cells: impl Iterator<Item = (&'a CellId, &'a Polarity)>) -> Vec<u8> {
+fn polarity_bytes<'a>(cells: impl Iterator<Item = (&'a Slot, &'a Polarity)>) -> Vec<u8> {
     let mut theta: Vec<(u32, f64)> = cells.map(|(c, p)| (c.0, p.theta)).collect();
     theta.sort_by_key(|c| c.0);
     theta.iter().flat_map(|c| c.1.to_le_bytes()).collect()
@@ -688,7 +688,7 @@ impl Sim {
     /// Polarity angles theta of the cells in cell order, as little-endian f64.
     fn _polarity_bytes<'py>(&mut self, py: Python<'py>) -> PyResult<Bound<'py, PyByteArray>> {
         let sim = self.sim.as_mut().ok_or_else(closed)?;
-        let mut q = sim.world.query::<(&CellId, &Polarity)>();
+        let mut q = sim.world.query::<(&Slot, &Polarity)>();
         Ok(PyByteArray::new(py, &polarity_bytes(q.iter(&sim.world))))
     }
 
@@ -715,7 +715,7 @@ impl Sim {
         let nanos = Arc::clone(&self.probe_nanos);
         let system = move |clock: Res<Clock>,
                            beads: Res<Beads>,
-                           cells: Query<(&CellId, &Polarity)>,
+                           cells: Query<(&Slot, &Polarity)>,
                            mut tables: ResMut<Tables>,
                            mut health: ResMut<Health>| {
             if !trigger.fires(clock.step) {
