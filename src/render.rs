@@ -12,9 +12,7 @@ use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, Trans
 
 use crate::analysis::contacts::{contact_pairs, coordination_from_pairs};
 use crate::analysis::pipeline::RunInfo;
-use crate::analysis::run::{
-    AnalyzeError, for_each_cells_sample, for_each_frame, for_each_frame_in, run_info,
-};
+use crate::analysis::run::{AnalyzeError, for_each_cells_sample, for_each_frame_in, run_info};
 use crate::output;
 use crate::tissue::Beads;
 
@@ -29,8 +27,71 @@ pub enum ColorBy {
     Mobility,
     /// Per cell: coordination number.
     Z,
+    /// Per cell, for a growing tissue: the first cell its lineage descends from, one colour
+    /// each (from the `lineage` table).
+    Lineage,
+    /// Per cell, for a growing tissue: its generation, divisions since a first cell.
+    Generation,
     /// Plain cells.
     None,
+}
+
+/// The `lineage` table of a run, by cell id: its parent and generation.
+#[derive(Debug, Default)]
+struct Lineage(std::collections::HashMap<i32, (Option<i32>, i32)>);
+
+impl Lineage {
+    /// The run's `lineage` table, if it has one.
+    fn read(dir: &Path) -> Result<Option<Self>, AnalyzeError> {
+        use arrow_array::{Array, Int32Array};
+        let table = dir.join("lineage");
+        if !table.is_dir() {
+            return Ok(None);
+        }
+        let fail = AnalyzeError::run_in(dir);
+        let mut out = Self::default();
+        for b in output::read_table(&table)? {
+            let cell = output::column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
+            let parent =
+                output::column::<Int32Array>(&b, "parent").map_err(|e| fail(e.to_string()))?;
+            let generation =
+                output::column::<Int32Array>(&b, "generation").map_err(|e| fail(e.to_string()))?;
+            for r in 0..b.num_rows() {
+                let p = parent.is_valid(r).then(|| parent.value(r));
+                out.0.insert(cell.value(r), (p, generation.value(r)));
+            }
+        }
+        Ok(Some(out))
+    }
+
+    /// The first cell `id` descends from (itself for a first cell; `None` if the table does
+    /// not know it yet: a cell alive in a run that has not ended).
+    fn root(&self, mut id: i32) -> Option<i32> {
+        for _ in 0..=self.0.len() {
+            match self.0.get(&id)? {
+                (Some(p), _) => id = *p,
+                (None, _) => return Some(id),
+            }
+        }
+        None
+    }
+}
+
+/// A colour per lineage: hues spread by the golden angle, so neighbouring ids differ.
+fn lineage_colour(root: i32) -> [u8; 3] {
+    let h = (f64::from(root) * 0.618_033_988_749_895).fract() * 6.0;
+    let (k, f) = (h.floor() as i32, h.fract());
+    let (hi, lo) = (230.0, 90.0);
+    let (up, down) = (lo + f * (hi - lo), hi - f * (hi - lo));
+    let rgb = match k {
+        0 => (hi, up, lo),
+        1 => (down, hi, lo),
+        2 => (lo, hi, up),
+        3 => (lo, down, hi),
+        4 => (up, lo, hi),
+        _ => (hi, lo, down),
+    };
+    [rgb.0 as u8, rgb.1 as u8, rgb.2 as u8]
 }
 
 /// What to draw.
@@ -122,18 +183,21 @@ fn label(v: f64) -> String {
     }
 }
 
-/// Reads the frame at `step` (or the last) of a run: (step, time, beads).
-fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, f64, Beads), AnalyzeError> {
+/// A frame as read: step, time, beads and the cell id of each ring.
+type ReadFrame = (i64, f64, Beads, Vec<i32>);
+
+/// Reads the frame at `step` (or the last) of a run.
+fn read_frame(dir: &Path, step: Option<i64>) -> Result<ReadFrame, AnalyzeError> {
     let parts = output::table_parts(&dir.join("frames"))?;
     for part in parts.iter().rev() {
-        let mut found: Option<(i64, f64, Beads)> = None;
+        let mut found: Option<ReadFrame> = None;
         for_each_frame_in(
             dir,
             std::slice::from_ref(part),
             step,
             step,
-            |s, _, time, b| {
-                found = Some((s, time, b.clone()));
+            |s, _, time, b, ids| {
+                found = Some((s, time, b.clone(), ids.to_vec()));
                 Ok(())
             },
         )?;
@@ -154,14 +218,16 @@ fn read_frame(dir: &Path, step: Option<i64>) -> Result<(i64, f64, Beads), Analyz
 pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
     let (info, _) = run_info(dir)?;
-    let (step, time, beads) = read_frame(dir, opts.step)?;
+    let (step, time, beads, ids) = read_frame(dir, opts.step)?;
     let track = read_track(dir, opts, Some(step))?;
+    let lineage = Lineage::read(dir)?;
     let frame = Frame {
         step,
         time,
         beads: &beads,
+        ids: &ids,
     };
-    let pix = draw(&info, &frame, &track, opts, None, false).map_err(fail)?;
+    let pix = draw(&info, lineage.as_ref(), &frame, &track, opts, None, false).map_err(fail)?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent).map_err(|e| fail(format!("{}: {e}", parent.display())))?;
     }
@@ -192,6 +258,8 @@ struct Frame<'a> {
     step: i64,
     time: f64,
     beads: &'a Beads,
+    /// The cell id of each ring.
+    ids: &'a [i32],
 }
 
 fn needs_track(opts: &RenderOptions) -> bool {
@@ -212,15 +280,26 @@ fn read_track(dir: &Path, opts: &RenderOptions, to: Option<i64>) -> Result<Track
     Ok(track)
 }
 
-/// The colouring's values of a frame: per cell (with the quantity's name) or per bond.
+/// The colouring's values of a frame: per cell (with the quantity's name; NaN where the
+/// lineage is not known) or per bond.
 fn values(
     info: &RunInfo,
-    beads: &Beads,
+    lineage: Option<&Lineage>,
+    frame: &Frame<'_>,
     track: &[Vec<(f64, f64)>],
     color: ColorBy,
 ) -> (Option<PerCell>, Option<Vec<f64>>) {
+    let (beads, ids) = (frame.beads, frame.ids);
     let n = beads.cells();
     let rings = || (0..n).map(|a| (a, beads.ring(a)));
+    let root = |a: usize| lineage.map_or(Some(ids[a]), |l| l.root(ids[a]));
+    // A cell's rest length is its first ancestor's (daughters inherit their mother's).
+    let fallback = info.l0.first().copied().unwrap_or(0.0);
+    let l0 = |a: usize| {
+        root(a)
+            .and_then(|r| info.l0.get(r as usize).copied())
+            .unwrap_or(fallback)
+    };
     let per_cell: Option<PerCell> = match color {
         ColorBy::Shape => {
             let shape = rings().map(|(_, (x, y))| crate::geometry::shape_index(x, y));
@@ -237,11 +316,23 @@ fn values(
             let total: f64 = path.iter().sum::<f64>().max(1e-300);
             Some((path.iter().map(|p| p / total).collect(), "mobility"))
         }
+        ColorBy::Lineage => {
+            let roots = (0..n).map(|a| root(a).map_or(f64::NAN, f64::from));
+            Some((roots.collect(), "lineage"))
+        }
+        ColorBy::Generation => {
+            let generation = |a: usize| {
+                let known = lineage.and_then(|l| l.0.get(&ids[a]));
+                known.map_or(f64::NAN, |g| f64::from(g.1))
+            };
+            Some(((0..n).map(generation).collect(), "generation"))
+        }
         ColorBy::Tension | ColorBy::None => None,
     };
     let bond_tension = (color == ColorBy::Tension).then(|| {
         let bonds = rings().flat_map(|(a, (x, y))| {
-            crate::geometry::bond_lengths(x, y).map(move |l| (l - info.l0[a]).abs())
+            let l0 = l0(a);
+            crate::geometry::bond_lengths(x, y).map(move |l| (l - l0).abs())
         });
         bonds.collect()
     });
@@ -298,6 +389,7 @@ fn stroke(width: f64, scale: f64, lo: f64, hi: f64) -> Stroke {
 /// own range is used.
 fn draw(
     info: &RunInfo,
+    lineage: Option<&Lineage>,
     frame: &Frame<'_>,
     track: &Track,
     opts: &RenderOptions,
@@ -306,7 +398,15 @@ fn draw(
 ) -> Result<Pixmap, String> {
     let (step, beads) = (frame.step, frame.beads);
     let n = beads.cells();
-    if n != info.l0.len() {
+    if matches!(opts.color, ColorBy::Lineage | ColorBy::Generation) && lineage.is_none() {
+        return Err(
+            "lineage and generation colour a growing tissue: the run has no lineage \
+                    table (its scene has no growth)"
+                .into(),
+        );
+    }
+    // A tissue that never changed has the manifest's cells; a growing one its own.
+    if lineage.is_none() && n != info.l0.len() {
         return Err(format!(
             "frame at step {step} has {n} cells, the run {}",
             info.l0.len()
@@ -321,8 +421,10 @@ fn draw(
             track.len()
         ));
     }
-    let (per_cell, bond_tension) = values(info, beads, track, opts.color);
+    let (per_cell, bond_tension) = values(info, lineage, frame, track, opts.color);
+    // Lineages are categories: no colour bar.
     let range = value_range(per_cell.as_ref(), bond_tension.as_ref())
+        .filter(|_| opts.color != ColorBy::Lineage)
         .map(|own| range.unwrap_or(own))
         .map(|(lo, hi)| (lo, if hi > lo { hi } else { lo + 1.0 }));
     let size = opts.size.max(200);
@@ -344,10 +446,17 @@ fn draw(
         scale: f64::from(size) / info.side,
     };
     let unit = |v: f64| range.map_or(0.0, |(lo, hi)| (v - lo) / (hi - lo));
-    let colours = (
-        per_cell.as_ref().map(|v| v.0.as_slice()),
-        bond_tension.as_deref(),
-    );
+    let unknown = [235, 235, 235];
+    let fills: Option<Vec<[u8; 3]>> = per_cell.as_ref().map(|(v, _)| {
+        v.iter()
+            .map(|&v| match (v.is_nan(), opts.color) {
+                (true, _) => unknown,
+                (false, ColorBy::Lineage) => lineage_colour(v as i32),
+                (false, _) => viridis(unit(v)),
+            })
+            .collect()
+    });
+    let colours = (fills.as_deref(), bond_tension.as_deref());
     draw_cells(&mut canvas, &view, beads, colours, unit);
     if opts.rosettes {
         draw_rosettes(&mut canvas, &view, beads, info.rc_adh);
@@ -416,7 +525,7 @@ fn draw_cells(
     canvas: &mut Canvas,
     view: &View,
     beads: &Beads,
-    colours: (Option<&[f64]>, Option<&[f64]>),
+    colours: (Option<&[[u8; 3]]>, Option<&[f64]>),
     unit: impl Fn(f64) -> f64,
 ) {
     let side = view.side;
@@ -437,7 +546,7 @@ fn draw_cells(
             (m.0.max((px - cx).abs()), m.1.max((py - cy).abs()))
         });
         let fill = match colours.0 {
-            Some(v) => paint(viridis(unit(v[a])), 255),
+            Some(v) => paint(v[a], 255),
             None => paint([205, 205, 205], 255),
         };
         let ring = || x.iter().copied().zip(y.iter().copied());
@@ -711,25 +820,39 @@ pub fn movie(
     let (info, _) = run_info(dir)?;
     let every = movie.every.max(1);
     let track = read_track(dir, opts, movie.to)?;
+    let lineage = Lineage::read(dir)?;
+    let parts = output::table_parts(&dir.join("frames"))?;
     // Pass 1: which frames, and the colour range over all of them.
     let (mut selected, mut seen) = (0usize, 0usize);
     let mut range: Option<(f64, f64)> = None;
-    for_each_frame(dir, movie.from, movie.to, |step, _, _, beads| {
-        seen += 1;
-        if (seen - 1) % every != 0 {
-            return Ok(());
-        }
-        selected += 1;
-        let prefix = track.up_to(step);
-        if needs_track(opts) && prefix.len() < 2 {
-            return Ok(()); // drawn without the track, as `draw` does
-        }
-        let (cells, bonds) = values(&info, beads, prefix, opts.color);
-        if let Some((lo, hi)) = value_range(cells.as_ref(), bonds.as_ref()) {
-            range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
-        }
-        Ok(())
-    })?;
+    for_each_frame_in(
+        dir,
+        &parts,
+        movie.from,
+        movie.to,
+        |step, _, time, beads, ids| {
+            seen += 1;
+            if (seen - 1) % every != 0 {
+                return Ok(());
+            }
+            selected += 1;
+            let prefix = track.up_to(step);
+            if needs_track(opts) && prefix.len() < 2 {
+                return Ok(()); // drawn without the track, as `draw` does
+            }
+            let frame = Frame {
+                step,
+                time,
+                beads,
+                ids,
+            };
+            let (cells, bonds) = values(&info, lineage.as_ref(), &frame, prefix, opts.color);
+            if let Some((lo, hi)) = value_range(cells.as_ref(), bonds.as_ref()) {
+                range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+            }
+            Ok(())
+        },
+    )?;
     if selected == 0 {
         return Err(fail(format!(
             "no frames between steps {} and {}",
@@ -748,24 +871,36 @@ pub fn movie(
     let mut encoder: Option<Encoder> = None;
     let (mut done, mut seen) = (0usize, 0usize);
     let mut size = (0, 0);
-    let drawn = for_each_frame(dir, movie.from, movie.to, |step, _, time, beads| {
-        seen += 1;
-        if (seen - 1) % every != 0 {
-            return Ok(());
-        }
-        let frame = Frame { step, time, beads };
-        let pix = draw(&info, &frame, &track, opts, range, true).map_err(fail)?;
-        if encoder.is_none() {
-            size = (pix.width(), pix.height());
-            encoder = Some(Encoder::open(out, &tmp, size, movie.fps).map_err(fail)?);
-        }
-        if let Some(enc) = encoder.as_mut() {
-            enc.push(&pix).map_err(fail)?;
-        }
-        done += 1;
-        progress(done, selected);
-        Ok(())
-    });
+    let drawn = for_each_frame_in(
+        dir,
+        &parts,
+        movie.from,
+        movie.to,
+        |step, _, time, beads, ids| {
+            seen += 1;
+            if (seen - 1) % every != 0 {
+                return Ok(());
+            }
+            let frame = Frame {
+                step,
+                time,
+                beads,
+                ids,
+            };
+            let pix = draw(&info, lineage.as_ref(), &frame, &track, opts, range, true);
+            let pix = pix.map_err(fail)?;
+            if encoder.is_none() {
+                size = (pix.width(), pix.height());
+                encoder = Some(Encoder::open(out, &tmp, size, movie.fps).map_err(fail)?);
+            }
+            if let Some(enc) = encoder.as_mut() {
+                enc.push(&pix).map_err(fail)?;
+            }
+            done += 1;
+            progress(done, selected);
+            Ok(())
+        },
+    );
     let encoder_name = encoder.as_ref().map_or("gif", Encoder::name);
     let finished = match (drawn, encoder) {
         (Ok(_), Some(enc)) => enc.finish().map_err(fail),

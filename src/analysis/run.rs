@@ -105,13 +105,15 @@ pub fn for_each_frame(
     dir: &Path,
     from: Option<i64>,
     to: Option<i64>,
-    each: impl FnMut(i64, i32, f64, &crate::tissue::Beads) -> Result<(), AnalyzeError>,
+    mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
     let parts = output::table_parts(&dir.join("frames"))?;
-    for_each_frame_in(dir, &parts, from, to, each)
+    for_each_frame_in(dir, &parts, from, to, |s, g, t, b, _| each(s, g, t, b))
 }
 
-/// [`for_each_frame`] over some of the `frames` parts only (each step's rows are in one part).
+/// [`for_each_frame`] over some of the `frames` parts only (each step's rows are in one part),
+/// with the cell ids of the frame's rings (ascending: ring `a` is the cell `ids[a]` of the
+/// `cell` column).
 ///
 /// # Errors
 /// Unreadable parts, missing columns, or broken rings.
@@ -120,7 +122,7 @@ pub fn for_each_frame_in(
     parts: &[PathBuf],
     from: Option<i64>,
     to: Option<i64>,
-    mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads) -> Result<(), AnalyzeError>,
+    mut each: impl FnMut(i64, i32, f64, &crate::tissue::Beads, &[i32]) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
     let mut count = 0;
@@ -133,9 +135,13 @@ pub fn for_each_frame_in(
                 ring_start: vec![0],
                 ..Default::default()
             };
+            let mut ids = Vec::new();
             for (k, r) in rows.iter().enumerate() {
                 if k > 0 && rows[k - 1].0 != r.0 {
                     b.ring_start.push(k as u32);
+                }
+                if k == 0 || rows[k - 1].0 != r.0 {
+                    ids.push(r.0);
                 }
                 b.x.push(r.2);
                 b.y.push(r.3);
@@ -148,7 +154,7 @@ pub fn for_each_frame_in(
                     key.0
                 )));
             }
-            each(key.0, key.1, key.2, &b)?;
+            each(key.0, key.1, key.2, &b, &ids)?;
             count += 1;
             rows.clear();
             Ok(())
