@@ -296,9 +296,9 @@ pub fn install(world: &mut World, cells: Vec<(Option<Entity>, CellRecord)>, next
         ws.constants.resize(cells, fill);
         ws.noise = vec![0.0; cells];
         ws.groups = crate::kernels::cell_groups(beads.layout(), force_group_beads(n));
-        ws.list = crate::neighbour::NeighbourList::default();
-        ws.pairs = crate::kernels::GroupPairs::default();
-        ws.scratch = crate::kernels::ForceScratch::default();
+        // The list, its pairs and the packed positions are stale; the next step rebuilds them
+        // into the same allocations (the drift below forces the build, which re-stamps them).
+        ws.scratch.packed = false;
     }
     {
         let mut state = world.resource_mut::<StepState>();

@@ -337,21 +337,26 @@ fn a_growing_run_killed_at_random_moments_and_resumed_each_time_ends_as_one_that
     use rand::{RngExt, SeedableRng};
     use std::process::{Command, Stdio};
     use std::time::Duration;
-    // TISSUE_ECS_SOAK_KILLS=200 cargo test --release --test growth soak: the longer version.
+    // The longer version (a run ten times as long, 200 stops):
+    // TISSUE_ECS_SOAK_KILLS=200 cargo test --release --test growth killed_at_random
     let kills: usize = std::env::var("TISSUE_ECS_SOAK_KILLS")
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(20);
-    let text = "Scene(seed: 21, box: Periodic(side: 14.0),
+    // 10,000 active steps per stop: on any machine most stops land while it runs.
+    let active = 10_000 * kills;
+    let text = format!(
+        "Scene(seed: 21, box: Periodic(side: 14.0),
         cells: Random(count: 8, beads: 20, radius: 0.5), params: (k_adh: 5.0),
-        stages: [Passive(steps: 500), Active(steps: 60000)],
+        stages: [Passive(steps: 500), Active(steps: {active})],
         growth: (rate: 0.07, check_every: 50, inhibit_below: 0.8, death_rate: 0.005,
                  random_start: true),
         output: (frames: (trigger: Periodic(period: 500)), observables: Periodic(period: 100),
-                 flush: Periodic(period: 1300), checkpoint: Periodic(period: 700)))";
+                 flush: Periodic(period: 1300), checkpoint: Periodic(period: 700)))"
+    );
     let dir = tempfile::tempdir().unwrap();
     let scene = dir.path().join("soak.ron");
-    std::fs::write(&scene, text).unwrap();
+    std::fs::write(&scene, &text).unwrap();
     let run_cli =
         |args: &[&std::ffi::OsStr]| Command::new(runner::BIN).args(args).output().unwrap();
     let reference = dir.path().join("reference");
@@ -387,7 +392,7 @@ fn a_growing_run_killed_at_random_moments_and_resumed_each_time_ends_as_one_that
                 .arg("--overwrite");
         }
         let mut child = cmd.stderr(Stdio::null()).spawn().unwrap();
-        std::thread::sleep(Duration::from_millis(rng.random_range(150..600)));
+        std::thread::sleep(Duration::from_millis(rng.random_range(100..500)));
         // Every fourth stop is a SIGTERM (a scheduler's time limit), the others SIGKILL.
         let signal = if k % 4 == 3 { "-TERM" } else { "-KILL" };
         let sent = Command::new("kill")
