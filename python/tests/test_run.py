@@ -94,3 +94,23 @@ def test_render_draws_a_png_that_a_notebook_shows(tmp_path, small):
         te.render(tmp_path / "r", color="rainbow")
     with pytest.raises(te.RunError):
         te.render(tmp_path / "nothing")
+
+
+def test_a_growing_tissue_reads_with_its_lineage_and_positions_flat(tmp_path):
+    ron = """Scene(seed: 4, box: Periodic(side: 10.0),
+        cells: Random(count: 3, beads: 16, radius: 0.5),
+        stages: [Active(steps: 3000)],
+        growth: (rate: 0.7, check_every: 20),
+        output: (frames: (trigger: Periodic(period: 500))))"""
+    sim = te.Simulation(te.Scene.from_ron(ron), out=tmp_path / "grow")
+    assert sim.run(progress=False)["status"] == "completed"
+    lineage = te.open_run(tmp_path / "grow").lineage().collect()
+    divided = lineage.filter(pl.col("end") == "divided").height
+    assert divided >= 3 and lineage.height == 3 + 2 * divided
+    alive = lineage.filter(pl.col("end") == "alive")["cell"].sort().to_list()
+    last = sim.cells().filter(pl.col("step") == 3000)["cell"].sort().to_list()
+    assert alive == last
+    # Daughters' rings differ in bead count, so positions come flat.
+    with pytest.raises(ValueError, match="flat=True"):
+        sim.positions()
+    assert sim.positions(flat=True).shape[1] == 2

@@ -110,6 +110,11 @@ class Run:
         """The tissue's time series (area fraction, shape index, tension, ...)."""
         return self.scan("observables")
 
+    def lineage(self) -> pl.LazyFrame:
+        """Every cell's life in a tissue that changes (scene `growth`, or a system's edits): its
+        parent, generation, birth and end step and how it ended (docs/output.md, `lineage`)."""
+        return self.scan("lineage")
+
     def analysis(self, name: str) -> pl.LazyFrame:
         """One table of `analysis/` (`"msd"`, `"diffusivity"`, `"tissue"`, ...)."""
         return self.scan(f"analysis/{name}")
