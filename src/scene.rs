@@ -53,7 +53,7 @@ pub struct Scene {
     pub analysis: Option<crate::analysis::pipeline::AnalysisConfig>,
     /// Many runs of this scene over a grid or list of parameter values (`crate::sweep`).
     #[serde(default)]
-    pub sweep: Option<crate::sweep::plan::SweepSpec>,
+    pub sweep: Option<crate::sweep_plan::SweepSpec>,
     /// Cells that grow, divide and are removed (`docs/model.md` 8); none by default.
     #[serde(default)]
     pub growth: Option<crate::growth::GrowthSpec>,
@@ -782,7 +782,7 @@ fn domain_problems(e: &mut Problems, scene: &Scene, p: &Params) {
 /// The sweep section expands to runs.
 fn sweep_problems(e: &mut Problems, scene: &Scene) {
     if let Some(sw) = &scene.sweep
-        && let Err(m) = crate::sweep::plan::runs(sw, scene.seed)
+        && let Err(m) = crate::sweep_plan::runs(sw, scene.seed)
     {
         e.need(false, "sweep", m.to_string());
     }

@@ -436,7 +436,7 @@ fn the_import_graph_has_no_circle_and_runs_down_the_layers() {
         String::from_utf8_lossy(&o.stderr)
     );
     assert!(
-        graph.contains("simd::avx2") && graph.contains("kernels::portable"),
+        graph.contains("simd::avx2") && graph.contains("loops::portable"),
         "{graph}"
     );
     let dir = tempfile::tempdir().unwrap();

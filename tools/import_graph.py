@@ -8,9 +8,10 @@ An edge a -> b means a file of the library names the module of file b (`use crat
 re-export their children (`mod x; pub use x::...`) count as pointing down to them, and a child's
 `super::` reaching back to its facade is an edge up.
 
-Every module belongs to one layer of LAYERS (the table of docs/architecture.md), and a module may
-import only its own layer and the layers below it. Exits 1 when the graph has a circle, when an
-import runs up a layer, or when a module is in no layer.
+Every module belongs to one layer of LAYERS (the table of docs/architecture.md), a module may
+import only its own layer and the layers below it, and a folder's modules are all of its layer.
+Exits 1 when the graph has a circle, when an import runs up a layer, when a module is in no layer
+or when a folder holds two layers.
 """
 import pathlib
 import re
@@ -25,14 +26,13 @@ ROOT = next((pathlib.Path(a) for a in sys.argv[1:] if not a.startswith("--")),
 LAYERS = [
     ("run", ["sweep", "sweep::runner", "slurm", "render"]),
     ("driver", ["sim", "lock"]),
-    ("scene", ["scene", "check", "ronpath", "sweep::plan", "init"]),
+    ("scene", ["scene", "check", "ronpath", "sweep_plan", "init"]),
     ("step", ["schedule", "systems", "topology", "state", "checkpoint", "overlap"]),
     ("analysis", ["analysis"]),
     ("data model", ["tissue", "observe", "growth"]),
-    ("kernels", ["kernels", "kernels::forces", "kernels::fused", "neighbour"]),
+    ("kernels", ["kernels", "neighbour"]),
     ("vector", ["simd"]),
-    ("leaves", ["kernels::data", "kernels::portable", "neighbour::bins", "geometry", "output",
-                "par", "params", "trigger", "shipped"]),
+    ("leaves", ["loops", "geometry", "output", "par", "params", "trigger", "shipped"]),
 ]
 
 
@@ -58,6 +58,12 @@ def layer_violations(edges):
             lb = layer_of(b)
             if la is not None and lb is not None and lb < la:
                 out.append(f"{a} ({LAYERS[la][0]}) imports {b} ({LAYERS[lb][0]}), a layer above")
+    # A folder (a module with children) holds one layer: its children are in its own.
+    for a in sorted(edges):
+        parent = a.rsplit("::", 1)[0] if "::" in a else None
+        la, lp = layer_of(a), layer_of(parent) if parent else None
+        if la is not None and lp is not None and la != lp:
+            out.append(f"{a} ({LAYERS[la][0]}) sits in the folder of {parent} ({LAYERS[lp][0]})")
     return out
 
 

@@ -3,8 +3,8 @@
 
 use rayon::prelude::*;
 
-use crate::kernels::data::*;
-use crate::kernels::portable::*;
+use crate::loops::data::*;
+use crate::loops::portable::*;
 use crate::neighbour::NeighbourList;
 
 /// Intracellular force of Eq. 1 plus the motility force, for the cells `cells`, written (not

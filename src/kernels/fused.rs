@@ -1,9 +1,9 @@
 //! The fused force-and-move pass: the work-sharing of cell groups between workers, each group's
 //! ring and pair forces, and the Euler step of each worker's groups once every force is summed.
 
-use crate::kernels::data::*;
 use crate::kernels::forces::*;
-use crate::kernels::portable::*;
+use crate::loops::data::*;
+use crate::loops::portable::*;
 
 /// Workers whose phase times [`PassPhases`] keeps (the others run untimed).
 pub const PHASE_WORKERS: usize = 16;

@@ -11,12 +11,10 @@
 //! outside the group). The groups depend only on the cells, never on the threads, so the result
 //! is bit-identical for any number of threads.
 
-pub(crate) mod data;
 pub(crate) mod forces;
 pub(crate) mod fused;
-pub(crate) mod portable;
 
-pub use data::*;
+pub use crate::loops::data::*;
+pub(crate) use crate::loops::portable::*;
 pub use forces::*;
 pub use fused::*;
-pub(crate) use portable::*;

@@ -15,10 +15,8 @@
 
 use rayon::prelude::*;
 
-pub(crate) mod bins;
-
-pub use bins::CellList;
-pub(crate) use bins::*;
+pub use crate::loops::bins::CellList;
+pub(crate) use crate::loops::bins::*;
 
 /// A full Verlet list in compressed-row form, with the periodic images of partners as *ghosts*.
 ///

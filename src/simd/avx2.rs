@@ -18,12 +18,12 @@ use std::arch::x86_64::{
     _mm256_unpacklo_pd,
 };
 
-use crate::kernels::data::{PAIR_BLOCK, PairBlock};
-use crate::neighbour::bins::{BinGrid, BoxGeometry, CANDIDATE_PAD, Candidates, NEAREST_MAGIC};
+use crate::loops::bins::{BinGrid, BoxGeometry, CANDIDATE_PAD, Candidates, NEAREST_MAGIC};
+use crate::loops::data::{PAIR_BLOCK, PairBlock};
 
 #[target_feature(enable = "avx2,popcnt")]
 pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
-    crate::neighbour::bins::bin_indices(x, y, grid, bins_of);
+    crate::loops::bins::bin_indices(x, y, grid, bins_of);
 }
 
 /// For each mask of four lanes, the `_mm_shuffle_epi8` indices that move the set lanes (32
@@ -159,7 +159,7 @@ pub(super) fn euler_chunk_packed(
     if stream && address.is_multiple_of(16) && n > 0 {
         // One bead first if that aligns the rest to 32 bytes.
         let head = (address % 32 / 16).min(n);
-        let first = crate::kernels::portable::euler_chunk::<true>(
+        let first = crate::loops::portable::euler_chunk::<true>(
             &mut x[..head],
             &mut y[..head],
             (&fx[..head], &fy[..head]),
@@ -252,7 +252,7 @@ fn moves<const STREAM: bool>(
             sum = _mm256_add_pd(sum, _mm256_add_pd(nx, ny));
         }
     }
-    let tail = crate::kernels::portable::euler_chunk::<true>(
+    let tail = crate::loops::portable::euler_chunk::<true>(
         &mut x[whole..],
         &mut y[whole..],
         (&fx[whole..], &fy[whole..]),
@@ -367,5 +367,5 @@ fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock
         debug_assert!(m <= 4 * e);
         m += mask.count_ones() as usize;
     }
-    crate::kernels::portable::compact_scalar_from(pos, &pairs[whole..], rc2, block, m)
+    crate::loops::portable::compact_scalar_from(pos, &pairs[whole..], rc2, block, m)
 }

@@ -1,6 +1,6 @@
 shared_entry_points!("avx512f,popcnt");
 
-use crate::neighbour::bins::{Bead, BinGrid, BoxGeometry, Candidates, NEAREST_MAGIC};
+use crate::loops::bins::{Bead, BinGrid, BoxGeometry, Candidates, NEAREST_MAGIC};
 
 /// The lanes of a vector of eight that hold one of the `rest` items still to do.
 #[inline(always)]
@@ -49,7 +49,7 @@ pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u3
             _mm256_storeu_si256(bins_of.as_mut_ptr().add(i).cast(), b);
         }
     }
-    crate::neighbour::bins::bin_indices(&x[whole..], &y[whole..], grid, &mut bins_of[whole..]);
+    crate::loops::bins::bin_indices(&x[whole..], &y[whole..], grid, &mut bins_of[whole..]);
 }
 
 /// The vector form of `neighbour::gather_beads`. Safety: every index of `order` is below
@@ -80,7 +80,7 @@ pub(super) unsafe fn gather_beads(
             _mm256_storeu_si256(sc.as_mut_ptr().add(k).cast(), c);
         }
     }
-    crate::neighbour::bins::gather_beads(
+    crate::loops::bins::gather_beads(
         &order[whole..],
         bead,
         (&mut sx[whole..], &mut sy[whole..], &mut sc[whole..]),
@@ -284,7 +284,7 @@ use std::arch::x86_64::{
     _mm512_sub_pd,
 };
 
-use crate::kernels::data::{PAIR_BLOCK, PairBlock};
+use crate::loops::data::{PAIR_BLOCK, PairBlock};
 
 /// The vector form of the portable gather-and-keep step: for each entry `[o, j]` of `pairs`
 /// the separation `pos[j] - pos[o]` and the entry are kept, in order at the

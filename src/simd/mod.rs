@@ -45,9 +45,9 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-use crate::kernels::data::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
+use crate::loops::data::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
 
-use crate::neighbour::bins::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
+use crate::loops::bins::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
 
 /// The instruction sets the vector code is written for, lowest first. Every level gives the
 /// same bits; a higher one is faster where the processor has it.
@@ -188,8 +188,8 @@ pub(crate) fn pair_entries<const MUTUAL: bool>(
     at_level!(pair_entries::<MUTUAL>(
         pos, entries, law, base, block, fx, fy
     ));
-    let compact = crate::kernels::portable::compact_scalar;
-    crate::kernels::portable::pair_blocks::<MUTUAL>(
+    let compact = crate::loops::portable::compact_scalar;
+    crate::loops::portable::pair_blocks::<MUTUAL>(
         pos,
         entries,
         law,
@@ -252,7 +252,7 @@ pub(crate) fn prefetch_for_write(points: &[[f64; 2]]) {
 
 /// [`crate::kernels::ring_forces_local`], compiled for the [`level`] (AVX-512 or AVX2).
 #[allow(unsafe_code)]
-pub(crate) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
+pub(crate) fn ring_forces_local<P: crate::loops::data::RingPositions>(
     positions: P,
     layout: RingLayout<'_>,
     constants: &[RingConstants],
@@ -264,7 +264,7 @@ pub(crate) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
     at_level!(ring_forces_local(
         positions, layout, constants, cells, bonds, fx, fy
     ));
-    crate::kernels::portable::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy);
+    crate::loops::portable::ring_forces_local(positions, layout, constants, cells, bonds, fx, fy);
 }
 
 /// [`crate::kernels::euler_chunk`] (packing), written for the [`level`]; with `stream` (at
@@ -290,7 +290,7 @@ pub(crate) fn euler_chunk_packed(
         packed,
         stream
     ));
-    crate::kernels::portable::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
+    crate::loops::portable::euler_chunk::<true>(x, y, f, reference, scale, mean, packed)
 }
 
 /// One chunk of a neighbour-list build ([`crate::neighbour::build_verlet_list`]), with the vector
@@ -304,8 +304,8 @@ pub(crate) fn build_chunk(
     chunk: &mut ChunkEntries,
 ) {
     at_level!(build_chunk(cl, bead_of, beads, box_, chunk));
-    let keep = crate::neighbour::bins::keep_candidates;
-    crate::neighbour::bins::build_chunk(cl, bead_of, beads, box_, chunk, keep);
+    let keep = crate::loops::bins::keep_candidates;
+    crate::loops::bins::build_chunk(cl, bead_of, beads, box_, chunk, keep);
 }
 
 /// The bins of the beads at `x`, `y` (a cell-list build's first step), eight beads at a time at
@@ -320,7 +320,7 @@ pub(crate) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u3
         "bin indices of slices of different lengths"
     );
     at_level!(bin_indices(x, y, grid, bins_of));
-    crate::neighbour::bins::bin_indices(x, y, grid, bins_of);
+    crate::loops::bins::bin_indices(x, y, grid, bins_of);
 }
 
 /// `sorted[k] = bead[order[k]]` for positions and cells (a cell-list build's copies in bin
@@ -353,7 +353,7 @@ pub(crate) fn gather_beads(
         unsafe { avx512::gather_beads(order, bead, sorted) };
         return;
     }
-    crate::neighbour::bins::gather_beads(order, bead, sorted);
+    crate::loops::bins::gather_beads(order, bead, sorted);
 }
 
 /// The entry points that are the same Rust at every vector level, compiled for the target
@@ -368,16 +368,16 @@ pub(crate) fn gather_beads(
 macro_rules! shared_entry_points {
     ($features:literal) => {
         #[target_feature(enable = $features)]
-        pub(super) fn ring_forces_local<P: crate::kernels::data::RingPositions>(
+        pub(super) fn ring_forces_local<P: crate::loops::data::RingPositions>(
             positions: P,
-            layout: crate::kernels::data::RingLayout<'_>,
-            constants: &[crate::kernels::data::RingConstants],
+            layout: crate::loops::data::RingLayout<'_>,
+            constants: &[crate::loops::data::RingConstants],
             cells: std::ops::Range<usize>,
-            bonds: &mut crate::kernels::data::BondTerms,
+            bonds: &mut crate::loops::data::BondTerms,
             fx: &mut [f64],
             fy: &mut [f64],
         ) {
-            crate::kernels::portable::ring_forces_local(
+            crate::loops::portable::ring_forces_local(
                 positions, layout, constants, cells, bonds, fx, fy,
             );
         }
@@ -386,14 +386,14 @@ macro_rules! shared_entry_points {
         pub(super) fn pair_entries<const MUTUAL: bool>(
             pos: &[[f64; 2]],
             entries: &[[u32; 2]],
-            law: &crate::kernels::data::PairLaw,
+            law: &crate::loops::data::PairLaw,
             base: usize,
-            block: &mut crate::kernels::data::PairBlock,
+            block: &mut crate::loops::data::PairBlock,
             fx: &mut [f64],
             fy: &mut [f64],
         ) {
             let compact = |pos: &_, pairs: &_, rc2, block: &mut _| compact(pos, pairs, rc2, block);
-            crate::kernels::portable::pair_blocks::<MUTUAL>(
+            crate::loops::portable::pair_blocks::<MUTUAL>(
                 pos,
                 entries,
                 law,
@@ -406,13 +406,13 @@ macro_rules! shared_entry_points {
 
         #[target_feature(enable = $features)]
         pub(super) fn build_chunk(
-            cl: &crate::neighbour::bins::CellList,
-            bead_of: crate::neighbour::bins::Bead<'_>,
+            cl: &crate::loops::bins::CellList,
+            bead_of: crate::loops::bins::Bead<'_>,
             beads: std::ops::Range<usize>,
-            box_: crate::neighbour::bins::BoxGeometry,
-            chunk: &mut crate::neighbour::bins::ChunkEntries,
+            box_: crate::loops::bins::BoxGeometry,
+            chunk: &mut crate::loops::bins::ChunkEntries,
         ) {
-            crate::neighbour::bins::build_chunk(
+            crate::loops::bins::build_chunk(
                 cl,
                 bead_of,
                 beads,

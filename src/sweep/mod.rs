@@ -18,10 +18,10 @@ use crate::analysis::pipeline::{PhaseRule, phase_of};
 use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 
-pub mod plan;
+pub use crate::sweep_plan as plan;
 pub mod runner;
 
-pub use plan::*;
+pub use crate::sweep_plan::*;
 
 /// The scene of one run: the sweep scene's text with `extra` edits (the command line's `--set`)
 /// and the run's own.

@@ -9,7 +9,7 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use crate::output::run_status;
 use crate::scene::LoadedScene;
 use crate::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
-use crate::sweep::plan::SweepRun;
+use crate::sweep_plan::SweepRun;
 
 /// How the runs are executed.
 #[derive(Clone, Debug, Default)]

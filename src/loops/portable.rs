@@ -3,7 +3,7 @@
 //! ([`crate::simd`]) compile the same Rust for their target features or replace a step with
 //! intrinsics that give the same bits.
 
-use crate::kernels::data::{
+use crate::loops::data::{
     BondTerms, PAIR_BLOCK, PairBlock, PairLaw, RingConstants, RingLayout, RingPositions,
 };
 

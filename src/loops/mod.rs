@@ -1,0 +1,8 @@
+//! The leaves under the kernels: the force laws' plain data ([`data`]), the portable loops over
+//! it ([`portable`]) and the cell list with its portable list-build loops ([`bins`]). They import
+//! nothing of the crate; the kernels (`crate::kernels`, `crate::neighbour`) and the vector levels
+//! (`crate::simd`) build on them and re-export what callers use.
+
+pub(crate) mod bins;
+pub(crate) mod data;
+pub(crate) mod portable;
