@@ -818,41 +818,24 @@ pub fn movie(
 ) -> Result<MovieReport, AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
     let (info, _) = run_info(dir)?;
-    let every = movie.every.max(1);
     let track = read_track(dir, opts, movie.to)?;
     let lineage = Lineage::read(dir)?;
     let parts = output::table_parts(&dir.join("frames"))?;
     // Pass 1: which frames, and the colour range over all of them.
-    let (mut selected, mut seen) = (0usize, 0usize);
+    let mut selected = 0usize;
     let mut range: Option<(f64, f64)> = None;
-    for_each_frame_in(
-        dir,
-        &parts,
-        movie.from,
-        movie.to,
-        |step, _, time, beads, ids| {
-            seen += 1;
-            if (seen - 1) % every != 0 {
-                return Ok(());
-            }
-            selected += 1;
-            let prefix = track.up_to(step);
-            if needs_track(opts) && prefix.len() < 2 {
-                return Ok(()); // drawn without the track, as `draw` does
-            }
-            let frame = Frame {
-                step,
-                time,
-                beads,
-                ids,
-            };
-            let (cells, bonds) = values(&info, lineage.as_ref(), &frame, prefix, opts.color);
-            if let Some((lo, hi)) = value_range(cells.as_ref(), bonds.as_ref()) {
-                range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
-            }
-            Ok(())
-        },
-    )?;
+    for_each_movie_frame(dir, &parts, movie, |frame| {
+        selected += 1;
+        let prefix = track.up_to(frame.step);
+        if needs_track(opts) && prefix.len() < 2 {
+            return Ok(()); // drawn without the track, as `draw` does
+        }
+        let (cells, bonds) = values(&info, lineage.as_ref(), &frame, prefix, opts.color);
+        if let Some((lo, hi)) = value_range(cells.as_ref(), bonds.as_ref()) {
+            range = Some(range.map_or((lo, hi), |(a, b)| (a.min(lo), b.max(hi))));
+        }
+        Ok(())
+    })?;
     if selected == 0 {
         return Err(fail(format!(
             "no frames between steps {} and {}",
@@ -869,38 +852,22 @@ pub fn movie(
         .map_or_else(|| "movie".into(), |n| n.to_string_lossy().into_owned());
     let tmp = out.with_file_name(format!(".{name}.tmp"));
     let mut encoder: Option<Encoder> = None;
-    let (mut done, mut seen) = (0usize, 0usize);
+    let mut done = 0usize;
     let mut size = (0, 0);
-    let drawn = for_each_frame_in(
-        dir,
-        &parts,
-        movie.from,
-        movie.to,
-        |step, _, time, beads, ids| {
-            seen += 1;
-            if (seen - 1) % every != 0 {
-                return Ok(());
-            }
-            let frame = Frame {
-                step,
-                time,
-                beads,
-                ids,
-            };
-            let pix = draw(&info, lineage.as_ref(), &frame, &track, opts, range, true);
-            let pix = pix.map_err(fail)?;
-            if encoder.is_none() {
-                size = (pix.width(), pix.height());
-                encoder = Some(Encoder::open(out, &tmp, size, movie.fps).map_err(fail)?);
-            }
-            if let Some(enc) = encoder.as_mut() {
-                enc.push(&pix).map_err(fail)?;
-            }
-            done += 1;
-            progress(done, selected);
-            Ok(())
-        },
-    );
+    let drawn = for_each_movie_frame(dir, &parts, movie, |frame| {
+        let pix = draw(&info, lineage.as_ref(), &frame, &track, opts, range, true);
+        let pix = pix.map_err(fail)?;
+        if encoder.is_none() {
+            size = (pix.width(), pix.height());
+            encoder = Some(Encoder::open(out, &tmp, size, movie.fps).map_err(fail)?);
+        }
+        if let Some(enc) = encoder.as_mut() {
+            enc.push(&pix).map_err(fail)?;
+        }
+        done += 1;
+        progress(done, selected);
+        Ok(())
+    });
     let encoder_name = encoder.as_ref().map_or("gif", Encoder::name);
     let finished = match (drawn, encoder) {
         (Ok(_), Some(enc)) => enc.finish().map_err(fail),
@@ -922,6 +889,35 @@ pub fn movie(
         size,
         encoder: encoder_name,
     })
+}
+
+/// Calls `each` with every `movie.every`-th frame of the movie's range, in step order.
+fn for_each_movie_frame(
+    dir: &Path,
+    parts: &[PathBuf],
+    movie: &MovieOptions,
+    mut each: impl FnMut(Frame<'_>) -> Result<(), AnalyzeError>,
+) -> Result<usize, AnalyzeError> {
+    let every = movie.every.max(1);
+    let mut seen = 0usize;
+    for_each_frame_in(
+        dir,
+        parts,
+        movie.from,
+        movie.to,
+        |step, _, time, beads, ids| {
+            seen += 1;
+            if (seen - 1) % every != 0 {
+                return Ok(());
+            }
+            each(Frame {
+                step,
+                time,
+                beads,
+                ids,
+            })
+        },
+    )
 }
 
 /// Default image path: `RUN_DIR/render/step-S-COLOR.png`.
