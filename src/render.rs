@@ -907,7 +907,7 @@ fn for_each_movie_frame(
         movie.to,
         |step, _, time, beads, ids| {
             seen += 1;
-            if (seen - 1) % every != 0 {
+            if !(seen - 1).is_multiple_of(every) {
                 return Ok(());
             }
             each(Frame {
