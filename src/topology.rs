@@ -542,10 +542,14 @@ pub fn write_alive(world: &mut World) -> Result<(), crate::output::OutputError> 
         return Ok(());
     }
     let step = world.resource::<Clock>().step;
-    let rows: Vec<(u32, Birth)> = records(world)
-        .into_iter()
-        .map(|(_, r)| (r.id, r.birth))
+    // Only ids and births: the cells' beads (which `records` copies) are not needed here.
+    let mut cells: Vec<(u32, u32, Birth)> = world
+        .query::<(&Slot, &CellId, &Birth)>()
+        .iter(world)
+        .map(|(slot, id, birth)| (slot.0, id.0, *birth))
         .collect();
+    cells.sort_by_key(|c| c.0);
+    let rows: Vec<(u32, Birth)> = cells.into_iter().map(|c| (c.1, c.2)).collect();
     let endings = vec![None; rows.len()];
     let cols = lineage_columns(&rows, step, &endings);
     world.resource_mut::<Tables>().write(LINEAGE, cols)
