@@ -12,7 +12,9 @@ use tiny_skia::{Color, FillRule, Paint, PathBuilder, Pixmap, Rect, Stroke, Trans
 
 use crate::analysis::contacts::{contact_pairs, coordination_from_pairs};
 use crate::analysis::pipeline::RunInfo;
-use crate::analysis::run::{AnalyzeError, for_each_cells_sample, for_each_frame_in, run_info};
+use crate::analysis::run::{
+    AnalyzeError, Lineage, for_each_cells_sample, for_each_frame_in, run_info,
+};
 use crate::output;
 use crate::tissue::Beads;
 
@@ -34,47 +36,6 @@ pub enum ColorBy {
     Generation,
     /// Plain cells.
     None,
-}
-
-/// The `lineage` table of a run, by cell id: its parent and generation.
-#[derive(Debug, Default)]
-struct Lineage(std::collections::HashMap<i32, (Option<i32>, i32)>);
-
-impl Lineage {
-    /// The run's `lineage` table, if it has one.
-    fn read(dir: &Path) -> Result<Option<Self>, AnalyzeError> {
-        use arrow_array::{Array, Int32Array};
-        let table = dir.join("lineage");
-        if !table.is_dir() {
-            return Ok(None);
-        }
-        let fail = AnalyzeError::run_in(dir);
-        let mut out = Self::default();
-        for b in output::read_table(&table)? {
-            let cell = output::column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
-            let parent =
-                output::column::<Int32Array>(&b, "parent").map_err(|e| fail(e.to_string()))?;
-            let generation =
-                output::column::<Int32Array>(&b, "generation").map_err(|e| fail(e.to_string()))?;
-            for r in 0..b.num_rows() {
-                let p = parent.is_valid(r).then(|| parent.value(r));
-                out.0.insert(cell.value(r), (p, generation.value(r)));
-            }
-        }
-        Ok(Some(out))
-    }
-
-    /// The first cell `id` descends from (itself for a first cell; `None` if the table does
-    /// not know it yet: a cell alive in a run that has not ended).
-    fn root(&self, mut id: i32) -> Option<i32> {
-        for _ in 0..=self.0.len() {
-            match self.0.get(&id)? {
-                (Some(p), _) => id = *p,
-                (None, _) => return Some(id),
-            }
-        }
-        None
-    }
 }
 
 /// A colour per lineage: hues spread by the golden angle, so neighbouring ids differ.
@@ -271,7 +232,7 @@ fn needs_track(opts: &RenderOptions) -> bool {
 fn read_track(dir: &Path, opts: &RenderOptions, to: Option<i64>) -> Result<Track, AnalyzeError> {
     let mut track = Track::default();
     if needs_track(opts) {
-        for_each_cells_sample(dir, opts.from, to, |s, c, _, _| {
+        for_each_cells_sample(dir, opts.from, to, |s, _, c, _, _| {
             track.steps.push(s);
             track.centres.push(c);
             Ok(())
@@ -322,8 +283,8 @@ fn values(
         }
         ColorBy::Generation => {
             let generation = |a: usize| {
-                let known = lineage.and_then(|l| l.0.get(&ids[a]));
-                known.map_or(f64::NAN, |g| f64::from(g.1))
+                let known = lineage.and_then(|l| l.generation(ids[a]));
+                known.map_or(f64::NAN, f64::from)
             };
             Some(((0..n).map(generation).collect(), "generation"))
         }
@@ -398,6 +359,14 @@ fn draw(
 ) -> Result<Pixmap, String> {
     let (step, beads) = (frame.step, frame.beads);
     let n = beads.cells();
+    if lineage.is_some() && needs_track(opts) {
+        return Err(
+            "trajectories, arrows and mobility colour follow a fixed set of cells: this run's \
+             tissue grows (it has a lineage table); the analysis's `mobility` table has each \
+             cell's path over its life"
+                .into(),
+        );
+    }
     if matches!(opts.color, ColorBy::Lineage | ColorBy::Generation) && lineage.is_none() {
         return Err(
             "lineage and generation colour a growing tissue: the run has no lineage \

@@ -788,7 +788,7 @@ fn sweep_problems(e: &mut Problems, scene: &Scene) {
     }
 }
 
-/// The growth law's settings, and what does not yet work with a changing tissue.
+/// The growth law's settings.
 fn growth_problems(e: &mut Problems, scene: &Scene) {
     let Some(g) = &scene.growth else {
         return;
@@ -796,12 +796,6 @@ fn growth_problems(e: &mut Problems, scene: &Scene) {
     for (field, msg) in g.problems() {
         e.need(false, &format!("growth.{field}"), msg);
     }
-    e.need(
-        scene.analysis.is_none(),
-        "analysis",
-        "the in-run analysis follows a fixed set of cells and cannot yet run with `growth`; \
-         leave it out (the frames, cells, observables and lineage tables are written)",
-    );
 }
 
 /// The analysis settings.

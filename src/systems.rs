@@ -8,7 +8,7 @@ use bevy_ecs::prelude::*;
 use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 
-use crate::analysis::pipeline::Analyzer;
+use crate::analysis::pipeline::{Analyzer, Roster};
 use crate::checkpoint;
 use crate::kernels::{self, RingConstants};
 use crate::neighbour::build_verlet_list;
@@ -444,8 +444,15 @@ pub struct InRunAnalysis {
 }
 
 /// Feeds the current configuration to the in-run [`Analyzer`]: the cells (centres, areas,
-/// shape indices, as the `cells` table has them) and the bead frame.
-pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut<InRunAnalysis>) {
+/// shape indices, as the `cells` table has them) and the bead frame, rings in ascending id
+/// order as the tables have them (a changing tissue's slots are not: the frame is reordered).
+pub fn analysis_probe(
+    clock: Res<Clock>,
+    beads: Res<Beads>,
+    ids: Res<CellIds>,
+    cells: Query<(&Slot, &Mechanics)>,
+    mut analysis: ResMut<InRunAnalysis>,
+) {
     let InRunAnalysis {
         analyzer, error, ..
     } = &mut *analysis;
@@ -453,7 +460,24 @@ pub fn analysis_probe(clock: Res<Clock>, beads: Res<Beads>, mut analysis: ResMut
         return;
     };
     let step = clock.step as i64;
-    if let Err(e) = a.push_sample(step, clock.stage as i32, clock.time(), &beads) {
+    let l0 = rest_lengths(&cells, beads.cells());
+    let ascending = ids.of_slot.windows(2).all(|w| w[0] < w[1]);
+    let pushed = if ascending {
+        let roster = Roster {
+            ids: &ids.of_slot,
+            l0: &l0,
+        };
+        a.push_sample(step, clock.stage as i32, clock.time(), &beads, roster)
+    } else {
+        let mut order: Vec<usize> = (0..beads.cells()).collect();
+        order.sort_unstable_by_key(|&s| ids.of_slot[s]);
+        let sorted = crate::tissue::reordered(&beads, &order);
+        let ids: Vec<u32> = order.iter().map(|&s| ids.of_slot[s]).collect();
+        let l0: Vec<f64> = order.iter().map(|&s| l0[s]).collect();
+        let roster = Roster { ids: &ids, l0: &l0 };
+        a.push_sample(step, clock.stage as i32, clock.time(), &sorted, roster)
+    };
+    if let Err(e) = pushed {
         *error = Some(crate::analysis::run::AnalyzeError::InRun(Some(step), e));
     }
 }

@@ -170,6 +170,25 @@ impl Beads {
     }
 }
 
+/// The rings of `beads` in the order `order` (a permutation of the cells): ring `k` of the
+/// result is ring `order[k]` of `beads`.
+#[must_use]
+pub fn reordered(beads: &Beads, order: &[usize]) -> Beads {
+    let mut out = Beads {
+        ring_start: Vec::with_capacity(order.len() + 1),
+        ..Beads::default()
+    };
+    out.ring_start.push(0);
+    for (k, &a) in order.iter().enumerate() {
+        let (x, y) = beads.ring(a);
+        out.x.extend_from_slice(x);
+        out.y.extend_from_slice(y);
+        out.cell.extend(std::iter::repeat_n(k as u32, x.len()));
+        out.ring_start.push(out.x.len() as u32);
+    }
+    out
+}
+
 /// The periodic box.
 #[derive(Resource, Clone, Copy, Debug)]
 pub struct SimBox {

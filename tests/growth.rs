@@ -428,3 +428,224 @@ fn a_growing_run_killed_at_random_moments_and_resumed_each_time_ends_as_one_that
 fn checkpoint_free(run: &Path) -> bool {
     tissue_ecs::checkpoint::list(run).is_empty()
 }
+
+/// A table's rows as record batches, every table of an analysis directory by name.
+fn analysis_tables(dir: &Path) -> Vec<(String, Vec<arrow_array::RecordBatch>)> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    let read = |n: &String| tissue_ecs::output::read_table(&dir.join(n)).unwrap();
+    names.iter().map(|n| (n.clone(), read(n))).collect()
+}
+
+/// Every value of an integer or float column of a table, as f64, in row order.
+fn numbers(table: &Path, name: &str) -> Vec<f64> {
+    use arrow_array::{Float64Array, Int32Array, Int64Array};
+    let mut out = Vec::new();
+    for b in tissue_ecs::output::read_table(table).unwrap() {
+        let c = b.column_by_name(name).unwrap().as_any();
+        if let Some(a) = c.downcast_ref::<Float64Array>() {
+            out.extend(a.iter().map(|v| v.unwrap_or(f64::NAN)));
+        } else if let Some(a) = c.downcast_ref::<Int64Array>() {
+            out.extend(a.values().iter().map(|&v| v as f64));
+        } else {
+            let a = c.downcast_ref::<Int32Array>().unwrap();
+            out.extend(a.values().iter().map(|&v| f64::from(v)));
+        }
+    }
+    out
+}
+
+/// The analysis of a tissue that grows, divides and loses cells:
+/// - the in-run probe and `analyze` on the written tables give the same tables, bit for bit;
+/// - the MSD (from t0 and time-averaged) is the mean over exactly the cells present at both
+///   ends of each lag, against the pair-by-pair sums of the `cells` table (1e-12);
+/// - per-frame rows name the cells of their frame, Z is twice the contacts over the cells
+///   present, phi is their area over the box's, and T1 events involve only cells present;
+/// - `mobility` has one row per cell seen, over the part of the window it lived.
+#[test]
+fn a_changing_tissue_is_analysed_over_the_cells_present() {
+    use std::collections::{BTreeMap, BTreeSet};
+    let text = "Scene(seed: 5, box: Periodic(side: 12.0),
+        cells: Random(count: 6, beads: 20, radius: 0.5), params: (k_adh: 5.0),
+        stages: [Passive(steps: 200), Active(steps: 3800)],
+        growth: (rate: 0.35, check_every: 20, death_rate: 0.15, random_start: true),
+        output: (frames: (trigger: Periodic(period: 100)), checkpoint: Periodic(period: 100000)),
+        analysis: (from: 200, t1_persist: 2))";
+    let dir = tempfile::tempdir().unwrap();
+    let (run, err) = runner::run_scene_text(dir.path(), "grow", text, &[]);
+    assert!(err.contains("analysis:"), "{err}");
+    let again = dir.path().join("again");
+    let o = std::process::Command::new(runner::BIN)
+        .arg("analyze")
+        .arg(&run)
+        .args(["--from", "200", "--t1-persist", "2", "--out"])
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (a, b) = (
+        analysis_tables(&run.join("analysis")),
+        analysis_tables(&again),
+    );
+    assert_eq!(a.len(), b.len());
+    for ((na, ta), (nb, tb)) in a.iter().zip(&b) {
+        assert_eq!(na, nb);
+        assert_eq!(
+            ta, tb,
+            "table {na} differs between the in-run analysis and analyze"
+        );
+    }
+    // The cells table: per step, id -> (x, y, area).
+    let cells = run.join("cells");
+    let (step, id) = (numbers(&cells, "step"), numbers(&cells, "cell"));
+    let (x, y, area) = (
+        numbers(&cells, "x"),
+        numbers(&cells, "y"),
+        numbers(&cells, "area"),
+    );
+    let mut by_step: BTreeMap<i64, BTreeMap<i64, (f64, f64, f64)>> = BTreeMap::new();
+    for r in 0..step.len() {
+        by_step
+            .entry(step[r] as i64)
+            .or_default()
+            .insert(id[r] as i64, (x[r], y[r], area[r]));
+    }
+    by_step.retain(|&s, _| s >= 200);
+    let samples: Vec<&BTreeMap<i64, (f64, f64, f64)>> = by_step.values().collect();
+    let counts: Vec<usize> = samples.iter().map(|s| s.len()).collect();
+    let lineage = lineage(&run);
+    let ended = lineage.iter().filter(|r| r.5 != "alive").count();
+    assert!(
+        counts.last() > counts.first() && ended >= 6,
+        "the tissue must change: {counts:?}, {ended} ended"
+    );
+    assert!(lineage.iter().any(|r| r.5 == "died"), "{lineage:?}");
+    // MSD over the cells present at both ends, pair by pair.
+    let msd_of = |origins: &mut dyn Iterator<Item = usize>, lag: usize| {
+        let (mut sum, mut n) = (0.0, 0usize);
+        for o in origins.filter(|o| o + lag < samples.len()) {
+            for (c, p) in samples[o] {
+                if let Some(q) = samples[o + lag].get(c) {
+                    sum += (q.0 - p.0).powi(2) + (q.1 - p.1).powi(2);
+                    n += 1;
+                }
+            }
+        }
+        (sum / n as f64, n)
+    };
+    let msd = run.join("analysis/msd");
+    let (lags, m, m_t0, n) = (
+        numbers(&msd, "lag_steps"),
+        numbers(&msd, "msd"),
+        numbers(&msd, "msd_t0"),
+        numbers(&msd, "samples"),
+    );
+    assert_eq!(lags.len(), samples.len() - 1);
+    for k in 0..lags.len() {
+        let lag = k + 1;
+        assert_eq!(lags[k], 100.0 * lag as f64);
+        let (want, count) = msd_of(&mut (0..samples.len()), lag);
+        assert_eq!(n[k] as usize, count, "lag {lag}");
+        if count == 0 {
+            // No cell lives across the lag: no estimate.
+            assert!(m[k].is_nan(), "lag {lag}");
+            continue;
+        }
+        assert!(
+            (m[k] - want).abs() <= 1e-12 * want,
+            "lag {lag}: {} {want}",
+            m[k]
+        );
+        let (want_t0, count_t0) = msd_of(&mut std::iter::once(0), lag);
+        if count_t0 == 0 {
+            assert!(m_t0[k].is_nan());
+        } else {
+            assert!((m_t0[k] - want_t0).abs() <= 1e-12 * want_t0, "lag {lag}");
+        }
+    }
+    // Per-frame rows name the cells of their frame.
+    let present = |s: i64| -> BTreeSet<i64> { by_step[&s].keys().copied().collect() };
+    let structure = run.join("analysis/cell_structure");
+    let (s_step, s_cell) = (numbers(&structure, "step"), numbers(&structure, "cell"));
+    let mut named: BTreeMap<i64, BTreeSet<i64>> = BTreeMap::new();
+    for (s, c) in s_step.iter().zip(&s_cell) {
+        named.entry(*s as i64).or_default().insert(*c as i64);
+    }
+    for (s, ids) in &named {
+        assert_eq!(ids, &present(*s), "cell_structure at step {s}");
+    }
+    let contacts = run.join("analysis/contacts");
+    let (c_step, ca, cb) = (
+        numbers(&contacts, "step"),
+        numbers(&contacts, "cell_a"),
+        numbers(&contacts, "cell_b"),
+    );
+    let mut pairs: BTreeMap<i64, usize> = BTreeMap::new();
+    for r in 0..c_step.len() {
+        let s = c_step[r] as i64;
+        assert!(present(s).contains(&(ca[r] as i64)) && present(s).contains(&(cb[r] as i64)));
+        assert!(ca[r] < cb[r]);
+        *pairs.entry(s).or_default() += 1;
+    }
+    let tissue = run.join("analysis/tissue");
+    let (t_step, z, phi) = (
+        numbers(&tissue, "step"),
+        numbers(&tissue, "mean_z"),
+        numbers(&tissue, "area_fraction"),
+    );
+    assert_eq!(t_step.len(), samples.len());
+    for r in 0..t_step.len() {
+        let s = t_step[r] as i64;
+        let n = by_step[&s].len() as f64;
+        let contacts = pairs.get(&s).copied().unwrap_or(0) as f64;
+        assert!((z[r] - 2.0 * contacts / n).abs() < 1e-12, "step {s}");
+        let a: f64 = by_step[&s].values().map(|c| c.2.abs()).sum();
+        assert!(
+            (phi[r] - a / 144.0).abs() < 1e-12,
+            "step {s}: {} {}",
+            phi[r],
+            a / 144.0
+        );
+    }
+    let t1 = run.join("analysis/t1_events");
+    let t1_step = numbers(&t1, "step");
+    for name in ["lost_a", "lost_b", "gained_a", "gained_b"] {
+        for (s, c) in t1_step.iter().zip(numbers(&t1, name)) {
+            assert!(
+                present(*s as i64).contains(&(c as i64)),
+                "{name} {c} at {s}"
+            );
+        }
+    }
+    // Mobility: every cell seen, over its own part of the window.
+    let mobility = run.join("analysis/mobility");
+    let (m_cell, from, to) = (
+        numbers(&mobility, "cell"),
+        numbers(&mobility, "from_step"),
+        numbers(&mobility, "to_step"),
+    );
+    let seen: BTreeSet<i64> = by_step.values().flat_map(|s| s.keys().copied()).collect();
+    assert_eq!(
+        m_cell.iter().map(|&c| c as i64).collect::<BTreeSet<_>>(),
+        seen
+    );
+    for r in 0..m_cell.len() {
+        let c = m_cell[r] as i64;
+        let life: Vec<i64> = by_step
+            .iter()
+            .filter(|(_, s)| s.contains_key(&c))
+            .map(|(&s, _)| s)
+            .collect();
+        assert_eq!(
+            (from[r] as i64, to[r] as i64),
+            (life[0], life[life.len() - 1])
+        );
+    }
+    assert_eq!(
+        numbers(&run.join("analysis/cell_diffusivity"), "cell"),
+        m_cell
+    );
+}

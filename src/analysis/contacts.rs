@@ -16,6 +16,11 @@
 //!
 //! i.e. the four cells form the quadrilateral in which the shared edge switched from `a-b` to
 //! `c-d`. Every loss and every gain takes part in at most one event.
+//!
+//! In a changing tissue ([`T1Detector::push_present`]) a cell enters the debounced graph with
+//! the contacts it has in its first frame and leaves it with its contacts after its last: a
+//! birth is not a gain of contact and a division or a removal is not a loss, so only changes
+//! between cells present on both sides of them count.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -103,6 +108,8 @@ pub struct T1Detector {
     losses: Vec<Change>,
     gains: Vec<Change>,
     events: Vec<T1Event>,
+    /// The cells of the last frame fed by [`Self::push_present`], ascending.
+    present: Vec<u32>,
 }
 
 impl T1Detector {
@@ -118,7 +125,27 @@ impl T1Detector {
             losses: Vec::new(),
             gains: Vec::new(),
             events: Vec::new(),
+            present: Vec::new(),
         }
+    }
+
+    /// Feeds the next frame of a changing tissue: its sorted contact pairs and the ascending ids
+    /// of the cells present (see the module docs). With the same cells in every frame this is
+    /// [`Self::push`].
+    pub fn push_present(&mut self, step: i64, pairs: &[(u32, u32)], cells: &[u32]) {
+        if self.frame > 0 && cells != self.present.as_slice() {
+            let now: BTreeSet<u32> = cells.iter().copied().collect();
+            let before: BTreeSet<u32> = self.present.iter().copied().collect();
+            let ended = |p: &(u32, u32)| !now.contains(&p.0) || !now.contains(&p.1);
+            self.stable.retain(|p| !ended(p));
+            self.pending.retain(|p, _| !ended(p));
+            let born = |c: u32| !before.contains(&c);
+            self.stable
+                .extend(pairs.iter().copied().filter(|p| born(p.0) || born(p.1)));
+        }
+        self.present.clear();
+        self.present.extend_from_slice(cells);
+        self.push(step, pairs);
     }
 
     fn neighbours(&self, a: u32) -> BTreeSet<u32> {
@@ -306,6 +333,64 @@ mod tests {
         changed.push((4, 5));
         frames.extend(vec![changed; 6]);
         assert!(run(&frames, 3).is_empty());
+    }
+
+    /// A cell that divides in a frame of its own: cell 0 of `before` gives way to daughters 6
+    /// and 7 that take its contacts between them, with 6-7 a new contact. Neither the mother's
+    /// lost contacts nor the daughters' new ones are a T1; a swap among the daughters and their
+    /// neighbours afterwards is.
+    #[test]
+    fn births_and_ends_are_not_neighbour_exchanges() {
+        let cells_before: Vec<u32> = (0..6).collect();
+        let cells_after: Vec<u32> = (1..8).collect();
+        let divided = vec![
+            (1, 6),
+            (1, 7),
+            (2, 6),
+            (3, 7),
+            (2, 4),
+            (3, 5),
+            (6, 7),
+            (1, 2),
+            (1, 3),
+        ];
+        let mut d = T1Detector::new(3);
+        let mut step = 0;
+        let mut feed = |d: &mut T1Detector, pairs: &[(u32, u32)], cells: &[u32]| {
+            let mut p = pairs.to_vec();
+            p.sort_unstable();
+            d.push_present(step, &p, cells);
+            step += 100;
+        };
+        for _ in 0..5 {
+            feed(&mut d, &before(), &cells_before);
+        }
+        for _ in 0..6 {
+            feed(&mut d, &divided, &cells_after);
+        }
+        assert!(d.events().is_empty(), "{:?}", d.events());
+        // The daughters then lose their shared edge to the pair that flanks it, 2 and 3: one
+        // exchange.
+        let mut swapped = divided.clone();
+        swapped.retain(|&p| p != (6, 7));
+        swapped.extend([(2, 7), (3, 6), (2, 3)]);
+        for _ in 0..6 {
+            feed(&mut d, &swapped, &cells_after);
+        }
+        assert_eq!(d.events().len(), 1, "{:?}", d.events());
+        assert_eq!((d.events()[0].lost, d.events()[0].gained), ((6, 7), (2, 3)));
+        // Without the rule the same frames are full of changes: the division's own contacts
+        // would be losses and gains.
+        let mut plain = T1Detector::new(3);
+        let mut k = 0;
+        for pairs in std::iter::repeat_n(before(), 5).chain(std::iter::repeat_n(divided.clone(), 6))
+        {
+            let mut p = pairs.clone();
+            p.sort_unstable();
+            plain.push(k, &p);
+            k += 100;
+        }
+        assert!(plain.losses.len() + plain.gains.len() + plain.events.len() > 0);
     }
 
     #[test]

@@ -1,6 +1,10 @@
 //! Mean-square displacement, the non-Gaussian parameter and the fits built on them.
 //!
-//! A track is `frames x cells` unwrapped cell centres sampled at equally spaced times.
+//! A track is `frames x cells` unwrapped cell centres sampled at equally spaced times. In a
+//! changing tissue a cell is absent from the frames before its birth and after its end: its
+//! centre there is NaN (a row may also stop short of a cell born later), and every average below
+//! runs over the cells present at both ends of each displacement. A fixed tissue has no absent
+//! cell, and the sums run in the same order as without the rule.
 //! - From a single reference frame t0 (as the paper): `MSD(k) = < |r(t0 + k) - r(t0)|^2 >_cells`.
 //! - Averaged over time origins: the same, also averaged over every origin t0' >= t0 with
 //!   `t0' + k` in the track.
@@ -20,6 +24,15 @@ pub struct LagStats {
 }
 
 fn stats(lag: usize, sum2: f64, sum4: f64, n: usize) -> LagStats {
+    if n == 0 {
+        // No cell lives across this lag: no estimate, which every fit below skips.
+        return LagStats {
+            lag,
+            msd: f64::NAN,
+            alpha2: f64::NAN,
+            samples: 0,
+        };
+    }
     let m2 = sum2 / n as f64;
     let m4 = sum4 / n as f64;
     LagStats {
@@ -39,23 +52,47 @@ fn displacement2(a: (f64, f64), b: (f64, f64)) -> f64 {
     dx * dx + dy * dy
 }
 
-/// MSD and alpha2 for lags `1 ..` from the single reference frame `t0`.
+/// Whether a track entry is a cell present in that frame (absent ones are NaN).
+#[must_use]
+pub fn present(p: (f64, f64)) -> bool {
+    !(p.0.is_nan() || p.1.is_nan())
+}
+
+/// The centre of cell `a` in `frame`, if the cell is present there.
+fn at(frame: &[(f64, f64)], a: usize) -> Option<(f64, f64)> {
+    frame.get(a).copied().filter(|&p| present(p))
+}
+
+/// The squared displacements between two frames of the cells present in both.
+fn displacements2<'a>(
+    from: &'a [(f64, f64)],
+    to: &'a [(f64, f64)],
+) -> impl Iterator<Item = f64> + 'a {
+    from.iter()
+        .zip(to)
+        .filter(|(a, b)| present(**a) && present(**b))
+        .map(|(a, b)| displacement2(*a, *b))
+}
+
+/// MSD and alpha2 for lags `1 ..` from the single reference frame `t0`, over the cells present
+/// at `t0` and at `t0 + lag`.
 #[must_use]
 pub fn from_reference(track: &[Vec<(f64, f64)>], t0: usize) -> Vec<LagStats> {
     (t0 + 1..track.len())
         .map(|t| {
-            let (mut s2, mut s4) = (0.0, 0.0);
-            for (a, b) in track[t0].iter().zip(&track[t]) {
-                let d2 = displacement2(*a, *b);
+            let (mut s2, mut s4, mut n) = (0.0, 0.0, 0usize);
+            for d2 in displacements2(&track[t0], &track[t]) {
                 s2 += d2;
                 s4 += d2 * d2;
+                n += 1;
             }
-            stats(t - t0, s2, s4, track[t0].len())
+            stats(t - t0, s2, s4, n)
         })
         .collect()
 }
 
-/// MSD and alpha2 for lags `1 ..`, averaged over all time origins from `t0` on.
+/// MSD and alpha2 for lags `1 ..`, averaged over all time origins from `t0` on and the cells
+/// present at each origin and `lag` later.
 #[must_use]
 pub fn time_averaged(track: &[Vec<(f64, f64)>], t0: usize) -> Vec<LagStats> {
     let frames = track.len();
@@ -63,8 +100,7 @@ pub fn time_averaged(track: &[Vec<(f64, f64)>], t0: usize) -> Vec<LagStats> {
         .map(|lag| {
             let (mut s2, mut s4, mut n) = (0.0, 0.0, 0usize);
             for origin in t0..frames - lag {
-                for (a, b) in track[origin].iter().zip(&track[origin + lag]) {
-                    let d2 = displacement2(*a, *b);
+                for d2 in displacements2(&track[origin], &track[origin + lag]) {
                     s2 += d2;
                     s4 += d2 * d2;
                     n += 1;
@@ -76,7 +112,9 @@ pub fn time_averaged(track: &[Vec<(f64, f64)>], t0: usize) -> Vec<LagStats> {
 }
 
 /// Per-cell diffusivity `D_a = slope / (4 D0)` of each cell's time-averaged MSD over lags with
-/// `window.0 <= time <= window.1` (all time origins from `t0` = frame 0 on).
+/// `window.0 <= time <= window.1` (all time origins from `t0` = frame 0 on at which the cell
+/// is present, and present a lag later; NaN for a cell that lives across fewer than two of
+/// the lags).
 #[must_use]
 pub fn per_cell_diffusivity(
     track: &[Vec<(f64, f64)>],
@@ -85,7 +123,7 @@ pub fn per_cell_diffusivity(
     d0: f64,
 ) -> Vec<f64> {
     let frames = track.len();
-    let cells = track.first().map_or(0, Vec::len);
+    let cells = track.iter().map(Vec::len).max().unwrap_or(0);
     let lags: Vec<usize> = (1..frames)
         .filter(|&k| {
             let t = k as f64 * dt_frame;
@@ -96,11 +134,15 @@ pub fn per_cell_diffusivity(
         .map(|a| {
             let (t, m): (Vec<f64>, Vec<f64>) = lags
                 .iter()
-                .map(|&k| {
-                    let sum: f64 = (0..frames - k)
-                        .map(|o| displacement2(track[o][a], track[o + k][a]))
-                        .sum();
-                    (k as f64 * dt_frame, sum / (frames - k) as f64)
+                .filter_map(|&k| {
+                    let (mut sum, mut n) = (0.0, 0usize);
+                    for o in 0..frames - k {
+                        if let (Some(p), Some(q)) = (at(&track[o], a), at(&track[o + k], a)) {
+                            sum += displacement2(p, q);
+                            n += 1;
+                        }
+                    }
+                    (n > 0).then(|| (k as f64 * dt_frame, sum / n as f64))
                 })
                 .unzip();
             linear_fit(&t, &m).map_or(f64::NAN, |(slope, _)| slope / (4.0 * d0))
@@ -109,13 +151,15 @@ pub fn per_cell_diffusivity(
 }
 
 /// Path length of every cell's centre along a track: the sum of its moves between consecutive
-/// frames.
+/// frames in which it is present.
 #[must_use]
 pub fn path_lengths(track: &[Vec<(f64, f64)>]) -> Vec<f64> {
-    let mut path = vec![0.0; track.first().map_or(0, Vec::len)];
+    let mut path = vec![0.0; track.iter().map(Vec::len).max().unwrap_or(0)];
     for w in track.windows(2) {
         for (a, p) in path.iter_mut().enumerate() {
-            *p += (w[1][a].0 - w[0][a].0).hypot(w[1][a].1 - w[0][a].1);
+            if let (Some(u), Some(v)) = (at(&w[0], a), at(&w[1], a)) {
+                *p += (v.0 - u.0).hypot(v.1 - u.1);
+            }
         }
     }
     path
@@ -126,6 +170,7 @@ pub fn path_lengths(track: &[Vec<(f64, f64)>]) -> Vec<f64> {
 pub fn alpha2_peak(stats: &[LagStats]) -> Option<usize> {
     stats
         .iter()
+        .filter(|s| s.samples > 0)
         .max_by(|a, b| a.alpha2.total_cmp(&b.alpha2))
         .map(|s| s.lag)
 }
@@ -160,7 +205,7 @@ pub fn effective_diffusivity(
     let ratios: Vec<f64> = stats
         .iter()
         .map(|s| (s.lag as f64 * dt_frame, s.msd))
-        .filter(|(t, _)| *t > 0.0 && *t >= window.0 && *t <= window.1)
+        .filter(|(t, m)| *t > 0.0 && *t >= window.0 && *t <= window.1 && m.is_finite())
         .map(|(t, m)| m / (4.0 * d0 * t))
         .collect();
     (!ratios.is_empty()).then(|| ratios.iter().sum::<f64>() / ratios.len() as f64)
@@ -179,7 +224,7 @@ pub fn effective_diffusivity_slope(
     let (t, m): (Vec<f64>, Vec<f64>) = stats
         .iter()
         .map(|s| (s.lag as f64 * dt_frame, s.msd))
-        .filter(|(t, _)| *t >= window.0 && *t <= window.1)
+        .filter(|(t, m)| *t >= window.0 && *t <= window.1 && m.is_finite())
         .unzip();
     linear_fit(&t, &m).map(|(slope, _)| slope / (4.0 * d0))
 }
@@ -356,6 +401,133 @@ mod tests {
         assert_eq!(paper_window(9900.0), Some((5000.0, 9900.0)));
         assert!(paper_diffusivity(&track(1900), dt_frame, d0).is_none());
         assert!(paper_window(9800.0).is_none());
+    }
+
+    /// `track` with each cell present only over a random interval of frames (NaN elsewhere),
+    /// and rows before the last cell's birth often cut short of it, as a changing tissue's.
+    fn with_lifetimes(track: &[Vec<(f64, f64)>], seed: u64) -> Vec<Vec<(f64, f64)>> {
+        use rand::RngExt;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let (frames, cells) = (track.len(), track[0].len());
+        let life: Vec<(usize, usize)> = (0..cells)
+            .map(|_| {
+                let a = rng.random_range(0..frames);
+                let b = rng.random_range(0..frames);
+                (a.min(b), a.max(b))
+            })
+            .collect();
+        (0..frames)
+            .map(|t| {
+                let mut row: Vec<(f64, f64)> = (0..cells)
+                    .map(|a| {
+                        if (life[a].0..=life[a].1).contains(&t) {
+                            track[t][a]
+                        } else {
+                            (f64::NAN, f64::NAN)
+                        }
+                    })
+                    .collect();
+                // The last cell is absent before its birth: a row may leave it out.
+                if t % 3 == 0 && t < life[cells - 1].0 {
+                    row.pop();
+                }
+                row
+            })
+            .collect()
+    }
+
+    /// The same averages written out pair by pair over the cells present at both ends.
+    fn brute_force(track: &[Vec<(f64, f64)>], lag: usize, origins: &[usize]) -> (f64, usize) {
+        let mut d2 = Vec::new();
+        for &o in origins.iter().filter(|&&o| o + lag < track.len()) {
+            for a in 0..track[o].len() {
+                let (Some(p), Some(q)) = (at(&track[o], a), at(&track[o + lag], a)) else {
+                    continue;
+                };
+                d2.push((q.0 - p.0).powi(2) + (q.1 - p.1).powi(2));
+            }
+        }
+        (d2.iter().sum::<f64>() / d2.len() as f64, d2.len())
+    }
+
+    /// With cells present over random intervals, every average runs over exactly the cells
+    /// present at both ends of each displacement (against the pair-by-pair sums, to 1e-12), a
+    /// lag nobody lives across gives no estimate, and the fits skip it.
+    #[test]
+    fn averages_run_over_the_cells_present_across_each_lag() {
+        let track = with_lifetimes(&brownian(40, 30, 0.3, 0.5, 3), 11);
+        let all: Vec<usize> = (0..track.len()).collect();
+        for s in time_averaged(&track, 0) {
+            let (m, n) = brute_force(&track, s.lag, &all);
+            assert_eq!(s.samples, n, "lag {}", s.lag);
+            if n > 0 {
+                assert!((s.msd - m).abs() <= 1e-12 * m, "lag {}", s.lag);
+            } else {
+                assert!(s.msd.is_nan());
+            }
+        }
+        for s in from_reference(&track, 4) {
+            let (m, n) = brute_force(&track, s.lag, &[4]);
+            assert_eq!(s.samples, n, "lag {}", s.lag);
+            assert!(n == 0 && s.msd.is_nan() || (s.msd - m).abs() <= 1e-12 * m);
+        }
+        let d = per_cell_diffusivity(&track, 0.5, (1.0, 5.0), 0.3);
+        assert_eq!(d.len(), 40);
+        for (a, &da) in d.iter().enumerate() {
+            let lags: Vec<(f64, f64)> = (2..=10)
+                .filter_map(|k| {
+                    let one: Vec<Vec<(f64, f64)>> = track
+                        .iter()
+                        .map(|r| vec![at(r, a).unwrap_or((f64::NAN, f64::NAN))])
+                        .collect();
+                    let (m, n) = brute_force(&one, k, &all);
+                    (n > 0).then_some((k as f64 * 0.5, m))
+                })
+                .collect();
+            let (t, m): (Vec<f64>, Vec<f64>) = lags.into_iter().unzip();
+            match linear_fit(&t, &m) {
+                Some((slope, _)) => {
+                    let want = slope / (4.0 * 0.3);
+                    assert!((da - want).abs() <= 1e-9 * want.abs().max(1e-9), "cell {a}");
+                }
+                None => assert!(da.is_nan(), "cell {a}"),
+            }
+        }
+        let path = path_lengths(&track);
+        for (a, &p) in path.iter().enumerate() {
+            let want: f64 = track
+                .windows(2)
+                .filter_map(|w| Some((at(&w[0], a)?, at(&w[1], a)?)))
+                .map(|(u, v)| (v.0 - u.0).hypot(v.1 - u.1))
+                .sum();
+            assert!((p - want).abs() <= 1e-12 * want.max(1.0), "cell {a}");
+        }
+        let mut none = track.clone();
+        for r in none.iter_mut().skip(1) {
+            r.iter_mut().for_each(|p| *p = (f64::NAN, f64::NAN));
+        }
+        let single = from_reference(&none, 0);
+        assert!(single.iter().all(|s| s.samples == 0));
+        assert_eq!(alpha2_peak(&single), None);
+        assert_eq!(effective_diffusivity(&single, 0.5, (0.0, 100.0), 0.3), None);
+    }
+
+    /// Births and deaths do not bias the MSD of Brownian cells: 4 D t within 6% (5000 cells
+    /// living random intervals of 60 frames, seeds fixed). Up to lag 10 about 3500 cells live
+    /// across each lag, with a few independent windows each: a standard error near 1.5%.
+    #[test]
+    fn brownian_cells_that_come_and_go_still_give_4dt() {
+        let (d, dt) = (0.3, 0.5);
+        let track = with_lifetimes(&brownian(5000, 60, d, dt, 7), 5);
+        for st in time_averaged(&track, 0).iter().filter(|s| s.lag <= 10) {
+            let expected = 4.0 * d * st.lag as f64 * dt;
+            assert!(
+                (st.msd - expected).abs() < 0.06 * expected,
+                "lag {}: {} vs {expected}",
+                st.lag,
+                st.msd
+            );
+        }
     }
 
     #[test]

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 
 use arrow_array::{Float64Array, Int32Array, Int64Array};
 
-use super::pipeline::{AnalysisConfig, Analyzer, PipelineError, RunInfo, Summary, default_from};
+use super::pipeline::{
+    AnalysisConfig, Analyzer, PipelineError, Roster, RunInfo, Summary, default_from,
+};
 use crate::output::{self, OutputError, column};
 
 /// Why an analysis could not run.
@@ -32,8 +34,106 @@ impl AnalyzeError {
     }
 }
 
+/// The `lineage` table of a run, by cell id: its parent and generation.
+#[derive(Debug, Default)]
+pub struct Lineage(std::collections::HashMap<i32, (Option<i32>, i32)>);
+
+impl Lineage {
+    /// The run's `lineage` table, if it has one (a run whose scene has `growth`).
+    ///
+    /// # Errors
+    /// Unreadable parts or missing columns.
+    pub fn read(dir: &Path) -> Result<Option<Self>, AnalyzeError> {
+        use arrow_array::Array;
+        let table = dir.join("lineage");
+        if !table.is_dir() {
+            return Ok(None);
+        }
+        let fail = AnalyzeError::run_in(dir);
+        let mut out = Self::default();
+        for b in output::read_table(&table)? {
+            let cell = column::<Int32Array>(&b, "cell").map_err(|e| fail(e.to_string()))?;
+            let parent = column::<Int32Array>(&b, "parent").map_err(|e| fail(e.to_string()))?;
+            let generation =
+                column::<Int32Array>(&b, "generation").map_err(|e| fail(e.to_string()))?;
+            for r in 0..b.num_rows() {
+                let p = parent.is_valid(r).then(|| parent.value(r));
+                out.0.insert(cell.value(r), (p, generation.value(r)));
+            }
+        }
+        Ok(Some(out))
+    }
+
+    /// The first cell `id` descends from (itself for a first cell; `None` if the table does
+    /// not know it yet: a cell alive in a run that has not ended).
+    #[must_use]
+    pub fn root(&self, mut id: i32) -> Option<i32> {
+        for _ in 0..=self.0.len() {
+            match self.0.get(&id)? {
+                (Some(p), _) => id = *p,
+                (None, _) => return Some(id),
+            }
+        }
+        None
+    }
+
+    /// The generation of cell `id` (0 for a first cell), if the table knows it.
+    #[must_use]
+    pub fn generation(&self, id: i32) -> Option<i32> {
+        self.0.get(&id).map(|g| g.1)
+    }
+}
+
+/// The rest length of every cell of a run, by id: the manifest's for the first cells, and a
+/// daughter's is its first ancestor's (daughters inherit their mother's mechanics).
+#[derive(Debug)]
+pub struct RestLengths {
+    first: Vec<f64>,
+    lineage: Option<Lineage>,
+}
+
+impl RestLengths {
+    /// The rest lengths of the run in `dir` whose first cells have `info.l0`.
+    ///
+    /// # Errors
+    /// An unreadable `lineage` table.
+    pub fn of_run(dir: &Path, info: &RunInfo) -> Result<Self, AnalyzeError> {
+        let uniform = info.l0.windows(2).all(|w| w[0] == w[1]);
+        Ok(Self {
+            first: info.l0.clone(),
+            // Every cell of a uniform tissue has the one rest length: no lineage needed.
+            lineage: if uniform { None } else { Lineage::read(dir)? },
+        })
+    }
+
+    /// Cell `id`'s rest length.
+    ///
+    /// # Errors
+    /// A cell born in the run whose first ancestor the `lineage` table does not name (a run
+    /// that has not ended, in a tissue whose cells differ in rest length).
+    pub fn of(&self, id: u32) -> Result<f64, String> {
+        if let Some(&l0) = self.first.get(id as usize) {
+            return Ok(l0);
+        }
+        if self.first.windows(2).all(|w| w[0] == w[1])
+            && let Some(&l0) = self.first.first()
+        {
+            return Ok(l0);
+        }
+        let root = self.lineage.as_ref().and_then(|l| l.root(id as i32));
+        root.and_then(|r| self.first.get(r as usize).copied())
+            .ok_or_else(|| {
+                format!(
+                    "cell {id} was born in the run and its first ancestor is not in the lineage \
+                     table (the run has not ended); the first cells' rest lengths differ, so its \
+                     own is unknown"
+                )
+            })
+    }
+}
+
 /// Calls `each` with every sample of the run's `cells` table with `from <= step <= to`, in
-/// step order, as (step, centres, areas, shape indices) in cell order.
+/// step order, as (step, cell ids, centres, areas, shape indices), cells in ascending id order.
 ///
 /// # Errors
 /// Unreadable parts or missing columns.
@@ -41,7 +141,7 @@ pub fn for_each_cells_sample(
     dir: &Path,
     from: Option<i64>,
     to: Option<i64>,
-    mut each: impl FnMut(i64, Vec<(f64, f64)>, Vec<f64>, Vec<f64>) -> Result<(), AnalyzeError>,
+    mut each: impl FnMut(i64, &[u32], Vec<(f64, f64)>, Vec<f64>, Vec<f64>) -> Result<(), AnalyzeError>,
 ) -> Result<usize, AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
     type Row = (i64, i32, f64, f64, f64, f64);
@@ -53,8 +153,10 @@ pub fn for_each_cells_sample(
         }
         rows.sort_by_key(|r| r.1);
         let step = rows[0].0;
+        let ids: Vec<u32> = rows.iter().map(|r| r.1 as u32).collect();
         each(
             step,
+            &ids,
             rows.iter().map(|r| (r.2, r.3)).collect(),
             rows.iter().map(|r| r.4).collect(),
             rows.iter().map(|r| r.5).collect(),
@@ -254,15 +356,25 @@ pub fn analyze(
     out: Option<PathBuf>,
 ) -> Result<Summary, AnalyzeError> {
     let (info, default_t0) = run_info(dir)?;
+    let rest = RestLengths::of_run(dir, &info)?;
     let pipe = |source| AnalyzeError::Pipeline(dir.to_path_buf(), source);
+    let fail = AnalyzeError::run_in(dir);
     let out = out.unwrap_or_else(|| dir.join("analysis"));
     let mut a = Analyzer::new(config, info, default_t0, Some(out)).map_err(pipe)?;
     let (from, to) = (Some(a.from()), a.config().to);
-    for_each_cells_sample(dir, from, to, |step, c, ar, s| {
-        a.push_cells(step, c, ar, s).map_err(pipe)
+    for_each_cells_sample(dir, from, to, |step, ids, c, ar, s| {
+        a.push_cells(step, ids, c, ar, s).map_err(pipe)
     })?;
-    for_each_frame(dir, from, to, |step, stage, time, beads| {
-        a.push_frame(step, stage, time, beads).map_err(pipe)
+    let parts = output::table_parts(&dir.join("frames"))?;
+    for_each_frame_in(dir, &parts, from, to, |step, stage, time, beads, ids| {
+        let ids: Vec<u32> = ids.iter().map(|&id| id as u32).collect();
+        let l0 = ids
+            .iter()
+            .map(|&id| rest.of(id))
+            .collect::<Result<Vec<f64>, String>>()
+            .map_err(|m| fail(format!("frame at step {step}: {m}")))?;
+        let roster = Roster { ids: &ids, l0: &l0 };
+        a.push_frame(step, stage, time, beads, roster).map_err(pipe)
     })?;
     a.finish().map_err(pipe)
 }
