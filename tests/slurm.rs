@@ -467,3 +467,161 @@ fn arrow_select_concat(t: &[RecordBatch]) -> Vec<(String, Vec<String>)> {
         })
         .collect()
 }
+
+/// A growing tissue (divisions and deaths) at two adhesions, as a sweep.
+fn growing_sweep(active: u64) -> String {
+    format!(
+        "Scene(seed: 21, box: Periodic(side: 14.0),
+        cells: Random(count: 8, beads: 20, radius: 0.5), params: (k_adh: 5.0),
+        stages: [Passive(steps: 500), Active(steps: {active})],
+        growth: (rate: 0.07, check_every: 50, inhibit_below: 0.8, death_rate: 0.005,
+                 random_start: true),
+        output: (frames: (trigger: Periodic(period: 500)), observables: Periodic(period: 100),
+                 flush: Periodic(period: 1300), checkpoint: Periodic(period: 700)),
+        sweep: (points: [[(\"params.k_adh\", 1.0)], [(\"params.k_adh\", 5.0)]]))"
+    )
+}
+
+/// Every row of a run's tables that must survive any stop, as bits (frames, cells,
+/// observables) and as text (lineage), in order.
+fn run_rows(run: &Path) -> (Vec<Vec<u64>>, Vec<(String, Vec<String>)>) {
+    let mut bits = Vec::new();
+    for table in ["frames", "cells", "observables"] {
+        for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
+            for r in 0..b.num_rows() {
+                bits.push(
+                    b.columns()
+                        .iter()
+                        .map(|c| {
+                            let any = c.as_any();
+                            if let Some(a) = any.downcast_ref::<arrow_array::Float64Array>() {
+                                a.value(r).to_bits()
+                            } else if let Some(a) = any.downcast_ref::<arrow_array::Int64Array>() {
+                                a.value(r) as u64
+                            } else if let Some(a) = any.downcast_ref::<arrow_array::Int32Array>() {
+                                a.value(r) as u64
+                            } else {
+                                let a = any.downcast_ref::<arrow_array::Float32Array>().unwrap();
+                                u64::from(a.value(r).to_bits())
+                            }
+                        })
+                        .collect(),
+                );
+            }
+        }
+    }
+    let lineage =
+        arrow_select_concat(&tissue_ecs::output::read_table(&run.join("lineage")).unwrap());
+    (bits, lineage)
+}
+
+/// The newest checkpoint step of a run directory (0 without one).
+fn newest_checkpoint(run: &Path) -> u64 {
+    tissue_ecs::checkpoint::list(run)
+        .iter()
+        .filter_map(|p| {
+            let name = p.file_stem()?.to_str()?;
+            name.strip_prefix("ckpt-")?.parse().ok()
+        })
+        .max()
+        .unwrap_or(0)
+}
+
+/// A growing tissue's sweep, submitted as a job array, killed at 20 random moments (SIGKILL to
+/// every process of the job, and every fourth time a plain `scancel`: SIGTERM then SIGKILL
+/// after KillWait, as at a time limit) and resubmitted after each: it ends with every row of
+/// every point's frames, cells and observables, and every lineage entry, as in the same sweep
+/// run without a stop. The longer version (200 stops):
+/// `TISSUE_ECS_SOAK_KILLS=200 cargo test --release --test slurm killed_at_random`.
+#[test]
+fn a_growing_sweep_under_slurm_killed_at_random_moments_ends_as_one_that_never_stopped() {
+    use rand::{RngExt, SeedableRng};
+    let Some(cluster) = Cluster::start() else {
+        return;
+    };
+    let kills: u64 = std::env::var("TISSUE_ECS_SOAK_KILLS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20);
+    let work = tempfile::tempdir().unwrap();
+    let w = work.path();
+    std::fs::write(w.join("grow.ron"), growing_sweep(12_000 * kills)).unwrap();
+    let o = Command::new(BIN)
+        .current_dir(w)
+        .args(["scene", "grow.ron", "--out", "local", "--threads", "2"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = w.join("cluster");
+    let points = ["k_adh=1/repeat=0", "k_adh=5/repeat=0"];
+    let progress = || {
+        points
+            .iter()
+            .map(|p| newest_checkpoint(&out.join(p)))
+            .sum::<u64>()
+    };
+    let submit = |time: &str| {
+        let o = cluster.tissue(
+            w,
+            &[
+                "slurm", "grow.ron", "--out", "cluster", "--time", time, "--submit",
+            ],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        let printed = String::from_utf8_lossy(&o.stdout).into_owned();
+        printed.split_whitespace().nth(2).unwrap().to_string()
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let (mut advanced, mut before) = (0, 0);
+    for k in 0..kills {
+        let array = submit("10");
+        wait_for(Duration::from_secs(60), "a running task", || {
+            let o = cluster.slurm("squeue", &["-h", "-j", &array, "-t", "R", "-o", "%i"]);
+            !o.stdout.is_empty()
+        });
+        std::thread::sleep(Duration::from_millis(rng.random_range(300..1000)));
+        let o = if k % 4 == 3 {
+            cluster.slurm("scancel", &[&array])
+        } else {
+            cluster.slurm("scancel", &["--signal=KILL", "--full", &array])
+        };
+        assert!(o.status.success(), "{}", stderr(&o));
+        cluster.wait_idle(Duration::from_secs(60));
+        // Whatever was written before the stop reads as tables.
+        for p in points {
+            for t in ["frames", "cells", "observables", "lineage"] {
+                let dir = out.join(p).join(t);
+                if dir.is_dir() {
+                    tissue_ecs::output::read_table(&dir).unwrap();
+                }
+            }
+        }
+        let now = progress();
+        advanced += u64::from(now > before);
+        before = now;
+    }
+    submit("10");
+    cluster.wait_idle(Duration::from_secs(300));
+    assert!(
+        advanced * 4 >= kills * 3,
+        "only {advanced} of {kills} stops came after progress\n{}",
+        cluster.jobcomp()
+    );
+    assert_eq!(summary_column(&out, "status"), ["completed"; 2]);
+    for p in points {
+        let (x, y) = (run_rows(&out.join(p)), run_rows(&w.join("local").join(p)));
+        assert!(
+            x.0 == y.0,
+            "{p}: the rows differ from the sweep that never stopped"
+        );
+        assert_eq!(x.1, y.1, "{p}: lineage");
+        assert!(
+            x.1.iter()
+                .any(|c| c.0 == "end" && c.1.iter().any(|v| v == "divided"))
+        );
+    }
+    println!(
+        "slurm soak: {kills} stops, {advanced} after progress\n{}",
+        cluster.jobcomp()
+    );
+}
