@@ -482,9 +482,12 @@ fn growing_sweep(active: u64) -> String {
     )
 }
 
+/// A table's columns as (name, values as text), as [`arrow_select_concat`] gives them.
+type TextColumns = Vec<(String, Vec<String>)>;
+
 /// Every row of a run's tables that must survive any stop, as bits (frames, cells,
 /// observables) and as text (lineage), in order.
-fn run_rows(run: &Path) -> (Vec<Vec<u64>>, Vec<(String, Vec<String>)>) {
+fn run_rows(run: &Path) -> (Vec<Vec<u64>>, TextColumns) {
     let mut bits = Vec::new();
     for table in ["frames", "cells", "observables"] {
         for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
