@@ -148,7 +148,7 @@ ax1.axhline(threshold, ls="--", color="grey", label="D_eff = 0.001 (the paper's 
 ax1.set_xlabel("K_adh~" + (" (0 drawn at the left edge)" if any(r[0] <= 0 for r in everything)
                            else ""))
 ax1.set_ylabel("D_eff (D0 = v0^2 / 2 D_r, v0 = F_mot / c)")
-ax1.legend(fontsize=6, loc="upper right", title=f"phase by: {', '.join(estimators)}", title_fontsize=6)
+ax1.legend(fontsize=6, loc="lower left", title=f"phase by: {', '.join(estimators)}", title_fontsize=6)
 ax2.axhline(1.0, ls=":", color="grey", label="diffusive")
 if windowed:
     lo, hi = a.beta_window
