@@ -1,3 +1,4 @@
 //! The command line's parts that are not a thin call into the library.
 
 pub mod bench;
+pub mod sweep;

@@ -1,7 +1,7 @@
 //! The analyses of one bead frame: per-frame tables and the samples of the window histograms.
 
 use super::{Analyzer, FrameRow, LastFrame, PipelineError, ProbeKind, Roster, S_RANGE};
-use crate::analysis::contacts::{contact_pairs, coordination_from_pairs};
+use crate::analysis::contacts::{T1Event, contact_pairs, coordination_from_pairs};
 use crate::analysis::distributions::Histogram;
 use crate::analysis::voronoi::{bounded_voronoi, hexatic_order, periodic_voronoi};
 use crate::geometry;
@@ -251,9 +251,20 @@ impl Analyzer {
         if new.is_empty() {
             return Ok(());
         }
-        let cols = super::t1_columns(new);
+        let cols = t1_columns(new);
         self.t1_events_written += new.len();
         self.tables.write("t1_events", cols)?;
         Ok(())
     }
+}
+
+/// The `t1_events` rows of `events`.
+pub(super) fn t1_columns(events: &[T1Event]) -> Columns {
+    Columns::new()
+        .i64("step", events.iter().map(|e| e.step))
+        .i64("gain_step", events.iter().map(|e| e.gain_step))
+        .i32("lost_a", events.iter().map(|e| e.lost.0 as i32))
+        .i32("lost_b", events.iter().map(|e| e.lost.1 as i32))
+        .i32("gained_a", events.iter().map(|e| e.gained.0 as i32))
+        .i32("gained_b", events.iter().map(|e| e.gained.1 as i32))
 }

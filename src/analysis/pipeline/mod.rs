@@ -18,10 +18,10 @@ pub use super::config::{
     AnalysisConfig, PhaseRule, ProbeKind, RunInfo, Summary, TABLES, clear_tables, default_from,
     phase_of,
 };
-use super::contacts::{T1Detector, T1Event};
+use super::contacts::T1Detector;
 use super::distributions::Histogram;
 use crate::observe::cell_geometry;
-use crate::output::{Columns, OutputError, Tables};
+use crate::output::{OutputError, Tables};
 use crate::tissue::Beads;
 
 mod frame;
@@ -303,7 +303,7 @@ impl Analyzer {
             summary.t1_events = Some(self.t1.events().len());
             // An empty events table is still a table: register it.
             self.tables
-                .register("t1_events", t1_columns(&[]).schema())?;
+                .register("t1_events", frame::t1_columns(&[]).schema())?;
         }
         self.write_tissue()?;
         self.write_window_histograms()?;
@@ -328,15 +328,4 @@ impl Analyzer {
         self.tables.finish()?;
         Ok(summary)
     }
-}
-
-/// The `t1_events` rows of `events`.
-pub(super) fn t1_columns(events: &[T1Event]) -> Columns {
-    Columns::new()
-        .i64("step", events.iter().map(|e| e.step))
-        .i64("gain_step", events.iter().map(|e| e.gain_step))
-        .i32("lost_a", events.iter().map(|e| e.lost.0 as i32))
-        .i32("lost_b", events.iter().map(|e| e.lost.1 as i32))
-        .i32("gained_a", events.iter().map(|e| e.gained.0 as i32))
-        .i32("gained_b", events.iter().map(|e| e.gained.1 as i32))
 }
