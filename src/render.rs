@@ -201,13 +201,55 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
 #[derive(Default)]
 struct Track {
     steps: Vec<i64>,
+    /// Centres by column, one column per cell id in order of first appearance, NaN where the
+    /// cell is absent (a growing tissue's cells come and go).
     centres: Vec<Vec<(f64, f64)>>,
+    column: std::collections::HashMap<i32, usize>,
 }
 
 impl Track {
+    /// Appends the sample at `step` of the cells `ids` at `centres`.
+    fn push(&mut self, step: i64, ids: &[u32], centres: &[(f64, f64)]) {
+        for &id in ids {
+            let next = self.column.len();
+            self.column.entry(id as i32).or_insert(next);
+        }
+        let mut row = vec![(f64::NAN, f64::NAN); self.column.len()];
+        for (&id, &c) in ids.iter().zip(centres) {
+            row[self.column[&(id as i32)]] = c;
+        }
+        self.steps.push(step);
+        self.centres.push(row);
+    }
+
     /// The samples up to and including `step`.
-    fn up_to(&self, step: i64) -> &[Vec<(f64, f64)>] {
-        &self.centres[..self.steps.partition_point(|&s| s <= step)]
+    fn up_to(&self, step: i64) -> TrackView<'_> {
+        TrackView {
+            rows: &self.centres[..self.steps.partition_point(|&s| s <= step)],
+            column: &self.column,
+        }
+    }
+}
+
+/// The samples of a [`Track`] up to a frame.
+#[derive(Clone, Copy)]
+struct TrackView<'a> {
+    rows: &'a [Vec<(f64, f64)>],
+    column: &'a std::collections::HashMap<i32, usize>,
+}
+
+impl TrackView<'_> {
+    fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// The centres of cell `id` where it is present, in sample order.
+    fn path(&self, id: i32) -> impl Iterator<Item = (f64, f64)> + '_ {
+        let k = self.column.get(&id).copied();
+        self.rows.iter().filter_map(move |r| {
+            k.and_then(|k| r.get(k).copied())
+                .filter(|&p| crate::analysis::msd::present(p))
+        })
     }
 }
 
@@ -232,9 +274,8 @@ fn needs_track(opts: &RenderOptions) -> bool {
 fn read_track(dir: &Path, opts: &RenderOptions, to: Option<i64>) -> Result<Track, AnalyzeError> {
     let mut track = Track::default();
     if needs_track(opts) {
-        for_each_cells_sample(dir, opts.from, to, |s, _, c, _, _| {
-            track.steps.push(s);
-            track.centres.push(c);
+        for_each_cells_sample(dir, opts.from, to, |s, ids, c, _, _| {
+            track.push(s, ids, &c);
             Ok(())
         })?;
     }
@@ -247,7 +288,7 @@ fn values(
     info: &RunInfo,
     lineage: Option<&Lineage>,
     frame: &Frame<'_>,
-    track: &[Vec<(f64, f64)>],
+    track: TrackView<'_>,
     color: ColorBy,
 ) -> (Option<PerCell>, Option<Vec<f64>>) {
     let (beads, ids) = (frame.beads, frame.ids);
@@ -272,10 +313,14 @@ fn values(
             Some((z.iter().map(|&z| f64::from(z)).collect(), "Z"))
         }
         ColorBy::Mobility => {
-            let path = crate::analysis::msd::path_lengths(track);
-            let path = if path.len() == n { path } else { vec![0.0; n] };
+            // Each cell's path over the samples it lived in, over the sum of every cell's.
+            let path = crate::analysis::msd::path_lengths(track.rows);
             let total: f64 = path.iter().sum::<f64>().max(1e-300);
-            Some((path.iter().map(|p| p / total).collect(), "mobility"))
+            let of = |a: usize| {
+                let k = track.column.get(&ids[a]).copied();
+                k.and_then(|k| path.get(k)).map_or(0.0, |p| p / total)
+            };
+            Some(((0..n).map(of).collect(), "mobility"))
         }
         ColorBy::Lineage => {
             let roots = (0..n).map(|a| root(a).map_or(f64::NAN, f64::from));
@@ -359,14 +404,6 @@ fn draw(
 ) -> Result<Pixmap, String> {
     let (step, beads) = (frame.step, frame.beads);
     let n = beads.cells();
-    if lineage.is_some() && needs_track(opts) {
-        return Err(
-            "trajectories, arrows and mobility colour follow a fixed set of cells: this run's \
-             tissue grows (it has a lineage table); the analysis's `mobility` table has each \
-             cell's path over its life"
-                .into(),
-        );
-    }
     if matches!(opts.color, ColorBy::Lineage | ColorBy::Generation) && lineage.is_none() {
         return Err(
             "lineage and generation colour a growing tissue: the run has no lineage \
@@ -431,7 +468,7 @@ fn draw(
         draw_rosettes(&mut canvas, &view, beads, info.rc_adh);
     }
     if track.len() >= 2 && (opts.trajectories || opts.arrows) {
-        draw_track(&mut canvas, &view, track, opts);
+        draw_track(&mut canvas, &view, track, frame.ids, opts);
     }
     let mut pix = canvas.pix;
     if let Some((lo, hi)) = range {
@@ -578,20 +615,29 @@ fn draw_rosettes(canvas: &mut Canvas, view: &View, beads: &Beads, rc_adh: f64) {
 
 /// Each centre's trajectory and its displacement as an arrow, shifted so that the centre at
 /// the frame is inside the box.
-fn draw_track(canvas: &mut Canvas, view: &View, track: &[Vec<(f64, f64)>], opts: &RenderOptions) {
+/// The trajectory (from its first sample or birth) and net displacement arrow of every cell of
+/// the frame, `ids`, that the track has.
+fn draw_track(
+    canvas: &mut Canvas,
+    view: &View,
+    track: TrackView<'_>,
+    ids: &[i32],
+    opts: &RenderOptions,
+) {
     let red = paint([200, 30, 30], 255);
     let thin = stroke(0.02, view.scale, 0.6, 2.0);
     let thick = stroke(0.05, view.scale, 1.0, 4.0);
-    let last = track.len() - 1;
-    for a in 0..track[last].len() {
-        let (ex, ey) = track[last][a];
+    for &id in ids {
+        let (Some((sx, sy)), Some((ex, ey))) = (track.path(id).next(), track.path(id).last())
+        else {
+            continue;
+        };
         let d = view.wrap(ex, ey);
         if opts.trajectories {
-            let path = view.line(track.iter().map(|f| f[a]), d, false);
+            let path = view.line(track.path(id), d, false);
             canvas.stroke(path, &red, &thin);
         }
         if opts.arrows {
-            let (sx, sy) = track[0][a];
             let (u0, v0) = view.px(sx + d.0, sy + d.1);
             let (u1, v1) = view.px(ex + d.0, ey + d.1);
             let (ddx, ddy) = (u1 - u0, v1 - v0);

@@ -648,4 +648,23 @@ fn a_changing_tissue_is_analysed_over_the_cells_present() {
         numbers(&run.join("analysis/cell_diffusivity"), "cell"),
         m_cell
     );
+    // `render` follows each cell's own track too: trajectories, arrows and mobility colours.
+    let png = dir.path().join("grow.png");
+    let o = std::process::Command::new(runner::BIN)
+        .arg("render")
+        .arg(&run)
+        .args([
+            "--trajectories",
+            "--arrows",
+            "--color",
+            "mobility",
+            "--size",
+            "200",
+        ])
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
 }
