@@ -13,6 +13,7 @@ use std::time::{Duration, Instant};
 
 use arrow_array::RecordBatch;
 
+mod runner;
 mod skip;
 
 const BIN: &str = env!("CARGO_BIN_EXE_tissue-ecs");
@@ -488,34 +489,12 @@ type TextColumns = Vec<(String, Vec<String>)>;
 /// Every row of a run's tables that must survive any stop, as bits (frames, cells,
 /// observables) and as text (lineage), in order.
 fn run_rows(run: &Path) -> (Vec<Vec<u64>>, TextColumns) {
-    let mut bits = Vec::new();
-    for table in ["frames", "cells", "observables"] {
-        for b in tissue_ecs::output::read_table(&run.join(table)).unwrap() {
-            for r in 0..b.num_rows() {
-                bits.push(
-                    b.columns()
-                        .iter()
-                        .map(|c| {
-                            let any = c.as_any();
-                            if let Some(a) = any.downcast_ref::<arrow_array::Float64Array>() {
-                                a.value(r).to_bits()
-                            } else if let Some(a) = any.downcast_ref::<arrow_array::Int64Array>() {
-                                a.value(r) as u64
-                            } else if let Some(a) = any.downcast_ref::<arrow_array::Int32Array>() {
-                                a.value(r) as u64
-                            } else {
-                                let a = any.downcast_ref::<arrow_array::Float32Array>().unwrap();
-                                u64::from(a.value(r).to_bits())
-                            }
-                        })
-                        .collect(),
-                );
-            }
-        }
-    }
-    let lineage =
-        arrow_select_concat(&tissue_ecs::output::read_table(&run.join("lineage")).unwrap());
-    (bits, lineage)
+    let bits = ["frames", "cells", "observables"]
+        .iter()
+        .flat_map(|t| runner::rows(run, t))
+        .collect();
+    let lineage = tissue_ecs::output::read_table(&run.join("lineage")).unwrap();
+    (bits, arrow_select_concat(&lineage))
 }
 
 /// The newest checkpoint step of a run directory (0 without one).

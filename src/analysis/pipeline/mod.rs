@@ -239,12 +239,7 @@ impl Analyzer {
         beads: &Beads,
         roster: Roster<'_>,
     ) -> Result<(), PipelineError> {
-        if !self.in_window(step) {
-            return Ok(());
-        }
-        roster.check(step, beads.cells())?;
-        let geo = cell_geometry(beads, roster.l0);
-        self.push_frame_geometry(step, stage, time, beads, roster, &geo)
+        self.push(step, stage, time, beads, roster, false)
     }
 
     /// Feeds the live configuration as one sample of both kinds: its cells (as
@@ -261,20 +256,35 @@ impl Analyzer {
         beads: &Beads,
         roster: Roster<'_>,
     ) -> Result<(), PipelineError> {
+        self.push(step, stage, time, beads, roster, true)
+    }
+
+    /// A bead frame in the window, with its cells as a cell sample too when `cells`.
+    fn push(
+        &mut self,
+        step: i64,
+        stage: i32,
+        time: f64,
+        beads: &Beads,
+        roster: Roster<'_>,
+        cells: bool,
+    ) -> Result<(), PipelineError> {
         if !self.in_window(step) {
             return Ok(());
         }
         roster.check(step, beads.cells())?;
         let geo = cell_geometry(beads, roster.l0);
-        self.push_cells(
-            step,
-            roster.ids,
-            geo.iter().map(|g| g.centre).collect(),
-            geo.iter().map(|g| g.area).collect(),
-            geo.iter()
-                .map(|g| g.perimeter / g.area.abs().sqrt())
-                .collect(),
-        )?;
+        if cells {
+            self.push_cells(
+                step,
+                roster.ids,
+                geo.iter().map(|g| g.centre).collect(),
+                geo.iter().map(|g| g.area).collect(),
+                geo.iter()
+                    .map(|g| g.perimeter / g.area.abs().sqrt())
+                    .collect(),
+            )?;
+        }
         self.push_frame_geometry(step, stage, time, beads, roster, &geo)
     }
 
