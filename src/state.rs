@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::output::Tables;
 use crate::tissue::{
-    Beads, Birth, CellId, CellIds, Clock, InterCell, Mechanics, Motility, NoiseRng, Polarity, Ring,
-    SceneCrc, SimBox, Slot, StepConfig, StepState, TargetArea, Workspace,
+    Beads, Birth, CellId, CellIds, Clock, InterCell, Mechanics, Motility, NoiseRng, Ring, SceneCrc,
+    SimBox, StepConfig, StepState, TargetArea, Workspace,
 };
 use crate::topology::{CellRecord, TopologyRng};
 
@@ -37,7 +37,7 @@ pub struct SavedCell {
     pub id: u32,
     /// [`Ring`]: its beads in [`SavedState::x`], [`SavedState::y`].
     pub ring: Ring,
-    /// [`Polarity`] angle.
+    /// [`Polarity`](crate::tissue::Polarity) angle.
     pub theta: f64,
     /// [`Mechanics`].
     pub mechanics: Mechanics,
@@ -67,7 +67,7 @@ pub struct SavedState {
     pub tables: Vec<(String, u32, u64)>,
     /// CRC-32 of the scene text the run was started with.
     pub scene_crc: u32,
-    /// The cells, in [`Slot`] order.
+    /// The cells, in [`Slot`](crate::tissue::Slot) order.
     pub cells: Vec<SavedCell>,
     /// Bead x, each cell's ring contiguous as its [`Ring`] says.
     pub x: Vec<f64>,
@@ -80,35 +80,29 @@ impl SavedState {
     /// checkpoint whose parts hold exactly its rows).
     #[must_use]
     pub fn capture(world: &mut World) -> Self {
-        let mut q = world.query::<(
-            &CellId,
-            &Slot,
-            &Ring,
-            &Polarity,
-            &Mechanics,
-            &Motility,
-            &Birth,
-            &TargetArea,
-        )>();
-        let mut cells: Vec<(u32, SavedCell)> = q
-            .iter(world)
-            .map(|(id, slot, ring, p, m, mot, birth, target)| {
-                let cell = SavedCell {
-                    id: id.0,
-                    ring: *ring,
-                    theta: p.theta,
-                    mechanics: *m,
-                    motility: *mot,
-                    birth: *birth,
-                    target: *target,
-                };
-                (slot.0, cell)
-            })
-            .collect();
-        cells.sort_by_key(|c| c.0);
-        let cells = cells.into_iter().map(|c| c.1).collect();
+        // The records of an edit batch, in slot order: their rings tile the bead arrays.
+        let records = crate::topology::records(world);
+        let beads = records.iter().map(|r| r.1.x.len()).sum();
+        let (mut x, mut y) = (Vec::with_capacity(beads), Vec::with_capacity(beads));
+        let mut cells = Vec::with_capacity(records.len());
+        for (_, r) in records {
+            let ring = Ring {
+                first: x.len() as u32,
+                len: r.x.len() as u32,
+            };
+            x.extend_from_slice(&r.x);
+            y.extend_from_slice(&r.y);
+            cells.push(SavedCell {
+                id: r.id,
+                ring,
+                theta: r.theta,
+                mechanics: r.mechanics,
+                motility: r.motility,
+                birth: r.birth,
+                target: r.target,
+            });
+        }
         let clock = world.resource::<Clock>();
-        let beads = world.resource::<Beads>();
         Self {
             clock: SavedClock {
                 step: clock.step,
@@ -123,8 +117,8 @@ impl SavedState {
             tables: world.resource::<Tables>().summary(),
             scene_crc: world.resource::<SceneCrc>().0,
             cells,
-            x: beads.x.clone(),
-            y: beads.y.clone(),
+            x,
+            y,
         }
     }
 
