@@ -14,10 +14,11 @@ use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
 use crate::growth::{self, GrowthSpec};
+use crate::neighbour::{KeptBeads, patch_verlet_list};
 use crate::output::{Columns, Tables};
 use crate::tissue::{
     Beads, Birth, CellId, CellIds, Clock, Health, InterCell, Mechanics, Motility, Polarity, Ring,
-    Slot, StepState, TargetArea, Workspace, force_group_beads,
+    SimBox, Slot, StepConfig, StepState, TargetArea, Workspace, force_group_beads,
 };
 
 /// How a cell's life ended (the `end` column of the `lineage` table).
@@ -230,7 +231,7 @@ pub fn records(world: &mut World) -> Vec<(Entity, CellRecord)> {
 /// components set from the record), one without is spawned; cell entities not named are
 /// despawned. The bead arrays, [`CellIds`] (with `next` as the next id) and the workspace are
 /// rebuilt; the neighbour list is rebuilt at the next step (the reference positions are the new
-/// ones, the drift infinite).
+/// ones, the drift infinite), unless [`apply_edits`] patches it right after.
 pub fn install(world: &mut World, cells: Vec<(Option<Entity>, CellRecord)>, next: u32) {
     let keep: std::collections::HashSet<Entity> = cells.iter().filter_map(|c| c.0).collect();
     let gone: Vec<Entity> = world
@@ -331,6 +332,15 @@ pub fn apply_edits(world: &mut World) {
         .into_iter()
         .map(|(e, r)| (Some(e), r, Fate::Lives, Vec::new()))
         .collect();
+    // Where each cell's ring starts in the bead arrays, while its beads stay as they are.
+    let mut kept_first: Vec<Option<u32>> = cells
+        .iter()
+        .scan(0u32, |first, c| {
+            let f = *first;
+            *first += c.1.x.len() as u32;
+            Some(Some(f))
+        })
+        .collect();
     let mut added = Vec::new();
     let mut fault = None;
     {
@@ -378,7 +388,10 @@ pub fn apply_edits(world: &mut World) {
                     }
                 },
                 Edit::Reshape { cell, x, y } => match (find(&cells, cell), ring_problem(&x, &y)) {
-                    (Some(k), None) => (cells[k].1.x, cells[k].1.y) = (x, y),
+                    (Some(k), None) => {
+                        (cells[k].1.x, cells[k].1.y) = (x, y);
+                        kept_first[k] = None;
+                    }
                     (None, _) => {
                         fault.get_or_insert(format!("cell {cell} to reshape does not live"));
                     }
@@ -446,14 +459,91 @@ pub fn apply_edits(world: &mut World) {
         }
     }
     let mut tissue = Vec::with_capacity(cells.len() + added.len());
-    for (entity, rec, fate, daughters) in cells {
+    // Per bead of the new tissue: its index now, if its cell kept its beads, else fresh.
+    let mut kept = Vec::new();
+    for ((entity, rec, fate, daughters), first) in cells.into_iter().zip(kept_first) {
         if matches!(fate, Fate::Lives) {
+            let len = rec.x.len() as u32;
+            match first {
+                Some(f) => kept.extend(f..f + len),
+                None => kept.extend(std::iter::repeat_n(KeptBeads::FRESH, len as usize)),
+            }
             tissue.push((entity, rec));
         }
-        tissue.extend(daughters.into_iter().map(|d| (None, d)));
+        for d in daughters {
+            kept.extend(std::iter::repeat_n(KeptBeads::FRESH, d.x.len()));
+            tissue.push((None, d));
+        }
     }
-    tissue.extend(added.into_iter().map(|a| (None, a)));
+    for a in added {
+        kept.extend(std::iter::repeat_n(KeptBeads::FRESH, a.x.len()));
+        tissue.push((None, a));
+    }
+    let before = world.resource::<StepState>().clone();
     install(world, tissue, next);
+    patch_list(world, &kept, &before);
+}
+
+/// After [`install`] of an edited tissue: the neighbour list patched ([`patch_verlet_list`])
+/// instead of rebuilt at the next step, when the list had been built and the kept beads keep
+/// their order (they always do: an edit batch removes, replaces and appends cells). `before` is
+/// the step state before the edit, `kept` each new bead's old index or fresh.
+fn patch_list(world: &mut World, kept: &[u32], before: &StepState) {
+    let old: Vec<u32> = kept
+        .iter()
+        .copied()
+        .filter(|&o| o != KeptBeads::FRESH)
+        .collect();
+    if before.list_builds == 0
+        || before.ref_x.is_empty()
+        || !old.windows(2).all(|w| w[0] < w[1])
+        || old
+            .last()
+            .is_some_and(|&o| o as usize >= before.ref_x.len())
+    {
+        return;
+    }
+    let beads = world.resource::<Beads>();
+    let reference = |now: &[f64], then: &[f64]| -> Vec<f64> {
+        kept.iter()
+            .zip(now)
+            .map(|(&o, &v)| {
+                if o == KeptBeads::FRESH {
+                    v
+                } else {
+                    then[o as usize]
+                }
+            })
+            .collect()
+    };
+    let (ref_x, ref_y) = (
+        reference(&beads.x, &before.ref_x),
+        reference(&beads.y, &before.ref_y),
+    );
+    let cell_of = beads.cell.clone();
+    let radius = world.resource::<InterCell>().0.rc_adh + world.resource::<StepConfig>().skin;
+    let side = world.resource::<SimBox>().search_side(radius);
+    {
+        let mut ws = world.resource_mut::<Workspace>();
+        let ws = &mut *ws;
+        crate::par::region(|| {
+            patch_verlet_list(
+                &mut ws.list,
+                &mut ws.bins,
+                &ref_x,
+                &ref_y,
+                &cell_of,
+                side,
+                radius,
+                &KeptBeads { of: kept },
+            );
+        });
+    }
+    let mut state = world.resource_mut::<StepState>();
+    state.ref_x = ref_x;
+    state.ref_y = ref_y;
+    // The kept beads' largest drift from their references so far; fresh beads have none.
+    state.max_drift_squared = before.max_drift_squared;
 }
 
 /// What makes a ring unusable, if anything.

@@ -668,3 +668,76 @@ fn a_changing_tissue_is_analysed_over_the_cells_present() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(std::fs::read(&png).unwrap().starts_with(b"\x89PNG"));
 }
+
+/// The neighbour list is always what a build from the saved reference positions gives, entry
+/// for entry: after an edit batch it is patched (only the beads near fresh rings searched again)
+/// rather than rebuilt, and a resume, which rebuilds it from those positions, continues it.
+/// Checked at every step of a tissue that divides, reshapes and loses cells, in a periodic box
+/// and between rigid walls.
+#[test]
+fn after_an_edit_the_patched_list_is_the_list_a_build_would_give() {
+    for domain in ["Periodic(side: 12.0)", "Rigid(side: 12.0)"] {
+        patched_list_matches_a_build(domain);
+    }
+}
+
+fn patched_list_matches_a_build(domain: &str) {
+    use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
+    use tissue_ecs::tissue::{InterCell, SimBox, StepConfig, StepState, Workspace};
+    let text = format!(
+        "Scene(seed: 5, box: {domain},
+        cells: Random(count: 8, beads: 20, radius: 0.5), params: (k_adh: 5.0),
+        stages: [Passive(steps: 200), Active(steps: 2400)],
+        growth: (rate: 0.5, check_every: 20, death_rate: 0.2, random_start: true))"
+    );
+    let scene = LoadedScene::from_text("patch.ron".into(), &text, &[]).unwrap();
+    let mut sim = Simulation::new(&scene, None, false).unwrap();
+    // (steps checked, patches seen, last (full builds, list versions)).
+    let seen = Arc::new(Mutex::new((0usize, 0usize, (0u64, 0u64))));
+    let log = Arc::clone(&seen);
+    sim.add_systems(
+        StepSet::Observe,
+        move |beads: Res<Beads>,
+              state: Res<StepState>,
+              ws: Res<Workspace>,
+              sbox: Res<SimBox>,
+              law: Res<InterCell>,
+              config: Res<StepConfig>| {
+            if state.ref_x.is_empty() {
+                return;
+            }
+            let radius = law.0.rc_adh + config.skin;
+            let (mut built, mut bins) = (NeighbourList::default(), CellList::default());
+            let side = sbox.search_side(radius);
+            build_verlet_list(
+                &mut built,
+                &mut bins,
+                &state.ref_x,
+                &state.ref_y,
+                &beads.cell,
+                side,
+                radius,
+            );
+            let l = &ws.list;
+            assert_eq!(l.offsets, built.offsets);
+            assert_eq!(l.pairs, built.pairs);
+            assert_eq!(l.ghost_source, built.ghost_source);
+            assert_eq!(l.ghost_shift, built.ghost_shift);
+            assert_eq!((&l.ref32_x, &l.ref32_y), (&built.ref32_x, &built.ref32_y));
+            assert_eq!(l.ref_error.to_bits(), built.ref_error.to_bits());
+            let mut s = log.lock().unwrap();
+            let versions = (state.list_builds, l.builds);
+            s.0 += 1;
+            // A new list version without a full build is a patch.
+            s.1 += usize::from(versions.1 > s.2.1 && versions.0 == s.2.0);
+            s.2 = versions;
+        },
+    );
+    assert_eq!(sim.run(&mut |_| {}).unwrap().status, Status::Completed);
+    let cells = sim.world.resource::<Beads>().cells();
+    let (checked, patches, _) = *seen.lock().unwrap();
+    println!("{domain}: checked {checked} steps, {patches} patches, {cells} cells at the end");
+    assert!(checked >= 2600, "{checked}");
+    assert!(patches >= 20, "{patches} patches");
+    assert!(cells != 8, "the tissue must change: {cells} cells");
+}

@@ -187,6 +187,143 @@ pub fn build_verlet_list(
             };
             crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
         });
+    cells.chunks = chunks;
+    merge_chunks(list, cells, x, y, side);
+}
+
+/// Beads that keep their reference position through an edit of the tissue: `of[i]` is the index
+/// bead `i` had when `list` was built, or [`KeptBeads::FRESH`] for a bead new to the list.
+#[derive(Clone, Debug)]
+pub struct KeptBeads<'a> {
+    /// Old index of every bead, or [`Self::FRESH`].
+    pub of: &'a [u32],
+}
+
+impl KeptBeads<'_> {
+    /// A bead with no reference position yet.
+    pub const FRESH: u32 = u32::MAX;
+}
+
+/// What [`build_verlet_list`] would build from the reference positions `x`, `y` (every kept
+/// bead's from the last build, a fresh bead's where it is now), made from `list` without its
+/// full cost: a chunk of beads none of whose 3x3 bins holds a fresh bead keeps its entries,
+/// renumbered (its candidates are the same beads in the same order, less the removed ones); only
+/// the chunks near fresh beads are searched again. The result is the same list, entry for entry
+/// (tested), so a resume, which rebuilds the list from the saved reference positions, continues
+/// it to the bit; and it is a valid Verlet list, since every bead's drift is measured from its own
+/// reference.
+#[allow(clippy::too_many_arguments)]
+pub fn patch_verlet_list(
+    list: &mut NeighbourList,
+    cells: &mut CellList,
+    x: &[f64],
+    y: &[f64],
+    cell_of: &[u32],
+    side: f64,
+    radius: f64,
+    kept: &KeptBeads<'_>,
+) {
+    assert!(
+        side >= 2.0 * radius,
+        "box side {side} is below twice the list radius {radius}"
+    );
+    let n = x.len();
+    let old_n = list.beads();
+    let mut new_of = vec![KeptBeads::FRESH; old_n];
+    for (i, &o) in kept.of.iter().enumerate() {
+        if o != KeptBeads::FRESH {
+            new_of[o as usize] = i as u32;
+        }
+    }
+    cells.build(x, y, cell_of, side, radius);
+    // The bins whose beads see a fresh bead among their candidates.
+    let mut near_fresh = vec![false; cells.bins * cells.bins];
+    for (i, &o) in kept.of.iter().enumerate() {
+        if o == KeptBeads::FRESH {
+            let (runs, count) = cells.stencil(cells.bin_of[i] as usize);
+            for &[first, last] in &runs[..count] {
+                near_fresh[first as usize..=last as usize].fill(true);
+            }
+        }
+    }
+    let r2 = radius * radius;
+    let box_ = BoxGeometry {
+        side,
+        inv_side: 1.0 / side,
+        r2,
+    };
+    // Each old ghost's image shift as the whole numbers of sides the chunks hold (the merge
+    // makes the shift -side * k, so k comes back exactly).
+    let ghost_k: Vec<[i32; 2]> = list
+        .ghost_shift
+        .iter()
+        .map(|sh| {
+            [
+                (-sh[0] / side).round() as i32,
+                (-sh[1] / side).round() as i32,
+            ]
+        })
+        .collect();
+    let mut chunks = std::mem::take(&mut cells.chunks);
+    chunks.resize_with(n.div_ceil(BUILD_CHUNK), Default::default);
+    let (cl, old) = (&*cells, &*list);
+    chunks
+        .par_iter_mut()
+        .enumerate()
+        .with_max_len(crate::par::job_len(1))
+        .for_each(|(c, chunk)| {
+            let beads = c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n);
+            let search = beads
+                .clone()
+                .any(|i| kept.of[i] == KeptBeads::FRESH || near_fresh[cl.bin_of[i] as usize]);
+            if search {
+                let bead_of = Bead {
+                    x,
+                    y,
+                    cell: cell_of,
+                };
+                crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
+                return;
+            }
+            let ChunkEntries {
+                counts,
+                partner,
+                shift,
+                ..
+            } = chunk;
+            counts.clear();
+            partner.clear();
+            shift.clear();
+            let first = old.offsets[kept.of[beads.start] as usize] as usize;
+            let last = old.offsets[kept.of[beads.end - 1] as usize + 1] as usize;
+            partner.reserve(last.saturating_sub(first));
+            shift.reserve(last.saturating_sub(first));
+            for i in beads {
+                let before = partner.len();
+                for &[_, slot] in &old.pairs[old.entries(kept.of[i] as usize)] {
+                    let (j, k) = match (slot as usize).checked_sub(old_n) {
+                        None => (slot as usize, [0; 2]),
+                        Some(g) => (old.ghost_source[g] as usize, ghost_k[g]),
+                    };
+                    let j = new_of[j];
+                    if j != KeptBeads::FRESH {
+                        partner.push(j);
+                        shift.push(k);
+                    }
+                }
+                counts.push((partner.len() - before) as u32);
+            }
+        });
+    cells.chunks = chunks;
+    merge_chunks(list, cells, x, y, side);
+}
+
+/// The second half of a build: the entries of `cells.chunks` (each chunk's beads' partners and
+/// image shifts, in order) laid out as `list`, its ghosts numbered, its reference positions
+/// rounded and its build count advanced.
+fn merge_chunks(list: &mut NeighbourList, cells: &mut CellList, x: &[f64], y: &[f64], side: f64) {
+    let n = x.len();
+    let mut chunks = std::mem::take(&mut cells.chunks);
     // Each chunk's entries go to their place in the list in parallel (the partner's slot, or for
     // now the partner itself where it is a ghost); then one serial pass over the ghost entries
     // alone, in entry order, numbers the ghosts by first appearance and points those entries at
