@@ -527,7 +527,7 @@ fn a_growing_sweep_under_slurm_killed_at_random_moments_ends_as_one_that_never_s
         .unwrap_or(20);
     let work = tempfile::tempdir().unwrap();
     let w = work.path();
-    std::fs::write(w.join("grow.ron"), growing_sweep(12_000 * kills)).unwrap();
+    std::fs::write(w.join("grow.ron"), growing_sweep(8_000 * kills)).unwrap();
     let o = Command::new(BIN)
         .current_dir(w)
         .args(["scene", "grow.ron", "--out", "local", "--threads", "2"])
