@@ -162,33 +162,7 @@ pub fn build_verlet_list(
     side: f64,
     radius: f64,
 ) {
-    assert!(
-        side >= 2.0 * radius,
-        "box side {side} is below twice the list radius {radius}"
-    );
-    cells.build(x, y, cell_of, side, radius);
-    let r2 = radius * radius;
-    let inv_side = 1.0 / side;
-    let n = x.len();
-    let mut chunks = std::mem::take(&mut cells.chunks);
-    chunks.resize_with(n.div_ceil(BUILD_CHUNK), Default::default);
-    let cl = &*cells;
-    let box_ = BoxGeometry { side, inv_side, r2 };
-    chunks
-        .par_iter_mut()
-        .enumerate()
-        .with_max_len(crate::par::job_len(1))
-        .for_each(|(c, chunk)| {
-            let beads = c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n);
-            let bead_of = Bead {
-                x,
-                y,
-                cell: cell_of,
-            };
-            crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
-        });
-    cells.chunks = chunks;
-    merge_chunks(list, cells, x, y, side);
+    search_and_merge(list, cells, x, y, cell_of, side, radius, None);
 }
 
 /// Beads that keep their reference position through an edit of the tissue: `of[i]` is the index
@@ -223,47 +197,35 @@ pub fn patch_verlet_list(
     radius: f64,
     kept: &KeptBeads<'_>,
 ) {
+    search_and_merge(list, cells, x, y, cell_of, side, radius, Some(kept));
+}
+
+/// A build ([`build_verlet_list`], `kept` None) or a patch ([`patch_verlet_list`]): the bins,
+/// each chunk's entries (searched, or with `kept` taken from `list` where no fresh bead is among
+/// the chunk's candidates), then the merge.
+#[allow(clippy::too_many_arguments)]
+fn search_and_merge(
+    list: &mut NeighbourList,
+    cells: &mut CellList,
+    x: &[f64],
+    y: &[f64],
+    cell_of: &[u32],
+    side: f64,
+    radius: f64,
+    kept: Option<&KeptBeads<'_>>,
+) {
     assert!(
         side >= 2.0 * radius,
         "box side {side} is below twice the list radius {radius}"
     );
     let n = x.len();
-    let old_n = list.beads();
-    let mut new_of = vec![KeptBeads::FRESH; old_n];
-    for (i, &o) in kept.of.iter().enumerate() {
-        if o != KeptBeads::FRESH {
-            new_of[o as usize] = i as u32;
-        }
-    }
     cells.build(x, y, cell_of, side, radius);
-    // The bins whose beads see a fresh bead among their candidates.
-    let mut near_fresh = vec![false; cells.bins * cells.bins];
-    for (i, &o) in kept.of.iter().enumerate() {
-        if o == KeptBeads::FRESH {
-            let (runs, count) = cells.stencil(cells.bin_of[i] as usize);
-            for &[first, last] in &runs[..count] {
-                near_fresh[first as usize..=last as usize].fill(true);
-            }
-        }
-    }
-    let r2 = radius * radius;
+    let reuse = kept.map(|kept| Reuse::new(list, cells, kept, side));
     let box_ = BoxGeometry {
         side,
         inv_side: 1.0 / side,
-        r2,
+        r2: radius * radius,
     };
-    // Each old ghost's image shift as the whole numbers of sides the chunks hold (the merge
-    // makes the shift -side * k, so k comes back exactly).
-    let ghost_k: Vec<[i32; 2]> = list
-        .ghost_shift
-        .iter()
-        .map(|sh| {
-            [
-                (-sh[0] / side).round() as i32,
-                (-sh[1] / side).round() as i32,
-            ]
-        })
-        .collect();
     let mut chunks = std::mem::take(&mut cells.chunks);
     chunks.resize_with(n.div_ceil(BUILD_CHUNK), Default::default);
     let (cl, old) = (&*cells, &*list);
@@ -273,49 +235,110 @@ pub fn patch_verlet_list(
         .with_max_len(crate::par::job_len(1))
         .for_each(|(c, chunk)| {
             let beads = c * BUILD_CHUNK..((c + 1) * BUILD_CHUNK).min(n);
-            let search = beads
-                .clone()
-                .any(|i| kept.of[i] == KeptBeads::FRESH || near_fresh[cl.bin_of[i] as usize]);
-            if search {
-                let bead_of = Bead {
-                    x,
-                    y,
-                    cell: cell_of,
-                };
-                crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
-                return;
-            }
-            let ChunkEntries {
-                counts,
-                partner,
-                shift,
-                ..
-            } = chunk;
-            counts.clear();
-            partner.clear();
-            shift.clear();
-            let first = old.offsets[kept.of[beads.start] as usize] as usize;
-            let last = old.offsets[kept.of[beads.end - 1] as usize + 1] as usize;
-            partner.reserve(last.saturating_sub(first));
-            shift.reserve(last.saturating_sub(first));
-            for i in beads {
-                let before = partner.len();
-                for &[_, slot] in &old.pairs[old.entries(kept.of[i] as usize)] {
-                    let (j, k) = match (slot as usize).checked_sub(old_n) {
-                        None => (slot as usize, [0; 2]),
-                        Some(g) => (old.ghost_source[g] as usize, ghost_k[g]),
+            match &reuse {
+                Some(r) if r.can_reuse(cl, beads.clone()) => r.entries(old, beads, chunk),
+                _ => {
+                    let bead_of = Bead {
+                        x,
+                        y,
+                        cell: cell_of,
                     };
-                    let j = new_of[j];
-                    if j != KeptBeads::FRESH {
-                        partner.push(j);
-                        shift.push(k);
-                    }
+                    crate::simd::build_chunk(cl, bead_of, beads, box_, chunk);
                 }
-                counts.push((partner.len() - before) as u32);
             }
         });
     cells.chunks = chunks;
     merge_chunks(list, cells, x, y, side);
+}
+
+/// What a patch needs to keep a chunk's entries from the old list.
+struct Reuse<'a> {
+    kept: &'a KeptBeads<'a>,
+    /// The new index of each old bead, or [`KeptBeads::FRESH`] for one that is gone.
+    new_of: Vec<u32>,
+    /// The bins whose beads see a fresh bead among their candidates.
+    near_fresh: Vec<bool>,
+    /// Each old ghost's image shift as the whole numbers of sides the chunks hold (the merge
+    /// makes the shift -side * k, so k comes back exactly).
+    ghost_k: Vec<[i32; 2]>,
+}
+
+impl<'a> Reuse<'a> {
+    fn new(list: &NeighbourList, cells: &CellList, kept: &'a KeptBeads<'a>, side: f64) -> Self {
+        let mut new_of = vec![KeptBeads::FRESH; list.beads()];
+        let mut near_fresh = vec![false; cells.bins * cells.bins];
+        for (i, &o) in kept.of.iter().enumerate() {
+            if o == KeptBeads::FRESH {
+                let (runs, count) = cells.stencil(cells.bin_of[i] as usize);
+                for &[first, last] in &runs[..count] {
+                    near_fresh[first as usize..=last as usize].fill(true);
+                }
+            } else {
+                new_of[o as usize] = i as u32;
+            }
+        }
+        let ghost_k = list
+            .ghost_shift
+            .iter()
+            .map(|sh| {
+                [
+                    (-sh[0] / side).round() as i32,
+                    (-sh[1] / side).round() as i32,
+                ]
+            })
+            .collect();
+        Self {
+            kept,
+            new_of,
+            near_fresh,
+            ghost_k,
+        }
+    }
+
+    /// Whether no bead of `beads` is fresh or has a fresh bead among its candidates.
+    fn can_reuse(&self, cl: &CellList, mut beads: std::ops::Range<usize>) -> bool {
+        beads
+            .all(|i| self.kept.of[i] != KeptBeads::FRESH && !self.near_fresh[cl.bin_of[i] as usize])
+    }
+
+    /// The chunk of `beads`' entries from `old`, renumbered, without the partners that are gone.
+    fn entries(
+        &self,
+        old: &NeighbourList,
+        beads: std::ops::Range<usize>,
+        chunk: &mut ChunkEntries,
+    ) {
+        let ChunkEntries {
+            counts,
+            partner,
+            shift,
+            ..
+        } = chunk;
+        counts.clear();
+        partner.clear();
+        shift.clear();
+        let of = self.kept.of;
+        let first = old.offsets[of[beads.start] as usize] as usize;
+        let last = old.offsets[of[beads.end - 1] as usize + 1] as usize;
+        partner.reserve(last.saturating_sub(first));
+        shift.reserve(last.saturating_sub(first));
+        let old_n = old.beads();
+        for i in beads {
+            let before = partner.len();
+            for &[_, slot] in &old.pairs[old.entries(of[i] as usize)] {
+                let (j, k) = match (slot as usize).checked_sub(old_n) {
+                    None => (slot as usize, [0; 2]),
+                    Some(g) => (old.ghost_source[g] as usize, self.ghost_k[g]),
+                };
+                let j = self.new_of[j];
+                if j != KeptBeads::FRESH {
+                    partner.push(j);
+                    shift.push(k);
+                }
+            }
+            counts.push((partner.len() - before) as u32);
+        }
+    }
 }
 
 /// The second half of a build: the entries of `cells.chunks` (each chunk's beads' partners and
