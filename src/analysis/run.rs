@@ -89,6 +89,8 @@ impl Lineage {
 #[derive(Debug)]
 pub struct RestLengths {
     first: Vec<f64>,
+    /// The one rest length of a tissue whose first cells share it.
+    uniform: Option<f64>,
     lineage: Option<Lineage>,
 }
 
@@ -98,11 +100,20 @@ impl RestLengths {
     /// # Errors
     /// An unreadable `lineage` table.
     pub fn of_run(dir: &Path, info: &RunInfo) -> Result<Self, AnalyzeError> {
-        let uniform = info.l0.windows(2).all(|w| w[0] == w[1]);
+        let uniform = info
+            .l0
+            .first()
+            .copied()
+            .filter(|&l0| info.l0.iter().all(|&v| v == l0));
         Ok(Self {
             first: info.l0.clone(),
+            uniform,
             // Every cell of a uniform tissue has the one rest length: no lineage needed.
-            lineage: if uniform { None } else { Lineage::read(dir)? },
+            lineage: if uniform.is_some() {
+                None
+            } else {
+                Lineage::read(dir)?
+            },
         })
     }
 
@@ -115,9 +126,7 @@ impl RestLengths {
         if let Some(&l0) = self.first.get(id as usize) {
             return Ok(l0);
         }
-        if self.first.windows(2).all(|w| w[0] == w[1])
-            && let Some(&l0) = self.first.first()
-        {
+        if let Some(l0) = self.uniform {
             return Ok(l0);
         }
         let root = self.lineage.as_ref().and_then(|l| l.root(id as i32));
