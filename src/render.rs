@@ -197,45 +197,23 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Analy
     Ok(step)
 }
 
-/// Centre samples in step order: the step of each and the centre of every cell.
-#[derive(Default)]
-struct Track {
-    steps: Vec<i64>,
-    /// Centres by column, one column per cell id in order of first appearance, NaN where the
-    /// cell is absent (a growing tissue's cells come and go).
-    centres: Vec<Vec<(f64, f64)>>,
-    column: std::collections::HashMap<i32, usize>,
-}
-
-impl Track {
-    /// Appends the sample at `step` of the cells `ids` at `centres`.
-    fn push(&mut self, step: i64, ids: &[u32], centres: &[(f64, f64)]) {
-        for &id in ids {
-            let next = self.column.len();
-            self.column.entry(id as i32).or_insert(next);
-        }
-        let mut row = vec![(f64::NAN, f64::NAN); self.column.len()];
-        for (&id, &c) in ids.iter().zip(centres) {
-            row[self.column[&(id as i32)]] = c;
-        }
-        self.steps.push(step);
-        self.centres.push(row);
-    }
-
-    /// The samples up to and including `step`.
-    fn up_to(&self, step: i64) -> TrackView<'_> {
-        TrackView {
-            rows: &self.centres[..self.steps.partition_point(|&s| s <= step)],
-            column: &self.column,
-        }
-    }
-}
+/// The centre samples the picture needs, keyed by cell id as the analysis keys them (a growing
+/// tissue's cells come and go).
+type Track = crate::analysis::pipeline::track::Track;
 
 /// The samples of a [`Track`] up to a frame.
 #[derive(Clone, Copy)]
 struct TrackView<'a> {
     rows: &'a [Vec<(f64, f64)>],
-    column: &'a std::collections::HashMap<i32, usize>,
+    track: &'a Track,
+}
+
+/// The samples up to and including `step`.
+fn up_to(track: &Track, step: i64) -> TrackView<'_> {
+    TrackView {
+        rows: &track.rows[..track.steps.partition_point(|&s| s <= step)],
+        track,
+    }
 }
 
 impl TrackView<'_> {
@@ -245,7 +223,7 @@ impl TrackView<'_> {
 
     /// The centres of cell `id` where it is present, in sample order.
     fn path(&self, id: i32) -> impl Iterator<Item = (f64, f64)> + '_ {
-        let k = self.column.get(&id).copied();
+        let k = self.track.column_of(id as u32);
         self.rows.iter().filter_map(move |r| {
             k.and_then(|k| r.get(k).copied())
                 .filter(|&p| crate::analysis::msd::present(p))
@@ -317,7 +295,7 @@ fn values(
             let path = crate::analysis::msd::path_lengths(track.rows);
             let total: f64 = path.iter().sum::<f64>().max(1e-300);
             let of = |a: usize| {
-                let k = track.column.get(&ids[a]).copied();
+                let k = track.track.column_of(ids[a] as u32);
                 k.and_then(|k| path.get(k)).map_or(0.0, |p| p / total)
             };
             Some(((0..n).map(of).collect(), "mobility"))
@@ -418,7 +396,7 @@ fn draw(
             info.l0.len()
         ));
     }
-    let track = track.up_to(step);
+    let track = up_to(track, step);
     // A movie's first frames may precede the second sample: drawn without the track.
     if needs_track(opts) && track.len() < 2 && !movie {
         return Err(format!(
@@ -841,7 +819,7 @@ pub fn movie(
     let mut range: Option<(f64, f64)> = None;
     for_each_movie_frame(dir, &parts, movie, |frame| {
         selected += 1;
-        let prefix = track.up_to(frame.step);
+        let prefix = up_to(&track, frame.step);
         if needs_track(opts) && prefix.len() < 2 {
             return Ok(()); // drawn without the track, as `draw` does
         }

@@ -25,7 +25,7 @@ use crate::output::{OutputError, Tables};
 use crate::tissue::Beads;
 
 mod frame;
-mod track;
+pub(crate) mod track;
 mod window;
 
 /// Per-frame tissue row.

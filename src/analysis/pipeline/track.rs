@@ -8,7 +8,7 @@ use std::collections::HashMap;
 /// never reused and grow with time, so the columns are in id order, and a fixed tissue's
 /// track is its `frames x cells` array of centres.
 #[derive(Debug, Default)]
-pub(super) struct Track {
+pub(crate) struct Track {
     /// Step of each sample.
     pub steps: Vec<i64>,
     /// Centres of each sample by column.
@@ -44,6 +44,11 @@ impl Track {
     /// Number of samples.
     pub fn len(&self) -> usize {
         self.steps.len()
+    }
+
+    /// The column of cell `id`, if the track has seen it.
+    pub fn column_of(&self, id: u32) -> Option<usize> {
+        self.column.get(&id).copied()
     }
 }
 
