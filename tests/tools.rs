@@ -64,6 +64,48 @@ fn every_plot_script_writes_a_png() {
             assert_eq!(text.matches("| K_adh~=").count(), 2, "{script}: {text}");
         }
     }
+    // `--analysis NAME` reads another analysis of the runs, here displacements at a lag of our
+    // choosing: the displacement plot draws from it, and the alpha2 plot, whose `msd` table
+    // that analysis lacks, says so.
+    for run in &runs {
+        let o = Command::new(BIN)
+            .arg("analyze")
+            .arg(run)
+            .args([
+                "--probe",
+                "displacements",
+                "--displacement-lag",
+                "300",
+                "--out",
+            ])
+            .arg(run.join("analysis_lag"))
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    let out = dir.path().join("displacements_lag.png");
+    let o = Command::new(&py)
+        .arg(tools.join("plot_displacements.py"))
+        .args(&runs)
+        .args(["--analysis", "analysis_lag", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(is_png(&out));
+    let o = Command::new(&py)
+        .arg(tools.join("plot_alpha2.py"))
+        .args(&runs)
+        .args(["--analysis", "analysis_lag", "--out"])
+        .arg(dir.path().join("alpha2_lag.png"))
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(
+        String::from_utf8_lossy(&o.stderr).contains("analysis_lag/msd: no such table"),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     // Without analysis tables, a script says what to do.
     let bare = dir.path().join("bare");
     std::fs::create_dir_all(&bare).unwrap();
@@ -195,6 +237,9 @@ fn sweep_points_and_plots() {
         "| sigma_s_se |",
         "| alpha2_pooled |",
         "| dt_star_pooled |",
+        "| alpha2_origins_se |",
+        "| dt_star_origins_pooled |",
+        "| shape_window |",
         "| beta_window |",
     ] {
         assert!(header.contains(col), "{col} missing: {header}");
@@ -562,7 +607,45 @@ fn the_validation_plots_redraw_from_their_committed_tables() {
         table.contains("d_r_tilde = 0.00052: (8.3e-05, 0.005818), (0.00083, 0.004986)"),
         "{table}"
     );
-    for name in ["phase.png", "jamming.png", "deff.png", "table.png"] {
+    // The paper's sigma_S (over time) where the table has it, the spread over cells where not.
+    let structure = run(&[
+        root.join("tools/plot_structure.py").as_os_str(),
+        "--table".as_ref(),
+        v.join("fig2_paper.csv").as_os_str(),
+        "--out".as_ref(),
+        png("structure.png").as_os_str(),
+    ]);
+    assert!(
+        structure.contains("<S> (active times 5000-10000): (8.3e-05, 3.649)"),
+        "{structure}"
+    );
+    assert!(
+        structure.contains("sigma_S over time (the paper's): (8.3e-05, 0.004"),
+        "{structure}"
+    );
+    assert!(
+        structure.contains("alpha2 peak (over origins, first half)"),
+        "{structure}"
+    );
+    let structure64 = run(&[
+        root.join("tools/plot_structure.py").as_os_str(),
+        "--table".as_ref(),
+        v.join("fig4_structure.csv").as_os_str(),
+        "--out".as_ref(),
+        png("structure64.png").as_os_str(),
+    ]);
+    assert!(
+        structure64.contains("sigma_S over cells, mean over frames: (8.3e-05, 0.0525)"),
+        "{structure64}"
+    );
+    for name in [
+        "phase.png",
+        "jamming.png",
+        "deff.png",
+        "table.png",
+        "structure.png",
+        "structure64.png",
+    ] {
         let bytes = std::fs::read(png(name)).unwrap();
         assert!(bytes.starts_with(b"\x89PNG"), "{name}");
     }

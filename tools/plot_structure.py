@@ -1,7 +1,14 @@
 """Fig. 4F-G and 5C across a sweep: the mean shape index <S>, its spread sigma_S and the alpha2
 peak against K_adh~, with standard errors over repeats (fluid blue dots, solid red triangles).
-The alpha2 panel shows the mean of the runs' own peaks and the peak of the pooled repeats
-(open squares). Reads SWEEP/plots/table.csv, written by `tools/sweep_table.py SWEEP`."""
+sigma_S is the paper's (the spread over time of the cell-averaged S, `sigma_s_time`) where the
+table has it, else the spread over cells; the panel says which, and over which window the shape
+columns were averaged (`shape_window`). The alpha2 panel shows the mean of the runs' own peaks
+and the peak of the pooled repeats (open squares), of the alpha2 averaged over time origins
+(`alpha2_origins`) where the table has it, with the runs' peaks from t0 as crosses, else of
+alpha2 from t0. Reads SWEEP/plots/table.csv, written by
+`tools/sweep_table.py SWEEP`, or the tables given with `--table` (several are joined, as the
+committed `fig2_paper.csv` and `fig2_region3.csv`); without a sweep directory the tables' own
+`k_adh_tilde` column is the x axis. Prints each panel's points."""
 import argparse
 import sys
 from pathlib import Path
@@ -11,20 +18,45 @@ import polars as pl
 from tissue_plots import PHASE_STYLE, plt, save, sweep_points
 
 p = argparse.ArgumentParser(description=__doc__)
-p.add_argument("sweep", type=Path, help="a sweep directory")
-p.add_argument("--table", type=Path, help="the sweep_table.py CSV (default: SWEEP/plots/table.csv)")
+p.add_argument("sweep", type=Path, nargs="?", help="a sweep directory")
+p.add_argument("--table", type=Path, action="append",
+               help="a sweep_table.py CSV (default: SWEEP/plots/table.csv); repeat to join several")
 p.add_argument("--out", type=Path, help="PNG to write (default: SWEEP/plots/structure.png)")
 a = p.parse_args()
-csv = a.table or a.sweep / "plots" / "table.csv"
-if not csv.is_file():
-    sys.exit(f"{csv}: no such table; run `python3 tools/sweep_table.py {a.sweep}` first")
-t = pl.read_csv(csv)
-pts, _ = sweep_points(a.sweep)
-if pts.height != t.height:
-    sys.exit(f"{csv}: {t.height} rows for {pts.height} points; rerun tools/sweep_table.py")
-t = t.with_columns(pts["k_adh"].alias("x")).sort("x")
+if a.sweep is None and not a.table:
+    p.error("give a sweep directory, or --table with a sweep_table.py CSV")
+if a.sweep is None and a.out is None:
+    p.error("--out is needed without a sweep directory")
+csvs = a.table or [a.sweep / "plots" / "table.csv"]
+for csv in csvs:
+    if not csv.is_file():
+        sys.exit(f"{csv}: no such table; run `python3 tools/sweep_table.py SWEEP --csv {csv}` first")
+t = pl.concat([pl.read_csv(c) for c in csvs], how="diagonal_relaxed")
+if a.sweep is not None and len(csvs) == 1:
+    pts, _ = sweep_points(a.sweep)
+    if pts.height != t.height:
+        sys.exit(f"{csvs[0]}: {t.height} rows for {pts.height} points; rerun tools/sweep_table.py")
+    t = t.with_columns(pts["k_adh"].alias("x")).sort("x")
+elif "k_adh_tilde" in t.columns:
+    t = t.with_columns(pl.col("k_adh_tilde").alias("x")).sort("x")
+else:
+    sys.exit(f"{', '.join(map(str, csvs))}: no k_adh_tilde column; give the sweep directory")
 fig, axes = plt.subplots(1, 3, figsize=(11, 3.4))
-panels = [("s", "<S>"), ("sigma_s", "sigma_S"), ("alpha2_peak", "alpha2 peak")]
+window = ""
+if "shape_window" in t.columns and t["shape_window"].null_count() < t.height:
+    w = t["shape_window"].drop_nulls().unique().to_list()
+    window = " (active times " + ", ".join(w) + ")" if w != ["t0-end"] else " (from t0)"
+if "sigma_s_time" in t.columns and t["sigma_s_time"].null_count() == 0:
+    sigma = ("sigma_s_time", "sigma_S over time (the paper's)")
+else:
+    sigma = ("sigma_s", "sigma_S over cells, mean over frames")
+# The origin-averaged alpha2 where the table has it: from t0 alone, 256 cells give a peak that
+# is the largest of the noise at long lags.
+origins = "alpha2_origins" in t.columns and t["alpha2_origins"].null_count() == 0
+a2 = ("alpha2_origins", "alpha2 peak (over origins, first half)") if origins else \
+    ("alpha2_peak", "alpha2 peak (from t0)")
+pooled = "alpha2_origins_pooled" if origins else "alpha2_pooled"
+panels = [("s", "<S>" + window), sigma, a2]
 for ax, (col, name) in zip(axes, panels):
     for phase, style in PHASE_STYLE.items():
         sel = t.filter(pl.col("phase") == phase)
@@ -32,11 +64,14 @@ for ax, (col, name) in zip(axes, panels):
             se = sel[col + "_se"].fill_null(0) if col + "_se" in sel.columns else None
             ax.errorbar(sel["x"], sel[col], yerr=se, ls="none", capsize=2, label=phase, **style)
     ax.plot(t["x"], t[col], "-", color="grey", lw=0.6)
+    print(f"{name}: " + ", ".join(f"({x:.3g}, {y:.4g})" for x, y in zip(t["x"], t[col])))
     ax.set_xlabel("K_adh~")
     ax.set_ylabel(name)
     if t["x"].min() > 0:
         ax.set_xscale("log")
-if "alpha2_pooled" in t.columns:
-    axes[2].plot(t["x"], t["alpha2_pooled"], "s", mfc="none", color="k", label="pooled repeats")
+if pooled in t.columns:
+    axes[2].plot(t["x"], t[pooled], "s", mfc="none", color="k", label="pooled repeats")
+if origins:
+    axes[2].plot(t["x"], t["alpha2_peak"], "x", color="grey", label="runs' peak from t0 (the paper's)")
 axes[2].legend(fontsize=7)
 save(fig, a.out or a.sweep / "plots" / "structure.png")

@@ -3,6 +3,8 @@ run directories: the swept parameters, repeat, seed, status, steps, D_eff by the
 estimator and by the ratio with their windows, the slope estimate, beta, the phase and the
 estimator that decided it, and the run's window means of phi, phi', <S>, sigma_S (over cells),
 the paper's sigma_S (over time), <S>_Vor, Z, the alpha2 peak and its lag, wall time and speed.
+The shape columns (<S>, both sigma_S, <S>_Vor) are over the paper's averaging window (active
+times 5000-10000) where the run reaches it, as `shape_window` says (`tissue_plots.shape_frames`).
 Writes it as CSV (`--csv`, default SWEEP/plots/runs.csv) and, with `--msd-csv`, each run's MSD
 (time-averaged and from t0) and alpha2 from t0 at about 60 log-spaced lags.
 
@@ -18,6 +20,8 @@ import math
 from pathlib import Path
 
 import polars as pl
+
+from tissue_plots import shape_frames
 
 p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
 p.add_argument("dirs", nargs="+", type=Path)
@@ -75,9 +79,12 @@ for d in a.dirs:
         t = read(run, "tissue")
         if t is not None and t.height:
             row.update(phi=t["area_fraction"].mean(), phi_prime=t["area_fraction_prime"].mean(),
-                       s=t["mean_shape_index"].mean(), sigma_s=t["sigma_shape_index"].mean(),
+                       z=t["mean_z"].mean())
+            t, window = shape_frames(run, t)
+            row.update(shape_window=window, s=t["mean_shape_index"].mean(),
+                       sigma_s=t["sigma_shape_index"].mean(),
                        sigma_s_time=t["mean_shape_index"].std(),
-                       s_vor=t["mean_voronoi_shape_index"].mean(), z=t["mean_z"].mean())
+                       s_vor=t["mean_voronoi_shape_index"].mean())
         msd = read(run, "msd")
         if msd is not None and msd.height:
             k = msd["alpha2_t0"].arg_max()

@@ -6,10 +6,16 @@ iterations, null for runs shorter than the paper's) and by the ratio of the time
 it; then the means over repeats of the structural observables of each run's analysis window:
 phi, phi', <S>, sigma_S (the spread over cells, averaged over frames), sigma_S_time (the paper's
 sigma_S, SI IV E: the spread over time of the cell-averaged S), <S>_Vor, Z, k of the k-gamma area
-fit, the alpha2 peak and its lag, and the area fraction at the end of the passive stage, with the
-standard error over repeats of phi, <S>, both sigma_S and the alpha2 peak (columns `_se`, empty
+fit. The four shape columns (<S>, both sigma_S, <S>_Vor) are over the paper's averaging window,
+active times 5000-10000 (iterations 5e6-1e7 at dt 0.001), in runs that reach it, else over the
+analysis window from t0; `shape_window` says which (`tissue_plots.shape_frames`). Then the
+alpha2 peak and its lag, and the area fraction at the end of the passive stage, with the standard
+error over repeats of phi, <S>, both sigma_S and the alpha2 peak (columns `_se`, empty
 for one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its lag of alpha2 from the
-displacements of all repeats pooled (`tissue_plots.pooled_alpha2`). With `--beta-window FROM TO`,
+displacements of all repeats pooled (`tissue_plots.pooled_alpha2`), all from the one reference
+frame t0 as the paper. The same from the alpha2 averaged over time origins, over the first half of
+the lags (where each lag has at least its own length of origins): `alpha2_origins` (the mean of
+the runs' own peaks, with `_se`), `alpha2_origins_pooled` and `dt_star_origins_pooled`. With `--beta-window FROM TO`,
 `beta_window` is the MSD exponent of the ensemble MSD over lag times FROM..TO
 (`tissue_plots.window_beta`). Prints a Markdown table and writes it as CSV (default
 SWEEP/plots/table.csv).
@@ -20,7 +26,7 @@ from pathlib import Path
 
 import polars as pl
 
-from tissue_plots import pooled_alpha2, sweep_points, window_beta
+from tissue_plots import pooled_alpha2, shape_frames, sweep_points, window_beta
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("sweep", type=Path)
@@ -48,7 +54,13 @@ def passive_phi(run):
 
 
 # The columns that also get a standard error over repeats.
-SE = ("phi", "s", "sigma_s", "sigma_s_time", "alpha2_peak")
+SE = ("phi", "s", "sigma_s", "sigma_s_time", "alpha2_peak", "alpha2_origins")
+
+
+def first_half(msd):
+    """The lags of an `analysis/msd` table up to half its longest, where every lag has at least
+    as many time origins as its own length: the range of the origin-averaged alpha2's peak."""
+    return msd.filter(pl.col("lag_time") <= msd["lag_time"].max() / 2)
 
 
 def se(v):
@@ -69,22 +81,24 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
         runs = runs.filter(pl.col(c) == point[c])
     runs = runs.filter(pl.col("status") == "completed")
     vals = {k: [] for k in ["phi", "phi_prime", "s", "sigma_s", "sigma_s_time", "s_vor", "z",
-                            "k_gamma", "alpha2_peak", "dt_star", "phi_passive"]}
+                            "k_gamma", "alpha2_peak", "dt_star", "alpha2_origins", "phi_passive"]}
     windows = {"paper": None, "ratio": None}
+    shape_window = None
     msds = []
     for run in runs["dir"]:
         t = read(run, "tissue")
         if t is not None and t.height:
             vals["phi"].append(t["area_fraction"].mean())
             vals["phi_prime"].append(t["area_fraction_prime"].mean())
+            if t["mean_z"].null_count() < t.height:
+                vals["z"].append(t["mean_z"].mean())
+            t, shape_window = shape_frames(a.sweep / run, t)
             vals["s"].append(t["mean_shape_index"].mean())
             vals["sigma_s"].append(t["sigma_shape_index"].mean())
             if t.height > 1:
                 vals["sigma_s_time"].append(t["mean_shape_index"].std())
             if t["mean_voronoi_shape_index"].null_count() < t.height:
                 vals["s_vor"].append(t["mean_voronoi_shape_index"].mean())
-            if t["mean_z"].null_count() < t.height:
-                vals["z"].append(t["mean_z"].mean())
         s = read(run, "shape")
         if s is not None and s.height and s["k_gamma"][0] is not None:
             vals["k_gamma"].append(s["k_gamma"][0])
@@ -93,6 +107,8 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
             k = m["alpha2_t0"].arg_max()
             vals["alpha2_peak"].append(m["alpha2_t0"][k])
             vals["dt_star"].append(m["lag_steps"][k])
+            h = first_half(m)
+            vals["alpha2_origins"].append(h["alpha2"].max())
             msds.append(m)
         d = read(run, "diffusivity")
         if d is not None and d.height:
@@ -108,7 +124,7 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
                d_eff_paper=pt.get("d_eff_paper"), d_eff_paper_se=pt.get("d_eff_paper_se"),
                paper_window=window["paper"],
                d_eff_ratio=pt["d_eff"], d_eff_ratio_se=pt["d_eff_se"],
-               ratio_window=window["ratio"],
+               ratio_window=window["ratio"], shape_window=shape_window,
                d_eff_slope=pt["d_eff_slope"], beta=pt["beta"], beta_se=pt["beta_se"],
                phase=pt["phase"], phase_estimator=pt.get("phase_estimator", "ratio"))
     for k, v in vals.items():
@@ -116,10 +132,15 @@ for pt, point in zip(pts.iter_rows(named=True), raw.iter_rows(named=True)):
         if k in SE:
             row[k + "_se"] = se(v)
     row["alpha2_pooled"] = row["dt_star_pooled"] = None
+    row["alpha2_origins_pooled"] = row["dt_star_origins_pooled"] = None
     if msds:
         lags, a2 = pooled_alpha2(msds)
         k = max(range(len(a2)), key=lambda i: a2[i])
         row["alpha2_pooled"], row["dt_star_pooled"] = a2[k], lags[k]
+        lags, a2 = pooled_alpha2(msds, suffix="")
+        n = first_half(msds[0]).height
+        k = max(range(min(n, len(a2))), key=lambda i: a2[i])
+        row["alpha2_origins_pooled"], row["dt_star_origins_pooled"] = a2[k], lags[k]
     rows.append(row)
 df = pl.DataFrame(rows)
 if a.beta_window:

@@ -16,11 +16,20 @@ import matplotlib.pyplot as plt  # noqa: E402
 import polars as pl  # noqa: E402
 
 
+# The subdirectory of a run that `table` reads (`parse`'s `--analysis`).
+ANALYSIS = "analysis"
+
+
 def parse(description, default_name):
+    global ANALYSIS
     p = argparse.ArgumentParser(description=description)
     p.add_argument("runs", nargs="+", type=Path, help="run directories")
     p.add_argument("--out", type=Path, help=f"PNG to write (default: RUN/plots/{default_name})")
+    p.add_argument("--analysis", default=ANALYSIS, metavar="NAME",
+                   help="the run's subdirectory of analysis tables, as `tissue-ecs analyze RUN "
+                        "--out RUN/NAME` wrote it (default: analysis)")
     a = p.parse_args()
+    ANALYSIS = a.analysis
     if a.out is None:
         a.out = a.runs[0] / "plots" / default_name
     return a
@@ -32,7 +41,7 @@ def manifest(run):
 
 def table(run, name):
     """One analysis table of a run as a polars DataFrame (exits with a message if missing)."""
-    d = Path(run) / "analysis" / name
+    d = Path(run) / ANALYSIS / name
     parts = sorted(d.glob("part-*.parquet"))
     if not parts:
         sys.exit(f"{d}: no such table; run `tissue-ecs analyze {run}` first")
@@ -94,6 +103,30 @@ def sweep_points(sweep):
             groups[g].append(f(p))
     varied = [SWEPT[c] for c in pts.columns if c in SWEPT]
     return pts.with_columns(pl.Series(g, v) for g, v in groups.items()), varied
+
+
+# The paper's averaging window for <S> and sigma_S (SI IV E): iterations 5e6 to 1e7 of the
+# active run at its dt = 0.001, as times from the active stage's start so any dt gets the same.
+SHAPE_WINDOW = (5000.0, 10000.0)
+
+
+def shape_frames(run, tissue):
+    """The rows of a run's `analysis/tissue` table over which the paper averages the shape
+    index: active times SHAPE_WINDOW when the run's active stage reaches the window's end, else
+    every row (the analysis window from t0). Returns the rows and the window's label, in time
+    units from the active stage's start ("5000-10000"), or "t0-end"."""
+    m = manifest(run)
+    active = [s for s in m["stages"] if s["kind"] == "active"]
+    if not active or tissue.height == 0:
+        return tissue, "t0-end"
+    start, dt = active[0]["first_step"] - 1, m["params"]["dt"]
+    time = (pl.col("step") - start) * dt
+    end = (active[-1]["last_step"] - start) * dt
+    # Relative slack for times built from step counts times dt.
+    if end < SHAPE_WINDOW[1] * (1 - 1e-9):
+        return tissue, "t0-end"
+    w = tissue.filter((time >= SHAPE_WINDOW[0] * (1 - 1e-9)) & (time <= SHAPE_WINDOW[1] * (1 + 1e-9)))
+    return w, f"{SHAPE_WINDOW[0]:g}-{SHAPE_WINDOW[1]:g}"
 
 
 def is_sweep(path):

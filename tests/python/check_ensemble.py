@@ -2,8 +2,10 @@
 of one run returns its own alpha2; pooling two Gaussian runs (alpha2 0) of MSD 1 and 4 gives a
 mixture of diffusivities, alpha2 = <D^2> / <D>^2 - 1 = 8.5 / 6.25 - 1 = 0.36; runs with
 different lags are refused. window_beta: ensemble MSDs that are exact powers t^0.7 and t^0.1 give
-those exponents over any window, and a window with fewer than two lags gives None. Exits non-zero
-on a mismatch.
+those exponents over any window, and a window with fewer than two lags gives None.
+shape_frames: a run of 1e4 active time units at dt 0.0005 keeps exactly the frames at active
+times 5000-10000 (whatever the passive stage's length), one that stops short keeps every frame.
+Exits non-zero on a mismatch.
 """
 import math
 import sys
@@ -13,7 +15,9 @@ from pathlib import Path
 import polars as pl
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2] / "tools"))
-from tissue_plots import pooled_alpha2, window_beta  # noqa: E402
+import json  # noqa: E402
+
+from tissue_plots import pooled_alpha2, shape_frames, window_beta  # noqa: E402
 
 
 def run(msd, alpha2, lags=(1000, 2000)):
@@ -45,4 +49,19 @@ with tempfile.TemporaryDirectory() as d:
         b = window_beta(sweep, lo, hi)
         assert math.isclose(b[0], 0.7, rel_tol=1e-9) and math.isclose(b[1], 0.1, rel_tol=1e-9), b
     assert window_beta(sweep, 6, 9) == [None, None]
+with tempfile.TemporaryDirectory() as d:
+    for active, expect in [(20_000_000, 1001), (19_000_000, None)]:
+        m = {"params": {"dt": 0.0005},
+             "stages": [{"kind": "passive", "first_step": 1, "last_step": 100_000},
+                        {"kind": "active", "first_step": 100_001, "last_step": 100_000 + active}]}
+        (Path(d) / "manifest.json").write_text(json.dumps(m))
+        steps = list(range(100_000 + 200_000, 100_000 + active + 1, 10_000))
+        tissue = pl.DataFrame({"step": steps, "mean_shape_index": [1.0] * len(steps)})
+        rows, label = shape_frames(d, tissue)
+        if expect is None:
+            assert label == "t0-end" and rows.height == tissue.height, (label, rows.height)
+        else:
+            times = ((rows["step"] - 100_000) * 0.0005).to_list()
+            assert label == "5000-10000" and rows.height == expect, (label, rows.height)
+            assert min(times) == 5000.0 and max(times) == 10000.0, (min(times), max(times))
 print("ok")
