@@ -2,7 +2,8 @@
 run directories: the swept parameters, repeat, seed, status, steps, D_eff by the paper's
 estimator and by the ratio with their windows, the slope estimate, beta, the phase and the
 estimator that decided it, and the run's window means of phi, phi', <S>, sigma_S (over cells),
-the paper's sigma_S (over time), <S>_Vor, Z, the alpha2 peak and its lag, wall time and speed.
+the paper's sigma_S (over time), <S>_Vor, Z, k of the k-gamma area fit, the alpha2 peak and its
+lag, wall time and speed.
 The shape columns (<S>, both sigma_S, <S>_Vor) are over the paper's averaging window (active
 times 5000-10000) where the run reaches it, as `shape_window` says (`tissue_plots.shape_frames`).
 Writes it as CSV (`--csv`, default SWEEP/plots/runs.csv) and, with `--msd-csv`, each run's MSD
@@ -85,6 +86,8 @@ for d in a.dirs:
                        sigma_s=t["sigma_shape_index"].mean(),
                        sigma_s_time=t["mean_shape_index"].std(),
                        s_vor=t["mean_voronoi_shape_index"].mean())
+        shape = read(run, "shape")
+        row.update(k_gamma=first(shape, "k_gamma"))
         msd = read(run, "msd")
         if msd is not None and msd.height:
             k = msd["alpha2_t0"].arg_max()

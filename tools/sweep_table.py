@@ -10,8 +10,8 @@ fit. The four shape columns (<S>, both sigma_S, <S>_Vor) are over the paper's av
 active times 5000-10000 (iterations 5e6-1e7 at dt 0.001), in runs that reach it, else over the
 analysis window from t0; `shape_window` says which (`tissue_plots.shape_frames`). Then the
 alpha2 peak and its lag, and the area fraction at the end of the passive stage, with the standard
-error over repeats of phi, <S>, both sigma_S and the alpha2 peak (columns `_se`, empty
-for one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its lag of alpha2 from the
+error over repeats of phi, <S>, both sigma_S, k and the alpha2 peak (columns `_se`, empty for
+one repeat). `alpha2_pooled` and `dt_star_pooled` are the peak and its lag of alpha2 from the
 displacements of all repeats pooled (`tissue_plots.pooled_alpha2`), all from the one reference
 frame t0 as the paper. The same from the alpha2 averaged over time origins, over the first half of
 the lags (where each lag has at least its own length of origins): `alpha2_origins` (the mean of
@@ -54,7 +54,7 @@ def passive_phi(run):
 
 
 # The columns that also get a standard error over repeats.
-SE = ("phi", "s", "sigma_s", "sigma_s_time", "alpha2_peak", "alpha2_origins")
+SE = ("phi", "s", "sigma_s", "sigma_s_time", "k_gamma", "alpha2_peak", "alpha2_origins")
 
 
 def first_half(msd):
