@@ -41,6 +41,10 @@ enum Command {
     /// Measure throughput on a paper-density tissue of a given size (bead-steps/s, memory).
     Bench(BenchArgs),
     /// Analyse a run's tables: MSD, D_eff, phase, shapes, contacts, T1, Voronoi, psi6, mobility.
+    ///
+    /// Every setting not given is the one of the scene's `analysis` section, as the run's
+    /// manifest records it, so a run is analysed again as its in-run analysis did; the defaults
+    /// below apply where the scene has none.
     Analyze(AnalyzeArgs),
     /// Draw a frame of a run as a PNG: cells coloured by tension, shape, mobility or Z.
     Render(RenderArgs),
@@ -146,27 +150,30 @@ struct RenderArgs {
 struct AnalyzeArgs {
     /// The run directory (finished or killed).
     dir: PathBuf,
-    /// Reference step t0 (default: 1e5 steps into the last active stage).
+    /// Reference step t0 (default: the scene's `analysis.from`, else 1e5 steps into the last
+    /// active stage).
     #[arg(long)]
     from: Option<i64>,
-    /// Last step used.
+    /// Last step used (default: the scene's `analysis.to`, else the last sample).
     #[arg(long)]
     to: Option<i64>,
-    /// D_eff above which the tissue is called fluid.
-    #[arg(long, default_value_t = 0.001)]
-    fluid_threshold: f64,
+    /// D_eff above which the tissue is called fluid (default: the scene's, else 0.001).
+    #[arg(long)]
+    fluid_threshold: Option<f64>,
     /// Which D_eff decides the phase: the paper's estimator (slope of the MSD from t0 over lags
     /// 5e6-1e7 iterations; the ratio where the run is shorter), the ratio MSD / (4 D0 dt) or the
-    /// time-averaged MSD's slope.
-    #[arg(long, value_enum, default_value = "paper")]
-    phase_rule: tissue_ecs::analysis::pipeline::PhaseRule,
-    /// Analyses to run (repeat the flag; default: all).
+    /// time-averaged MSD's slope (default: the scene's, else paper).
+    #[arg(long, value_enum)]
+    phase_rule: Option<tissue_ecs::analysis::pipeline::PhaseRule>,
+    /// Analyses to run (repeat the flag; default: all, whatever the scene chose).
     #[arg(long, value_enum)]
     probe: Vec<tissue_ecs::analysis::pipeline::ProbeKind>,
-    /// Frames a contact change must persist to count for T1 events.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(usize))]
-    t1_persist: usize,
-    /// Lag of the displacement distributions, in steps (default: dt*, the alpha2 peak).
+    /// Frames a contact change must persist to count for T1 events (default: the scene's,
+    /// else 3).
+    #[arg(long, value_parser = clap::value_parser!(usize))]
+    t1_persist: Option<usize>,
+    /// Lag of the displacement distributions, in steps (default: the scene's, else dt*, the
+    /// alpha2 peak).
     #[arg(long)]
     displacement_lag: Option<i64>,
     /// Where the tables go (default: RUN_DIR/analysis, replaced).
@@ -536,7 +543,7 @@ fn drive(
 }
 
 fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
-    let config = tissue_ecs::analysis::pipeline::AnalysisConfig {
+    let config = tissue_ecs::analysis::run::Reanalysis {
         from: a.from,
         to: a.to,
         probes: a.probe.clone(),
@@ -544,8 +551,8 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
         phase_rule: a.phase_rule,
         t1_persist: a.t1_persist,
         displacement_lag: a.displacement_lag,
-        ..Default::default()
-    };
+    }
+    .config(&a.dir)?;
     let s = tissue_ecs::analysis::run::analyze(&a.dir, config, a.out.clone())?;
     println!("{}: {s}", a.dir.display());
     Ok(ExitCode::SUCCESS)

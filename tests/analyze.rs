@@ -212,7 +212,9 @@ fn tables_of(dir: &std::path::Path) -> Vec<(String, Vec<arrow_array::RecordBatch
 }
 
 /// The in-run analysis probe and `analyze` on the written tables feed the same samples to the
-/// same pipeline: every analysis table is identical, bit for bit.
+/// same pipeline: every analysis table is identical, bit for bit. `analyze` takes the scene's
+/// own settings (t0 = 0 and a T1 persistence of 2 here, neither the default) without being told,
+/// and a flag overrides them.
 #[test]
 fn in_run_analysis_and_analyze_write_identical_tables() {
     let (_dir, run, _) = run_and_analyze(
@@ -223,16 +225,18 @@ fn in_run_analysis_and_analyze_write_identical_tables() {
         "0",
     );
     // run_and_analyze replaced RUN_DIR/analysis with analyze's; redo the in-run one elsewhere.
-    let analyze_again = || {
+    let analyze_into = |name: &str, flags: &[&str]| {
         let o = Command::new(BIN)
             .arg("analyze")
             .arg(&run)
-            .args(["--from", "0", "--t1-persist", "2", "--out"])
-            .arg(run.join("analyze_again"))
+            .args(flags)
+            .arg("--out")
+            .arg(run.join(name))
             .output()
             .unwrap();
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
+    let analyze_again = || analyze_into("analyze_again", &[]);
     analyze_again();
     let scene = run.parent().unwrap().join("run.ron");
     let in_run = run.parent().unwrap().join("in_run");
@@ -295,4 +299,25 @@ fn in_run_analysis_and_analyze_write_identical_tables() {
         assert_eq!(na, nb);
         assert_eq!(ta, tb, "table {na} differs");
     }
+    // Flags win over the scene: a later t0 gives other lags, a persistence of 3 other T1s.
+    analyze_into("later", &["--from", "1500", "--t1-persist", "3"]);
+    let later = tables_of(&run.join("later"));
+    let table = |t: &[(String, Vec<arrow_array::RecordBatch>)], n: &str| {
+        t.iter().find(|x| x.0 == n).map(|x| x.1.clone()).unwrap()
+    };
+    assert_ne!(table(&later, "msd"), table(&a, "msd"));
+    let t0 = |dir: &str| -> Vec<i64> {
+        tissue_ecs::output::read_table(&run.join(dir).join("diffusivity"))
+            .unwrap()
+            .iter()
+            .flat_map(|b| {
+                column::<arrow_array::Int64Array>(b, "t0_step")
+                    .unwrap()
+                    .values()
+                    .to_vec()
+            })
+            .collect()
+    };
+    assert_eq!(t0("later"), vec![1500], "the flag's t0");
+    assert_eq!(t0("analyze_again"), vec![0], "the scene's t0");
 }

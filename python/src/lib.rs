@@ -13,7 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyByteArray, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
 use bevy_ecs::prelude::{Query, Res, ResMut};
-use tissue_ecs::analysis::pipeline::{AnalysisConfig, PhaseRule, ProbeKind};
+use tissue_ecs::analysis::pipeline::{PhaseRule, ProbeKind};
 use tissue_ecs::output::{Columns, Tables};
 use tissue_ecs::params::{Severity, stability};
 use tissue_ecs::scene::{LoadedScene, SceneError as EngineSceneError};
@@ -789,9 +789,10 @@ impl Sim {
     }
 }
 
-/// `tissue-ecs analyze` on a run directory; returns the summary's text.
+/// `tissue-ecs analyze` on a run directory; returns the summary's text. Settings left `None`
+/// are the scene's (`Reanalysis`).
 #[pyfunction]
-#[pyo3(signature = (dir, out = None, start = None, end = None, probes = None, fluid_threshold = 0.001, phase_rule = "paper", displacement_lag = None))]
+#[pyo3(signature = (dir, out = None, start = None, end = None, probes = None, fluid_threshold = None, phase_rule = None, displacement_lag = None))]
 #[allow(clippy::too_many_arguments)]
 fn analyze(
     py: Python<'_>,
@@ -800,16 +801,17 @@ fn analyze(
     start: Option<i64>,
     end: Option<i64>,
     probes: Option<Vec<String>>,
-    fluid_threshold: f64,
-    phase_rule: &str,
+    fluid_threshold: Option<f64>,
+    phase_rule: Option<&str>,
     displacement_lag: Option<i64>,
 ) -> PyResult<String> {
     require_run(py, &dir)?;
     let phase_rule = match phase_rule {
-        "paper" => PhaseRule::Paper,
-        "ratio" => PhaseRule::Ratio,
-        "slope" => PhaseRule::Slope,
-        other => {
+        None => None,
+        Some("paper") => Some(PhaseRule::Paper),
+        Some("ratio") => Some(PhaseRule::Ratio),
+        Some("slope") => Some(PhaseRule::Slope),
+        Some(other) => {
             return Err(PyValueError::new_err(format!(
                 "phase_rule {other:?}: expected \"paper\", \"ratio\" or \"slope\""
             )));
@@ -821,15 +823,17 @@ fn analyze(
             .map_err(|e| PyValueError::new_err(format!("probe {p:?}: {e}")))?;
         kinds.push(k);
     }
-    let config = AnalysisConfig {
+    let config = tissue_ecs::analysis::run::Reanalysis {
         from: start,
         to: end,
         probes: kinds,
         fluid_threshold,
         phase_rule,
+        t1_persist: None,
         displacement_lag,
-        ..AnalysisConfig::default()
-    };
+    }
+    .config(&dir)
+    .map_err(|e| error(py, "RunError", e.to_string(), None))?;
     let summary = py
         .detach(|| tissue_ecs::analysis::run::analyze(&dir, config, out))
         .map_err(|e| error(py, "RunError", e.to_string(), None))?;

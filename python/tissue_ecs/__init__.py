@@ -300,12 +300,14 @@ class Simulation:
 
 def analyze(dir: PathLike, out: Optional[PathLike] = None, start: Optional[int] = None,
             end: Optional[int] = None, probes: Optional[Iterable[str]] = None,
-            fluid_threshold: float = 0.001, phase_rule: str = "paper",
+            fluid_threshold: Optional[float] = None, phase_rule: Optional[str] = None,
             displacement_lag: Optional[int] = None) -> dict[str, pl.DataFrame]:
     """`tissue-ecs analyze` on a finished or killed run: writes every analysis table (to
     `out`, default `DIR/analysis`, replaced) and returns them as polars DataFrames by name.
     `start`/`end` bound the steps used (`--from`/`--to`), `probes` picks analyses (`"msd"`,
-    `"contacts"`, ...), `phase_rule` is `"paper"`, `"ratio"` or `"slope"`."""
+    `"contacts"`, ...), `phase_rule` is `"paper"`, `"ratio"` or `"slope"`. A setting left None
+    is the one of the scene's `analysis` section, so the run is analysed as it was in-run
+    (else t0 1e5 steps into the last active stage, threshold 0.001, the paper's rule)."""
     _native.analyze(str(dir), None if out is None else str(out), start, end,
                     None if probes is None else list(probes), fluid_threshold, phase_rule,
                     displacement_lag)

@@ -354,6 +354,68 @@ pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
     Ok((info, default_from(&stages)))
 }
 
+/// The settings given for analysing a run again (the flags of `tissue-ecs analyze`); each one
+/// left `None` is taken from the scene's `analysis` section ([`scene_analysis`]), else from
+/// [`AnalysisConfig::default`]. `probes` empty means all, whatever the scene chose.
+#[derive(Clone, Debug, Default)]
+pub struct Reanalysis {
+    /// Reference step t0.
+    pub from: Option<i64>,
+    /// Last step used.
+    pub to: Option<i64>,
+    /// Analyses to run; empty means all.
+    pub probes: Vec<crate::analysis::pipeline::ProbeKind>,
+    /// D_eff above which the tissue is called fluid.
+    pub fluid_threshold: Option<f64>,
+    /// Which D_eff estimate decides the phase.
+    pub phase_rule: Option<crate::analysis::pipeline::PhaseRule>,
+    /// Frames a contact change must persist to count for T1 events.
+    pub t1_persist: Option<usize>,
+    /// Lag of the displacement distributions in steps.
+    pub displacement_lag: Option<i64>,
+}
+
+impl Reanalysis {
+    /// The configuration for analysing the run in `dir` again: these settings over the
+    /// scene's own.
+    ///
+    /// # Errors
+    /// As [`scene_analysis`].
+    pub fn config(&self, dir: &Path) -> Result<AnalysisConfig, AnalyzeError> {
+        let scene = scene_analysis(dir)?.unwrap_or_default();
+        Ok(AnalysisConfig {
+            from: self.from.or(scene.from),
+            to: self.to.or(scene.to),
+            probes: self.probes.clone(),
+            fluid_threshold: self.fluid_threshold.unwrap_or(scene.fluid_threshold),
+            phase_rule: self.phase_rule.unwrap_or(scene.phase_rule),
+            t1_persist: self.t1_persist.unwrap_or(scene.t1_persist),
+            displacement_lag: self.displacement_lag.or(scene.displacement_lag),
+            ..scene
+        })
+    }
+}
+
+/// The `analysis` section of the scene a run was made from, as its `manifest.json` records it
+/// (`None` when the scene had none), so that analysing the run again starts from the settings
+/// its in-run analysis used: the same t0, window and phase rule.
+///
+/// # Errors
+/// No readable manifest, or a section this version cannot read (a run of another version).
+pub fn scene_analysis(dir: &Path) -> Result<Option<AnalysisConfig>, AnalyzeError> {
+    let fail = AnalyzeError::run_in(dir);
+    let manifest: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| fail("no readable manifest.json".into()))?;
+    match &manifest["scene"]["analysis"] {
+        serde_json::Value::Null => Ok(None),
+        v => serde_json::from_value(v.clone())
+            .map(Some)
+            .map_err(|e| fail(format!("manifest.json: scene.analysis: {e}"))),
+    }
+}
+
 /// Runs the analyses of `config` on a run directory, writing into `out` (default
 /// `RUN_DIR/analysis/`, replaced).
 ///
