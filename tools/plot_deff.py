@@ -59,11 +59,15 @@ if a.table:
             k = [v / a.k_s for v in t["k_adh"]]
         else:
             p.error(f"{path}: no k_adh_tilde column (give --k-s for a table of k_adh)")
-        col = lambda c: t[c].to_list() if c in t.columns else [None] * t.height  # noqa: E731
+        # The ratio is `d_eff_ratio` in sweep_table.py's tables, `d_eff` in older ones.
+        ratio = "d_eff_ratio" if "d_eff_ratio" in t.columns else "d_eff"
+
+        def col(c):
+            return t[c].to_list() if c in t.columns else [None] * t.height
         series.append((name, sorted(
             (x, pe, pse, d, dse, b, bse, ph, est or "ratio", bw) for x, pe, pse, d, dse, b, bse,
-            ph, est, bw in zip(k, col("d_eff_paper"), col("d_eff_paper_se"), col("d_eff"),
-                               col("d_eff_se"), col("beta"), col("beta_se"), col("phase"),
+            ph, est, bw in zip(k, col("d_eff_paper"), col("d_eff_paper_se"), col(ratio),
+                               col(ratio + "_se"), col("beta"), col("beta_se"), col("phase"),
                                col("phase_estimator"), col("beta_window")) if d is not None)))
 elif len(a.runs) == 1 and is_sweep(a.runs[0]):
     pts, _ = sweep_points(a.runs[0])
