@@ -608,15 +608,22 @@ fn the_validation_plots_redraw_from_their_committed_tables() {
         "{table}"
     );
     // The paper's sigma_S (over time) where the table has it, the spread over cells where not.
+    // Two committed tables joined: region iii's point follows the six of Fig. 2D-E.
     let structure = run(&[
         root.join("tools/plot_structure.py").as_os_str(),
         "--table".as_ref(),
         v.join("fig2_paper.csv").as_os_str(),
+        "--table".as_ref(),
+        v.join("fig2_region3.csv").as_os_str(),
         "--out".as_ref(),
         png("structure.png").as_os_str(),
     ]);
     assert!(
         structure.contains("<S> (active times 5000-10000): (8.3e-05, 3.649)"),
+        "{structure}"
+    );
+    assert!(
+        structure.contains("(0.25, 3.675), (0.46, 3.73)"),
         "{structure}"
     );
     assert!(

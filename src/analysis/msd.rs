@@ -246,6 +246,18 @@ pub fn paper_window(max_lag: f64) -> Option<(f64, f64)> {
     (max_lag >= PAPER_REACH * (1.0 - 1e-9)).then(|| (PAPER_WINDOW.0, PAPER_WINDOW.1.min(max_lag)))
 }
 
+/// The fit window of the ratio, its slope and beta, as lag times: the paper's
+/// [`PAPER_WINDOW`] when the lags reach its end (`max_lag`, a time), else the last half of the
+/// lags. In time units, so a run at another dt fits the same physical lags.
+#[must_use]
+pub fn fit_window(max_lag: f64) -> (f64, f64) {
+    if max_lag >= PAPER_WINDOW.1 {
+        PAPER_WINDOW
+    } else {
+        (0.5 * max_lag, max_lag)
+    }
+}
+
 /// The paper's estimator of D_eff: the slope of the single-origin MSD from t0 (`from_reference`)
 /// over the paper's window, divided by 4 D0 (SI IV B). `None` when the run does not reach
 /// [`PAPER_REACH`].
@@ -399,6 +411,12 @@ mod tests {
         let d = paper_diffusivity(&paper, dt_frame, d0).unwrap();
         assert!((d - 0.01).abs() < 1e-12, "{d}");
         assert_eq!(paper_window(9900.0), Some((5000.0, 9900.0)));
+        // The fit window is physical: the paper's 5000-10000 time units (not 5e6-1e7 steps of
+        // whatever dt the run has) once the lags reach 10000, the last half before.
+        assert_eq!(fit_window(12_000.0), (5000.0, 10000.0));
+        assert_eq!(fit_window(10_000.0), (5000.0, 10000.0));
+        assert_eq!(fit_window(9900.0), (4950.0, 9900.0));
+        assert_eq!(fit_window(1900.0), (950.0, 1900.0));
         assert!(paper_diffusivity(&track(1900), dt_frame, d0).is_none());
         assert!(paper_window(9800.0).is_none());
     }

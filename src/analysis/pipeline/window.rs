@@ -126,15 +126,8 @@ impl Analyzer {
                     .i64("samples", averaged.iter().map(|s| s.samples as i64)),
             )?;
         }
-        // Fit window: the paper's 5e6 - 1e7 steps when the lags reach that far, else the last
-        // half of the lags.
         let max_lag = averaged.last().map_or(0.0, |s| s.lag as f64 * dt_frame);
-        let paper = (5e6 * dt, 1e7 * dt);
-        let window = if max_lag >= paper.1 {
-            paper
-        } else {
-            (0.5 * max_lag, max_lag)
-        };
+        let window = msd::fit_window(max_lag);
         let d_a = msd::per_cell_diffusivity(track, dt_frame, window, d0);
         if self.config.wants(ProbeKind::Diffusivity) {
             let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
