@@ -300,16 +300,21 @@ pub fn for_each_frame_in(
     Ok(count)
 }
 
+/// A run's `manifest.json`, parsed.
+fn read_manifest(dir: &Path) -> Result<serde_json::Value, AnalyzeError> {
+    std::fs::read_to_string(dir.join("manifest.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok())
+        .ok_or_else(|| AnalyzeError::run_in(dir)("no readable manifest.json".into()))
+}
+
 /// The [`RunInfo`] and default reference step of a run, from its `manifest.json`.
 ///
 /// # Errors
 /// No readable manifest, or one lacking the parameters.
 pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
-    let manifest: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| fail("no readable manifest.json".into()))?;
+    let manifest = read_manifest(dir)?;
     let p: crate::params::Params = serde_json::from_value(manifest["params"].clone())
         .map_err(|e| fail(format!("manifest.json: params: {e}")))?;
     let side = manifest["box_side"]
@@ -404,11 +409,7 @@ impl Reanalysis {
 /// No readable manifest, or a section this version cannot read (a run of another version).
 pub fn scene_analysis(dir: &Path) -> Result<Option<AnalysisConfig>, AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
-    let manifest: serde_json::Value = std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| fail("no readable manifest.json".into()))?;
-    match &manifest["scene"]["analysis"] {
+    match &read_manifest(dir)?["scene"]["analysis"] {
         serde_json::Value::Null => Ok(None),
         v => serde_json::from_value(v.clone())
             .map(Some)
