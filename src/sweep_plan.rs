@@ -18,6 +18,32 @@ pub struct SweepSpec {
     /// Independent repeats of every point (seeds derived from the scene seed).
     #[serde(default = "one")]
     pub repeats: u32,
+    /// How runs' seeds are derived from the scene seed (default: independent at every point).
+    #[serde(default)]
+    pub seeds: SeedPolicy,
+}
+
+/// How a sweep's runs get their seeds from the scene seed.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum SeedPolicy {
+    /// Every run its own seed, from the scene seed, the point's values and the repeat
+    /// ([`point_seed`]): the runs at different points are independent, so per-point errors are.
+    #[default]
+    Independent,
+    /// Repeat r has the same seed at every point ([`repeat_seed`]): common random numbers, which
+    /// make a curve across the grid smoother than its per-point errors say.
+    Common,
+}
+
+impl SeedPolicy {
+    /// `independent` or `common`, as written in tables.
+    #[must_use]
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Independent => "independent",
+            Self::Common => "common",
+        }
+    }
 }
 
 fn one() -> u32 {
@@ -71,15 +97,37 @@ pub fn fmt_value(v: f64) -> String {
     format!("{v}")
 }
 
-/// The seed of repeat `r` of a sweep with scene seed `seed` (SplitMix64 of both): the same at
-/// every point, so a curve across the grid compares like with like, and independent across
-/// repeats.
+/// The seed of repeat `r` of a sweep with scene seed `seed` under [`SeedPolicy::Common`]
+/// (SplitMix64 of both): the same at every point, independent across repeats.
 #[must_use]
 pub fn repeat_seed(seed: u64, r: u32) -> u64 {
     let mut z = seed ^ (u64::from(r) + 1).wrapping_mul(0x9E37_79B9_7F4A_7C15);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
+}
+
+/// SplitMix64's finaliser of `z` plus its increment: a bijection that scatters nearby inputs.
+#[must_use]
+pub fn splitmix(z: u64) -> u64 {
+    let mut z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+/// The seed of repeat `r` at the sweep point `values` (in the sweep's path order) of a scene
+/// with seed `seed`: SplitMix64 chained over the seed, a domain tag, each value's bits and the
+/// repeat. It depends on the point's values, not its index, so adding a point to a grid leaves
+/// every other run's seed (and any completed run) as it was.
+#[must_use]
+pub fn point_seed(seed: u64, values: &[f64], r: u32) -> u64 {
+    // "tissue-ecs sweep point", so these never coincide with `repeat_seed`'s stream by design.
+    let mut z = splitmix(seed ^ 0x7377_6565_7020_7074);
+    for v in values {
+        z = splitmix(z ^ v.to_bits());
+    }
+    splitmix(z ^ u64::from(r))
 }
 
 /// Column name of a scene path: its last field name (`params.p_tilde` -> `p_tilde`,
@@ -165,11 +213,17 @@ pub fn runs(spec: &SweepSpec, seed: u64) -> Result<Vec<SweepRun>, SweepError> {
                 dir.push(format!("{n}={}", fmt_value(*v)));
             }
             dir.push(format!("repeat={r}"));
+            let seed = match spec.seeds {
+                SeedPolicy::Independent => {
+                    point_seed(seed, &values.iter().map(|v| v.2).collect::<Vec<_>>(), r)
+                }
+                SeedPolicy::Common => repeat_seed(seed, r),
+            };
             out.push(SweepRun {
                 index: out.len(),
                 values,
                 repeat: r,
-                seed: repeat_seed(seed, r),
+                seed,
                 dir,
             });
         }

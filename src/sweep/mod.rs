@@ -543,6 +543,7 @@ mod tests {
             ],
             points: vec![],
             repeats: 2,
+            seeds: SeedPolicy::Common,
         };
         let r = runs(&spec, 7).unwrap();
         assert_eq!(r.len(), 12);
@@ -567,11 +568,39 @@ mod tests {
     }
 
     #[test]
+    fn independent_seeds_differ_everywhere_and_survive_a_new_point() {
+        let mut spec = SweepSpec {
+            grid: vec![("params.k_adh_tilde".into(), vec![0.025, 0.042, 0.083])],
+            points: vec![],
+            repeats: 4,
+            seeds: SeedPolicy::default(),
+        };
+        let r = runs(&spec, 2).unwrap();
+        let mut seeds: Vec<u64> = r.iter().map(|x| x.seed).collect();
+        seeds.sort_unstable();
+        seeds.dedup();
+        assert_eq!(seeds.len(), r.len(), "a seed used twice");
+        // A point inserted in the grid moves indices but not the other runs' seeds.
+        spec.grid[0].1.insert(2, 0.063);
+        let wider = runs(&spec, 2).unwrap();
+        for old in &r {
+            let new = wider.iter().find(|w| w.dir == old.dir).unwrap();
+            assert_eq!(new.seed, old.seed, "{}", old.label());
+        }
+        assert_eq!(
+            wider[8].seed,
+            point_seed(2, &[0.063], 0),
+            "the stated derivation"
+        );
+    }
+
+    #[test]
     fn bad_sweeps_are_refused_with_a_reason() {
         let mut spec = SweepSpec {
             grid: vec![],
             points: vec![],
             repeats: 1,
+            seeds: SeedPolicy::default(),
         };
         assert!(runs(&spec, 1).unwrap_err().to_string().contains("needs"));
         spec.points = vec![vec![
