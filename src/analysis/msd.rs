@@ -122,6 +122,22 @@ pub fn per_cell_diffusivity(
     window: (f64, f64),
     d0: f64,
 ) -> Vec<f64> {
+    per_cell_window(track, dt_frame, window, d0)
+        .into_iter()
+        .map(|c| c.0)
+        .collect()
+}
+
+/// Per cell, over the lags of `window` of its time-averaged MSD: `(slope / (4 D0), mean of
+/// MSD / (4 D0 lag))`, the cell's share of [`effective_diffusivity_slope`] and
+/// [`effective_diffusivity`] (NaN where the cell lives across too few lags).
+#[must_use]
+pub fn per_cell_window(
+    track: &[Vec<(f64, f64)>],
+    dt_frame: f64,
+    window: (f64, f64),
+    d0: f64,
+) -> Vec<(f64, f64)> {
     let frames = track.len();
     let cells = track.iter().map(Vec::len).max().unwrap_or(0);
     let lags: Vec<usize> = (1..frames)
@@ -145,9 +161,63 @@ pub fn per_cell_diffusivity(
                     (n > 0).then(|| (k as f64 * dt_frame, sum / n as f64))
                 })
                 .unzip();
+            let slope = linear_fit(&t, &m).map_or(f64::NAN, |(slope, _)| slope / (4.0 * d0));
+            let ratio = if t.is_empty() {
+                f64::NAN
+            } else {
+                t.iter()
+                    .zip(&m)
+                    .map(|(t, m)| m / (4.0 * d0 * t))
+                    .sum::<f64>()
+                    / t.len() as f64
+            };
+            (slope, ratio)
+        })
+        .collect()
+}
+
+/// Per cell, the paper's estimator from one origin: the slope of `|r(t0 + lag) - r(t0)|^2`
+/// over the lags of `window`, divided by 4 D0 (NaN where the cell is absent at t0 or lives
+/// across fewer than two of the lags). Their mean over cells is [`paper_diffusivity`] in a
+/// tissue whose cells all live through the run.
+#[must_use]
+pub fn per_cell_paper(
+    track: &[Vec<(f64, f64)>],
+    dt_frame: f64,
+    window: (f64, f64),
+    d0: f64,
+) -> Vec<f64> {
+    let cells = track.iter().map(Vec::len).max().unwrap_or(0);
+    let Some(first) = track.first() else {
+        return Vec::new();
+    };
+    (0..cells)
+        .map(|a| {
+            let Some(p) = at(first, a) else {
+                return f64::NAN;
+            };
+            let (t, m): (Vec<f64>, Vec<f64>) = (1..track.len())
+                .map(|k| (k, k as f64 * dt_frame))
+                .filter(|(_, t)| *t >= window.0 && *t <= window.1)
+                .filter_map(|(k, t)| at(&track[k], a).map(|q| (t, displacement2(p, q))))
+                .unzip();
             linear_fit(&t, &m).map_or(f64::NAN, |(slope, _)| slope / (4.0 * d0))
         })
         .collect()
+}
+
+/// The standard error of the mean over cells of `values` (NaN ones skipped), cells taken as
+/// independent: `sd / sqrt(n)`. `None` with fewer than two values.
+#[must_use]
+pub fn standard_error_over_cells(values: &[f64]) -> Option<f64> {
+    let v: Vec<f64> = values.iter().copied().filter(|x| x.is_finite()).collect();
+    let n = v.len();
+    if n < 2 {
+        return None;
+    }
+    let m = v.iter().sum::<f64>() / n as f64;
+    let var = v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1) as f64;
+    Some((var / n as f64).sqrt())
 }
 
 /// Path length of every cell's centre along a track: the sum of its moves between consecutive
@@ -337,6 +407,49 @@ mod tests {
         assert!((slope - 1.0).abs() < 0.05, "{slope}");
         let beta = msd_exponent(&ta, dt, (5.0, 25.0)).unwrap();
         assert!((beta - 1.0).abs() < 0.05, "{beta}");
+    }
+
+    /// Each cell's share averages to the tissue's estimate (all cells live through the track),
+    /// and for independent cells the standard error over cells is the spread of the estimate
+    /// between independent tissues: over 60 tissues of 100 Brownian cells, the mean standard
+    /// error is within 25% of the between-tissue standard deviation, for both estimators.
+    #[test]
+    fn the_error_over_cells_is_the_spread_between_independent_tissues() {
+        let (d, dt, window) = (0.3, 0.5, (5.0, 25.0));
+        let (mut ratio, mut paper, mut se_ratio, mut se_paper) = (vec![], vec![], vec![], vec![]);
+        for seed in 0..60 {
+            let track = brownian(100, 60, d, dt, 100 + seed);
+            let ta = time_averaged(&track, 0);
+            let cells = per_cell_window(&track, dt, window, d);
+            let shares: Vec<f64> = cells.iter().map(|c| c.1).collect();
+            let tissue = effective_diffusivity(&ta, dt, window, d).unwrap();
+            let mean = shares.iter().sum::<f64>() / shares.len() as f64;
+            assert!((mean - tissue).abs() < 1e-12 * tissue, "{mean} vs {tissue}");
+            let one = per_cell_paper(&track, dt, window, d);
+            let single = from_reference(&track, 0);
+            let tissue_paper = effective_diffusivity_slope(&single, dt, window, d).unwrap();
+            let mean_paper = one.iter().sum::<f64>() / one.len() as f64;
+            assert!(
+                (mean_paper - tissue_paper).abs() < 1e-9,
+                "{mean_paper} vs {tissue_paper}"
+            );
+            ratio.push(tissue);
+            paper.push(tissue_paper);
+            se_ratio.push(standard_error_over_cells(&shares).unwrap());
+            se_paper.push(standard_error_over_cells(&one).unwrap());
+        }
+        let sd = |v: &[f64]| {
+            let m = v.iter().sum::<f64>() / v.len() as f64;
+            (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+        };
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        for (name, values, ses) in [("ratio", &ratio, &se_ratio), ("paper", &paper, &se_paper)] {
+            let (spread, se) = (sd(values), mean(ses));
+            assert!(
+                (se / spread - 1.0).abs() < 0.25,
+                "{name}: se {se} vs spread {spread}"
+            );
+        }
     }
 
     /// A mixture of fast and slow cells is non-Gaussian: alpha2 = <D^2>/<D>^2 - 1 at every lag

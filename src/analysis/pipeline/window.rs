@@ -128,13 +128,21 @@ impl Analyzer {
         }
         let max_lag = averaged.last().map_or(0.0, |s| s.lag as f64 * dt_frame);
         let window = msd::fit_window(max_lag);
-        let d_a = msd::per_cell_diffusivity(track, dt_frame, window, d0);
+        let per_cell = msd::per_cell_window(track, dt_frame, window, d0);
+        let d_a: Vec<f64> = per_cell.iter().map(|c| c.0).collect();
         if self.config.wants(ProbeKind::Diffusivity) {
             let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
             let d_eff_slope = msd::effective_diffusivity_slope(&averaged, dt_frame, window, d0);
             let beta = msd::msd_exponent(&averaged, dt_frame, window);
             let d_eff_paper = msd::paper_diffusivity(&single, dt_frame, d0);
             let paper_window = msd::paper_window(max_lag);
+            // Each run's own error: the spread over cells of each cell's share of the estimate.
+            let ratios: Vec<f64> = per_cell.iter().map(|c| c.1).collect();
+            let d_eff_se = d_eff.and(msd::standard_error_over_cells(&ratios));
+            let d_eff_paper_se = paper_window.and_then(|w| {
+                d_eff_paper?;
+                msd::standard_error_over_cells(&msd::per_cell_paper(track, dt_frame, w, d0))
+            });
             let threshold = self.config.fluid_threshold;
             let rule = self.config.phase_rule;
             let (by, estimator) = rule.pick(d_eff_paper, d_eff, d_eff_slope);
@@ -153,7 +161,9 @@ impl Analyzer {
                     .f64("d0", [d0])
                     .opt_f64("d_eff", [d_eff])
                     .opt_f64("d_eff_slope", [d_eff_slope])
+                    .opt_f64("d_eff_se_cells", [d_eff_se])
                     .opt_f64("d_eff_paper", [d_eff_paper])
+                    .opt_f64("d_eff_paper_se_cells", [d_eff_paper_se])
                     .opt_f64("paper_from_time", [paper_window.map(|w| w.0)])
                     .opt_f64("paper_to_time", [paper_window.map(|w| w.1)])
                     .opt_f64("beta", [beta])
