@@ -27,6 +27,7 @@
 //! ```
 
 pub mod analysis;
+pub mod boundary;
 pub mod check;
 pub mod checkpoint;
 pub mod geometry;

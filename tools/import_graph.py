@@ -24,9 +24,9 @@ ROOT = next((pathlib.Path(a) for a in sys.argv[1:] if not a.startswith("--")),
 # Top to bottom; a module imports its own layer and those below. A module listed by a prefix
 # (`analysis`) covers its children unless a child is listed itself.
 LAYERS = [
-    ("run", ["sweep", "sweep::runner", "slurm", "render"]),
+    ("run", ["sweep", "sweep::runner", "sweep::search", "slurm", "render"]),
     ("driver", ["sim", "lock"]),
-    ("scene", ["scene", "check", "ronpath", "sweep_plan", "init"]),
+    ("scene", ["scene", "check", "ronpath", "sweep_plan", "boundary", "init"]),
     ("step", ["schedule", "systems", "topology", "state", "checkpoint", "overlap"]),
     ("analysis", ["analysis"]),
     ("data model", ["tissue", "observe", "growth"]),

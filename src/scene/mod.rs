@@ -59,6 +59,9 @@ pub struct Scene {
     /// Many runs of this scene over a grid or list of parameter values (`crate::sweep`).
     #[serde(default)]
     pub sweep: Option<crate::sweep_plan::SweepSpec>,
+    /// A search for where the phase line crosses an axis (`crate::boundary`).
+    #[serde(default)]
+    pub boundary: Option<crate::boundary::BoundarySpec>,
     /// Cells that grow, divide and are removed (`docs/model.md` 8); none by default.
     #[serde(default)]
     pub growth: Option<crate::growth::GrowthSpec>,

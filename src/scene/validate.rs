@@ -116,8 +116,16 @@ fn domain_problems(e: &mut Problems, scene: &Scene, p: &Params) {
     }
 }
 
-/// The sweep section expands to runs.
+/// The sweep section expands to runs; a boundary section is sound and not beside a sweep.
 fn sweep_problems(e: &mut Problems, scene: &Scene) {
+    if let Some(b) = &scene.boundary {
+        e.need(
+            scene.sweep.is_none(),
+            "boundary",
+            "a scene has a `sweep` or a `boundary` section, not both",
+        );
+        e.0.extend(b.problems());
+    }
     if let Some(sw) = &scene.sweep
         && let Err(m) = crate::sweep_plan::runs(sw, scene.seed)
     {
