@@ -381,6 +381,9 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     if scene.scene.sweep.is_some() {
         return run_sweep(a, &scene);
     }
+    if scene.scene.boundary.is_some() {
+        return cli::boundary::run_boundary(a, &scene);
+    }
     anyhow::ensure!(
         a.point.is_none() && !a.list_points,
         "{}: --point and --list-points are for scenes with a `sweep`",

@@ -1,4 +1,5 @@
 //! The command line's parts that are not a thin call into the library.
 
 pub mod bench;
+pub mod boundary;
 pub mod sweep;

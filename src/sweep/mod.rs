@@ -20,6 +20,7 @@ use crate::scene::{LoadedScene, SceneError};
 
 pub use crate::sweep_plan as plan;
 pub mod runner;
+pub mod search;
 
 pub use crate::sweep_plan::*;
 

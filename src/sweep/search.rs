@@ -1,0 +1,763 @@
+//! Running a boundary search: rounds of runs chosen by [`plan::decide`], executed by the sweep
+//! runner, recorded in `OUT/boundary/` before they start so that a search stopped anywhere (a
+//! run, the planner, the whole process) goes on where it was when started again: unfinished
+//! runs are resumed from their checkpoints, none is run twice, and the planner's choices depend
+//! only on the finished runs.
+//!
+//! Layout: `OUT/runs/run=NNNN/` (normal run directories), `OUT/boundary/state.json` (the rounds
+//! and their runs, the search's memory), and the tables `OUT/boundary/runs/`,
+//! `OUT/boundary/rounds/` and `OUT/boundary/crossings/` (`docs/output.md`).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use serde::{Deserialize, Serialize};
+
+use crate::boundary::fit::Observation;
+use crate::boundary::plan::{self, Estimate, Stop};
+use crate::boundary::spec::{BoundarySpec, Estimator};
+use crate::output::{self, Columns, OutputError, Tables};
+use crate::params::{Severity, stability};
+use crate::scene::{LoadedScene, SceneError};
+use crate::sweep::runner::{self, Outcome, RunOptions};
+use crate::sweep_plan::{SweepRun, fmt_value, splitmix};
+
+/// Why a search could not go on.
+#[derive(Debug, thiserror::Error)]
+pub enum SearchError {
+    /// The scene has no `boundary` section.
+    #[error("{0}: not a boundary search (no `boundary` section)")]
+    NotASearch(PathBuf),
+    /// A run's scene is invalid.
+    #[error("boundary run {index} ({label}): {source}")]
+    Scene {
+        /// The run.
+        index: usize,
+        /// Its parameters.
+        label: String,
+        /// Why.
+        source: SceneError,
+    },
+    /// The state file or a table could not be read or written.
+    #[error(transparent)]
+    Output(#[from] OutputError),
+    /// The state file is not this search's.
+    #[error("{path}: {why}")]
+    State {
+        /// The state file.
+        path: PathBuf,
+        /// Why it is refused.
+        why: String,
+    },
+}
+
+/// The seed of run `index` of a boundary search of a scene with seed `seed`: SplitMix64 chained
+/// over the seed, a fixed tag and the index. Runs are numbered over the whole search (every
+/// crossing of a line), so no two runs share a seed.
+#[must_use]
+pub fn run_seed(seed: u64, index: usize) -> u64 {
+    // "tissue-ecs boundary", a stream of its own.
+    splitmix(splitmix(seed ^ 0x626f_756e_6461_7279) ^ index as u64)
+}
+
+/// One run of the search.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SearchRun {
+    /// Index over the whole search.
+    pub index: usize,
+    /// Which crossing (index into the line's values; 0 without a line).
+    pub crossing: usize,
+    /// The round of that crossing.
+    pub round: usize,
+    /// The axis value.
+    pub x: f64,
+    /// The line's value, if the search traces a line.
+    pub line: Option<f64>,
+    /// The run's seed.
+    pub seed: u64,
+    /// Why the planner put it there.
+    pub why: String,
+    /// Run directory relative to the search's output directory.
+    pub dir: PathBuf,
+}
+
+/// The estimate as recorded.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct EstimateRecord {
+    /// Point estimate.
+    pub x: Option<f64>,
+    /// Interval low end (None: unbounded).
+    pub low: Option<f64>,
+    /// Interval high end.
+    pub high: Option<f64>,
+    /// Runs in the local fit.
+    pub runs_in_fit: usize,
+    /// Between-run standard deviation on the fit's scale.
+    pub tau: Option<f64>,
+    /// Whether the data are monotone near the line.
+    pub monotone: bool,
+    /// What limits it.
+    pub note: String,
+}
+
+impl From<&Estimate> for EstimateRecord {
+    fn from(e: &Estimate) -> Self {
+        Self {
+            x: e.x,
+            low: e.low,
+            high: e.high,
+            runs_in_fit: e.runs_in_fit,
+            tau: e.tau,
+            monotone: e.monotone,
+            note: e.note.clone(),
+        }
+    }
+}
+
+/// One round: the estimate from the runs before it and the runs it started.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Round {
+    /// Runs finished before it.
+    pub runs_before: usize,
+    /// The estimate from them.
+    pub estimate: Option<EstimateRecord>,
+    /// The runs it started (indices).
+    pub runs: Vec<usize>,
+}
+
+/// One crossing (one value of the line, or the only one).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Crossing {
+    /// The line's value.
+    pub line: Option<f64>,
+    /// Its rounds so far.
+    pub rounds: Vec<Round>,
+    /// `converged`, `budget` or `failed`, once stopped.
+    pub status: Option<String>,
+    /// Why it failed, or what limited it.
+    pub reason: Option<String>,
+    /// The final estimate.
+    pub answer: Option<EstimateRecord>,
+}
+
+/// The search's memory, `OUT/boundary/state.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct State {
+    /// `tissue-ecs boundary`.
+    pub format: String,
+    /// The boundary section it was made for (a search is not continued under another).
+    pub spec: BoundarySpec,
+    /// Every run started.
+    pub runs: Vec<SearchRun>,
+    /// Every crossing begun.
+    pub crossings: Vec<Crossing>,
+}
+
+const FORMAT: &str = "tissue-ecs boundary";
+
+impl State {
+    fn path(out: &Path) -> PathBuf {
+        out.join("boundary").join("state.json")
+    }
+
+    /// The state of the search in `out`, or a new one for `spec`.
+    ///
+    /// # Errors
+    /// An unreadable state, or one made for another boundary section.
+    pub fn load_or_new(out: &Path, spec: &BoundarySpec) -> Result<Self, SearchError> {
+        let path = Self::path(out);
+        let Ok(text) = std::fs::read_to_string(&path) else {
+            return Ok(Self {
+                format: FORMAT.into(),
+                spec: spec.clone(),
+                runs: Vec::new(),
+                crossings: Vec::new(),
+            });
+        };
+        let state: Self = serde_json::from_str(&text).map_err(|e| SearchError::State {
+            path: path.clone(),
+            why: format!("not a boundary search's state ({e})"),
+        })?;
+        if state.spec != *spec {
+            return Err(SearchError::State {
+                path,
+                why: "made for another `boundary` section; give another --out, or remove the directory to start afresh".into(),
+            });
+        }
+        Ok(state)
+    }
+
+    fn save(&self, out: &Path) -> Result<(), SearchError> {
+        let value = serde_json::to_value(self).map_err(|e| SearchError::State {
+            path: Self::path(out),
+            why: e.to_string(),
+        })?;
+        std::fs::create_dir_all(out.join("boundary"))
+            .map_err(|e| OutputError::Io(out.join("boundary"), e))?;
+        output::write_json_atomic(&Self::path(out), &value)?;
+        Ok(())
+    }
+}
+
+/// What a finished run gave.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct RunResult {
+    /// D_eff by the ratio and its error over cells.
+    pub ratio: Option<(f64, Option<f64>)>,
+    /// D_eff by the paper's estimator and its error over cells.
+    pub paper: Option<(f64, Option<f64>)>,
+    /// Wall time times threads of the run's last invocation, in hours.
+    pub cpu_hours: Option<f64>,
+}
+
+/// The first non-null value of a float64 column.
+fn column(batches: &[arrow_array::RecordBatch], name: &str) -> Option<f64> {
+    use arrow_array::Array;
+    batches.iter().find_map(|b| {
+        let a = b
+            .column_by_name(name)?
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()?;
+        (0..a.len()).find(|&i| a.is_valid(i)).map(|i| a.value(i))
+    })
+}
+
+/// The results of a completed run directory.
+#[must_use]
+pub fn run_result(dir: &Path) -> RunResult {
+    let table = output::read_table(&dir.join("analysis").join("diffusivity")).ok();
+    let pair = |v: &str, se: &str| {
+        let b = table.as_deref()?;
+        Some((column(b, v)?, column(b, se)))
+    };
+    let manifest: Option<serde_json::Value> = std::fs::read_to_string(dir.join("manifest.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
+    let cpu_hours = manifest.and_then(|m| {
+        Some(m["wall_seconds"].as_f64()? * m["threads"].as_f64().unwrap_or(1.0) / 3600.0)
+    });
+    RunResult {
+        ratio: pair("d_eff", "d_eff_se_cells"),
+        paper: pair("d_eff_paper", "d_eff_paper_se_cells"),
+        cpu_hours,
+    }
+}
+
+/// What the caller is told as the search goes.
+pub struct Hooks<'a> {
+    /// Steps advanced by any run.
+    pub advanced: &'a (dyn Fn(u64) + Sync),
+    /// A run finished, with its outcome.
+    pub finished: &'a (dyn Fn(&SweepRun, &Outcome) + Sync),
+    /// A line of news (a round chosen, an estimate, a stop).
+    pub say: &'a dyn Fn(&str),
+    /// The runs of a round are about to start: their number and steps each.
+    pub round_started: &'a dyn Fn(usize, u64),
+}
+
+/// How a search call ended.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Ended {
+    /// Every crossing stopped (converged, budget or failed).
+    Done(Vec<Crossing>),
+    /// Stopped on request; the same call again goes on.
+    Interrupted,
+}
+
+fn sweep_run(out_label: &SearchRun, axis: &str, line: Option<&(String, Vec<f64>)>) -> SweepRun {
+    let name = |p: &str| {
+        let last = p.rsplit('.').next().unwrap_or(p);
+        last.split('[').next().unwrap_or(last).to_string()
+    };
+    let mut values = vec![(name(axis), axis.to_string(), out_label.x)];
+    if let (Some((path, _)), Some(v)) = (line, out_label.line) {
+        values.insert(0, (name(path), path.clone(), v));
+    }
+    SweepRun {
+        index: out_label.index,
+        values,
+        repeat: 0,
+        seed: out_label.seed,
+        dir: out_label.dir.clone(),
+    }
+}
+
+fn label(r: &SweepRun) -> String {
+    r.values
+        .iter()
+        .map(|(n, _, v)| format!("{n}={}", fmt_value(*v)))
+        .chain(std::iter::once(format!("run={}", r.index)))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// The scene of search run `r`, refused like a single run when its parameters are numerically
+/// unstable.
+fn scene_of(base: &LoadedScene, extra: &[String], r: &SweepRun) -> Result<LoadedScene, String> {
+    let mut sets = extra.to_vec();
+    sets.extend(r.sets());
+    let scene =
+        LoadedScene::from_text(base.file.clone(), &base.text, &sets).map_err(|e| e.to_string())?;
+    if let Some(bad) = stability(&scene.params)
+        .into_iter()
+        .find(|s| matches!(s.severity, Severity::Error))
+    {
+        return Err(format!(
+            "{} = {:.4}: {} (at {})",
+            bad.name,
+            bad.value,
+            bad.note,
+            label(r)
+        ));
+    }
+    Ok(scene)
+}
+
+/// Runs (or continues) the boundary search of `base` into `out`.
+///
+/// # Errors
+/// No `boundary` section, an invalid run scene at the bracket's ends, or the state or tables
+/// could not be written.
+#[allow(clippy::too_many_lines)]
+pub fn run(
+    base: &LoadedScene,
+    extra: &[String],
+    out: &Path,
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+    hooks: &Hooks<'_>,
+) -> Result<Ended, SearchError> {
+    let spec = base
+        .scene
+        .boundary
+        .clone()
+        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
+    let settings = spec.settings(options.threads);
+    let steps: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
+    let lines: Vec<Option<f64>> = spec.line.as_ref().map_or_else(
+        || vec![None],
+        |(_, v)| v.iter().copied().map(Some).collect(),
+    );
+    // Both ends of the bracket at every line value must make valid, stable scenes.
+    for (j, l) in lines.iter().enumerate() {
+        for x in [spec.bracket.0, spec.bracket.1] {
+            let probe = SearchRun {
+                index: 0,
+                crossing: j,
+                round: 0,
+                x,
+                line: *l,
+                seed: base.scene.seed,
+                why: String::new(),
+                dir: PathBuf::new(),
+            };
+            let r = sweep_run(&probe, &spec.axis, spec.line.as_ref());
+            if let Err(why) = scene_of(base, extra, &r) {
+                return Err(SearchError::State {
+                    path: base.file.clone(),
+                    why: format!(
+                        "boundary: the bracket's end {} makes no runnable scene: {why}",
+                        fmt_value(x)
+                    ),
+                });
+            }
+        }
+    }
+    let mut state = State::load_or_new(out, &spec)?;
+    let mut guess: Option<(f64, f64)> = None;
+    for (j, line_value) in lines.iter().enumerate() {
+        if state.crossings.len() <= j {
+            state.crossings.push(Crossing {
+                line: *line_value,
+                rounds: Vec::new(),
+                status: None,
+                reason: None,
+                answer: None,
+            });
+        }
+        loop {
+            let crossing = &state.crossings[j];
+            if crossing.status.is_some() {
+                break;
+            }
+            let mine: Vec<&SearchRun> = state.runs.iter().filter(|r| r.crossing == j).collect();
+            let pending: Vec<SearchRun> = mine
+                .iter()
+                .filter(|r| output::run_status(&out.join(&r.dir)) != "completed")
+                .map(|r| (*r).clone())
+                .collect();
+            if !pending.is_empty() {
+                let runs: Vec<SweepRun> = pending
+                    .iter()
+                    .enumerate()
+                    .map(|(k, r)| SweepRun {
+                        index: k,
+                        ..sweep_run(r, &spec.axis, spec.line.as_ref())
+                    })
+                    .collect();
+                let mut scenes = Vec::new();
+                for (r, s) in runs.iter().zip(&pending) {
+                    match scene_of(base, extra, r) {
+                        Ok(scene) => scenes.push(scene),
+                        Err(why) => {
+                            let c = &mut state.crossings[j];
+                            c.status = Some("failed".into());
+                            c.reason = Some(format!("run {}: {why}", s.index));
+                            break;
+                        }
+                    }
+                }
+                if state.crossings[j].status.is_some() {
+                    state.save(out)?;
+                    continue;
+                }
+                (hooks.round_started)(runs.len(), steps);
+                let failed = std::sync::Mutex::new(Vec::<String>::new());
+                let finished = |r: &SweepRun, o: &Outcome| {
+                    let named = SweepRun {
+                        index: pending[r.index].index,
+                        ..r.clone()
+                    };
+                    if o.is_failure()
+                        && let Ok(mut f) = failed.lock()
+                    {
+                        f.push(format!("run {} ({}): {o}", named.index, label(&named)));
+                    }
+                    (hooks.finished)(&named, o);
+                };
+                let todo: Vec<usize> = (0..runs.len()).collect();
+                runner::execute(
+                    (&runs, &scenes),
+                    &todo,
+                    out,
+                    options,
+                    stop,
+                    hooks.advanced,
+                    &finished,
+                );
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(Ended::Interrupted);
+                }
+                let failed = failed.into_inner().unwrap_or_default();
+                if let Some(f) = failed.first() {
+                    let c = &mut state.crossings[j];
+                    c.status = Some("failed".into());
+                    c.reason = Some(format!("a run failed, so its result is missing: {f}"));
+                    state.save(out)?;
+                    write_tables(out, &state, &spec)?;
+                }
+                continue;
+            }
+            // Every run of this crossing is finished: decide.
+            let results: Vec<(SearchRun, RunResult)> = mine
+                .iter()
+                .map(|r| ((*r).clone(), run_result(&out.join(&r.dir))))
+                .collect();
+            let mut obs = Vec::new();
+            let mut missing = None;
+            for (r, res) in &results {
+                let value = match spec.estimator {
+                    Estimator::Ratio => res.ratio,
+                    Estimator::Paper => res.paper,
+                };
+                match value {
+                    Some((v, se)) => obs.push(Observation {
+                        x: r.x,
+                        value: v,
+                        se: se.unwrap_or(0.0),
+                    }),
+                    None => missing = Some(r),
+                }
+            }
+            let cpu: f64 = results.iter().filter_map(|r| r.1.cpu_hours).sum::<f64>() + 0.0;
+            let mut decision = plan::decide(&settings, &obs, guess);
+            if let Some(r) = missing {
+                decision.round.clear();
+                decision.stop = Some(Stop::Failed(format!(
+                    "run {} ({}) has no {} estimate of D_eff in analysis/diffusivity{}",
+                    r.index,
+                    r.dir.display(),
+                    spec.estimator.name(),
+                    if spec.estimator == Estimator::Paper {
+                        ": the paper's estimator needs runs whose MSD reaches a lag of 9900 time units; use estimator: Ratio or lengthen the active stage"
+                    } else {
+                        ": give the scene an `analysis` section with the diffusivity probe"
+                    }
+                )));
+            }
+            if decision.stop.is_none()
+                && let Some(max) = spec.max_cpu_hours
+                && cpu >= max
+            {
+                decision.round.clear();
+                decision.stop = Some(Stop::Budget);
+            }
+            let c = &mut state.crossings[j];
+            let record = decision.estimate.as_ref().map(EstimateRecord::from);
+            let prefix = line_value.map_or(String::new(), |v| {
+                format!(
+                    "{}={}: ",
+                    spec.line.as_ref().map_or("", |l| l.0.as_str()),
+                    fmt_value(v)
+                )
+            });
+            (hooks.say)(&format!(
+                "{prefix}{} run(s), {:.2} CPU-hours: {}",
+                obs.len(),
+                cpu,
+                describe(record.as_ref(), spec.level)
+            ));
+            if let Some(s) = decision.stop {
+                c.status = Some(s.name().into());
+                c.reason = match &s {
+                    Stop::Failed(why) => Some(why.clone()),
+                    Stop::Budget => Some(format!(
+                        "the budget ({} runs{}) is spent; the interval is what it reached",
+                        spec.max_runs,
+                        spec.max_cpu_hours
+                            .map_or(String::new(), |h| format!(" or {h} CPU-hours"))
+                    )),
+                    Stop::Converged => None,
+                };
+                c.answer = record;
+                (hooks.say)(&format!(
+                    "{prefix}{}{}",
+                    s.name(),
+                    c.reason
+                        .as_ref()
+                        .map_or(String::new(), |r| format!(": {r}"))
+                ));
+                state.save(out)?;
+                write_tables(out, &state, &spec)?;
+                break;
+            }
+            let round = c.rounds.len();
+            let first = state.runs.len();
+            let mut new_runs = Vec::new();
+            for (k, p) in decision.round.iter().enumerate() {
+                let index = first + k;
+                let mut dir = PathBuf::from("runs");
+                dir.push(format!("run={index:04}"));
+                new_runs.push(SearchRun {
+                    index,
+                    crossing: j,
+                    round,
+                    x: p.x,
+                    line: *line_value,
+                    seed: run_seed(base.scene.seed, index),
+                    why: p.why.to_string(),
+                    dir,
+                });
+            }
+            (hooks.say)(&format!(
+                "{prefix}round {round}: {} run(s) at {} ({})",
+                new_runs.len(),
+                new_runs
+                    .iter()
+                    .map(|r| format!("{:.4e}", r.x))
+                    .collect::<Vec<_>>()
+                    .join(", "),
+                decision.round.first().map_or("", |p| p.why)
+            ));
+            let c = &mut state.crossings[j];
+            c.rounds.push(Round {
+                runs_before: obs.len(),
+                estimate: record,
+                runs: new_runs.iter().map(|r| r.index).collect(),
+            });
+            state.runs.extend(new_runs);
+            // The round is on disk before any of its runs starts.
+            state.save(out)?;
+            write_tables(out, &state, &spec)?;
+        }
+        let c = &state.crossings[j];
+        guess = c.answer.as_ref().and_then(|a| {
+            let x = a.x?;
+            let h = match (a.low, a.high) {
+                (Some(l), Some(h)) => 0.5 * (spec.scale.to_u(h) - spec.scale.to_u(l)),
+                _ => 0.0,
+            };
+            Some((x, h))
+        });
+    }
+    Ok(Ended::Done(state.crossings.clone()))
+}
+
+/// The estimate in a phrase: `K = 0.0421 (90% interval 0.0398 - 0.0447, +-6.0%)`.
+#[must_use]
+pub fn describe(e: Option<&EstimateRecord>, level: f64) -> String {
+    let Some(e) = e else {
+        return "no estimate yet".into();
+    };
+    let pct = 100.0 * level;
+    let text = match (e.x, e.low, e.high) {
+        (Some(x), Some(l), Some(h)) => format!(
+            "crossing {x:.4e} ({pct:.0}% interval {l:.4e} - {h:.4e}, +-{:.1}%)",
+            100.0 * (h - l) / (2.0 * x.abs())
+        ),
+        (Some(x), ..) => format!("crossing near {x:.4e}, {pct:.0}% interval unbounded"),
+        _ => "no crossing located yet".into(),
+    };
+    if e.note.is_empty() {
+        text
+    } else {
+        format!("{text}; {}", e.note)
+    }
+}
+
+/// Writes `OUT/boundary/{runs,rounds,crossings}/` (replaced) from the state and the finished
+/// runs.
+///
+/// # Errors
+/// A failed write.
+pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<(), SearchError> {
+    let dir = out.join("boundary");
+    for t in ["runs", "rounds", "crossings"] {
+        output::remove_dir(&dir.join(t))?;
+    }
+    let results: Vec<RunResult> = state
+        .runs
+        .iter()
+        .map(|r| run_result(&out.join(&r.dir)))
+        .collect();
+    let by = |r: &RunResult| match spec.estimator {
+        Estimator::Ratio => r.ratio,
+        Estimator::Paper => r.paper,
+    };
+    let axis = column_name(&spec.axis);
+    let line = spec.line.as_ref().map(|l| column_name(&l.0));
+    let mut tables = Tables::new(Some(dir.clone()));
+    let mut runs = Columns::new()
+        .i64("run", state.runs.iter().map(|r| r.index as i64))
+        .i64("crossing", state.runs.iter().map(|r| r.crossing as i64))
+        .i64("round", state.runs.iter().map(|r| r.round as i64));
+    if let Some(l) = &line {
+        runs = runs.opt_f64(l, state.runs.iter().map(|r| r.line));
+    }
+    runs = runs
+        .f64(&axis, state.runs.iter().map(|r| r.x))
+        .str("seed", state.runs.iter().map(|r| r.seed.to_string()))
+        .str(
+            "status",
+            state
+                .runs
+                .iter()
+                .map(|r| output::run_status(&out.join(&r.dir))),
+        )
+        .opt_f64("d_eff", results.iter().map(|r| r.ratio.map(|v| v.0)))
+        .opt_f64(
+            "d_eff_se_cells",
+            results.iter().map(|r| r.ratio.and_then(|v| v.1)),
+        )
+        .opt_f64("d_eff_paper", results.iter().map(|r| r.paper.map(|v| v.0)))
+        .opt_f64(
+            "d_eff_paper_se_cells",
+            results.iter().map(|r| r.paper.and_then(|v| v.1)),
+        )
+        .opt_str(
+            "phase",
+            results.iter().map(|r| {
+                by(r).map(|v| {
+                    if v.0 > spec.threshold {
+                        "fluid"
+                    } else {
+                        "solid"
+                    }
+                })
+            }),
+        )
+        .str(
+            "estimator",
+            state.runs.iter().map(|_| spec.estimator.name()),
+        )
+        .opt_f64("cpu_hours", results.iter().map(|r| r.cpu_hours))
+        .str("why", state.runs.iter().map(|r| r.why.clone()))
+        .str(
+            "dir",
+            state
+                .runs
+                .iter()
+                .map(|r| r.dir.to_string_lossy().into_owned()),
+        );
+    tables.write("runs", runs)?;
+    let rounds: Vec<(usize, &Crossing, usize, &Round)> = state
+        .crossings
+        .iter()
+        .enumerate()
+        .flat_map(|(j, c)| c.rounds.iter().enumerate().map(move |(k, r)| (j, c, k, r)))
+        .collect();
+    let est = |r: &Round| r.estimate.clone().unwrap_or_default();
+    let mut cols = Columns::new().i64("crossing", rounds.iter().map(|r| r.0 as i64));
+    if let Some(l) = &line {
+        cols = cols.opt_f64(l, rounds.iter().map(|r| r.1.line));
+    }
+    cols = cols
+        .i64("round", rounds.iter().map(|r| r.2 as i64))
+        .i64("runs_before", rounds.iter().map(|r| r.3.runs_before as i64))
+        .opt_f64("estimate", rounds.iter().map(|r| est(r.3).x))
+        .opt_f64("low", rounds.iter().map(|r| est(r.3).low))
+        .opt_f64("high", rounds.iter().map(|r| est(r.3).high))
+        .f64("level", rounds.iter().map(|_| spec.level))
+        .str(
+            "chosen",
+            rounds.iter().map(|r| {
+                r.3.runs
+                    .iter()
+                    .map(|&i| fmt_value(state.runs[i].x))
+                    .collect::<Vec<_>>()
+                    .join(" ")
+            }),
+        )
+        .str(
+            "why",
+            rounds.iter().map(|r| {
+                r.3.runs
+                    .first()
+                    .map_or(String::new(), |&i| state.runs[i].why.clone())
+            }),
+        )
+        .str("note", rounds.iter().map(|r| est(r.3).note));
+    tables.write("rounds", cols)?;
+    let cpu = |j: usize| -> f64 {
+        state
+            .runs
+            .iter()
+            .zip(&results)
+            .filter(|(r, _)| r.crossing == j)
+            .filter_map(|(_, res)| res.cpu_hours)
+            .sum()
+    };
+    let count = |j: usize| state.runs.iter().filter(|r| r.crossing == j).count() as i64;
+    let c = &state.crossings;
+    let answer = |k: usize| c[k].answer.clone().unwrap_or_default();
+    let mut cols = Columns::new().i64("crossing", (0..c.len()).map(|k| k as i64));
+    if let Some(l) = &line {
+        cols = cols.opt_f64(l, c.iter().map(|c| c.line));
+    }
+    cols = cols
+        .str("axis", c.iter().map(|_| spec.axis.clone()))
+        .opt_str("status", c.iter().map(|c| c.status.clone()))
+        .opt_f64("estimate", (0..c.len()).map(|k| answer(k).x))
+        .opt_f64("low", (0..c.len()).map(|k| answer(k).low))
+        .opt_f64("high", (0..c.len()).map(|k| answer(k).high))
+        .f64("level", c.iter().map(|_| spec.level))
+        .str("estimator", c.iter().map(|_| spec.estimator.name()))
+        .f64("threshold", c.iter().map(|_| spec.threshold))
+        .i64("runs", (0..c.len()).map(count))
+        .i64(
+            "runs_in_fit",
+            (0..c.len()).map(|k| answer(k).runs_in_fit as i64),
+        )
+        .f64("cpu_hours", (0..c.len()).map(cpu))
+        .opt_str("reason", c.iter().map(|c| c.reason.clone()))
+        .str("note", (0..c.len()).map(|k| answer(k).note));
+    tables.write("crossings", cols)?;
+    tables.finish()?;
+    Ok(())
+}
+
+fn column_name(path: &str) -> String {
+    let last = path.rsplit('.').next().unwrap_or(path);
+    last.split('[').next().unwrap_or(last).to_string()
+}

@@ -1,0 +1,177 @@
+//! The boundary search on the engine: rounds of real runs, its tables, a search killed at any
+//! moment and started again with the same command giving the same runs and the same answer, and
+//! the refusals (a bracket's end that makes no runnable scene, a boundary beside a sweep).
+
+mod runner;
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Duration;
+
+use runner::BIN;
+
+/// 25 cells of 16 beads, D_eff ~0.1 falling a little with K_adh; the threshold sits between the
+/// bracket's ends so that the search runs its rounds to the budget.
+const SCENE: &str = "Scene(seed: 7, box: Periodic(side: 9.0),
+  cells: Random(count: 25, beads: 16, radius: 0.6),
+  params: (k_adh: 1.0, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: ACTIVE)],
+  output: (frames: (trigger: Periodic(period: 100)), checkpoint: Periodic(period: 2000)),
+  analysis: (from: 0),
+  boundary: (axis: \"params.k_adh\", bracket: (0.01, 100.0), max_runs: 6, batch: 2, threshold: 0.2))";
+
+fn scene(dir: &Path, active: u64) -> std::path::PathBuf {
+    let file = dir.join("search.ron");
+    std::fs::write(&file, SCENE.replace("ACTIVE", &active.to_string())).unwrap();
+    file
+}
+
+fn search(file: &Path, out: &Path) -> std::process::Child {
+    Command::new(BIN)
+        .args([
+            "scene",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--threads",
+            "2",
+        ])
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// The state's runs (axis value, seed), every crossing, and each run's D_eff.
+fn answer(out: &Path) -> (serde_json::Value, serde_json::Value, Vec<String>) {
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("boundary/state.json")).unwrap())
+            .unwrap();
+    let runs = state["runs"].clone();
+    let deff = runs
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| {
+            let dir = out.join(r["dir"].as_str().unwrap());
+            let b = tissue_ecs::output::read_table(&dir.join("analysis/diffusivity")).unwrap();
+            let c = b[0].column_by_name("d_eff").unwrap();
+            let a = c
+                .as_any()
+                .downcast_ref::<arrow_array::Float64Array>()
+                .unwrap();
+            format!("{:?}", a.value(0).to_bits())
+        })
+        .collect();
+    (runs, state["crossings"].clone(), deff)
+}
+
+#[test]
+fn a_search_killed_any_number_of_times_ends_as_one_that_never_stopped() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = scene(dir.path(), 30000);
+    let whole = dir.path().join("whole");
+    let out = search(&file, &whole).wait_with_output().unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{log}");
+    assert!(log.contains("round 0: 2 run(s)"), "{log}");
+    assert!(log.contains("budget"), "{log}");
+    let reference = answer(&whole);
+    assert_eq!(reference.0.as_array().unwrap().len(), 6);
+    // The tables: one row per run, per round, per crossing.
+    for (table, rows) in [("runs", 6), ("rounds", 3), ("crossings", 1)] {
+        let b = tissue_ecs::output::read_table(&whole.join("boundary").join(table)).unwrap();
+        assert_eq!(
+            b.iter().map(|b| b.num_rows()).sum::<usize>(),
+            rows,
+            "{table}"
+        );
+    }
+    // Seeds differ between every two runs.
+    let mut seeds: Vec<u64> = reference
+        .0
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["seed"].as_u64().unwrap())
+        .collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    assert_eq!(seeds.len(), 6);
+
+    // Killed with SIGTERM and SIGKILL in turn, at times inside runs and between them.
+    let broken = dir.path().join("broken");
+    let mut kills = 0;
+    for attempt in 0..60 {
+        let mut child = search(&file, &broken);
+        std::thread::sleep(Duration::from_millis(150 + 97 * (attempt % 5)));
+        if child.try_wait().unwrap().is_some_and(|s| s.success()) {
+            break;
+        }
+        let signal = if attempt % 2 == 0 { "-TERM" } else { "-KILL" };
+        let _ = Command::new("kill")
+            .args([signal, &child.id().to_string()])
+            .status();
+        let status = child.wait().unwrap();
+        if status.success() {
+            break;
+        }
+        kills += 1;
+    }
+    // Whatever was left, one last uninterrupted call finishes it.
+    let last = search(&file, &broken).wait_with_output().unwrap();
+    assert!(
+        last.status.success(),
+        "{}",
+        String::from_utf8_lossy(&last.stderr)
+    );
+    assert!(kills >= 3, "only {kills} kills landed");
+    assert_eq!(answer(&broken), reference, "after {kills} kills");
+}
+
+#[test]
+fn a_search_refuses_what_it_cannot_run() {
+    let dir = tempfile::tempdir().unwrap();
+    // A bracket end whose scene is invalid (a negative adhesion) is refused before any run.
+    let file = dir.path().join("bad.ron");
+    std::fs::write(
+        &file,
+        SCENE
+            .replace("ACTIVE", "100")
+            .replace("(0.01, 100.0)", "(-1.0, 100.0), scale: Linear"),
+    )
+    .unwrap();
+    let out = search(&file, &dir.path().join("o"))
+        .wait_with_output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(log.contains("bracket's end -1"), "{log}");
+    assert!(!dir.path().join("o/runs").exists(), "no run started");
+    // A boundary beside a sweep, and a Log axis through zero, are scene errors naming the field.
+    let both = dir.path().join("both.ron");
+    std::fs::write(
+        &both,
+        SCENE
+            .replace("ACTIVE", "100")
+            .replace("(0.01, 100.0)", "(0.0, 100.0)")
+            .replace(
+                "boundary:",
+                "sweep: (grid: [(\"params.k_adh\", [1.0])]), boundary:",
+            ),
+    )
+    .unwrap();
+    let out = Command::new(BIN)
+        .args(["check", both.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let log = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success());
+    assert!(
+        log.contains("both.ron") && log.contains("boundary"),
+        "{log}"
+    );
+    assert!(log.contains("not both"), "{log}");
+    assert!(
+        log.contains("boundary.bracket") && log.contains("above zero"),
+        "{log}"
+    );
+}
