@@ -2,6 +2,7 @@
 //! moment and started again with the same command giving the same runs and the same answer, and
 //! the refusals (a bracket's end that makes no runnable scene, a boundary beside a sweep).
 
+mod pyenv;
 mod runner;
 
 use std::path::Path;
@@ -174,4 +175,50 @@ fn a_search_refuses_what_it_cannot_run() {
         log.contains("boundary.bracket") && log.contains("above zero"),
         "{log}"
     );
+}
+
+/// A line (one crossing per value of a second path): both crossings run, the tables carry the
+/// line's column, polars reads them, and `tools/plot_boundary.py` draws them.
+#[test]
+fn a_line_of_crossings_is_tabled_and_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("line.ron");
+    std::fs::write(
+        &file,
+        SCENE
+            .replace("ACTIVE", "6000")
+            .replace("max_runs: 6,", "max_runs: 4, line: (\"params.p_tilde\", [0.3, 0.4]),"),
+    )
+    .unwrap();
+    let out = dir.path().join("o");
+    let o = search(&file, &out).wait_with_output().unwrap();
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(log.contains("p_tilde=0.3: ") && log.contains("p_tilde=0.4: "), "{log}");
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("boundary/state.json")).unwrap())
+            .unwrap();
+    let crossings = state["crossings"].as_array().unwrap();
+    assert_eq!(crossings.len(), 2);
+    assert!(crossings.iter().all(|c| c["status"].is_string()), "{crossings:?}");
+    let script = "import polars as pl, sys
+r = pl.read_parquet(sys.argv[1] + '/boundary/runs/*.parquet')
+c = pl.read_parquet(sys.argv[1] + '/boundary/crossings/*.parquet')
+assert set(r['crossing'].to_list()) == {0, 1}, r
+assert 'p_tilde' in r.columns and 'k_adh' in r.columns, r.columns
+assert r['p_tilde'].unique().sort().to_list() == [0.3, 0.4]
+assert len(c) == 2 and c['p_tilde'].to_list() == [0.3, 0.4], c
+print('ok')";
+    let py = pyenv::python();
+    let o = Command::new(&py).args(["-c", script, out.to_str().unwrap()]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let png = dir.path().join("b.png");
+    let o = Command::new(&py)
+        .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/plot_boundary.py"))
+        .arg(&out)
+        .arg("--out")
+        .arg(&png)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(std::fs::read(&png).is_ok_and(|b| b.starts_with(b"\x89PNG")));
 }
