@@ -1,5 +1,7 @@
 """Fig. 4F-G and 5C across a sweep: the mean shape index <S>, its spread sigma_S and the alpha2
-peak against K_adh~, with standard errors over repeats (fluid blue dots, solid red triangles).
+peak against K_adh~, with Student-t 95% intervals over each point's n runs (from the table's
+`_se` columns and `n`, or `repeats`; `tools/intervals.py`), fluid blue dots, solid red triangles,
+`on the line` (the point's D_eff interval contains 0.001) purple diamonds.
 sigma_S is the paper's (the spread over time of the cell-averaged S, `sigma_s_time`) where the
 table has it, else the spread over cells; the panel says which, and over which window the shape
 columns were averaged (`shape_window`). The alpha2 panel shows the mean of the runs' own peaks
@@ -15,6 +17,7 @@ from pathlib import Path
 
 import polars as pl
 
+from intervals import t975
 from tissue_plots import PHASE_STYLE, plt, save, sweep_points
 
 p = argparse.ArgumentParser(description=__doc__)
@@ -57,12 +60,19 @@ a2 = ("alpha2_origins", "alpha2 peak (over origins, first half)") if origins els
     ("alpha2_peak", "alpha2 peak (from t0)")
 pooled = "alpha2_origins_pooled" if origins else "alpha2_pooled"
 panels = [("s", "<S>" + window), sigma, a2]
+STYLE = dict(PHASE_STYLE, **{"on the line": dict(marker="D", color="tab:purple")})
+count = "n" if "n" in t.columns else "repeats"
+ns = sorted(set(t[count].to_list()))
 for ax, (col, name) in zip(axes, panels):
-    for phase, style in PHASE_STYLE.items():
+    for phase, style in STYLE.items():
         sel = t.filter(pl.col("phase") == phase)
         if sel.height:
-            se = sel[col + "_se"].fill_null(0) if col + "_se" in sel.columns else None
-            ax.errorbar(sel["x"], sel[col], yerr=se, ls="none", capsize=2, label=phase, **style)
+            err = None
+            if col + "_se" in sel.columns:
+                # The 95% t-interval's half-width: t(0.975, n-1) standard errors.
+                err = [e * t975(n - 1) if e is not None and n and n > 1 else 0
+                       for e, n in zip(sel[col + "_se"], sel[count])]
+            ax.errorbar(sel["x"], sel[col], yerr=err, ls="none", capsize=2, label=phase, **style)
     ax.plot(t["x"], t[col], "-", color="grey", lw=0.6)
     print(f"{name}: " + ", ".join(f"({x:.3g}, {y:.4g})" for x, y in zip(t["x"], t[col])))
     ax.set_xlabel("K_adh~")
@@ -74,4 +84,7 @@ if pooled in t.columns:
 if origins:
     axes[2].plot(t["x"], t["alpha2_peak"], "x", color="grey", label="runs' peak from t0 (the paper's)")
 axes[2].legend(fontsize=7)
+fig.suptitle("bars: 95% t-interval over the n = " + (f"{ns[0]}-{ns[-1]}" if len(ns) > 1 else
+                                                     str(ns[0])) + " runs of each point",
+             fontsize=8)
 save(fig, a.out or a.sweep / "plots" / "structure.png")

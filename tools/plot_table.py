@@ -39,6 +39,8 @@ groups = sorted(t[a.group].unique().to_list()) if a.group else [None]
 positive = [v for v in t[a.x].to_list() if v > 0]
 left = min(positive) / 3 if positive else 1.0
 fig, ax = plt.subplots(figsize=(7, 4) if a.group else (5.5, 4))
+# A point whose interval contains the threshold has no phase (`on the line`, sweep_table.py).
+STYLE = dict(PHASE_STYLE, **{"on the line": dict(marker="D")})
 for k, g in enumerate(groups):
     s = (t if g is None else t.filter(pl.col(a.group) == g)).sort(a.order or a.x)
     xs = [x if x > 0 or not a.logx else left for x in s[a.x].to_list()]
@@ -46,7 +48,7 @@ for k, g in enumerate(groups):
     phases = s["phase"].to_list() if "phase" in s.columns else [None] * s.height
     name = "" if g is None else f"{a.group} = {g:g}"
     line = ax.plot(xs, ys, "-", lw=0.8, label=name or None)[0]
-    for ph, style in PHASE_STYLE.items():
+    for ph, style in STYLE.items():
         sel = [(x, y) for x, y, q in zip(xs, ys, phases) if q == ph]
         if sel:
             ax.plot([x for x, _ in sel], [y for _, y in sel], ls="none", marker=style["marker"],
@@ -63,7 +65,9 @@ if a.logy:
 zero = a.logx and any(v <= 0 for v in t[a.x].to_list())
 ax.set_xlabel((a.xlabel or a.x) + (" (0 drawn at the left edge)" if zero else ""))
 ax.set_ylabel(a.ylabel or a.y)
-ax.set_title("dots fluid, triangles solid" + (f"; {a.title}" if a.title else ""), fontsize=8)
+on_line = "phase" in t.columns and "on the line" in t["phase"].to_list()
+ax.set_title("dots fluid, triangles solid" + (", diamonds on the line" if on_line else "")
+             + (f"; {a.title}" if a.title else ""), fontsize=8)
 if a.group:
     ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
 else:

@@ -11,7 +11,11 @@ Writes it as CSV (`--csv`, default SWEEP/plots/runs.csv) and, with `--msd-csv`, 
 
 Because D_eff by the ratio or the paper's slope is linear in the MSD, the mean over repeats of
 these per-run values equals the estimate on the repeats' mean MSD (as `points/` computes it),
-so the table of a point can be rebuilt from these rows alone.
+so the table of a point can be rebuilt from these rows alone: `tools/sweep_table.py --points
+POINTS.csv --from-runs RUNS.csv` rebuilds its interval columns (n, mean, sd and Student-t 95%
+interval per estimator, the phases by them, and whether the seeds are shared across points).
+The seed is each run's manifest's; where runs at different points share one (a sweep with
+`seeds: Common`), the script says so: their errors are correlated.
 
 Usage: run_table.py SWEEP_OR_RUN... [--csv OUT] [--msd-csv OUT] [--completed]
 """
@@ -105,6 +109,14 @@ out = a.csv or a.dirs[0] / "plots" / "runs.csv"
 out.parent.mkdir(parents=True, exist_ok=True)
 df.write_csv(out)
 print(out, df.height, "runs")
+# Runs at different points with one seed (common random numbers across the grid).
+points = {}
+for r in rows:
+    key = tuple((k, v) for k, v in r.items() if k not in ("repeat", "dir", "seed", "status")
+                and k in hive(Path(r["dir"])))
+    points.setdefault(r["seed"], set()).add(key)
+if any(len(v) > 1 for v in points.values()):
+    print("seeds shared across points: errors of different points are correlated")
 if a.msd_csv:
     pl.DataFrame(msd_rows).write_csv(a.msd_csv)
     print(a.msd_csv, len(msd_rows), "rows")
