@@ -321,3 +321,48 @@ fn in_run_analysis_and_analyze_write_identical_tables() {
     assert_eq!(t0("later"), vec![1500], "the flag's t0");
     assert_eq!(t0("analyze_again"), vec![0], "the scene's t0");
 }
+
+/// The in-run analysis samples at the cells trigger when it names none: frames every 1000 steps
+/// and cells every 100 give MSD lags of 100 steps and the same number of samples `analyze` reads,
+/// not a tenth of them. Its beta over the last half of the lags rests on 2 independent time
+/// origins and says so; the well-sampled exponent is there beside it.
+#[test]
+fn the_in_run_analysis_samples_the_cells_and_beta_says_how_few_origins_it_has() {
+    let text =
+        "Scene(seed: 7, box: Periodic(side: 9.0), cells: Random(count: 25, beads: 16, radius: 0.6),
+        params: (k_adh: 1.0, p_tilde: 0.3), stages: [Passive(steps: 500), Active(steps: 4000)],
+        output: (frames: (trigger: Periodic(period: 1000)), cells: Periodic(period: 100)),
+        analysis: (from: 0))";
+    let dir = tempfile::tempdir().unwrap();
+    let (run, _) = runner::run_scene_text(dir.path(), "run", text, &[]);
+    let msd = tissue_ecs::output::read_table(&run.join("analysis/msd")).unwrap();
+    let lags = column::<arrow_array::Int64Array>(&msd[0], "lag_steps").unwrap();
+    assert_eq!(lags.value(0), 100, "in-run lags follow the cells trigger");
+    let samples: usize = msd.iter().map(arrow_array::RecordBatch::num_rows).sum();
+    assert_eq!(
+        samples,
+        4500 / 100,
+        "one lag per cell sample after the first"
+    );
+    let d = tissue_ecs::output::read_table(&run.join("analysis/diffusivity")).unwrap();
+    let origins = column::<arrow_array::Float64Array>(&d[0], "beta_origins")
+        .unwrap()
+        .value(0);
+    assert!((origins - 2.0).abs() < 0.1, "{origins}");
+    let note = d[0].column_by_name("beta_note").unwrap();
+    let note = note
+        .as_any()
+        .downcast_ref::<arrow_array::StringArray>()
+        .unwrap();
+    assert!(
+        note.value(0).contains("independent time origins"),
+        "{}",
+        note.value(0)
+    );
+    assert!(
+        column::<arrow_array::Float64Array>(&d[0], "beta_sampled")
+            .unwrap()
+            .value(0)
+            .is_finite()
+    );
+}

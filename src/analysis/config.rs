@@ -157,8 +157,8 @@ impl PhaseRule {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AnalysisConfig {
-    /// When the in-run probe samples (scenes only; default: the frames trigger). Ignored by
-    /// `tissue-ecs analyze`, which uses the samples the run wrote.
+    /// When the in-run probe samples (scenes only; default: the cells trigger, which defaults to
+    /// the frames trigger). Ignored by `tissue-ecs analyze`, which uses the samples the run wrote.
     pub trigger: Option<crate::trigger::Trigger>,
     /// First step used, the reference t0 (`None`: [`default_from`]).
     pub from: Option<i64>,
@@ -246,6 +246,8 @@ pub struct Summary {
     pub phase_estimator: Option<&'static str>,
     /// MSD exponent.
     pub beta: Option<f64>,
+    /// Why `beta` is not to be read as physics, where it is not (too few time origins).
+    pub beta_note: Option<String>,
     /// `fluid` or `solid`.
     pub phase: Option<&'static str>,
     /// Lag of the alpha2 peak, in steps.
@@ -294,7 +296,11 @@ impl fmt::Display for Summary {
             fmt_opt(self.d_eff),
             self.d_eff_paper
                 .map_or("n/a, run too short".to_string(), |v| fmt_opt(Some(v))),
-            self.beta.map_or("n/a".to_string(), |v| format!("{v:.3}")),
+            self.beta
+                .map_or("n/a".to_string(), |v| match &self.beta_note {
+                    Some(n) => format!("{v:.3} ({n})"),
+                    None => format!("{v:.3}"),
+                }),
             self.phase.unwrap_or("n/a"),
             self.phase_estimator.unwrap_or("n/a"),
             self.dt_star.map_or("n/a".to_string(), |v| v.to_string()),

@@ -299,6 +299,10 @@ pub fn effective_diffusivity_slope(
     linear_fit(&t, &m).map(|(slope, _)| slope / (4.0 * d0))
 }
 
+/// The fewest independent time origins (the run's span over a lag) at which an MSD exponent is
+/// reported without a note: below it, `beta` over the window says how few it has.
+pub const BETA_MIN_ORIGINS: f64 = 4.0;
+
 /// The paper's fit window for D_eff, as times: lags of 5e6 to 1e7 iterations at its
 /// dt = 0.001 (SI IV B), so the same physical lags at any dt.
 pub const PAPER_WINDOW: (f64, f64) = (5000.0, 10000.0);

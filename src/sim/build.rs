@@ -264,7 +264,11 @@ impl Simulation {
                     .map_err(SetupError::Analysis)?;
                 sim.world.resource_mut::<InRunAnalysis>().analyzer = Some(analyzer);
                 let trigger = config.trigger.clone();
-                let trigger = trigger.unwrap_or_else(|| scene.output.frames.trigger.clone());
+                // The cells table's trigger: the in-run D_eff then has as many samples as
+                // `analyze` would read, not the (often much sparser) bead frames'.
+                let trigger = trigger
+                    .or_else(|| scene.output.cells.clone())
+                    .unwrap_or_else(|| scene.output.frames.trigger.clone());
                 sim.world
                     .spawn((Probe::new("analysis", trigger), AnalysisProbe));
             }

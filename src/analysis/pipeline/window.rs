@@ -134,6 +134,30 @@ impl Analyzer {
             let d_eff = msd::effective_diffusivity(&averaged, dt_frame, window, d0);
             let d_eff_slope = msd::effective_diffusivity_slope(&averaged, dt_frame, window, d0);
             let beta = msd::msd_exponent(&averaged, dt_frame, window);
+            // Independent time origins at the window's shortest lag: the run's span over that
+            // lag. About 2 in the paper's window, where beta scatters by +-0.4 between runs.
+            let origins = (window.0 > 0.0).then(|| max_lag / window.0);
+            let beta_note = beta.zip(origins).and_then(|(b, n)| {
+                (n < msd::BETA_MIN_ORIGINS).then(|| {
+                    format!(
+                        "from {n:.1} independent time origins{}",
+                        if b > 1.0 {
+                            ": a beta above 1 here is their scatter, not superdiffusion"
+                        } else {
+                            ": scatters by about 0.4 between runs"
+                        }
+                    )
+                })
+            });
+            // The exponent where every lag has at least BETA_MIN_ORIGINS independent origins.
+            let beta_sampled = msd::msd_exponent(
+                &averaged,
+                dt_frame,
+                (
+                    max_lag / (4.0 * msd::BETA_MIN_ORIGINS),
+                    max_lag / msd::BETA_MIN_ORIGINS,
+                ),
+            );
             let d_eff_paper = msd::paper_diffusivity(&single, dt_frame, d0);
             let paper_window = msd::paper_window(max_lag);
             // Each run's own error: the spread over cells of each cell's share of the estimate.
@@ -151,6 +175,7 @@ impl Analyzer {
             summary.d_eff_paper = d_eff_paper;
             summary.phase_estimator = Some(estimator);
             summary.beta = beta;
+            summary.beta_note.clone_from(&beta_note);
             summary.phase = phase;
             self.tables.write(
                 "diffusivity",
@@ -167,6 +192,9 @@ impl Analyzer {
                     .opt_f64("paper_from_time", [paper_window.map(|w| w.0)])
                     .opt_f64("paper_to_time", [paper_window.map(|w| w.1)])
                     .opt_f64("beta", [beta])
+                    .opt_f64("beta_origins", [origins])
+                    .opt_str("beta_note", [beta_note.clone()])
+                    .opt_f64("beta_sampled", [beta_sampled])
                     .opt_str("phase", [phase])
                     .str("phase_rule", [rule.name()])
                     .str("phase_estimator", [estimator])
