@@ -325,6 +325,54 @@ pub fn set_path(text: &str, path: &[Segment], value: &str) -> Result<String, Pat
     Ok(out)
 }
 
+/// `text` without the struct field at `path` (its name, value and one separating comma);
+/// `text` as it is when there is no such field.
+///
+/// # Errors
+/// The text does not parse.
+pub fn remove_field(text: &str, path: &[Segment]) -> Result<String, PathError> {
+    let Some((Segment::Field(name), parent)) = path.split_last() else {
+        return Ok(text.to_string());
+    };
+    let doc = RonDoc::parse(text).map_err(|(at, message)| {
+        let (line, column) = line_col(text, at);
+        PathError::Parse(line, column, message)
+    })?;
+    let Some(Node {
+        kind: Kind::Struct { fields, .. },
+        ..
+    }) = doc.node(parent)
+    else {
+        return Ok(text.to_string());
+    };
+    let Some((_, name_span, value)) = fields.iter().find(|f| &f.0 == name) else {
+        return Ok(text.to_string());
+    };
+    let b = text.as_bytes();
+    let (mut start, mut end) = (name_span.0, value.span.1);
+    let mut after = end;
+    while after < b.len() && b[after].is_ascii_whitespace() {
+        after += 1;
+    }
+    if after < b.len() && b[after] == b',' {
+        // A comma after it goes with it, and the space up to the next field.
+        end = after + 1;
+        while end < b.len() && b[end].is_ascii_whitespace() {
+            end += 1;
+        }
+    } else {
+        // The last field: the comma before it goes instead.
+        let mut before = start;
+        while before > 0 && b[before - 1].is_ascii_whitespace() {
+            before -= 1;
+        }
+        if before > 0 && b[before - 1] == b',' {
+            start = before - 1;
+        }
+    }
+    Ok(format!("{}{}", &text[..start], &text[end..]))
+}
+
 struct Parser<'s> {
     s: &'s [u8],
     i: usize,
@@ -672,5 +720,28 @@ mod tests {
                 Segment::Field("b".into())
             ]
         );
+    }
+
+    #[test]
+    fn a_field_is_removed_with_one_comma() {
+        let p = parse_path("params.k_adh").unwrap();
+        for (text, want) in [
+            (
+                "(params: (k_adh: 3.0, p_tilde: 0.2))",
+                "(params: (p_tilde: 0.2))",
+            ),
+            (
+                "(params: (p_tilde: 0.2, k_adh: 3.0))",
+                "(params: (p_tilde: 0.2))",
+            ),
+            (
+                "(params: (p_tilde: 0.2,\n  k_adh: 3.0,\n))",
+                "(params: (p_tilde: 0.2,\n  ))",
+            ),
+            ("(params: (k_adh: 3.0))", "(params: ())"),
+            ("(params: (p_tilde: 0.2))", "(params: (p_tilde: 0.2))"),
+        ] {
+            assert_eq!(remove_field(text, &p).unwrap(), want, "{text}");
+        }
     }
 }

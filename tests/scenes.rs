@@ -86,6 +86,54 @@ fn dimensional_and_dimensionless_for_one_quantity_is_an_error() {
     assert!((p.d_r - 0.24).abs() < 1e-12);
 }
 
+/// A `--set` of either spelling of a parameter replaces the scene's other spelling: for each
+/// pair, a scene that writes one form and a `--set` of the other loads, with the set value.
+/// Both forms written in the file stay an error (above).
+#[test]
+fn a_set_of_one_spelling_replaces_the_other() {
+    let k_s = 120.0;
+    for (dim, tilde, dim_value, tilde_value, expect) in [
+        ("pressure", "p_tilde", 25.0, 0.25, 30.0),
+        ("k_adh", "k_adh_tilde", 6.0, 0.05, 6.0),
+        ("f_mot", "v0_tilde", 0.2, 0.01, 0.12),
+        ("d_r", "d_r_tilde", 0.125, 0.001, 0.24),
+    ] {
+        let written = OK.replace(
+            "seed: 1,",
+            &format!("seed: 1, params: ({dim}: {dim_value}),"),
+        );
+        let p = load(&written, &[&format!("params.{tilde}={tilde_value}")])
+            .unwrap()
+            .params;
+        let got = match dim {
+            "pressure" => p.pressure,
+            "k_adh" => p.k_adh,
+            "f_mot" => p.f_mot,
+            _ => p.d_r,
+        };
+        assert!((got - expect).abs() < 1e-12, "{tilde}: {got} vs {expect}");
+        // And back: the dimensionless form written, the dimensional one set.
+        let written = OK.replace(
+            "seed: 1,",
+            &format!("seed: 1, params: ({tilde}: {tilde_value}, k_s: {k_s}),"),
+        );
+        let scene = load(&written, &[&format!("params.{dim}={dim_value}")]).unwrap();
+        assert!(!scene.text.contains(tilde), "{dim}: {}", scene.text);
+    }
+}
+
+#[test]
+fn the_dimensionless_set_on_quickstart_from_the_command_line() {
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_tissue-ecs"))
+        .args(["check", "quickstart", "--set", "params.k_adh_tilde=0.05"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{err}{out}");
+    assert!(format!("{out}{err}").contains("K_adh 6 "), "{out}{err}");
+}
+
 #[test]
 fn every_error_is_reported_not_just_the_first() {
     let bad = OK.replace("seed: 1,", "seed: 1, params: (k_s: -1.0, dt: 0.0),");

@@ -32,6 +32,24 @@ def test_set_takes_python_values_as_the_command_line_does(small):
     assert "p_tilde: 1" in s.text
 
 
+@pytest.mark.parametrize("dim, tilde, dim_value, tilde_value", [
+    ("pressure", "p_tilde", 25.0, 0.25),
+    ("k_adh", "k_adh_tilde", 6.0, 0.05),
+    ("f_mot", "v0_tilde", 0.2, 0.01),
+    ("d_r", "d_r_tilde", 0.125, 0.001),
+])
+def test_set_of_one_spelling_replaces_the_other(dim, tilde, dim_value, tilde_value):
+    """A scene that writes one spelling of a parameter takes a `set` of the other."""
+    base = ("Scene(seed: 1, box: Periodic(side: 20.0), cells: Random(count: 4, beads: 50), "
+            "params: (PARAM), stages: [Passive(steps: 10), Active(steps: 20)])")
+    s = te.Scene.from_ron(base.replace("PARAM", f"{dim}: {dim_value}"))
+    s.set(f"params.{tilde}", tilde_value)
+    assert f"{tilde}: {tilde_value}" in s.text and f"{dim}:" not in s.text
+    s = te.Scene.from_ron(base.replace("PARAM", f"{tilde}: {tilde_value}"))
+    s.set(f"params.{dim}", dim_value)
+    assert f"{dim}: {dim_value}" in s.text and f"{tilde}:" not in s.text
+
+
 def test_a_wrong_type_in_set_is_a_scene_error_naming_the_field(small):
     s = te.Scene.from_ron(small, "small.ron")
     with pytest.raises(te.SceneError) as e:

@@ -518,6 +518,10 @@ impl LoadedScene {
             if value.trim().is_empty() {
                 return Err(set_err("the value is empty".into()));
             }
+            // A parameter set in one spelling replaces the scene's other spelling of it.
+            if let Some(other) = other_spelling(&path) {
+                text = ronpath::remove_field(&text, &other).map_err(|e| set_err(e.to_string()))?;
+            }
             text = ronpath::set_path(&text, &path, value.trim())
                 .map_err(|e| set_err(e.to_string()))?;
         }
@@ -610,6 +614,37 @@ fn offset_of(text: &str, line: usize, column: usize) -> usize {
         off += l.len();
     }
     text.len()
+}
+
+/// The parameters a scene may give dimensional or dimensionless, as (dimensional, dimensionless).
+pub const SPELLINGS: [(&str, &str); 4] = [
+    ("pressure", "p_tilde"),
+    ("k_adh", "k_adh_tilde"),
+    ("f_mot", "v0_tilde"),
+    ("d_r", "d_r_tilde"),
+];
+
+/// For `params.X` where X has two spellings, the path of the other one.
+fn other_spelling(path: &[Segment]) -> Option<Vec<Segment>> {
+    let [Segment::Field(p), Segment::Field(x)] = path else {
+        return None;
+    };
+    if p != "params" {
+        return None;
+    }
+    let other = SPELLINGS.iter().find_map(|(d, t)| {
+        if x == d {
+            Some(*t)
+        } else if x == t {
+            Some(*d)
+        } else {
+            None
+        }
+    })?;
+    Some(vec![
+        Segment::Field("params".into()),
+        Segment::Field(other.into()),
+    ])
 }
 
 /// Resolves dimensional and dimensionless parameters; returns the problems as (path, message).

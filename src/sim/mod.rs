@@ -541,6 +541,12 @@ impl Simulation {
             "scene": scene.and_then(|s| serde_json::to_value(&s.scene).ok()),
             "seed": scene.map(|s| s.scene.seed),
             "params": scene.map(|s| s.params),
+            "dimensionless": scene.map(|s| serde_json::json!({
+                "p_tilde": s.params.p_tilde(),
+                "k_adh_tilde": s.params.k_adh_tilde(),
+                "v0_tilde": s.params.v0_tilde(),
+                "d_r_tilde": s.params.d_r_tilde(),
+            })),
             "box_side": self.world.resource::<SimBox>().side,
             "box_kind": if self.world.resource::<SimBox>().rigid { "rigid" } else { "periodic" },
             "cells": beads.cells(),
