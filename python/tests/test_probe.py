@@ -114,3 +114,13 @@ def test_probe_names_are_checked(tmp_path, small):
             sim.add_probe(centres, every=10, name=name)
     with pytest.raises(ValueError):
         sim.add_probe(centres, every=0)
+
+
+def test_unnamed_probes_get_free_default_names(tmp_path, small):
+    """A lambda has no name a table can take: it becomes `probe`, the next `probe_2`."""
+    sim = te.Simulation(te.Scene.from_ron(small), out=tmp_path / "r")
+    sim.add_probe(lambda s: {"a": 1.0}, every=500)
+    sim.add_probe(lambda s: {"b": 2.0}, every=500)
+    sim.run(progress=False)
+    assert table(tmp_path / "r", "analysis/probe")["a"].to_list() == [1.0, 1.0, 1.0]
+    assert table(tmp_path / "r", "analysis/probe_2")["b"].to_list() == [2.0, 2.0, 2.0]

@@ -202,17 +202,26 @@ class Simulation:
         """Calls `fn(state)` every `every` steps (from step 0; `state` is a `ProbeState` with
         zero-copy numpy views of the bead coordinates and the polarity) and writes the rows it
         returns (a dict of columns or scalars, a polars or pandas DataFrame, or None) to the
-        run's table `analysis/<name>` (default: the function's name), with `step`, `stage` and
-        `time` added. The table checkpoints and resumes like the engine's own; after
+        run's table `analysis/<name>` (default: the function's name when it is a valid table
+        name, else `probe`, `probe_2`, ... unused by this simulation's other probes), with
+        `step`, `stage` and `time` added. The table checkpoints and resumes like the engine's own; after
         `Simulation.resume`, add the probe again. A probe that raises, or returns rows that do
         not fit its table, stops the run with `RunError` carrying the Python traceback; every
         row written before stays readable."""
+        used = self.__dict__.setdefault("_probe_names", set())
         if name is None:
-            name = getattr(fn, "__name__", "probe")
+            name = getattr(fn, "__name__", "")
+            if not (name.isascii() and name.replace("_", "a").isalnum()) or name in used:
+                # A lambda's "<lambda>" is no table name: the first free probe, probe_2, ...
+                name, k = "probe", 1
+                while name in used:
+                    k += 1
+                    name = f"probe_{k}"
         counts = self._sim.beads_per_cell()
         shape = (len(counts), counts[0]) if counts and len(set(counts)) == 1 else (-1,)
         self._sim.add_probe(name, int(every),
                             lambda *a, _fn=fn, _shape=shape: _probe.invoke(_fn, _shape, *a))
+        used.add(name)
 
     @property
     def probe_seconds(self) -> float:
