@@ -36,6 +36,9 @@ pub struct SlurmJob {
     pub max_parallel: Option<u32>,
     /// Seconds before the time limit at which a task is told to checkpoint and stop.
     pub signal_lead: u32,
+    /// The array's task ids when they are not `0..points` (a boundary search's round: its run
+    /// indices).
+    pub tasks: Option<Vec<usize>>,
 }
 
 /// Quotes a word for a POSIX shell.
@@ -92,13 +95,20 @@ impl SlurmJob {
             "# Submitting it again skips completed points and resumes the others."
         );
         let _ = writeln!(s, "#SBATCH --job-name={}", self.name);
-        let last = self.points.saturating_sub(1);
+        let ids = match &self.tasks {
+            Some(t) => t
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(","),
+            None => format!("0-{}", self.points.saturating_sub(1)),
+        };
         match self.max_parallel {
             Some(k) => {
-                let _ = writeln!(s, "#SBATCH --array=0-{last}%{k}");
+                let _ = writeln!(s, "#SBATCH --array={ids}%{k}");
             }
             None => {
-                let _ = writeln!(s, "#SBATCH --array=0-{last}");
+                let _ = writeln!(s, "#SBATCH --array={ids}");
             }
         }
         let _ = writeln!(s, "#SBATCH --ntasks=1");
@@ -144,6 +154,55 @@ impl SlurmJob {
         );
         s.push_str("set -eu\n");
         let _ = writeln!(s, "exec {}", self.command(" --summarize"));
+        s
+    }
+
+    /// A boundary search's planner script, to run after a round's array
+    /// (`--dependency=afterany:ARRAY_ID`): it runs `tissue-ecs slurm SCENE ... --submit` again,
+    /// which plans the next round from the finished runs and submits it with the next planner,
+    /// until the search stops.
+    #[must_use]
+    pub fn planner_script(&self) -> String {
+        let mut s = String::from("#!/bin/bash\n");
+        let _ = writeln!(
+            s,
+            "# A boundary search's planner after a round; written by `tissue-ecs slurm`."
+        );
+        let _ = writeln!(s, "#SBATCH --job-name={}-planner", self.name);
+        let _ = writeln!(s, "#SBATCH --ntasks=1");
+        let _ = writeln!(s, "#SBATCH --cpus-per-task=1");
+        self.common(&mut s);
+        let _ = writeln!(s, "#SBATCH --open-mode=append");
+        let _ = writeln!(
+            s,
+            "#SBATCH --output={}",
+            self.dir().join("logs").join("planner.log").display()
+        );
+        s.push_str("set -eu\n");
+        let mut c = format!(
+            "{} slurm {} --out {}",
+            shell_quote(&self.binary.to_string_lossy()),
+            shell_quote(&self.scene),
+            shell_quote(&self.out.to_string_lossy())
+        );
+        for set in &self.sets {
+            let _ = write!(c, " --set {}", shell_quote(set));
+        }
+        let _ = write!(
+            c,
+            " --time {} --cpus-per-task {} --signal-lead {} --name {}",
+            shell_quote(&self.time),
+            self.cpus_per_task,
+            self.signal_lead,
+            shell_quote(&self.name)
+        );
+        if let Some(p) = &self.partition {
+            let _ = write!(c, " --partition {}", shell_quote(p));
+        }
+        if let Some(k) = self.max_parallel {
+            let _ = write!(c, " --max-parallel {k}");
+        }
+        let _ = writeln!(s, "exec {c} --submit");
         s
     }
 
@@ -195,6 +254,7 @@ mod tests {
             partition: Some("short".into()),
             max_parallel: Some(4),
             signal_lead: 120,
+            tasks: None,
         }
     }
 

@@ -607,3 +607,122 @@ fn a_growing_sweep_under_slurm_killed_at_random_moments_ends_as_one_that_never_s
         cluster.jobcomp()
     );
 }
+
+/// The boundary search of `tests/boundary.rs`: 25 cells, the threshold between the bracket's
+/// ends, six runs in rounds of two.
+const SEARCH: &str = "Scene(seed: 7, box: Periodic(side: 9.0),
+  cells: Random(count: 25, beads: 16, radius: 0.6),
+  params: (k_adh: 1.0, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: 30000)],
+  output: (frames: (trigger: Periodic(period: 100)), checkpoint: Periodic(period: 2000)),
+  analysis: (from: 0),
+  boundary: (axis: \"params.k_adh\", bracket: (0.01, 100.0), max_runs: 6, batch: 2, threshold: 0.2))";
+
+/// The state's runs (axis value and seed) and crossings.
+fn search_answer(out: &Path) -> (serde_json::Value, serde_json::Value) {
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("boundary/state.json")).unwrap())
+            .unwrap();
+    (state["runs"].clone(), state["crossings"].clone())
+}
+
+/// A boundary search on Slurm: each round a job array and a planner job after it that plans and
+/// submits the next round, until the search stops. Cancelled outright (array and planner) in
+/// the middle and submitted again with the same command, it ends with the runs and the answer
+/// of the search run locally.
+#[test]
+fn a_boundary_search_runs_round_by_round_on_slurm_and_survives_a_cancel() {
+    let Some(cluster) = Cluster::start() else {
+        return;
+    };
+    let work = tempfile::tempdir().unwrap();
+    let w = work.path();
+    std::fs::write(w.join("search.ron"), SEARCH).unwrap();
+    let o = Command::new(BIN)
+        .current_dir(w)
+        .args(["scene", "search.ron", "--out", "local", "--threads", "2"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let submit = || {
+        let o = cluster.tissue(
+            w,
+            &[
+                "slurm",
+                "search.ron",
+                "--out",
+                "cluster",
+                "--time",
+                "10",
+                "--submit",
+            ],
+        );
+        assert!(o.status.success(), "{}", stderr(&o));
+        String::from_utf8_lossy(&o.stdout).into_owned()
+    };
+    let printed = submit();
+    assert!(
+        printed.contains("array job")
+            && printed.contains("(2 tasks)")
+            && printed.contains("planner job"),
+        "{printed}"
+    );
+    // Cancel everything once the second round's runs are running.
+    let out = w.join("cluster");
+    wait_for(Duration::from_secs(120), "the second round", || {
+        search_answer(&out)
+            .0
+            .as_array()
+            .is_some_and(|r| r.len() >= 4)
+    });
+    let o = cluster.slurm("squeue", &["-h", "-o", "%A"]);
+    let jobs: Vec<String> = String::from_utf8_lossy(&o.stdout)
+        .split_whitespace()
+        .map(str::to_string)
+        .collect();
+    if !jobs.is_empty() {
+        let mut args = vec!["--signal=KILL", "--full"];
+        args.extend(jobs.iter().map(String::as_str));
+        assert!(cluster.slurm("scancel", &args).status.success());
+    }
+    cluster.wait_idle(Duration::from_secs(60));
+    // The same command again goes on where the search was.
+    submit();
+    wait_for(Duration::from_secs(300), "the search to stop", || {
+        search_answer(&out).1[0]["status"].is_string()
+    });
+    cluster.wait_idle(Duration::from_secs(120));
+    let deff = |o: &Path| -> Vec<String> {
+        (0..6)
+            .map(|k| {
+                let run = o.join(format!("runs/run={k:04}"));
+                let b = tissue_ecs::output::read_table(&run.join("analysis/diffusivity")).unwrap();
+                let c = b[0].column_by_name("d_eff").unwrap();
+                let a = arrow_array::cast::as_primitive_array::<arrow_array::types::Float64Type>(c);
+                let m: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(run.join("manifest.json")).unwrap(),
+                )
+                .unwrap();
+                let resumed = m["resumed_from_steps"].clone();
+                format!(
+                    "{k}: {:?} resumed {resumed} rows {}",
+                    a.value(0),
+                    b.iter().map(RecordBatch::num_rows).sum::<usize>()
+                ) + &std::fs::read_to_string(o.join(format!("slurm/logs/point-{k}.log")))
+                    .unwrap_or_default()
+            })
+            .collect()
+    };
+    assert_eq!(
+        search_answer(&out),
+        search_answer(&w.join("local")),
+        "cluster {:?}\nlocal {:?}\n{}",
+        deff(&out),
+        deff(&w.join("local")),
+        std::fs::read_to_string(out.join("slurm/logs/planner.log")).unwrap_or_default()
+    );
+    let log = std::fs::read_to_string(out.join("slurm/logs/planner.log")).unwrap_or_default();
+    assert!(log.contains("round"), "{log}");
+    // Submitted once more, a stopped search has nothing to do.
+    assert!(submit().contains("search done"));
+    println!("slurm boundary search\n{}", cluster.jobcomp());
+}

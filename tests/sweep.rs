@@ -38,7 +38,7 @@ fn a_sweep_runs_every_point_and_repeat_into_hive_directories() {
             assert!(m.contains("\"completed\""), "{p}/{r}");
         }
     }
-    // Repeats differ (their own seeds), the same repeat at two pressures starts alike.
+    // Every run has its own seed (independent seeds, the default), the one the plan states.
     let seed = |p: &str, r: &str| {
         let m: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(out.join(p).join(r).join("manifest.json")).unwrap(),
@@ -50,9 +50,13 @@ fn a_sweep_runs_every_point_and_repeat_into_hive_directories() {
         seed("p_tilde=0.1", "repeat=0"),
         seed("p_tilde=0.1", "repeat=1")
     );
-    assert_eq!(
+    assert_ne!(
         seed("p_tilde=0.1", "repeat=1"),
         seed("p_tilde=0.4", "repeat=1")
+    );
+    assert_eq!(
+        seed("p_tilde=0.4", "repeat=1"),
+        tissue_ecs::sweep_plan::point_seed(5, &[0.4], 1)
     );
     let r = Command::new(pyenv::python())
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/python/check_sweep.py"))

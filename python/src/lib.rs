@@ -1020,6 +1020,74 @@ fn sweep_run(
     Ok(done.into_inner().unwrap_or_default())
 }
 
+/// Runs (or continues) the boundary search of `scene` into `out` on `threads` threads; returns
+/// `("done" | "interrupted", the search's news lines)`. Ctrl-C stops it with every run
+/// checkpointed and raises KeyboardInterrupt.
+#[pyfunction]
+fn boundary_run(
+    py: Python<'_>,
+    scene: &Scene,
+    out: PathBuf,
+    threads: usize,
+) -> PyResult<(String, Vec<String>)> {
+    use tissue_ecs::sweep::runner::RunOptions;
+    use tissue_ecs::sweep::search::{self, Ended, Hooks};
+    let options = RunOptions {
+        threads: threads.max(1),
+        overwrite: false,
+        break_lock: false,
+        command_line: vec!["python".into(), "tissue_ecs.boundary".into()],
+    };
+    let stop = Arc::new(AtomicBool::new(false));
+    let news: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let mut pending: Option<PyErr> = None;
+    let result = py.detach(|| {
+        std::thread::scope(|scope| {
+            let worker = scope.spawn(|| {
+                let say = |m: &str| {
+                    if let Ok(mut n) = news.lock() {
+                        n.push(m.to_string());
+                    }
+                };
+                let hooks = Hooks {
+                    advanced: &|_| {},
+                    finished: &|_, _| {},
+                    say: &say,
+                    round_started: &|_, _| {},
+                };
+                search::run(&scene.loaded, &[], &out, &options, &stop, &hooks)
+            });
+            while !worker.is_finished() {
+                Python::attach(|py| {
+                    if pending.is_none()
+                        && let Err(e) = py.check_signals()
+                    {
+                        stop.store(true, Ordering::Relaxed);
+                        pending = Some(e);
+                    }
+                });
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            worker.join()
+        })
+    });
+    if let Some(e) = pending {
+        return Err(e);
+    }
+    let news = news.into_inner().unwrap_or_default();
+    match result {
+        Ok(Ok(Ended::Done(_))) => Ok(("done".into(), news)),
+        Ok(Ok(Ended::Interrupted)) => Ok(("interrupted".into(), news)),
+        Ok(Err(e)) => Err(error(py, "RunError", e.to_string(), None)),
+        Err(_) => Err(error(
+            py,
+            "RunError",
+            "the boundary search panicked".into(),
+            None,
+        )),
+    }
+}
+
 /// Writes a sweep's `summary/`, `points/` and `points_msd/` from the runs in `out`.
 #[pyfunction]
 fn sweep_summarize(py: Python<'_>, scene: &Scene, out: PathBuf) -> PyResult<String> {
@@ -1075,6 +1143,7 @@ fn sweep_slurm(
         partition,
         max_parallel,
         signal_lead: 120,
+        tasks: None,
     };
     let (array, summary) = job.write().map_err(io)?;
     Ok((array.display().to_string(), summary.display().to_string()))
@@ -1105,6 +1174,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(sweep_plan, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_summarize, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_run, m)?)?;
+    m.add_function(wrap_pyfunction!(boundary_run, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_slurm, m)?)?;
     m.add_function(wrap_pyfunction!(shipped_scenes, m)?)?;
     m.add_function(wrap_pyfunction!(run_status, m)?)?;

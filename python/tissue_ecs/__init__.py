@@ -28,7 +28,7 @@ from .errors import LockError, OutputError, RunError, SceneError, TissueError
 
 __all__ = [
     "Scene", "Simulation", "ProbeState", "Run", "open_run", "analyze", "render", "Image",
-    "sweep", "Sweep", "shipped_scenes",
+    "sweep", "Sweep", "boundary", "Boundary", "shipped_scenes",
     "TissueError", "SceneError", "RunError", "OutputError", "LockError",
 ]
 
@@ -406,6 +406,77 @@ class Sweep:
 
     def __repr__(self) -> str:
         return f"Sweep({str(self.dir)!r}, {len(self.outcomes)} run(s) this call)"
+
+
+class Boundary:
+    """A boundary search's directory: `runs` (one row per run), `rounds` (one per round: the
+    estimate and interval it started from, the runs it chose and why) and `crossings` (one per
+    crossing: status, estimate, interval, runs, CPU-hours), as polars DataFrames
+    (docs/output.md, "Boundary searches"), and `news`, the lines the search printed."""
+
+    def __init__(self, out: PathLike, news: list):
+        self.dir = Path(out)
+        self.news = list(news)
+
+    def _table(self, name: str) -> pl.DataFrame:
+        files = sorted((self.dir / "boundary" / name).glob("*.parquet"))
+        return pl.concat([pl.read_parquet(f) for f in files], how="diagonal_relaxed") \
+            if files else pl.DataFrame()
+
+    @property
+    def runs(self) -> pl.DataFrame:
+        return self._table("runs")
+
+    @property
+    def rounds(self) -> pl.DataFrame:
+        return self._table("rounds")
+
+    @property
+    def crossings(self) -> pl.DataFrame:
+        return self._table("crossings")
+
+    def __repr__(self) -> str:
+        return f"Boundary({str(self.dir)!r})"
+
+
+def boundary(scene: Scene, out: Optional[PathLike] = None, threads: Optional[int] = None,
+             **settings) -> Boundary:
+    """Runs (or continues) a boundary search: `scene`'s `boundary` section, with any of its
+    fields given as keywords (`axis="params.k_adh_tilde"`, `bracket=(0.01, 0.1)`,
+    `target="Relative(0.1)"`, `max_runs=30`, ...; a scene without the section needs `axis` and
+    `bracket`), into `out` (default `runs/<scene name>`) on `threads` threads (default all
+    cores). Stopped (Ctrl-C raises KeyboardInterrupt) and called again, it goes on where it was.
+    Returns a `Boundary` with the `runs`, `rounds` and `crossings` tables (docs/scenes.md,
+    "Boundary searches")."""
+    items = {}
+    for key, value in settings.items():
+        # Paths are RON strings, pairs RON tuples, names and variants RON text as given.
+        if key == "axis":
+            value = json.dumps(str(value))
+        elif key == "bracket":
+            lo, hi = value
+            value = f"({_ron(float(lo))}, {_ron(float(hi))})"
+        elif key == "line":
+            path, values = value
+            value = f"({json.dumps(str(path))}, [{', '.join(_ron(float(v)) for v in values)}])"
+        elif isinstance(value, (bool, int, float)):
+            value = _ron(value)
+        items[key] = str(value)
+    s = Scene.from_ron(scene.text, scene.file)
+    try:
+        for key, value in items.items():
+            s.set(f"boundary.{key}", value)
+    except SceneError:
+        # A scene without the section takes it whole (a field alone would leave it invalid).
+        if not {"axis", "bracket"} <= items.keys():
+            raise
+        s = Scene.from_ron(scene.text, scene.file)
+        s.set("boundary", "(" + ", ".join(f"{k}: {v}" for k, v in items.items()) + ")")
+    out = Path(out) if out is not None else Path("runs") / Path(s.file).stem
+    status, news = _native.boundary_run(s, str(out), threads or os.cpu_count() or 1)
+    if status == "interrupted":
+        raise KeyboardInterrupt("boundary search interrupted: call again to go on")
+    return Boundary(out, news)
 
 
 def sweep(scene: Scene, grid: Optional[dict] = None, points: Optional[list] = None,

@@ -9,13 +9,13 @@ use anyhow::Result;
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sweep::search::{self, Ended, Hooks};
 
-use crate::{SceneArgs, default_out, stop_flag, terminal_bar, thread_count};
+use crate::{SceneArgs, SlurmArgs, default_out, stop_flag, terminal_bar, thread_count};
 
 /// Runs (or continues) the boundary search of a scene into `--out`.
 pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     anyhow::ensure!(
-        a.point.is_none() && !a.list_points && !a.summarize,
-        "{}: --point, --list-points and --summarize are for sweeps; a boundary search chooses its own runs",
+        !a.list_points && !a.summarize,
+        "{}: --list-points and --summarize are for sweeps; a boundary search chooses its own runs (its tables are OUT/boundary/)",
         a.file.display()
     );
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
@@ -85,6 +85,20 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
         break_lock: a.break_lock,
         command_line: std::env::args().collect(),
     };
+    if let Some(k) = a.point {
+        // One run of the search, as a Slurm array task runs it.
+        let locked = search::run_one(base, &a.sets, &out, k, &options, &stop, &hooks)?;
+        if stop.load(Ordering::Relaxed) {
+            return Ok(ExitCode::from(130));
+        }
+        anyhow::ensure!(locked.is_empty(), "{}", locked.join("; "));
+        let status = tissue_ecs::output::run_status(&out.join("runs").join(format!("run={k:04}")));
+        return Ok(if status == "completed" {
+            ExitCode::SUCCESS
+        } else {
+            ExitCode::FAILURE
+        });
+    }
     let ended = search::run(base, &a.sets, &out, &options, &stop, &hooks);
     if let Ok(mut b) = bar.lock()
         && let Some(old) = b.take()
@@ -124,4 +138,105 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
             })
         }
     }
+}
+
+/// `tissue-ecs slurm SEARCH.ron`: plans the search's next round from its finished runs, writes
+/// it as a job array (one task per run) and a planner job that runs this command again after
+/// the array, and submits both with `--submit`; the chain ends when the search stops.
+pub fn slurm_boundary(
+    a: &SlurmArgs,
+    scene: &LoadedScene,
+    shipped: Option<&tissue_ecs::shipped::ShippedScene>,
+) -> Result<ExitCode> {
+    use anyhow::Context;
+    use tissue_ecs::slurm;
+    anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
+    let cwd = std::env::current_dir().context("the current directory")?;
+    let scene_arg = match shipped {
+        Some(s) => s.name.to_string(),
+        None => std::fs::canonicalize(&a.scene)
+            .unwrap_or_else(|_| cwd.join(&a.scene))
+            .to_string_lossy()
+            .into_owned(),
+    };
+    let out = cwd.join(a.out.clone().unwrap_or_else(|| default_out(&a.scene)));
+    let batch = a.max_parallel.map_or(4, |k| k as usize);
+    let next = search::plan(scene, &a.sets, &out, batch, &|m| eprintln!("{m}"))?;
+    let runs = match next {
+        search::Next::Done(crossings) => {
+            let level = scene.scene.boundary.as_ref().map_or(0.9, |b| b.level);
+            for c in &crossings {
+                let at = c.line.map_or(String::new(), |v| format!("at {v}: "));
+                eprintln!(
+                    "{at}{}: {}",
+                    c.status.as_deref().unwrap_or("unfinished"),
+                    search::describe(c.answer.as_ref(), level)
+                );
+            }
+            println!(
+                "search done; nothing to submit ({})",
+                out.join("boundary").display()
+            );
+            return Ok(ExitCode::SUCCESS);
+        }
+        search::Next::Run(runs) => runs,
+    };
+    let stem = default_out(&a.scene)
+        .file_name()
+        .map_or_else(|| "search".into(), |s| s.to_string_lossy().into_owned());
+    let job = slurm::SlurmJob {
+        binary: std::env::current_exe().context("the path of this program")?,
+        scene: scene_arg,
+        sets: a.sets.clone(),
+        out: out.clone(),
+        points: runs.len(),
+        name: a.name.clone().unwrap_or_else(|| format!("tissue-{stem}")),
+        time: a.time.clone(),
+        cpus_per_task: a.cpus_per_task,
+        partition: a.partition.clone(),
+        max_parallel: a.max_parallel,
+        signal_lead: a.signal_lead,
+        tasks: Some(runs.iter().map(|r| r.index).collect()),
+    };
+    let dir = job.dir();
+    std::fs::create_dir_all(dir.join("logs"))
+        .with_context(|| format!("cannot write {}", dir.display()))?;
+    let array = dir.join("array.sbatch");
+    let planner = dir.join("planner.sbatch");
+    std::fs::write(&array, job.array_script())
+        .and_then(|()| std::fs::write(&planner, job.planner_script()))
+        .with_context(|| format!("cannot write the scripts into {}", dir.display()))?;
+    eprintln!(
+        "{} run(s) of the search -> {}; scripts {} and {}",
+        runs.len(),
+        out.display(),
+        array.display(),
+        planner.display()
+    );
+    if !a.submit {
+        for line in slurm::sbatch_lines(&array, &planner) {
+            println!("{line}");
+        }
+        return Ok(ExitCode::SUCCESS);
+    }
+    let sbatch = |args: &[&std::ffi::OsStr]| -> Result<String> {
+        let o = std::process::Command::new("sbatch")
+            .arg("--parsable")
+            .args(args)
+            .output()
+            .context("cannot run sbatch (is Slurm's client on the PATH?)")?;
+        anyhow::ensure!(
+            o.status.success(),
+            "sbatch failed: {}",
+            String::from_utf8_lossy(&o.stderr).trim()
+        );
+        let id = String::from_utf8_lossy(&o.stdout);
+        Ok(id.trim().split(';').next().unwrap_or("").to_string())
+    };
+    let array_id = sbatch(&[array.as_os_str()])?;
+    let dependency = format!("--dependency=afterany:{array_id}");
+    let planner_id = sbatch(&[std::ffi::OsStr::new(&dependency), planner.as_os_str()])?;
+    println!("array job {array_id} ({} tasks)", runs.len());
+    println!("planner job {planner_id} (after the array)");
+    Ok(ExitCode::SUCCESS)
 }

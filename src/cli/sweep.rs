@@ -28,6 +28,9 @@ fn point_scenes(
 pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
     use tissue_ecs::{slurm, sweep};
     let (scene, shipped) = LoadedScene::load(&a.scene, &a.sets)?;
+    if scene.scene.boundary.is_some() {
+        return crate::cli::boundary::slurm_boundary(a, &scene, shipped);
+    }
     let spec = scene.scene.sweep.clone().with_context(|| {
         format!(
             "{}: not a sweep (no `sweep` section); put `tissue-ecs scene {}` in an sbatch script of your own",
@@ -62,6 +65,7 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
         partition: a.partition.clone(),
         max_parallel: a.max_parallel,
         signal_lead: a.signal_lead,
+        tasks: None,
     };
     let (array, summary) = job
         .write()

@@ -314,27 +314,45 @@ fn scene_of(base: &LoadedScene, extra: &[String], r: &SweepRun) -> Result<Loaded
     Ok(scene)
 }
 
-/// Runs (or continues) the boundary search of `base` into `out`.
+/// What a search needs next.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Next {
+    /// These runs (of one round) must run: the round just chosen, or one left unfinished.
+    Run(Vec<SearchRun>),
+    /// Every crossing has stopped.
+    Done(Vec<Crossing>),
+}
+
+fn estimator_value(spec: &BoundarySpec, r: &RunResult) -> Option<(f64, Option<f64>)> {
+    match spec.estimator {
+        Estimator::Ratio => r.ratio,
+        Estimator::Paper => r.paper,
+    }
+}
+
+/// The planner's step on disk: reads the search in `out`, stops the crossings whose runs say
+/// so, and returns the runs that must run next (recording a new round, before any of its runs
+/// starts, when the last one is finished), or that every crossing is done. `batch` is the
+/// round size unless the section gives one. Runs nothing itself, so the command line's local
+/// loop and a Slurm planner job share it.
 ///
 /// # Errors
-/// No `boundary` section, an invalid run scene at the bracket's ends, or the state or tables
-/// could not be written.
+/// No `boundary` section, a bracket end that makes no runnable scene, or the state or tables
+/// could not be read or written.
 #[allow(clippy::too_many_lines)]
-pub fn run(
+pub fn plan(
     base: &LoadedScene,
     extra: &[String],
     out: &Path,
-    options: &RunOptions,
-    stop: &Arc<AtomicBool>,
-    hooks: &Hooks<'_>,
-) -> Result<Ended, SearchError> {
+    batch: usize,
+    say: &dyn Fn(&str),
+) -> Result<Next, SearchError> {
     let spec = base
         .scene
         .boundary
         .clone()
         .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
-    let settings = spec.settings(options.threads);
-    let steps: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
+    let settings = spec.settings(batch);
     let lines: Vec<Option<f64>> = spec.line.as_ref().map_or_else(
         || vec![None],
         |(_, v)| v.iter().copied().map(Some).collect(),
@@ -376,200 +394,161 @@ pub fn run(
                 answer: None,
             });
         }
-        loop {
-            let crossing = &state.crossings[j];
-            if crossing.status.is_some() {
-                break;
-            }
-            let mine: Vec<&SearchRun> = state.runs.iter().filter(|r| r.crossing == j).collect();
+        let prefix = line_value.map_or(String::new(), |v| {
+            format!(
+                "{}={}: ",
+                spec.line.as_ref().map_or("", |l| l.0.as_str()),
+                fmt_value(v)
+            )
+        });
+        if state.crossings[j].status.is_none() {
+            let mine: Vec<SearchRun> = state
+                .runs
+                .iter()
+                .filter(|r| r.crossing == j)
+                .cloned()
+                .collect();
+            let status = |r: &SearchRun| output::run_status(&out.join(&r.dir));
             let pending: Vec<SearchRun> = mine
                 .iter()
-                .filter(|r| output::run_status(&out.join(&r.dir)) != "completed")
-                .map(|r| (*r).clone())
+                .filter(|r| status(r) != "completed")
+                .cloned()
                 .collect();
-            if !pending.is_empty() {
-                let runs: Vec<SweepRun> = pending
-                    .iter()
-                    .enumerate()
-                    .map(|(k, r)| SweepRun {
-                        index: k,
-                        ..sweep_run(r, &spec.axis, spec.line.as_ref())
-                    })
-                    .collect();
-                let mut scenes = Vec::new();
-                for (r, s) in runs.iter().zip(&pending) {
-                    match scene_of(base, extra, r) {
-                        Ok(scene) => scenes.push(scene),
-                        Err(why) => {
-                            let c = &mut state.crossings[j];
-                            c.status = Some("failed".into());
-                            c.reason = Some(format!("run {}: {why}", s.index));
-                            break;
-                        }
-                    }
-                }
-                if state.crossings[j].status.is_some() {
-                    state.save(out)?;
-                    continue;
-                }
-                (hooks.round_started)(runs.len(), steps);
-                let failed = std::sync::Mutex::new(Vec::<String>::new());
-                let finished = |r: &SweepRun, o: &Outcome| {
-                    let named = SweepRun {
-                        index: pending[r.index].index,
-                        ..r.clone()
-                    };
-                    if o.is_failure()
-                        && let Ok(mut f) = failed.lock()
-                    {
-                        f.push(format!("run {} ({}): {o}", named.index, label(&named)));
-                    }
-                    (hooks.finished)(&named, o);
-                };
-                let todo: Vec<usize> = (0..runs.len()).collect();
-                runner::execute(
-                    (&runs, &scenes),
-                    &todo,
-                    out,
-                    options,
-                    stop,
-                    hooks.advanced,
-                    &finished,
-                );
-                if stop.load(Ordering::Relaxed) {
-                    return Ok(Ended::Interrupted);
-                }
-                let failed = failed.into_inner().unwrap_or_default();
-                if let Some(f) = failed.first() {
-                    let c = &mut state.crossings[j];
-                    c.status = Some("failed".into());
-                    c.reason = Some(format!("a run failed, so its result is missing: {f}"));
-                    state.save(out)?;
-                    write_tables(out, &state, &spec)?;
-                }
-                continue;
-            }
-            // Every run of this crossing is finished: decide.
-            let results: Vec<(SearchRun, RunResult)> = mine
-                .iter()
-                .map(|r| ((*r).clone(), run_result(&out.join(&r.dir))))
-                .collect();
-            let mut obs = Vec::new();
-            let mut missing = None;
-            for (r, res) in &results {
-                let value = match spec.estimator {
-                    Estimator::Ratio => res.ratio,
-                    Estimator::Paper => res.paper,
-                };
-                match value {
-                    Some((v, se)) => obs.push(Observation {
-                        x: r.x,
-                        value: v,
-                        se: se.unwrap_or(0.0),
-                    }),
-                    None => missing = Some(r),
-                }
-            }
-            let cpu: f64 = results.iter().filter_map(|r| r.1.cpu_hours).sum::<f64>() + 0.0;
-            let mut decision = plan::decide(&settings, &obs, guess);
-            if let Some(r) = missing {
-                decision.round.clear();
-                decision.stop = Some(Stop::Failed(format!(
-                    "run {} ({}) has no {} estimate of D_eff in analysis/diffusivity{}",
-                    r.index,
-                    r.dir.display(),
-                    spec.estimator.name(),
-                    if spec.estimator == Estimator::Paper {
-                        ": the paper's estimator needs runs whose MSD reaches a lag of 9900 time units; use estimator: Ratio or lengthen the active stage"
-                    } else {
-                        ": give the scene an `analysis` section with the diffusivity probe"
-                    }
-                )));
-            }
-            if decision.stop.is_none()
-                && let Some(max) = spec.max_cpu_hours
-                && cpu >= max
-            {
-                decision.round.clear();
-                decision.stop = Some(Stop::Budget);
-            }
-            let c = &mut state.crossings[j];
-            let record = decision.estimate.as_ref().map(EstimateRecord::from);
-            let prefix = line_value.map_or(String::new(), |v| {
-                format!(
-                    "{}={}: ",
-                    spec.line.as_ref().map_or("", |l| l.0.as_str()),
-                    fmt_value(v)
-                )
-            });
-            (hooks.say)(&format!(
-                "{prefix}{} run(s), {:.2} CPU-hours: {}",
-                obs.len(),
-                cpu,
-                describe(record.as_ref(), spec.level)
-            ));
-            if let Some(s) = decision.stop {
-                c.status = Some(s.name().into());
-                c.reason = match &s {
-                    Stop::Failed(why) => Some(why.clone()),
-                    Stop::Budget => Some(format!(
-                        "the budget ({} runs{}) is spent; the interval is what it reached",
-                        spec.max_runs,
-                        spec.max_cpu_hours
-                            .map_or(String::new(), |h| format!(" or {h} CPU-hours"))
-                    )),
-                    Stop::Converged => None,
-                };
-                c.answer = record;
-                (hooks.say)(&format!(
-                    "{prefix}{}{}",
-                    s.name(),
-                    c.reason
-                        .as_ref()
-                        .map_or(String::new(), |r| format!(": {r}"))
+            if let Some(bad) = pending.iter().find(|r| status(r) == "failed") {
+                let c = &mut state.crossings[j];
+                c.status = Some("failed".into());
+                c.reason = Some(format!(
+                    "run {} ({}) failed, so its result is missing; its manifest says why",
+                    bad.index,
+                    bad.dir.display()
+                ));
+                say(&format!(
+                    "{prefix}failed: {}",
+                    c.reason.as_deref().unwrap_or("")
                 ));
                 state.save(out)?;
                 write_tables(out, &state, &spec)?;
-                break;
+            } else if !pending.is_empty() {
+                return Ok(Next::Run(pending));
+            } else {
+                // Every run of this crossing is finished: decide.
+                let results: Vec<RunResult> =
+                    mine.iter().map(|r| run_result(&out.join(&r.dir))).collect();
+                let mut obs = Vec::new();
+                let mut missing = None;
+                for (r, res) in mine.iter().zip(&results) {
+                    match estimator_value(&spec, res) {
+                        Some((v, se)) => obs.push(Observation {
+                            x: r.x,
+                            value: v,
+                            se: se.unwrap_or(0.0),
+                        }),
+                        None => missing = Some(r),
+                    }
+                }
+                let cpu: f64 = results.iter().filter_map(|r| r.cpu_hours).sum::<f64>() + 0.0;
+                let mut decision = plan::decide(&settings, &obs, guess);
+                if let Some(r) = missing {
+                    decision.round.clear();
+                    decision.stop = Some(Stop::Failed(format!(
+                        "run {} ({}) has no {} estimate of D_eff in analysis/diffusivity{}",
+                        r.index,
+                        r.dir.display(),
+                        spec.estimator.name(),
+                        if spec.estimator == Estimator::Paper {
+                            ": the paper's estimator needs runs whose MSD reaches a lag of 9900 time units; use estimator: Ratio or lengthen the active stage"
+                        } else {
+                            ": give the scene an `analysis` section with the diffusivity probe"
+                        }
+                    )));
+                }
+                if decision.stop.is_none()
+                    && let Some(max) = spec.max_cpu_hours
+                    && cpu >= max
+                {
+                    decision.round.clear();
+                    decision.stop = Some(Stop::Budget);
+                }
+                let record = decision.estimate.as_ref().map(EstimateRecord::from);
+                say(&format!(
+                    "{prefix}{} run(s), {:.2} CPU-hours: {}",
+                    obs.len(),
+                    cpu,
+                    describe(record.as_ref(), spec.level)
+                ));
+                let round = state.crossings[j].rounds.len();
+                let first = state.runs.len();
+                let mut new_runs = Vec::new();
+                for (k, p) in decision.round.iter().enumerate() {
+                    let index = first + k;
+                    let mut dir = PathBuf::from("runs");
+                    dir.push(format!("run={index:04}"));
+                    new_runs.push(SearchRun {
+                        index,
+                        crossing: j,
+                        round,
+                        x: p.x,
+                        line: *line_value,
+                        seed: run_seed(base.scene.seed, index),
+                        why: p.why.to_string(),
+                        dir,
+                    });
+                }
+                // A chosen run whose scene cannot run stops the crossing before anything starts.
+                if decision.stop.is_none()
+                    && let Some(why) = new_runs.iter().find_map(|r| {
+                        scene_of(base, extra, &sweep_run(r, &spec.axis, spec.line.as_ref())).err()
+                    })
+                {
+                    new_runs.clear();
+                    decision.stop = Some(Stop::Failed(why));
+                }
+                let c = &mut state.crossings[j];
+                if let Some(s) = decision.stop {
+                    c.status = Some(s.name().into());
+                    c.reason = match &s {
+                        Stop::Failed(why) => Some(why.clone()),
+                        Stop::Budget => Some(format!(
+                            "the budget ({} runs{}) is spent; the interval is what it reached",
+                            spec.max_runs,
+                            spec.max_cpu_hours
+                                .map_or(String::new(), |h| format!(" or {h} CPU-hours"))
+                        )),
+                        Stop::Converged => None,
+                    };
+                    c.answer = record;
+                    say(&format!(
+                        "{prefix}{}{}",
+                        s.name(),
+                        c.reason
+                            .as_ref()
+                            .map_or(String::new(), |r| format!(": {r}"))
+                    ));
+                    state.save(out)?;
+                    write_tables(out, &state, &spec)?;
+                } else {
+                    say(&format!(
+                        "{prefix}round {round}: {} run(s) at {} ({})",
+                        new_runs.len(),
+                        new_runs
+                            .iter()
+                            .map(|r| format!("{:.4e}", r.x))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        decision.round.first().map_or("", |p| p.why)
+                    ));
+                    c.rounds.push(Round {
+                        runs_before: obs.len(),
+                        estimate: record,
+                        runs: new_runs.iter().map(|r| r.index).collect(),
+                    });
+                    state.runs.extend(new_runs.iter().cloned());
+                    // The round is on disk before any of its runs starts.
+                    state.save(out)?;
+                    write_tables(out, &state, &spec)?;
+                    return Ok(Next::Run(new_runs));
+                }
             }
-            let round = c.rounds.len();
-            let first = state.runs.len();
-            let mut new_runs = Vec::new();
-            for (k, p) in decision.round.iter().enumerate() {
-                let index = first + k;
-                let mut dir = PathBuf::from("runs");
-                dir.push(format!("run={index:04}"));
-                new_runs.push(SearchRun {
-                    index,
-                    crossing: j,
-                    round,
-                    x: p.x,
-                    line: *line_value,
-                    seed: run_seed(base.scene.seed, index),
-                    why: p.why.to_string(),
-                    dir,
-                });
-            }
-            (hooks.say)(&format!(
-                "{prefix}round {round}: {} run(s) at {} ({})",
-                new_runs.len(),
-                new_runs
-                    .iter()
-                    .map(|r| format!("{:.4e}", r.x))
-                    .collect::<Vec<_>>()
-                    .join(", "),
-                decision.round.first().map_or("", |p| p.why)
-            ));
-            let c = &mut state.crossings[j];
-            c.rounds.push(Round {
-                runs_before: obs.len(),
-                estimate: record,
-                runs: new_runs.iter().map(|r| r.index).collect(),
-            });
-            state.runs.extend(new_runs);
-            // The round is on disk before any of its runs starts.
-            state.save(out)?;
-            write_tables(out, &state, &spec)?;
         }
         let c = &state.crossings[j];
         guess = c.answer.as_ref().and_then(|a| {
@@ -581,7 +560,134 @@ pub fn run(
             Some((x, h))
         });
     }
-    Ok(Ended::Done(state.crossings.clone()))
+    Ok(Next::Done(state.crossings.clone()))
+}
+
+/// Runs the search runs `runs` of the search of `base` in `out`, several at once as `options`
+/// shares the threads; the outcomes go to `hooks`. Returns the failures that are not the run's
+/// own (a lock held by another process), which the caller cannot plan past.
+fn execute_runs(
+    base: &LoadedScene,
+    extra: &[String],
+    out: &Path,
+    runs: &[SearchRun],
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+    hooks: &Hooks<'_>,
+) -> Result<Vec<String>, SearchError> {
+    let spec = base
+        .scene
+        .boundary
+        .clone()
+        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
+    let sweep_runs: Vec<SweepRun> = runs
+        .iter()
+        .enumerate()
+        .map(|(k, r)| SweepRun {
+            index: k,
+            ..sweep_run(r, &spec.axis, spec.line.as_ref())
+        })
+        .collect();
+    let mut scenes = Vec::new();
+    for (r, s) in sweep_runs.iter().zip(runs) {
+        scenes.push(scene_of(base, extra, r).map_err(|why| SearchError::State {
+            path: out.join(&s.dir),
+            why,
+        })?);
+    }
+    let steps: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
+    (hooks.round_started)(runs.len(), steps);
+    let locked = std::sync::Mutex::new(Vec::<String>::new());
+    let finished = |r: &SweepRun, o: &Outcome| {
+        let named = SweepRun {
+            index: runs[r.index].index,
+            ..r.clone()
+        };
+        if matches!(o, Outcome::Locked(_))
+            && let Ok(mut f) = locked.lock()
+        {
+            f.push(format!("run {} ({}): {o}", named.index, label(&named)));
+        }
+        (hooks.finished)(&named, o);
+    };
+    let todo: Vec<usize> = (0..runs.len()).collect();
+    runner::execute(
+        (&sweep_runs, &scenes),
+        &todo,
+        out,
+        options,
+        stop,
+        hooks.advanced,
+        &finished,
+    );
+    Ok(locked.into_inner().unwrap_or_default())
+}
+
+/// Runs (or continues) the boundary search of `base` into `out`: [`plan`] and its runs, round
+/// after round, until every crossing stops or `stop` is set.
+///
+/// # Errors
+/// As [`plan`]; and a run whose directory another process holds.
+pub fn run(
+    base: &LoadedScene,
+    extra: &[String],
+    out: &Path,
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+    hooks: &Hooks<'_>,
+) -> Result<Ended, SearchError> {
+    loop {
+        match plan(base, extra, out, options.threads, hooks.say)? {
+            Next::Done(c) => return Ok(Ended::Done(c)),
+            Next::Run(runs) => {
+                let locked = execute_runs(base, extra, out, &runs, options, stop, hooks)?;
+                if stop.load(Ordering::Relaxed) {
+                    return Ok(Ended::Interrupted);
+                }
+                if let Some(l) = locked.first() {
+                    return Err(SearchError::State {
+                        path: out.to_path_buf(),
+                        why: format!("another process holds a run of this search: {l}"),
+                    });
+                }
+            }
+        }
+    }
+}
+
+/// Runs search run `index` alone (a Slurm array task): resumed from its checkpoint when it was
+/// stopped, skipped when completed.
+///
+/// # Errors
+/// No such run in the search's state, or its scene is invalid.
+pub fn run_one(
+    base: &LoadedScene,
+    extra: &[String],
+    out: &Path,
+    index: usize,
+    options: &RunOptions,
+    stop: &Arc<AtomicBool>,
+    hooks: &Hooks<'_>,
+) -> Result<Vec<String>, SearchError> {
+    let spec = base
+        .scene
+        .boundary
+        .clone()
+        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
+    let state = State::load_or_new(out, &spec)?;
+    let run = state
+        .runs
+        .iter()
+        .find(|r| r.index == index)
+        .cloned()
+        .ok_or_else(|| SearchError::State {
+            path: State::path(out),
+            why: format!(
+                "the search has no run {index} (it has {}; `tissue-ecs slurm` chooses them)",
+                state.runs.len()
+            ),
+        })?;
+    execute_runs(base, extra, out, &[run], options, stop, hooks)
 }
 
 /// The estimate in a phrase: `K = 0.0421 (90% interval 0.0398 - 0.0447, +-6.0%)`.
@@ -760,4 +866,43 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
 fn column_name(path: &str) -> String {
     let last = path.rsplit('.').next().unwrap_or(path);
     last.split('[').next().unwrap_or(last).to_string()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A run's axis value comes back from state.json bit for bit (else a run started from the
+    /// state, as a Slurm task does, would run another parameter than the planner chose).
+    #[test]
+    fn axis_values_round_trip_through_the_state_exactly() {
+        let xs = [
+            0.215_443_469_003_188_3,
+            1.0 / 3.0,
+            4.641_588_833_612_777_5,
+            1e-300,
+            0.1 + 0.2,
+        ];
+        let runs: Vec<SearchRun> = xs
+            .iter()
+            .enumerate()
+            .map(|(index, &x)| SearchRun {
+                index,
+                crossing: 0,
+                round: 0,
+                x,
+                line: Some(x * 7.0),
+                seed: run_seed(1, index),
+                why: String::new(),
+                dir: PathBuf::new(),
+            })
+            .collect();
+        let text = serde_json::to_string(&runs).unwrap();
+        let back: Vec<SearchRun> = serde_json::from_str(&text).unwrap();
+        for (a, b) in runs.iter().zip(&back) {
+            assert_eq!(a.x.to_bits(), b.x.to_bits());
+            assert_eq!(a.line.map(f64::to_bits), b.line.map(f64::to_bits));
+        }
+        assert_ne!(run_seed(1, 0), run_seed(1, 1));
+    }
 }
