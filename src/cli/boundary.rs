@@ -219,23 +219,10 @@ pub fn slurm_boundary(
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let sbatch = |args: &[&std::ffi::OsStr]| -> Result<String> {
-        let o = std::process::Command::new("sbatch")
-            .arg("--parsable")
-            .args(args)
-            .output()
-            .context("cannot run sbatch (is Slurm's client on the PATH?)")?;
-        anyhow::ensure!(
-            o.status.success(),
-            "sbatch failed: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        );
-        let id = String::from_utf8_lossy(&o.stdout);
-        Ok(id.trim().split(';').next().unwrap_or("").to_string())
-    };
-    let array_id = sbatch(&[array.as_os_str()])?;
+    let array_id = crate::cli::sweep::sbatch(&[array.as_os_str()])?;
     let dependency = format!("--dependency=afterany:{array_id}");
-    let planner_id = sbatch(&[std::ffi::OsStr::new(&dependency), planner.as_os_str()])?;
+    let planner_id =
+        crate::cli::sweep::sbatch(&[std::ffi::OsStr::new(&dependency), planner.as_os_str()])?;
     println!("array job {array_id} ({} tasks)", runs.len());
     println!("planner job {planner_id} (after the array)");
     Ok(ExitCode::SUCCESS)

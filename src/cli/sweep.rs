@@ -83,26 +83,28 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let sbatch = |args: &[&std::ffi::OsStr]| -> Result<String> {
-        let o = std::process::Command::new("sbatch")
-            .arg("--parsable")
-            .args(args)
-            .output()
-            .context("cannot run sbatch (is Slurm's client on the PATH?)")?;
-        anyhow::ensure!(
-            o.status.success(),
-            "sbatch failed: {}",
-            String::from_utf8_lossy(&o.stderr).trim()
-        );
-        let id = String::from_utf8_lossy(&o.stdout);
-        Ok(id.trim().split(';').next().unwrap_or("").to_string())
-    };
     let array_id = sbatch(&[array.as_os_str()])?;
     let dependency = format!("--dependency=afterany:{array_id}");
     let summary_id = sbatch(&[std::ffi::OsStr::new(&dependency), summary.as_os_str()])?;
     println!("array job {array_id} ({} tasks)", runs.len());
     println!("summary job {summary_id} (after the array)");
     Ok(ExitCode::SUCCESS)
+}
+
+/// `sbatch --parsable ARGS`: the job id it prints.
+pub fn sbatch(args: &[&std::ffi::OsStr]) -> Result<String> {
+    let o = std::process::Command::new("sbatch")
+        .arg("--parsable")
+        .args(args)
+        .output()
+        .context("cannot run sbatch (is Slurm's client on the PATH?)")?;
+    anyhow::ensure!(
+        o.status.success(),
+        "sbatch failed: {}",
+        String::from_utf8_lossy(&o.stderr).trim()
+    );
+    let id = String::from_utf8_lossy(&o.stdout);
+    Ok(id.trim().split(';').next().unwrap_or("").to_string())
 }
 
 /// Runs (or lists) the runs of a sweep scene, several at once, with one progress bar.

@@ -314,6 +314,14 @@ fn scene_of(base: &LoadedScene, extra: &[String], r: &SweepRun) -> Result<Loaded
     Ok(scene)
 }
 
+/// The scene's boundary section.
+fn spec_of(base: &LoadedScene) -> Result<BoundarySpec, SearchError> {
+    base.scene
+        .boundary
+        .clone()
+        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))
+}
+
 /// What a search needs next.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Next {
@@ -347,11 +355,7 @@ pub fn plan(
     batch: usize,
     say: &dyn Fn(&str),
 ) -> Result<Next, SearchError> {
-    let spec = base
-        .scene
-        .boundary
-        .clone()
-        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
+    let spec = spec_of(base)?;
     let settings = spec.settings(batch);
     let lines: Vec<Option<f64>> = spec.line.as_ref().map_or_else(
         || vec![None],
@@ -575,11 +579,7 @@ fn execute_runs(
     stop: &Arc<AtomicBool>,
     hooks: &Hooks<'_>,
 ) -> Result<Vec<String>, SearchError> {
-    let spec = base
-        .scene
-        .boundary
-        .clone()
-        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
+    let spec = spec_of(base)?;
     let sweep_runs: Vec<SweepRun> = runs
         .iter()
         .enumerate()
@@ -669,11 +669,7 @@ pub fn run_one(
     stop: &Arc<AtomicBool>,
     hooks: &Hooks<'_>,
 ) -> Result<Vec<String>, SearchError> {
-    let spec = base
-        .scene
-        .boundary
-        .clone()
-        .ok_or_else(|| SearchError::NotASearch(base.file.clone()))?;
+    let spec = spec_of(base)?;
     let state = State::load_or_new(out, &spec)?;
     let run = state
         .runs
