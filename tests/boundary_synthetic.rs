@@ -19,11 +19,18 @@ fn k_star(seed: u64) -> f64 {
 /// Scatter between runs of ln D (unknown to the planner).
 const TAU: f64 = 0.3;
 
-/// log10 of the true D_eff: a tanh step with a tilt (curved in log-log, steepest at the line,
-/// about -2 per decade there as in Fig. 2D), equal to 1e-3 at `k_star`.
-fn log10_d(k: f64, k_star: f64) -> f64 {
+/// log10 of the true D_eff, equal to 1e-3 at `k_star`: a tanh step with a tilt (curved in
+/// log-log, odd about the crossing, -2 per decade there), or with `curved` the curvature of the
+/// engine's Fig. 2D at 256 cells (the quadratic through the ratio's means at K_adh~ 0.025, 0.042
+/// and 0.083: -1.85 per decade at the crossing, -1.2 per decade squared, steeper on the solid
+/// side), flattening into a fluid plateau (-0.06 per decade) where the quadratic would turn.
+fn log10_d(k: f64, k_star: f64, curved: bool) -> f64 {
     let z = k.log10() - k_star.log10();
-    -3.0 - 0.6 * (z / 0.4).tanh() - 0.5 * z
+    if !curved {
+        return -3.0 - 0.6 * (z / 0.4).tanh() - 0.5 * z;
+    }
+    let q = |z: f64| -3.0 - 1.85 * z - 0.6 * z * z;
+    if z >= -1.5 { q(z) } else { q(-1.5) - 0.06 * (z + 1.5) }
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -34,9 +41,9 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 
 /// One synthetic run at `k`: between-run scatter TAU, a per-run error s (known to the run,
 /// reported within +-30% of its true size) and the run's own noise of that size.
-fn run(rng: &mut ChaCha8Rng, k: f64, k_star: f64) -> Observation {
+fn run(rng: &mut ChaCha8Rng, k: f64, k_star: f64, curved: bool) -> Observation {
     let s = 0.15 * (1.0 + 0.5 * rng.random::<f64>());
-    let ln_d = log10_d(k, k_star) * std::f64::consts::LN_10 + TAU * normal(rng) + s * normal(rng);
+    let ln_d = log10_d(k, k_star, curved) * std::f64::consts::LN_10 + TAU * normal(rng) + s * normal(rng);
     let value = ln_d.exp();
     let reported = s * (0.7 + 0.6 * rng.random::<f64>());
     Observation {
@@ -69,7 +76,7 @@ struct Outcome {
     interval: Option<(f64, f64)>,
 }
 
-fn search(seed: u64, s: &Settings) -> Outcome {
+fn search(seed: u64, s: &Settings, curved: bool) -> Outcome {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let k_star = k_star(seed);
     let mut obs: Vec<Observation> = Vec::new();
@@ -87,7 +94,7 @@ fn search(seed: u64, s: &Settings) -> Outcome {
         assert!(!d.round.is_empty());
         for p in d.round {
             assert!(p.x >= s.lo * (1.0 - 1e-12) && p.x <= s.hi * (1.0 + 1e-12));
-            obs.push(run(&mut rng, p.x, k_star));
+            obs.push(run(&mut rng, p.x, k_star, curved));
         }
     }
 }
@@ -96,7 +103,8 @@ fn search(seed: u64, s: &Settings) -> Outcome {
 fn the_search_covers_the_true_crossing_at_its_level_with_few_runs() {
     let s = settings();
     let n = 400;
-    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(1000 + seed, &s)).collect();
+    // Seeds the method was not tuned on.
+    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(9000 + seed, &s, false)).collect();
     let converged = outcomes
         .iter()
         .filter(|o| o.stop == Stop::Converged)
@@ -112,8 +120,9 @@ fn the_search_covers_the_true_crossing_at_its_level_with_few_runs() {
     let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
     runs.sort_unstable();
     let median_runs = runs[n as usize / 2];
+    let mean_runs = runs.iter().sum::<usize>() as f64 / n as f64;
     eprintln!(
-        "synthetic search: {converged}/{n} converged, 90% interval covers K* in {covered}/{n} = {coverage:.3}, runs median {median_runs} (quartiles {} - {})",
+        "synthetic search: {converged}/{n} converged, 90% interval covers K* in {covered}/{n} = {coverage:.3}, runs median {median_runs} (quartiles {} - {}), mean {mean_runs:.1}",
         runs[n as usize / 4],
         runs[3 * n as usize / 4]
     );
@@ -132,7 +141,7 @@ fn the_search_covers_the_true_crossing_at_its_level_with_few_runs() {
             for j in 0..g {
                 let k = s.lo * (s.hi / s.lo).powf(j as f64 / (g - 1) as f64);
                 for _ in 0..r {
-                    obs.push(run(&mut rng, k, truth));
+                    obs.push(run(&mut rng, k, truth, false));
                 }
             }
             let e = estimate(&s, &obs);
@@ -163,13 +172,14 @@ fn the_search_covers_the_true_crossing_at_its_level_with_few_runs() {
         }
     }
     let (grid_runs, g, r, cov) = best.expect("some grid reaches the target");
-    let factor = grid_runs as f64 / median_runs as f64;
+    // Against the mean, which counts the searches that ran to their budget.
+    let factor = grid_runs as f64 / mean_runs;
     eprintln!(
         "grid: {g} points x {r} runs = {grid_runs} runs for a median +-10% interval (coverage {cov:.2}); the search needs {factor:.1}x fewer"
     );
     // A grid analysed by the same local fit wastes only the runs outside the fit's window, so
     // over Fig. 2D's 3.5 decades the gain is about 3x (docs/model.md gives the measured figure).
-    assert!(factor >= 2.5, "only {factor:.1}x fewer runs than the grid");
+    assert!(factor >= 2.0, "only {factor:.1}x fewer runs than the grid");
 }
 
 #[test]
@@ -181,7 +191,7 @@ fn a_bracket_that_does_not_bracket_fails_at_once_saying_which_way() {
     let mut obs = Vec::new();
     let d = decide(&s, &obs, None);
     for p in d.round {
-        obs.push(run(&mut rng, p.x, 0.045));
+        obs.push(run(&mut rng, p.x, 0.045, false));
     }
     let d = decide(&s, &obs, None);
     match d.stop {
@@ -220,4 +230,29 @@ fn non_monotone_data_are_said_and_never_give_a_narrow_crossing() {
     assert!(!e.note.is_empty());
     let d = decide(&s, &obs, None);
     assert!(d.stop.is_none(), "never converged on such data");
+}
+
+/// The same with the curvature of the engine's own Fig. 2D, which a local line does not
+/// follow: the coverage it reaches is printed and must stay above 80% (the shortfall from 90%
+/// is the curvature's bias, docs/model.md 6.2).
+#[test]
+fn with_the_measured_curvature_the_search_still_covers() {
+    let s = settings();
+    let n = 400;
+    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(20_000 + seed, &s, true)).collect();
+    let covered = outcomes
+        .iter()
+        .filter(|o| o.interval.is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h))
+        .count();
+    let (below, above) = outcomes.iter().fold((0, 0), |(b, a), o| match o.interval {
+        Some((_, h)) if h < o.k_star => (b + 1, a),
+        Some((l, _)) if l > o.k_star => (b, a + 1),
+        _ => (b, a),
+    });
+    let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
+    let coverage = covered as f64 / n as f64;
+    eprintln!(
+        "measured curvature: 90% interval covers K* in {covered}/{n} = {coverage:.3} (misses: {below} below K*, {above} above), runs mean {mean:.1}"
+    );
+    assert!(coverage >= 0.80, "coverage {coverage}");
 }

@@ -13,8 +13,9 @@
 //! 4. Otherwise each run goes where it narrows the expected Fieller interval most, within the fit's
 //!    window (greedy over 21 candidates, with the fitted line and between-run variance).
 //!
-//! The search stops `converged` once the interval is within the target, `budget` when the next
-//! round would pass the run budget, `failed` when the bracket does not bracket.
+//! The search stops `converged` once the interval is within the target and inside the bracket,
+//! `budget` when the run budget is spent (the last round is cut to what is left), `failed` when
+//! the bracket does not bracket.
 
 use super::fit::{self, Line, Observation, Scale};
 
@@ -469,8 +470,9 @@ fn local_fit(s: &Settings, obs: &[Observation]) -> Option<(Estimate, Option<Loca
         None => {
             note = "the local slope is not resolved at this level".into();
             let (ulo, uhi) = (s.u_lo().min(s.u_hi()), s.u_lo().max(s.u_hi()));
+            // A point estimate only from a line of the right sign, inside the bracket.
             x = Some(f.centre + (s.y_t() - f.line.a) / f.line.b)
-                .filter(|u| u.is_finite() && *u >= ulo && *u <= uhi)
+                .filter(|u| u.is_finite() && *u >= ulo && *u <= uhi && f.line.b * sign < 0.0)
                 .map(to_x);
         }
     }
@@ -562,8 +564,14 @@ pub fn decide(s: &Settings, obs: &[Observation], guess: Option<(f64, f64)>) -> D
         round: Vec::new(),
         stop: Some(stop),
     };
+    // An interval that reaches past the bracket rests on extrapolation: not converged.
+    let inside = |e: &Estimate| {
+        let (lo, hi) = (s.lo.min(s.hi), s.lo.max(s.hi));
+        e.low.is_some_and(|l| l >= lo) && e.high.is_some_and(|h| h <= hi)
+    };
     if let Some(e) = &estimate
         && e.within(s.target)
+        && inside(e)
         && obs.len() >= s.min_runs
     {
         return stop(Stop::Converged, estimate);
