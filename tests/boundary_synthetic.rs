@@ -30,7 +30,11 @@ fn log10_d(k: f64, k_star: f64, curved: bool) -> f64 {
         return -3.0 - 0.6 * (z / 0.4).tanh() - 0.5 * z;
     }
     let q = |z: f64| -3.0 - 1.85 * z - 0.6 * z * z;
-    if z >= -1.5 { q(z) } else { q(-1.5) - 0.06 * (z + 1.5) }
+    if z >= -1.5 {
+        q(z)
+    } else {
+        q(-1.5) - 0.06 * (z + 1.5)
+    }
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -43,7 +47,8 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 /// reported within +-30% of its true size) and the run's own noise of that size.
 fn run(rng: &mut ChaCha8Rng, k: f64, k_star: f64, curved: bool) -> Observation {
     let s = 0.15 * (1.0 + 0.5 * rng.random::<f64>());
-    let ln_d = log10_d(k, k_star, curved) * std::f64::consts::LN_10 + TAU * normal(rng) + s * normal(rng);
+    let ln_d =
+        log10_d(k, k_star, curved) * std::f64::consts::LN_10 + TAU * normal(rng) + s * normal(rng);
     let value = ln_d.exp();
     let reported = s * (0.7 + 0.6 * rng.random::<f64>());
     Observation {
@@ -242,7 +247,10 @@ fn with_the_measured_curvature_the_search_still_covers() {
     let outcomes: Vec<Outcome> = (0..n).map(|seed| search(20_000 + seed, &s, true)).collect();
     let covered = outcomes
         .iter()
-        .filter(|o| o.interval.is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h))
+        .filter(|o| {
+            o.interval
+                .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
+        })
         .count();
     let (below, above) = outcomes.iter().fold((0, 0), |(b, a), o| match o.interval {
         Some((_, h)) if h < o.k_star => (b + 1, a),
@@ -255,4 +263,24 @@ fn with_the_measured_curvature_the_search_still_covers() {
         "measured curvature: 90% interval covers K* in {covered}/{n} = {coverage:.3} (misses: {below} below K*, {above} above), runs mean {mean:.1}"
     );
     assert!(coverage >= 0.80, "coverage {coverage}");
+}
+
+/// One run a round (a one-core machine) and four (a small cluster) also converge and cover.
+#[test]
+fn other_round_sizes_converge_and_cover() {
+    for batch in [1, 4] {
+        let mut s = settings();
+        s.batch = batch;
+        let n = 200;
+        let outcomes: Vec<Outcome> = (0..n).map(|seed| search(30_000 + seed, &s, true)).collect();
+        let converged = outcomes.iter().filter(|o| o.stop == Stop::Converged).count();
+        let covered = outcomes
+            .iter()
+            .filter(|o| o.interval.is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h))
+            .count();
+        let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
+        eprintln!("batch {batch}: {converged}/{n} converged, coverage {covered}/{n}, runs mean {mean:.1}");
+        assert!(converged as f64 >= 0.9 * n as f64, "batch {batch}: {converged} converged");
+        assert!(covered as f64 >= 0.8 * n as f64, "batch {batch}: coverage {covered}");
+    }
 }

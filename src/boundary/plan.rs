@@ -720,10 +720,21 @@ pub fn decide(s: &Settings, obs: &[Observation], guess: Option<(f64, f64)>) -> D
             let short = b - a <= 4.0 * s.h_target(mid);
             let us = if short || !monotone {
                 let d = (0.5 * (b - a)).max(2.0 * s.h_target(mid));
-                spread(mid - d, mid + d, batch.max(2))
-                    .into_iter()
-                    .take(batch)
-                    .collect()
+                let mut us = spread(mid - d, mid + d, batch.max(2));
+                if batch == 1 {
+                    // One run a round: the side with fewer runs, so that rounds alternate.
+                    let count = |u: f64| {
+                        points
+                            .iter()
+                            .filter(|p| (p.u - u).abs() < 1e-9)
+                            .map(|p| p.n)
+                            .sum::<usize>()
+                    };
+                    if count(us[1]) < count(us[0]) {
+                        us.swap(0, 1);
+                    }
+                }
+                us.into_iter().take(batch).collect()
             } else {
                 spread(a, b, batch + 2)[1..=batch].to_vec()
             };
