@@ -258,9 +258,13 @@ fn with_the_measured_curvature_the_search_still_covers() {
         _ => (b, a),
     });
     let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
+    let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
+    runs.sort_unstable();
+    let converged = outcomes.iter().filter(|o| o.stop == Stop::Converged).count();
     let coverage = covered as f64 / n as f64;
     eprintln!(
-        "measured curvature: 90% interval covers K* in {covered}/{n} = {coverage:.3} (misses: {below} below K*, {above} above), runs mean {mean:.1}"
+        "measured curvature: {converged}/{n} converged, 90% interval covers K* in {covered}/{n} = {coverage:.3} (misses: {below} below K*, {above} above), runs median {} mean {mean:.1}",
+        runs[n as usize / 2]
     );
     assert!(coverage >= 0.80, "coverage {coverage}");
 }
@@ -279,7 +283,12 @@ fn other_round_sizes_converge_and_cover() {
             .filter(|o| o.interval.is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h))
             .count();
         let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
-        eprintln!("batch {batch}: {converged}/{n} converged, coverage {covered}/{n}, runs mean {mean:.1}");
+        let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
+        runs.sort_unstable();
+        eprintln!(
+            "batch {batch}: {converged}/{n} converged, coverage {covered}/{n}, runs median {} mean {mean:.1}",
+            runs[n as usize / 2]
+        );
         assert!(converged as f64 >= 0.9 * n as f64, "batch {batch}: {converged} converged");
         assert!(covered as f64 >= 0.8 * n as f64, "batch {batch}: coverage {covered}");
     }
