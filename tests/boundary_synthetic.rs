@@ -26,6 +26,9 @@ const TAU: f64 = 0.3;
 /// side), flattening into a fluid plateau (-0.06 per decade) where the quadratic would turn.
 fn log10_d(k: f64, k_star: f64, curved: bool) -> f64 {
     let z = k.log10() - k_star.log10();
+    if KINKED.load(std::sync::atomic::Ordering::Relaxed) {
+        return kinked(z);
+    }
     if !curved {
         return -3.0 - 0.6 * (z / 0.4).tanh() - 0.5 * z;
     }
@@ -35,6 +38,33 @@ fn log10_d(k: f64, k_star: f64, curved: bool) -> f64 {
     } else {
         q(-1.5) - 0.06 * (z + 1.5)
     }
+}
+
+/// This page's Fig. 2D means at 256 cells (docs/validation/fig2_paper.csv, the ratio) as
+/// (log10 K_adh~, log10 D_eff), joined by straight lines: a kink next to the crossing.
+const MEANS: [(f64, f64); 7] = [
+    (-4.081, -2.134),
+    (-2.081, -2.261),
+    (-1.602, -2.631),
+    (-1.377, -2.979),
+    (-1.201, -3.489),
+    (-1.081, -3.624),
+    (-0.602, -4.068),
+];
+
+/// Set by the kink measurement only (it runs alone, `--ignored`).
+static KINKED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// The joined means, moved along K so that they cross 1e-3 at z = 0.
+fn kinked(z: f64) -> f64 {
+    let (a, b) = (MEANS[3], MEANS[4]);
+    let u = a.0 + (a.1 + 3.0) / (a.1 - b.1) * (b.0 - a.0) + z;
+    let k = MEANS
+        .windows(2)
+        .position(|w| u <= w[1].0)
+        .unwrap_or(MEANS.len() - 2);
+    let (p, q) = (MEANS[k], MEANS[k + 1]);
+    p.1 + (u - p.0) / (q.0 - p.0) * (q.1 - p.1)
 }
 
 fn normal(rng: &mut ChaCha8Rng) -> f64 {
@@ -260,7 +290,10 @@ fn with_the_measured_curvature_the_search_still_covers() {
     let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
     let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
     runs.sort_unstable();
-    let converged = outcomes.iter().filter(|o| o.stop == Stop::Converged).count();
+    let converged = outcomes
+        .iter()
+        .filter(|o| o.stop == Stop::Converged)
+        .count();
     let coverage = covered as f64 / n as f64;
     eprintln!(
         "measured curvature: {converged}/{n} converged, 90% interval covers K* in {covered}/{n} = {coverage:.3} (misses: {below} below K*, {above} above), runs median {} mean {mean:.1}",
@@ -277,10 +310,16 @@ fn other_round_sizes_converge_and_cover() {
         s.batch = batch;
         let n = 200;
         let outcomes: Vec<Outcome> = (0..n).map(|seed| search(30_000 + seed, &s, true)).collect();
-        let converged = outcomes.iter().filter(|o| o.stop == Stop::Converged).count();
+        let converged = outcomes
+            .iter()
+            .filter(|o| o.stop == Stop::Converged)
+            .count();
         let covered = outcomes
             .iter()
-            .filter(|o| o.interval.is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h))
+            .filter(|o| {
+                o.interval
+                    .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
+            })
             .count();
         let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
         let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
@@ -289,7 +328,42 @@ fn other_round_sizes_converge_and_cover() {
             "batch {batch}: {converged}/{n} converged, coverage {covered}/{n}, runs median {} mean {mean:.1}",
             runs[n as usize / 2]
         );
-        assert!(converged as f64 >= 0.9 * n as f64, "batch {batch}: {converged} converged");
-        assert!(covered as f64 >= 0.8 * n as f64, "batch {batch}: coverage {covered}");
+        assert!(
+            converged as f64 >= 0.9 * n as f64,
+            "batch {batch}: {converged} converged"
+        );
+        assert!(
+            covered as f64 >= 0.8 * n as f64,
+            "batch {batch}: coverage {covered}"
+        );
     }
+}
+
+/// The bias a kink at the line gives a local line (docs/model.md 6.2): prints the coverage.
+/// `cargo test --release --test boundary_synthetic -- --ignored --nocapture`.
+#[test]
+#[ignore = "a measurement, not a check: run alone with --ignored"]
+fn a_kink_at_the_line_biases_the_interval() {
+    KINKED.store(true, std::sync::atomic::Ordering::Relaxed);
+    let s = settings();
+    let n = 400;
+    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(20_000 + seed, &s, true)).collect();
+    let covered = outcomes
+        .iter()
+        .filter(|o| {
+            o.interval
+                .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
+        })
+        .count();
+    let below = outcomes
+        .iter()
+        .filter(|o| o.interval.is_some_and(|(_, h)| h < o.k_star))
+        .count();
+    let converged = outcomes
+        .iter()
+        .filter(|o| o.stop == Stop::Converged)
+        .count();
+    eprintln!(
+        "kinked curve: {converged}/{n} converged, coverage {covered}/{n}, {below} intervals below K*"
+    );
 }
