@@ -185,21 +185,28 @@ fn a_line_of_crossings_is_tabled_and_drawn() {
     let file = dir.path().join("line.ron");
     std::fs::write(
         &file,
-        SCENE
-            .replace("ACTIVE", "6000")
-            .replace("max_runs: 6,", "max_runs: 4, line: (\"params.p_tilde\", [0.3, 0.4]),"),
+        SCENE.replace("ACTIVE", "6000").replace(
+            "max_runs: 6,",
+            "max_runs: 4, line: (\"params.p_tilde\", [0.3, 0.4]),",
+        ),
     )
     .unwrap();
     let out = dir.path().join("o");
     let o = search(&file, &out).wait_with_output().unwrap();
     let log = String::from_utf8_lossy(&o.stderr);
-    assert!(log.contains("p_tilde=0.3: ") && log.contains("p_tilde=0.4: "), "{log}");
+    assert!(
+        log.contains("p_tilde=0.3: ") && log.contains("p_tilde=0.4: "),
+        "{log}"
+    );
     let state: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("boundary/state.json")).unwrap())
             .unwrap();
     let crossings = state["crossings"].as_array().unwrap();
     assert_eq!(crossings.len(), 2);
-    assert!(crossings.iter().all(|c| c["status"].is_string()), "{crossings:?}");
+    assert!(
+        crossings.iter().all(|c| c["status"].is_string()),
+        "{crossings:?}"
+    );
     let script = "import polars as pl, sys
 r = pl.read_parquet(sys.argv[1] + '/boundary/runs/*.parquet')
 c = pl.read_parquet(sys.argv[1] + '/boundary/crossings/*.parquet')
@@ -209,7 +216,10 @@ assert r['p_tilde'].unique().sort().to_list() == [0.3, 0.4]
 assert len(c) == 2 and c['p_tilde'].to_list() == [0.3, 0.4], c
 print('ok')";
     let py = pyenv::python();
-    let o = Command::new(&py).args(["-c", script, out.to_str().unwrap()]).output().unwrap();
+    let o = Command::new(&py)
+        .args(["-c", script, out.to_str().unwrap()])
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let png = dir.path().join("b.png");
     let o = Command::new(&py)
