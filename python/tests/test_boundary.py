@@ -7,7 +7,7 @@ import polars as pl
 import tissue_ecs as te
 
 TINY = """Scene(seed: 7, box: Periodic(side: 9.0), cells: Random(count: 25, beads: 16, radius: 0.6),
-  params: (k_adh: 1.0, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: 6000)],
+  params: (k_adh: 1.0, p_tilde: 0.3), stages: [Passive(steps: 1000), Active(steps: 30000)],
   output: (frames: (trigger: Periodic(period: 100))), analysis: (from: 0))"""
 
 
