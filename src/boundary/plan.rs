@@ -715,10 +715,13 @@ pub fn decide(s: &Settings, obs: &[Observation], guess: Option<(f64, f64)>) -> D
                     solid_u.iter().copied().fold(f64::NEG_INFINITY, f64::max),
                 )
             };
+            // Means that cross back (a fluid point past a solid one, within their errors): the
+            // runs go across that overlap, not to its middle again and again.
+            let crossed_back = (b - a) * sign < 0.0;
             let (a, b) = (a.min(b), a.max(b));
             let mid = 0.5 * (a + b);
             let short = b - a <= 4.0 * s.h_target(mid);
-            let us = if short || !monotone {
+            let us = if short || !monotone || crossed_back {
                 let d = (0.5 * (b - a)).max(2.0 * s.h_target(mid));
                 let mut us = spread(mid - d, mid + d, batch.max(2));
                 if batch == 1 {
@@ -740,7 +743,14 @@ pub fn decide(s: &Settings, obs: &[Observation], guess: Option<(f64, f64)>) -> D
             };
             Decision {
                 estimate: e,
-                round: mk(us, if short { "resolve the slope" } else { "bisect" }),
+                round: mk(
+                    us,
+                    if short || !monotone || crossed_back {
+                        "resolve the slope"
+                    } else {
+                        "bisect"
+                    },
+                ),
                 stop: None,
             }
         }
