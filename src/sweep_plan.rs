@@ -132,7 +132,8 @@ pub fn point_seed(seed: u64, values: &[f64], r: u32) -> u64 {
 
 /// Column name of a scene path: its last field name (`params.p_tilde` -> `p_tilde`,
 /// `stages[1].steps` -> `steps`).
-fn column_name(path: &str) -> String {
+#[must_use]
+pub fn column_name(path: &str) -> String {
     let last = path.rsplit('.').next().unwrap_or(path);
     last.split('[').next().unwrap_or(last).to_string()
 }

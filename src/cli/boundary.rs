@@ -113,20 +113,10 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
             Ok(ExitCode::from(130))
         }
         Ended::Done(crossings) => {
-            let level = base.scene.boundary.as_ref().map_or(0.9, |b| b.level);
-            let mut failed = false;
-            for c in &crossings {
-                let at = c.line.map_or(String::new(), |v| format!("at {v}: "));
-                let status = c.status.as_deref().unwrap_or("unfinished");
-                failed |= status == "failed";
-                eprintln!(
-                    "{at}{status}: {}{}",
-                    search::describe(c.answer.as_ref(), level),
-                    c.reason
-                        .as_ref()
-                        .map_or(String::new(), |r| format!(" ({r})"))
-                );
-            }
+            print_crossings(base, &crossings);
+            let failed = crossings
+                .iter()
+                .any(|c| c.status.as_deref() == Some("failed"));
             eprintln!(
                 "tables: {}",
                 out.join("boundary").join("crossings").display()
@@ -140,6 +130,22 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     }
 }
 
+/// Each crossing's status, estimate and interval, and why it stopped, a line each.
+fn print_crossings(scene: &LoadedScene, crossings: &[search::Crossing]) {
+    let level = scene.scene.boundary.as_ref().map_or(0.9, |b| b.level);
+    for c in crossings {
+        let at = c.line.map_or(String::new(), |v| format!("at {v}: "));
+        eprintln!(
+            "{at}{}: {}{}",
+            c.status.as_deref().unwrap_or("unfinished"),
+            search::describe(c.answer.as_ref(), level),
+            c.reason
+                .as_ref()
+                .map_or(String::new(), |r| format!(" ({r})"))
+        );
+    }
+}
+
 /// `tissue-ecs slurm SEARCH.ron`: plans the search's next round from its finished runs, writes
 /// it as a job array (one task per run) and a planner job that runs this command again after
 /// the array, and submits both with `--submit`; the chain ends when the search stops.
@@ -150,29 +156,14 @@ pub fn slurm_boundary(
 ) -> Result<ExitCode> {
     use anyhow::Context;
     use tissue_ecs::slurm;
-    anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
-    let cwd = std::env::current_dir().context("the current directory")?;
-    let scene_arg = match shipped {
-        Some(s) => s.name.to_string(),
-        None => std::fs::canonicalize(&a.scene)
-            .unwrap_or_else(|_| cwd.join(&a.scene))
-            .to_string_lossy()
-            .into_owned(),
-    };
-    let out = cwd.join(a.out.clone().unwrap_or_else(|| default_out(&a.scene)));
+    // The job's scene, output directory and name, before anything is planned.
+    let mut job = crate::cli::sweep::slurm_job(a, shipped, 0, None, "search")?;
+    let out = job.out.clone();
     let batch = a.max_parallel.map_or(4, |k| k as usize);
     let next = search::plan(scene, &a.sets, &out, batch, &|m| eprintln!("{m}"))?;
     let runs = match next {
         search::Next::Done(crossings) => {
-            let level = scene.scene.boundary.as_ref().map_or(0.9, |b| b.level);
-            for c in &crossings {
-                let at = c.line.map_or(String::new(), |v| format!("at {v}: "));
-                eprintln!(
-                    "{at}{}: {}",
-                    c.status.as_deref().unwrap_or("unfinished"),
-                    search::describe(c.answer.as_ref(), level)
-                );
-            }
+            print_crossings(scene, &crossings);
             println!(
                 "search done; nothing to submit ({})",
                 out.join("boundary").display()
@@ -181,23 +172,8 @@ pub fn slurm_boundary(
         }
         search::Next::Run(runs) => runs,
     };
-    let stem = default_out(&a.scene)
-        .file_name()
-        .map_or_else(|| "search".into(), |s| s.to_string_lossy().into_owned());
-    let job = slurm::SlurmJob {
-        binary: std::env::current_exe().context("the path of this program")?,
-        scene: scene_arg,
-        sets: a.sets.clone(),
-        out: out.clone(),
-        points: runs.len(),
-        name: a.name.clone().unwrap_or_else(|| format!("tissue-{stem}")),
-        time: a.time.clone(),
-        cpus_per_task: a.cpus_per_task,
-        partition: a.partition.clone(),
-        max_parallel: a.max_parallel,
-        signal_lead: a.signal_lead,
-        tasks: Some(runs.iter().map(|r| r.index).collect()),
-    };
+    job.points = runs.len();
+    job.tasks = Some(runs.iter().map(|r| r.index).collect());
     let dir = job.dir();
     std::fs::create_dir_all(dir.join("logs"))
         .with_context(|| format!("cannot write {}", dir.display()))?;

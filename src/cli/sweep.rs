@@ -40,33 +40,8 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
     })?;
     let runs = sweep::runs(&spec, scene.scene.seed).map_err(|m| anyhow::anyhow!("{m}"))?;
     point_scenes(&scene, &a.sets, &runs)?;
-    anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
-    let cwd = std::env::current_dir().context("the current directory")?;
-    let scene_arg = match shipped {
-        Some(s) => s.name.to_string(),
-        None => std::fs::canonicalize(&a.scene)
-            .unwrap_or_else(|_| cwd.join(&a.scene))
-            .to_string_lossy()
-            .into_owned(),
-    };
-    let out = cwd.join(a.out.clone().unwrap_or_else(|| default_out(&a.scene)));
-    let stem = default_out(&a.scene)
-        .file_name()
-        .map_or_else(|| "sweep".into(), |s| s.to_string_lossy().into_owned());
-    let job = slurm::SlurmJob {
-        binary: std::env::current_exe().context("the path of this program")?,
-        scene: scene_arg,
-        sets: a.sets.clone(),
-        out: out.clone(),
-        points: runs.len(),
-        name: a.name.clone().unwrap_or_else(|| format!("tissue-{stem}")),
-        time: a.time.clone(),
-        cpus_per_task: a.cpus_per_task,
-        partition: a.partition.clone(),
-        max_parallel: a.max_parallel,
-        signal_lead: a.signal_lead,
-        tasks: None,
-    };
+    let job = slurm_job(a, shipped, runs.len(), None, "sweep")?;
+    let out = job.out.clone();
     let (array, summary) = job
         .write()
         .with_context(|| format!("cannot write the scripts into {}", job.dir().display()))?;
@@ -89,6 +64,45 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
     println!("array job {array_id} ({} tasks)", runs.len());
     println!("summary job {summary_id} (after the array)");
     Ok(ExitCode::SUCCESS)
+}
+
+/// The job of `tissue-ecs slurm` as its arguments give it: the scene as the tasks pass it (a
+/// shipped scene's name, else the absolute file), the absolute output directory, the name
+/// (default `tissue-<scene name>`, `tissue-<fallback>` without one), `points` tasks, or the ids
+/// `tasks`.
+pub fn slurm_job(
+    a: &SlurmArgs,
+    shipped: Option<&tissue_ecs::shipped::ShippedScene>,
+    points: usize,
+    tasks: Option<Vec<usize>>,
+    fallback: &str,
+) -> Result<tissue_ecs::slurm::SlurmJob> {
+    anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
+    let cwd = std::env::current_dir().context("the current directory")?;
+    let scene = match shipped {
+        Some(s) => s.name.to_string(),
+        None => std::fs::canonicalize(&a.scene)
+            .unwrap_or_else(|_| cwd.join(&a.scene))
+            .to_string_lossy()
+            .into_owned(),
+    };
+    let stem = default_out(&a.scene)
+        .file_name()
+        .map_or_else(|| fallback.into(), |s| s.to_string_lossy().into_owned());
+    Ok(tissue_ecs::slurm::SlurmJob {
+        binary: std::env::current_exe().context("the path of this program")?,
+        scene,
+        sets: a.sets.clone(),
+        out: cwd.join(a.out.clone().unwrap_or_else(|| default_out(&a.scene))),
+        points,
+        name: a.name.clone().unwrap_or_else(|| format!("tissue-{stem}")),
+        time: a.time.clone(),
+        cpus_per_task: a.cpus_per_task,
+        partition: a.partition.clone(),
+        max_parallel: a.max_parallel,
+        signal_lead: a.signal_lead,
+        tasks,
+    })
 }
 
 /// `sbatch --parsable ARGS`: the job id it prints.

@@ -21,7 +21,7 @@ use crate::output::{self, Columns, OutputError, Tables};
 use crate::params::{Severity, stability};
 use crate::scene::{LoadedScene, SceneError};
 use crate::sweep::runner::{self, Outcome, RunOptions};
-use crate::sweep_plan::{SweepRun, fmt_value, splitmix};
+use crate::sweep_plan::{SweepRun, column_name, fmt_value, splitmix};
 
 /// Why a search could not go on.
 #[derive(Debug, thiserror::Error)]
@@ -266,13 +266,9 @@ pub enum Ended {
 }
 
 fn sweep_run(out_label: &SearchRun, axis: &str, line: Option<&(String, Vec<f64>)>) -> SweepRun {
-    let name = |p: &str| {
-        let last = p.rsplit('.').next().unwrap_or(p);
-        last.split('[').next().unwrap_or(last).to_string()
-    };
-    let mut values = vec![(name(axis), axis.to_string(), out_label.x)];
+    let mut values = vec![(column_name(axis), axis.to_string(), out_label.x)];
     if let (Some((path, _)), Some(v)) = (line, out_label.line) {
-        values.insert(0, (name(path), path.clone(), v));
+        values.insert(0, (column_name(path), path.clone(), v));
     }
     SweepRun {
         index: out_label.index,
@@ -857,11 +853,6 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
     tables.write("crossings", cols)?;
     tables.finish()?;
     Ok(())
-}
-
-fn column_name(path: &str) -> String {
-    let last = path.rsplit('.').next().unwrap_or(path);
-    last.split('[').next().unwrap_or(last).to_string()
 }
 
 #[cfg(test)]
