@@ -20,24 +20,33 @@ fn k_star(seed: u64) -> f64 {
 const TAU: f64 = 0.3;
 
 /// log10 of the true D_eff, equal to 1e-3 at `k_star`: a tanh step with a tilt (curved in
-/// log-log, odd about the crossing, -2 per decade there), or with `curved` the curvature of the
+/// log-log, odd about the crossing, -2 per decade there), the curvature of the
 /// engine's Fig. 2D at 256 cells (the quadratic through the ratio's means at K_adh~ 0.025, 0.042
 /// and 0.083: -1.85 per decade at the crossing, -1.2 per decade squared, steeper on the solid
-/// side), flattening into a fluid plateau (-0.06 per decade) where the quadratic would turn.
-fn log10_d(k: f64, k_star: f64, curved: bool) -> f64 {
+/// side) flattening into a fluid plateau (-0.06 per decade) where the quadratic would turn, or
+/// the measured means joined by straight lines ([`kinked`]).
+fn log10_d(k: f64, k_star: f64, curve: Curve) -> f64 {
     let z = k.log10() - k_star.log10();
-    if KINKED.load(std::sync::atomic::Ordering::Relaxed) {
-        return kinked(z);
+    match curve {
+        Curve::Tanh => -3.0 - 0.6 * (z / 0.4).tanh() - 0.5 * z,
+        Curve::Curved => {
+            let q = |z: f64| -3.0 - 1.85 * z - 0.6 * z * z;
+            if z >= -1.5 {
+                q(z)
+            } else {
+                q(-1.5) - 0.06 * (z + 1.5)
+            }
+        }
+        Curve::Kinked => kinked(z),
     }
-    if !curved {
-        return -3.0 - 0.6 * (z / 0.4).tanh() - 0.5 * z;
-    }
-    let q = |z: f64| -3.0 - 1.85 * z - 0.6 * z * z;
-    if z >= -1.5 {
-        q(z)
-    } else {
-        q(-1.5) - 0.06 * (z + 1.5)
-    }
+}
+
+/// Which true D_eff(K) a search runs on (see [`log10_d`]).
+#[derive(Clone, Copy)]
+enum Curve {
+    Tanh,
+    Curved,
+    Kinked,
 }
 
 /// This page's Fig. 2D means at 256 cells (docs/validation/fig2_paper.csv, the ratio) as
@@ -51,9 +60,6 @@ const MEANS: [(f64, f64); 7] = [
     (-1.081, -3.624),
     (-0.602, -4.068),
 ];
-
-/// Set by the kink measurement only (it runs alone, `--ignored`).
-static KINKED: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
 
 /// The joined means, moved along K so that they cross 1e-3 at z = 0.
 fn kinked(z: f64) -> f64 {
@@ -75,10 +81,10 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
 
 /// One synthetic run at `k`: between-run scatter TAU, a per-run error s (known to the run,
 /// reported within +-30% of its true size) and the run's own noise of that size.
-fn run(rng: &mut ChaCha8Rng, k: f64, k_star: f64, curved: bool) -> Observation {
+fn run(rng: &mut ChaCha8Rng, k: f64, k_star: f64, curve: Curve) -> Observation {
     let s = 0.15 * (1.0 + 0.5 * rng.random::<f64>());
     let ln_d =
-        log10_d(k, k_star, curved) * std::f64::consts::LN_10 + TAU * normal(rng) + s * normal(rng);
+        log10_d(k, k_star, curve) * std::f64::consts::LN_10 + TAU * normal(rng) + s * normal(rng);
     let value = ln_d.exp();
     let reported = s * (0.7 + 0.6 * rng.random::<f64>());
     Observation {
@@ -111,7 +117,7 @@ struct Outcome {
     interval: Option<(f64, f64)>,
 }
 
-fn search(seed: u64, s: &Settings, curved: bool) -> Outcome {
+fn search(seed: u64, s: &Settings, curve: Curve) -> Outcome {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let k_star = k_star(seed);
     let mut obs: Vec<Observation> = Vec::new();
@@ -129,8 +135,44 @@ fn search(seed: u64, s: &Settings, curved: bool) -> Outcome {
         assert!(!d.round.is_empty());
         for p in d.round {
             assert!(p.x >= s.lo * (1.0 - 1e-12) && p.x <= s.hi * (1.0 + 1e-12));
-            obs.push(run(&mut rng, p.x, k_star, curved));
+            obs.push(run(&mut rng, p.x, k_star, curve));
         }
+    }
+}
+
+/// What a set of searches gave: how many converged, how many intervals contain the true
+/// crossing, lie wholly below it or above it, and the runs they took (sorted).
+struct Tally {
+    converged: usize,
+    covered: usize,
+    below: usize,
+    above: usize,
+    runs: Vec<usize>,
+}
+
+impl Tally {
+    fn of(outcomes: &[Outcome]) -> Self {
+        let count = |f: &dyn Fn(&Outcome) -> bool| outcomes.iter().filter(|o| f(o)).count();
+        let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
+        runs.sort_unstable();
+        Self {
+            converged: count(&|o| o.stop == Stop::Converged),
+            covered: count(&|o| {
+                o.interval
+                    .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
+            }),
+            below: count(&|o| o.interval.is_some_and(|(_, h)| h < o.k_star)),
+            above: count(&|o| o.interval.is_some_and(|(l, _)| l > o.k_star)),
+            runs,
+        }
+    }
+
+    fn median(&self) -> usize {
+        self.runs[self.runs.len() / 2]
+    }
+
+    fn mean(&self) -> f64 {
+        self.runs.iter().sum::<usize>() as f64 / self.runs.len() as f64
     }
 }
 
@@ -139,23 +181,13 @@ fn the_search_covers_the_true_crossing_at_its_level_with_few_runs() {
     let s = settings();
     let n = 400;
     // Seeds the method was not tuned on.
-    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(9000 + seed, &s, false)).collect();
-    let converged = outcomes
-        .iter()
-        .filter(|o| o.stop == Stop::Converged)
-        .count();
-    let covered = outcomes
-        .iter()
-        .filter(|o| {
-            o.interval
-                .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
-        })
-        .count();
+    let outcomes: Vec<Outcome> = (0..n)
+        .map(|seed| search(9000 + seed, &s, Curve::Tanh))
+        .collect();
+    let t = Tally::of(&outcomes);
+    let (converged, covered, runs) = (t.converged, t.covered, &t.runs);
     let coverage = covered as f64 / n as f64;
-    let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
-    runs.sort_unstable();
-    let median_runs = runs[n as usize / 2];
-    let mean_runs = runs.iter().sum::<usize>() as f64 / n as f64;
+    let (median_runs, mean_runs) = (t.median(), t.mean());
     eprintln!(
         "synthetic search: {converged}/{n} converged, 90% interval covers K* in {covered}/{n} = {coverage:.3}, runs median {median_runs} (quartiles {} - {}), mean {mean_runs:.1}",
         runs[n as usize / 4],
@@ -176,7 +208,7 @@ fn the_search_covers_the_true_crossing_at_its_level_with_few_runs() {
             for j in 0..g {
                 let k = s.lo * (s.hi / s.lo).powf(j as f64 / (g - 1) as f64);
                 for _ in 0..r {
-                    obs.push(run(&mut rng, k, truth, false));
+                    obs.push(run(&mut rng, k, truth, Curve::Tanh));
                 }
             }
             let e = estimate(&s, &obs);
@@ -226,7 +258,7 @@ fn a_bracket_that_does_not_bracket_fails_at_once_saying_which_way() {
     let mut obs = Vec::new();
     let d = decide(&s, &obs, None);
     for p in d.round {
-        obs.push(run(&mut rng, p.x, 0.045, false));
+        obs.push(run(&mut rng, p.x, 0.045, Curve::Tanh));
     }
     let d = decide(&s, &obs, None);
     match d.stop {
@@ -274,30 +306,15 @@ fn non_monotone_data_are_said_and_never_give_a_narrow_crossing() {
 fn with_the_measured_curvature_the_search_still_covers() {
     let s = settings();
     let n = 400;
-    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(20_000 + seed, &s, true)).collect();
-    let covered = outcomes
-        .iter()
-        .filter(|o| {
-            o.interval
-                .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
-        })
-        .count();
-    let (below, above) = outcomes.iter().fold((0, 0), |(b, a), o| match o.interval {
-        Some((_, h)) if h < o.k_star => (b + 1, a),
-        Some((l, _)) if l > o.k_star => (b, a + 1),
-        _ => (b, a),
-    });
-    let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
-    let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
-    runs.sort_unstable();
-    let converged = outcomes
-        .iter()
-        .filter(|o| o.stop == Stop::Converged)
-        .count();
-    let coverage = covered as f64 / n as f64;
+    let outcomes: Vec<Outcome> = (0..n)
+        .map(|seed| search(20_000 + seed, &s, Curve::Curved))
+        .collect();
+    let t = Tally::of(&outcomes);
+    let (converged, covered, below, above) = (t.converged, t.covered, t.below, t.above);
+    let (mean, coverage) = (t.mean(), covered as f64 / n as f64);
     eprintln!(
         "measured curvature: {converged}/{n} converged, 90% interval covers K* in {covered}/{n} = {coverage:.3} (misses: {below} below K*, {above} above), runs median {} mean {mean:.1}",
-        runs[n as usize / 2]
+        t.median()
     );
     assert!(coverage >= 0.80, "coverage {coverage}");
 }
@@ -309,24 +326,14 @@ fn other_round_sizes_converge_and_cover() {
         let mut s = settings();
         s.batch = batch;
         let n = 200;
-        let outcomes: Vec<Outcome> = (0..n).map(|seed| search(30_000 + seed, &s, true)).collect();
-        let converged = outcomes
-            .iter()
-            .filter(|o| o.stop == Stop::Converged)
-            .count();
-        let covered = outcomes
-            .iter()
-            .filter(|o| {
-                o.interval
-                    .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
-            })
-            .count();
-        let mean = outcomes.iter().map(|o| o.runs).sum::<usize>() as f64 / n as f64;
-        let mut runs: Vec<usize> = outcomes.iter().map(|o| o.runs).collect();
-        runs.sort_unstable();
+        let outcomes: Vec<Outcome> = (0..n)
+            .map(|seed| search(30_000 + seed, &s, Curve::Curved))
+            .collect();
+        let t = Tally::of(&outcomes);
+        let (converged, covered, mean) = (t.converged, t.covered, t.mean());
         eprintln!(
             "batch {batch}: {converged}/{n} converged, coverage {covered}/{n}, runs median {} mean {mean:.1}",
-            runs[n as usize / 2]
+            t.median()
         );
         assert!(
             converged as f64 >= 0.9 * n as f64,
@@ -342,27 +349,15 @@ fn other_round_sizes_converge_and_cover() {
 /// The bias a kink at the line gives a local line (docs/model.md 6.2): prints the coverage.
 /// `cargo test --release --test boundary_synthetic -- --ignored --nocapture`.
 #[test]
-#[ignore = "a measurement, not a check: run alone with --ignored"]
+#[ignore = "a measurement, not a check: run with --ignored"]
 fn a_kink_at_the_line_biases_the_interval() {
-    KINKED.store(true, std::sync::atomic::Ordering::Relaxed);
     let s = settings();
     let n = 400;
-    let outcomes: Vec<Outcome> = (0..n).map(|seed| search(20_000 + seed, &s, true)).collect();
-    let covered = outcomes
-        .iter()
-        .filter(|o| {
-            o.interval
-                .is_some_and(|(l, h)| l <= o.k_star && o.k_star <= h)
-        })
-        .count();
-    let below = outcomes
-        .iter()
-        .filter(|o| o.interval.is_some_and(|(_, h)| h < o.k_star))
-        .count();
-    let converged = outcomes
-        .iter()
-        .filter(|o| o.stop == Stop::Converged)
-        .count();
+    let outcomes: Vec<Outcome> = (0..n)
+        .map(|seed| search(20_000 + seed, &s, Curve::Kinked))
+        .collect();
+    let t = Tally::of(&outcomes);
+    let (converged, covered, below) = (t.converged, t.covered, t.below);
     eprintln!(
         "kinked curve: {converged}/{n} converged, coverage {covered}/{n}, {below} intervals below K*"
     );
