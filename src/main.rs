@@ -85,6 +85,9 @@ struct SlurmArgs {
     /// Submit the two jobs with sbatch instead of printing the commands.
     #[arg(long)]
     submit: bool,
+    /// Boundary searches: take completed runs into the search first, as for `scene`.
+    #[arg(long, value_name = "DIR")]
+    seed_from: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -222,6 +225,10 @@ struct SceneArgs {
     /// is not completed (the summary job of `tissue-ecs slurm`).
     #[arg(long, conflicts_with_all = ["point", "list_points", "overwrite"])]
     summarize: bool,
+    /// Boundary searches: before the first round, take the completed runs of the same scene
+    /// under this directory (a sweep's or a run's) into the search, one run per seed.
+    #[arg(long, value_name = "DIR")]
+    seed_from: Vec<PathBuf>,
 }
 
 #[derive(Args)]
@@ -378,6 +385,11 @@ fn stop_flag() -> Result<Arc<AtomicBool>> {
 
 fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
     let scene = load_scene(&a.file, &a.sets)?;
+    anyhow::ensure!(
+        a.seed_from.is_empty() || scene.scene.boundary.is_some(),
+        "{}: --seed-from is for scenes with a `boundary` section",
+        a.file.display()
+    );
     if scene.scene.sweep.is_some() {
         return run_sweep(a, &scene);
     }

@@ -232,3 +232,158 @@ print('ok')";
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert!(std::fs::read(&png).is_ok_and(|b| b.starts_with(b"\x89PNG")));
 }
+
+/// `--seed-from`: a grid's completed runs of the same scene are taken into a search before its
+/// first round, one per seed (a `seeds: Common` grid shares a seed across points), none outside
+/// the bracket or of another scene; the search goes on from them with seeds of its own, and the
+/// same command again changes nothing.
+#[test]
+fn a_search_takes_a_grids_runs_one_per_seed() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid_scene = |name: &str| {
+        let file = dir.path().join(name);
+        let text = SCENE.replace("ACTIVE", "30000");
+        let at = text.find("boundary:").unwrap();
+        let text = format!(
+            "{}sweep: (grid: [(\"params.k_adh\", [0.001, 1.0, 10.0])], repeats: 2, seeds: Common))",
+            &text[..at]
+        );
+        std::fs::write(&file, text).unwrap();
+        file
+    };
+    let sweep = |file: &Path, out: &Path, sets: &[&str]| {
+        let mut args = vec![
+            "scene".to_string(),
+            file.to_str().unwrap().into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--threads".into(),
+            "2".into(),
+        ];
+        for s in sets {
+            args.extend(["--set".to_string(), (*s).to_string()]);
+        }
+        let o = Command::new(BIN).args(&args).output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    };
+    let grid = dir.path().join("grid");
+    sweep(&grid_scene("grid.ron"), &grid, &[]);
+    // The same grid at another pressure: another scene, none of its runs may be taken.
+    let other = dir.path().join("other");
+    sweep(&grid_scene("grid.ron"), &other, &["params.p_tilde=0.35"]);
+
+    let file = scene(dir.path(), 30000);
+    let file_text = std::fs::read_to_string(&file)
+        .unwrap()
+        .replace("max_runs: 6", "max_runs: 4");
+    std::fs::write(&file, file_text).unwrap();
+    let out = dir.path().join("search");
+    let with_seeds = |from: &[&Path]| {
+        let mut args = vec![
+            "scene".to_string(),
+            file.to_str().unwrap().into(),
+            "--out".into(),
+            out.to_str().unwrap().into(),
+            "--threads".into(),
+            "2".into(),
+        ];
+        for d in from {
+            args.extend(["--seed-from".to_string(), d.to_str().unwrap().into()]);
+        }
+        Command::new(BIN).args(&args).output().unwrap()
+    };
+    let o = with_seeds(&[&grid, &other]);
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{log}");
+    assert!(log.contains("2 run(s) taken"), "{log}");
+    // Of the four runs inside the bracket (1 and 10, two seeds) the two at 1, nearest the
+    // bracket's centre (1 on a log scale), are taken; 10's share their seeds.
+    for r in 0..2 {
+        let left = |k: &str| {
+            format!(
+                "left out {}",
+                grid.join(format!("k_adh={k}/repeat={r}")).display()
+            )
+        };
+        assert!(
+            log.contains(&format!("{}: shares its seed", left("10"))),
+            "{log}"
+        );
+        assert!(
+            log.contains(&format!(
+                "{}: params.k_adh = 0.001 lies outside",
+                left("0.001")
+            )),
+            "{log}"
+        );
+    }
+    assert_eq!(
+        log.matches("differs from the search's at").count(),
+        4,
+        "{log}"
+    );
+    assert!(log.contains("in: params"), "{log}");
+
+    let state: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("boundary/state.json")).unwrap())
+            .unwrap();
+    let runs = state["runs"].as_array().unwrap();
+    assert_eq!(runs.len(), 4, "2 taken and one round of 2 to the budget");
+    let grid_seeds: Vec<u64> = (0..2)
+        .map(|r| {
+            let m: serde_json::Value = serde_json::from_str(
+                &std::fs::read_to_string(grid.join(format!("k_adh=1/repeat={r}/manifest.json")))
+                    .unwrap(),
+            )
+            .unwrap();
+            m["seed"].as_u64().unwrap()
+        })
+        .collect();
+    for (r, seed) in runs[..2].iter().zip(&grid_seeds) {
+        assert_eq!(r["seed"].as_u64().unwrap(), *seed);
+        assert_eq!(r["round"].as_u64().unwrap(), 0);
+        assert!(r["x"].as_f64().unwrap() == 1.0);
+    }
+    let mut seeds: Vec<u64> = runs.iter().map(|r| r["seed"].as_u64().unwrap()).collect();
+    seeds.sort_unstable();
+    seeds.dedup();
+    assert_eq!(
+        seeds.len(),
+        4,
+        "the search's own runs have seeds of their own"
+    );
+    assert!(
+        !grid.join("k_adh=1/repeat=0/boundary").exists() && !out.join("runs/run=0000").exists(),
+        "taken runs stay where they are and are not run again"
+    );
+    let rounds = state["crossings"][0]["rounds"].as_array().unwrap();
+    assert_eq!(rounds[0]["runs"], serde_json::json!([0, 1]));
+    assert_eq!(rounds[1]["runs_before"].as_u64().unwrap(), 2);
+    // The taken runs' D_eff in the search's table is theirs.
+    let table = tissue_ecs::output::read_table(&out.join("boundary/runs")).unwrap();
+    let deff = |b: &arrow_array::RecordBatch, i: usize| {
+        b.column_by_name("d_eff")
+            .unwrap()
+            .as_any()
+            .downcast_ref::<arrow_array::Float64Array>()
+            .unwrap()
+            .value(i)
+    };
+    let own = tissue_ecs::output::read_table(&grid.join("k_adh=1/repeat=0/analysis/diffusivity"))
+        .unwrap();
+    assert_eq!(deff(&table[0], 0).to_bits(), deff(&own[0], 0).to_bits());
+
+    // The same command again: nothing changes; another --seed-from, or one into a search that
+    // started without, is refused.
+    let before = std::fs::read_to_string(out.join("boundary/state.json")).unwrap();
+    let o = with_seeds(&[&grid, &other]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(out.join("boundary/state.json")).unwrap(),
+        before
+    );
+    let o = with_seeds(&[&grid]);
+    let log = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(log.contains("give the same --seed-from"), "{log}");
+}

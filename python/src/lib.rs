@@ -8,7 +8,7 @@ use std::sync::mpsc::RecvTimeoutError;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
-use pyo3::exceptions::{PyTypeError, PyValueError};
+use pyo3::exceptions::{PyRuntimeError, PyTypeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::{PyBool, PyByteArray, PyDict, PyFloat, PyInt, PyList, PyString, PyTuple};
 
@@ -1020,18 +1020,38 @@ fn sweep_run(
     Ok(done.into_inner().unwrap_or_default())
 }
 
-/// Runs (or continues) the boundary search of `scene` into `out` on `threads` threads; returns
+/// Runs (or continues) the boundary search of `scene` into `out` on `threads` threads, after
+/// taking the completed runs under `seed_from` into it (`--seed-from`); returns
 /// `("done" | "interrupted", the search's news lines)`. Ctrl-C stops it with every run
 /// checkpointed and raises KeyboardInterrupt.
 #[pyfunction]
+#[pyo3(signature = (scene, out, threads, seed_from = Vec::new()))]
 fn boundary_run(
     py: Python<'_>,
     scene: &Scene,
     out: PathBuf,
     threads: usize,
+    seed_from: Vec<PathBuf>,
 ) -> PyResult<(String, Vec<String>)> {
     use tissue_ecs::sweep::runner::RunOptions;
     use tissue_ecs::sweep::search::{self, Ended, Hooks};
+    let mut taken_news = Vec::new();
+    if !seed_from.is_empty() {
+        let got = tissue_ecs::sweep::import::import(&scene.loaded, &[], &out, &seed_from)
+            .map_err(|e| PyRuntimeError::new_err(e.to_string()))?;
+        for (dir, why) in &got.left_out {
+            taken_news.push(format!("seed_from: left out {}: {why}", dir.display()));
+        }
+        if !got.already {
+            if got.taken.is_empty() {
+                return Err(PyValueError::new_err(format!(
+                    "seed_from: no run can be taken into this search: {}",
+                    taken_news.join("; ")
+                )));
+            }
+            taken_news.push(format!("seed_from: {} run(s) taken", got.taken.len()));
+        }
+    }
     let options = RunOptions {
         threads: threads.max(1),
         overwrite: false,
@@ -1039,7 +1059,7 @@ fn boundary_run(
         command_line: vec!["python".into(), "tissue_ecs.boundary".into()],
     };
     let stop = Arc::new(AtomicBool::new(false));
-    let news: Mutex<Vec<String>> = Mutex::new(Vec::new());
+    let news: Mutex<Vec<String>> = Mutex::new(taken_news);
     let mut pending: Option<PyErr> = None;
     let result = py.detach(|| {
         std::thread::scope(|scope| {

@@ -32,3 +32,13 @@ def test_a_search_from_python_returns_its_tables_and_matches_the_binary(tmp_path
     again = te.boundary(scene, out=tmp_path / "py", threads=2, axis="params.k_adh",
                         bracket=(0.01, 100.0), max_runs=4, batch=2, threshold=0.2)
     assert again.crossings.equals(b.crossings)
+    # Another search may begin from this one's runs: they are taken as they are (same values and
+    # seeds, nothing run again) and the new search adds runs of its own seeds.
+    more = te.boundary(scene, out=tmp_path / "more", threads=2, seed_from=[tmp_path / "bin"],
+                       axis="params.k_adh", bracket=(0.01, 100.0), max_runs=6, batch=2,
+                       threshold=0.2)
+    assert any("4 run(s) taken" in line for line in more.news), more.news
+    taken = more.runs.filter(pl.col("round") == 0)
+    assert sorted(zip(taken["k_adh"], taken["seed"])) == sorted(
+        (r["x"], str(r["seed"])) for r in theirs)
+    assert len(more.runs) == 6 and more.runs["seed"].n_unique() == 6

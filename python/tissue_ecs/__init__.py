@@ -440,13 +440,14 @@ class Boundary:
 
 
 def boundary(scene: Scene, out: Optional[PathLike] = None, threads: Optional[int] = None,
-             **settings) -> Boundary:
+             seed_from: Optional[list] = None, **settings) -> Boundary:
     """Runs (or continues) a boundary search: `scene`'s `boundary` section, with any of its
     fields given as keywords (`axis="params.k_adh_tilde"`, `bracket=(0.01, 0.1)`,
     `target="Relative(0.1)"`, `max_runs=30`, ...; a scene without the section needs `axis` and
     `bracket`), into `out` (default `runs/<scene name>`) on `threads` threads (default all
     cores). Stopped (Ctrl-C raises KeyboardInterrupt) and called again, it goes on where it was.
-    Returns a `Boundary` with the `runs`, `rounds` and `crossings` tables (docs/scenes.md,
+    `seed_from` (directories) takes completed runs of the same scene into the search before its
+    first round, one per seed, as `--seed-from` does. Returns a `Boundary` with the `runs`, `rounds` and `crossings` tables (docs/scenes.md,
     "Boundary searches")."""
     items = {}
     for key, value in settings.items():
@@ -473,7 +474,8 @@ def boundary(scene: Scene, out: Optional[PathLike] = None, threads: Optional[int
         s = Scene.from_ron(scene.text, scene.file)
         s.set("boundary", "(" + ", ".join(f"{k}: {v}" for k, v in items.items()) + ")")
     out = Path(out) if out is not None else Path("runs") / Path(s.file).stem
-    status, news = _native.boundary_run(s, str(out), threads or os.cpu_count() or 1)
+    status, news = _native.boundary_run(s, str(out), threads or os.cpu_count() or 1,
+                                        [str(d) for d in (seed_from or [])])
     if status == "interrupted":
         raise KeyboardInterrupt("boundary search interrupted: call again to go on")
     return Boundary(out, news)

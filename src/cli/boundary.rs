@@ -21,6 +21,7 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
     let threads = thread_count(a.threads)?;
     let stop = stop_flag()?;
+    take_runs(base, &a.sets, &out, &a.seed_from)?;
     let started = Instant::now();
     eprintln!(
         "boundary search {} -> {} on {threads} thread(s)",
@@ -130,6 +131,46 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     }
 }
 
+/// `--seed-from`: the completed runs taken into the search before its first round, and those
+/// left out with why.
+fn take_runs(
+    base: &LoadedScene,
+    sets: &[String],
+    out: &std::path::Path,
+    dirs: &[std::path::PathBuf],
+) -> Result<()> {
+    if dirs.is_empty() {
+        return Ok(());
+    }
+    let got = tissue_ecs::sweep::import::import(base, sets, out, dirs)?;
+    if got.already {
+        eprintln!("--seed-from: these runs were taken in when the search began");
+        return Ok(());
+    }
+    for (dir, why) in &got.left_out {
+        eprintln!("--seed-from: left out {}: {why}", dir.display());
+    }
+    let axis = base.scene.boundary.as_ref().map_or("", |b| b.axis.as_str());
+    eprintln!(
+        "--seed-from: {} run(s) taken into the search at {axis} = {}",
+        got.taken.len(),
+        got.taken
+            .iter()
+            .map(|r| format!("{:.4e}", r.x))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    anyhow::ensure!(
+        !got.taken.is_empty(),
+        "--seed-from: no run under {} can be taken into this search (above: why each was left out)",
+        dirs.iter()
+            .map(|d| d.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    Ok(())
+}
+
 /// Each crossing's status, estimate and interval, and why it stopped, a line each.
 fn print_crossings(scene: &LoadedScene, crossings: &[search::Crossing]) {
     let level = scene.scene.boundary.as_ref().map_or(0.9, |b| b.level);
@@ -159,6 +200,7 @@ pub fn slurm_boundary(
     // The job's scene, output directory and name, before anything is planned.
     let mut job = crate::cli::sweep::slurm_job(a, shipped, 0, None, "search")?;
     let out = job.out.clone();
+    take_runs(scene, &a.sets, &out, &a.seed_from)?;
     let batch = a.max_parallel.map_or(4, |k| k as usize);
     let next = search::plan(scene, &a.sets, &out, batch, &|m| eprintln!("{m}"))?;
     let runs = match next {

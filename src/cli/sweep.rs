@@ -31,6 +31,11 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
     if scene.scene.boundary.is_some() {
         return crate::cli::boundary::slurm_boundary(a, &scene, shipped);
     }
+    anyhow::ensure!(
+        a.seed_from.is_empty(),
+        "{}: --seed-from is for scenes with a `boundary` section",
+        a.scene.display()
+    );
     let spec = scene.scene.sweep.clone().with_context(|| {
         format!(
             "{}: not a sweep (no `sweep` section); put `tissue-ecs scene {}` in an sbatch script of your own",

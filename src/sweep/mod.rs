@@ -19,6 +19,7 @@ use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 
 pub use crate::sweep_plan as plan;
+pub mod import;
 pub mod runner;
 pub mod search;
 

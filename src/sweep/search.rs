@@ -152,6 +152,9 @@ pub struct State {
     pub runs: Vec<SearchRun>,
     /// Every crossing begun.
     pub crossings: Vec<Crossing>,
+    /// The directories completed runs were taken from before the first round (`--seed-from`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub imported_from: Vec<PathBuf>,
 }
 
 const FORMAT: &str = "tissue-ecs boundary";
@@ -173,6 +176,7 @@ impl State {
                 spec: spec.clone(),
                 runs: Vec::new(),
                 crossings: Vec::new(),
+                imported_from: Vec::new(),
             });
         };
         let state: Self = serde_json::from_str(&text).map_err(|e| SearchError::State {
@@ -188,7 +192,7 @@ impl State {
         Ok(state)
     }
 
-    fn save(&self, out: &Path) -> Result<(), SearchError> {
+    pub(crate) fn save(&self, out: &Path) -> Result<(), SearchError> {
         let value = serde_json::to_value(self).map_err(|e| SearchError::State {
             path: Self::path(out),
             why: e.to_string(),
@@ -265,7 +269,11 @@ pub enum Ended {
     Interrupted,
 }
 
-fn sweep_run(out_label: &SearchRun, axis: &str, line: Option<&(String, Vec<f64>)>) -> SweepRun {
+pub(crate) fn sweep_run(
+    out_label: &SearchRun,
+    axis: &str,
+    line: Option<&(String, Vec<f64>)>,
+) -> SweepRun {
     let mut values = vec![(column_name(axis), axis.to_string(), out_label.x)];
     if let (Some((path, _)), Some(v)) = (line, out_label.line) {
         values.insert(0, (column_name(path), path.clone(), v));
@@ -290,7 +298,11 @@ fn label(r: &SweepRun) -> String {
 
 /// The scene of search run `r`, refused like a single run when its parameters are numerically
 /// unstable.
-fn scene_of(base: &LoadedScene, extra: &[String], r: &SweepRun) -> Result<LoadedScene, String> {
+pub(crate) fn scene_of(
+    base: &LoadedScene,
+    extra: &[String],
+    r: &SweepRun,
+) -> Result<LoadedScene, String> {
     let mut sets = extra.to_vec();
     sets.extend(r.sets());
     let scene =
@@ -311,7 +323,7 @@ fn scene_of(base: &LoadedScene, extra: &[String], r: &SweepRun) -> Result<Loaded
 }
 
 /// The scene's boundary section.
-fn spec_of(base: &LoadedScene) -> Result<BoundarySpec, SearchError> {
+pub(crate) fn spec_of(base: &LoadedScene) -> Result<BoundarySpec, SearchError> {
     base.scene
         .boundary
         .clone()
@@ -327,7 +339,7 @@ pub enum Next {
     Done(Vec<Crossing>),
 }
 
-fn estimator_value(spec: &BoundarySpec, r: &RunResult) -> Option<(f64, Option<f64>)> {
+pub(crate) fn estimator_value(spec: &BoundarySpec, r: &RunResult) -> Option<(f64, Option<f64>)> {
     match spec.estimator {
         Estimator::Ratio => r.ratio,
         Estimator::Paper => r.paper,
