@@ -30,6 +30,7 @@ pub mod analysis;
 pub mod boundary;
 pub mod check;
 pub mod checkpoint;
+pub mod export;
 pub mod geometry;
 pub mod growth;
 pub mod init;

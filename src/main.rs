@@ -48,6 +48,8 @@ enum Command {
     Analyze(AnalyzeArgs),
     /// Draw a frame of a run as a PNG: cells coloured by tension, shape, mobility or Z.
     Render(RenderArgs),
+    /// Write a run's frames for ParaView or OVITO: VTK XML PolyData and .pvd time series.
+    Export(ExportArgs),
     /// List the shipped scenes (`scenes show NAME` prints one, to copy and edit).
     Scenes(ScenesArgs),
     /// Write (and with --submit, submit) the Slurm job array of a sweep and its summary job.
@@ -150,6 +152,27 @@ struct RenderArgs {
 }
 
 #[derive(Args)]
+struct ExportArgs {
+    /// The run directory (finished or killed).
+    dir: PathBuf,
+    /// The directory to write (must not exist): cells.pvd, bonds.pvd and frames/*.vtp.
+    #[arg(long, value_name = "DIR")]
+    vtk: PathBuf,
+    /// The first step exported (default: the first frame).
+    #[arg(long)]
+    from: Option<i64>,
+    /// The last step exported (default: the last frame).
+    #[arg(long)]
+    to: Option<i64>,
+    /// Every k-th frame of the range.
+    #[arg(long, default_value_t = 1)]
+    every: usize,
+    /// Add the periodic copies of the cells that cross the box's edge (marked `image` > 0).
+    #[arg(long)]
+    images: bool,
+}
+
+#[derive(Args)]
 struct AnalyzeArgs {
     /// The run directory (finished or killed).
     dir: PathBuf,
@@ -249,6 +272,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => bench(&a),
         Command::Analyze(a) => analyze(&a),
         Command::Render(a) => render(&a),
+        Command::Export(a) => export(&a),
         Command::Scenes(a) => scenes(&a),
         Command::Slurm(a) => slurm(&a),
     };
@@ -570,6 +594,42 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
     .config(&a.dir)?;
     let s = tissue_ecs::analysis::run::analyze(&a.dir, config, a.out.clone())?;
     println!("{}: {s}", a.dir.display());
+    Ok(ExitCode::SUCCESS)
+}
+
+fn export(a: &ExportArgs) -> Result<ExitCode> {
+    anyhow::ensure!(a.every >= 1, "--every must be at least 1");
+    let started = Instant::now();
+    let bar = terminal_bar(0, "{pos} frames written");
+    let opts = tissue_ecs::export::VtkOptions {
+        from: a.from,
+        to: a.to,
+        every: a.every,
+        images: a.images,
+    };
+    let report = tissue_ecs::export::export_vtk(&a.dir, &opts, &a.vtk, &mut |done| {
+        if let Some(bar) = &bar {
+            bar.set_position(done as u64);
+        }
+    })?;
+    if let Some(bar) = &bar {
+        bar.finish_and_clear();
+    }
+    if let Some(status) = &report.unfinished {
+        eprintln!(
+            "warning: {} is not completed (status {status}); its frames are exported as far as they were written",
+            a.dir.display()
+        );
+    }
+    println!(
+        "{}: {} frames (steps {} - {}), {:.1} MB in {:.1} s; open cells.pvd (and bonds.pvd) in ParaView",
+        a.vtk.display(),
+        report.frames,
+        report.steps.0,
+        report.steps.1,
+        report.bytes as f64 / 1e6,
+        started.elapsed().as_secs_f64()
+    );
     Ok(ExitCode::SUCCESS)
 }
 

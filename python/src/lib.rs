@@ -880,6 +880,35 @@ fn render(
     Ok((out.display().to_string(), drawn))
 }
 
+/// `tissue-ecs export DIR --vtk OUT`: the run's frames as VTK XML PolyData and `.pvd` time
+/// series; returns (frames, first step, last step, status when not completed).
+#[pyfunction]
+#[pyo3(signature = (dir, out, start = None, to = None, every = 1, images = false))]
+fn export_vtk(
+    py: Python<'_>,
+    dir: PathBuf,
+    out: PathBuf,
+    start: Option<i64>,
+    to: Option<i64>,
+    every: usize,
+    images: bool,
+) -> PyResult<(usize, i64, i64, Option<String>)> {
+    require_run(py, &dir)?;
+    if every == 0 {
+        return Err(PyValueError::new_err("every must be at least 1"));
+    }
+    let opts = tissue_ecs::export::VtkOptions {
+        from: start,
+        to,
+        every,
+        images,
+    };
+    let r = py
+        .detach(|| tissue_ecs::export::export_vtk(&dir, &opts, &out, &mut |_| {}))
+        .map_err(|e| error(py, "RunError", e.to_string(), None))?;
+    Ok((r.frames, r.steps.0, r.steps.1, r.unfinished))
+}
+
 /// The runs of a sweep scene, point-major with repeats innermost: dicts of `index`, `dir`
 /// (relative), `label`, `seed`, `repeat` and `values` (column name to value).
 #[pyfunction]
@@ -1191,6 +1220,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Sim>()?;
     m.add_function(wrap_pyfunction!(analyze, m)?)?;
     m.add_function(wrap_pyfunction!(render, m)?)?;
+    m.add_function(wrap_pyfunction!(export_vtk, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_plan, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_summarize, m)?)?;
     m.add_function(wrap_pyfunction!(sweep_run, m)?)?;

@@ -114,3 +114,20 @@ def test_a_growing_tissue_reads_with_its_lineage_and_positions_flat(tmp_path):
     with pytest.raises(ValueError, match="flat=True"):
         sim.positions()
     assert sim.positions(flat=True).shape[1] == 2
+
+
+def test_a_run_exports_for_paraview_and_vtk_reads_it(tmp_path, small):
+    sim = te.Simulation(te.Scene.from_ron(small), out=tmp_path / "r")
+    sim.run(progress=False)
+    run = te.open_run(tmp_path / "r")
+    out = run.export_vtk(tmp_path / "vtk", every=2)
+    frames = run.frames().select("step").unique().sort("step")["step"].to_list()[::2]
+    names = sorted(p.name for p in (out / "frames").glob("cells_*.vtp"))
+    assert names == [f"cells_{s:010d}.vtp" for s in frames]
+    reader = pytest.importorskip("vtkmodules.vtkIOXML").vtkXMLPolyDataReader()
+    reader.SetFileName(str(out / "frames" / names[-1]))
+    reader.Update()
+    last = run.cells().filter(pl.col("step") == frames[-1]).collect()
+    assert reader.GetOutput().GetNumberOfPolys() == last.height
+    with pytest.raises(te.RunError, match="already exists"):
+        run.export_vtk(tmp_path / "vtk")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from pathlib import Path
 from typing import Callable, Iterable, Optional, Union
 
@@ -118,6 +119,19 @@ class Run:
     def analysis(self, name: str) -> pl.LazyFrame:
         """One table of `analysis/` (`"msd"`, `"diffusivity"`, `"tissue"`, ...)."""
         return self.scan(f"analysis/{name}")
+
+    def export_vtk(self, out: PathLike, start: Optional[int] = None, to: Optional[int] = None,
+                   every: int = 1, images: bool = False) -> Path:
+        """`tissue-ecs export RUN --vtk OUT`: the frames from step `start` to `to`, every
+        `every`-th, as VTK XML PolyData for ParaView and OVITO (`OUT/cells.pvd`, `OUT/bonds.pvd`
+        and `OUT/frames/*.vtp`; `images` adds the periodic copies of cells crossing the box's
+        edge). `OUT` must not exist; it appears complete or not at all. Returns `OUT`."""
+        frames, first, last, unfinished = _native.export_vtk(str(self.dir), str(out), start, to,
+                                                             every, images)
+        if unfinished is not None:
+            warnings.warn(f"{self.dir} is not completed (status {unfinished}); its frames are "
+                          f"exported as far as they were written")
+        return Path(out)
 
     def __repr__(self) -> str:
         return f"Run({str(self.dir)!r}, status={self.status!r})"

@@ -77,6 +77,12 @@ impl Lineage {
         None
     }
 
+    /// The parent of cell `id` (`Some(None)` for a cell without one), if the table knows it.
+    #[must_use]
+    pub fn parent(&self, id: i32) -> Option<Option<i32>> {
+        self.0.get(&id).map(|g| g.0)
+    }
+
     /// The generation of cell `id` (0 for a first cell), if the table knows it.
     #[must_use]
     pub fn generation(&self, id: i32) -> Option<i32> {
