@@ -431,7 +431,9 @@ fn a_sweep_runs_as_a_slurm_job_array_and_survives_its_time_limit() {
 /// A table's columns as (name, values as text; floats by their bits), for whole-table equality
 /// whatever the part boundaries.
 fn arrow_select_concat(t: &[RecordBatch]) -> Vec<(String, Vec<String>)> {
-    use arrow_array::{Array, Float32Array, Float64Array, Int32Array, Int64Array, StringArray};
+    use arrow_array::{
+        Array, BooleanArray, Float32Array, Float64Array, Int32Array, Int64Array, StringArray,
+    };
     let Some(first) = t.first() else {
         return Vec::new();
     };
@@ -458,6 +460,8 @@ fn arrow_select_concat(t: &[RecordBatch]) -> Vec<(String, Vec<String>)> {
                         a.value(i).to_string()
                     } else if let Some(a) = c.downcast_ref::<StringArray>() {
                         a.value(i).to_string()
+                    } else if let Some(a) = c.downcast_ref::<BooleanArray>() {
+                        a.value(i).to_string()
                     } else {
                         panic!("column {} of an unexpected type", f.name())
                     }
@@ -479,6 +483,7 @@ fn growing_sweep(active: u64) -> String {
                  random_start: true),
         output: (frames: (trigger: Periodic(period: 500)), observables: Periodic(period: 100),
                  flush: Periodic(period: 1300), checkpoint: Periodic(period: 700)),
+        analysis: (from: 0),
         sweep: (points: [[(\"params.k_adh\", 1.0)], [(\"params.k_adh\", 5.0)]]))"
     )
 }
@@ -487,14 +492,27 @@ fn growing_sweep(active: u64) -> String {
 type TextColumns = Vec<(String, Vec<String>)>;
 
 /// Every row of a run's tables that must survive any stop, as bits (frames, cells,
-/// observables) and as text (lineage), in order.
-fn run_rows(run: &Path) -> (Vec<Vec<u64>>, TextColumns) {
+/// observables) and as text (lineage, and every table of the in-run analysis by name, floats
+/// as their bits), in order.
+fn run_rows(run: &Path) -> (Vec<Vec<u64>>, TextColumns, Vec<(String, TextColumns)>) {
     let bits = ["frames", "cells", "observables"]
         .iter()
         .flat_map(|t| runner::rows(run, t))
         .collect();
     let lineage = tissue_ecs::output::read_table(&run.join("lineage")).unwrap();
-    (bits, arrow_select_concat(&lineage))
+    let mut analysis: Vec<(String, TextColumns)> = std::fs::read_dir(run.join("analysis"))
+        .map(|d| {
+            d.filter_map(Result::ok)
+                .map(|e| {
+                    let name = e.file_name().to_string_lossy().into_owned();
+                    let t = tissue_ecs::output::read_table(&e.path()).unwrap();
+                    (name, arrow_select_concat(&t))
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+    analysis.sort();
+    (bits, arrow_select_concat(&lineage), analysis)
 }
 
 /// The newest checkpoint step of a run directory (0 without one).
@@ -512,8 +530,8 @@ fn newest_checkpoint(run: &Path) -> u64 {
 /// A growing tissue's sweep, submitted as a job array, killed at 20 random moments (SIGKILL to
 /// every process of the job, and every fourth time a plain `scancel`: SIGTERM then SIGKILL
 /// after KillWait, as at a time limit) and resubmitted after each: it ends with every row of
-/// every point's frames, cells and observables, and every lineage entry, as in the same sweep
-/// run without a stop. The longer version (200 stops):
+/// every point's frames, cells and observables, every lineage entry and every table of its
+/// in-run analysis, as in the same sweep run without a stop. The longer version (200 stops):
 /// `TISSUE_ECS_SOAK_KILLS=200 cargo test --release --test slurm killed_at_random`.
 #[test]
 fn a_growing_sweep_under_slurm_killed_at_random_moments_ends_as_one_that_never_stopped() {
@@ -597,6 +615,19 @@ fn a_growing_sweep_under_slurm_killed_at_random_moments_ends_as_one_that_never_s
             "{p}: the rows differ from the sweep that never stopped"
         );
         assert_eq!(x.1, y.1, "{p}: lineage");
+        assert!(
+            x.2.iter().any(|t| t.0 == "diffusivity") && x.2.iter().any(|t| t.0 == "msd"),
+            "{p}: the in-run analysis wrote its tables"
+        );
+        for (a, b) in x.2.iter().zip(&y.2) {
+            assert_eq!(a.0, b.0, "{p}: the analysis tables");
+            assert!(
+                a.1 == b.1,
+                "{p}: analysis/{} differs from the sweep that never stopped",
+                a.0
+            );
+        }
+        assert_eq!(x.2.len(), y.2.len(), "{p}: the analysis tables");
         assert!(
             x.1.iter()
                 .any(|c| c.0 == "end" && c.1.iter().any(|v| v == "divided"))

@@ -77,3 +77,55 @@ def test_ctrl_c_stops_the_run_cleanly_with_a_checkpoint_and_resume_continues(tmp
     assert sim.step == step
     sim.run(steps=500, progress=False)
     assert sim.step == step + 500
+
+
+STOPPED_AND_RESUMED = """
+import sys, tissue_ecs as te
+from pathlib import Path
+out, ron = Path(sys.argv[1]), sys.argv[2]
+if (out / "manifest.json").is_file():
+    sim = te.Simulation.resume(out, threads=1)
+else:
+    sim = te.Simulation(te.Scene.from_ron(ron), out=out, threads=1)
+def progress(step, total, stage):
+    print("running", step, flush=True)
+try:
+    sim.run(progress=progress)
+except KeyboardInterrupt:
+    sys.exit(130)
+"""
+
+
+def test_a_run_stopped_three_times_and_resumed_ends_with_the_analysis_of_one_that_never_stopped(
+        tmp_path, small):
+    ron = (small.replace("Active(steps: 700)", "Active(steps: 3000000)")
+           .replace("analysis: ()", "analysis: (from: 0)")
+           .replace("frames: (trigger: Periodic(period: 50))",
+                    "frames: (trigger: Periodic(period: 10000))")
+           .replace("checkpoint: Periodic(period: 200)", "checkpoint: Periodic(period: 100000)"))
+    reference = te.Simulation(te.Scene.from_ron(ron), out=tmp_path / "reference", threads=1)
+    assert reference.run(progress=False)["status"] == "completed"
+    run = tmp_path / "r"
+    stops = 0
+    # Ctrl-C, SIGKILL, Ctrl-C, each a moment after the run (or its resume) is under way.
+    for k, signal_to_send in enumerate((signal.SIGINT, signal.SIGKILL, signal.SIGINT, None)):
+        p = subprocess.Popen([sys.executable, "-c", STOPPED_AND_RESUMED, str(run), ron],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        line = p.stdout.readline()
+        if signal_to_send is not None and line.startswith("running"):
+            time.sleep(0.2 + 0.1 * k)
+            p.send_signal(signal_to_send)
+        out, err = p.communicate(timeout=300)
+        if p.returncode in (130, -signal.SIGKILL):
+            stops += 1
+        else:
+            assert p.returncode == 0, line + out + err
+            break
+    assert stops == 3, "the run finished before it was stopped three times"
+    assert te.open_run(run).status == "completed"
+    assert len(te.open_run(run).manifest["resumed_from_steps"]) == 3
+    names = sorted(d.name for d in (tmp_path / "reference" / "analysis").iterdir())
+    assert {"diffusivity", "msd", "cell_structure"} <= set(names)
+    for name in names:
+        assert table(run, f"analysis/{name}").equals(
+            table(tmp_path / "reference", f"analysis/{name}")), name

@@ -121,7 +121,7 @@ def test_a_run_exports_for_paraview_and_vtk_reads_it(tmp_path, small):
     sim.run(progress=False)
     run = te.open_run(tmp_path / "r")
     out = run.export_vtk(tmp_path / "vtk", every=2)
-    frames = run.frames().select("step").unique().sort("step")["step"].to_list()[::2]
+    frames = run.frames().select("step").unique().sort("step").collect()["step"].to_list()[::2]
     names = sorted(p.name for p in (out / "frames").glob("cells_*.vtp"))
     assert names == [f"cells_{s:010d}.vtp" for s in frames]
     reader = pytest.importorskip("vtkmodules.vtkIOXML").vtkXMLPolyDataReader()
