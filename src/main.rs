@@ -15,7 +15,7 @@ mod cli;
 
 use cli::bench::{BenchArgs, bench};
 use cli::sweep::{run_sweep, slurm};
-use tissue_ecs::params::{Severity, stability};
+
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::{Existing, OpenOptions, Progress, RunMeta, Simulation, Status};
 
@@ -425,24 +425,8 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         "{}: --point and --list-points are for scenes with a `sweep`",
         a.file.display()
     );
-    for r in stability(&scene.params) {
-        match r.severity {
-            Severity::Ok => {}
-            Severity::Warning => eprintln!(
-                "warning: {}: {} = {:.4}: {}",
-                a.file.display(),
-                r.name,
-                r.value,
-                r.note
-            ),
-            Severity::Error => anyhow::bail!(
-                "{}: {} = {:.4}: {} (run `tissue-ecs check` for all derived quantities)",
-                a.file.display(),
-                r.name,
-                r.value,
-                r.note
-            ),
-        }
+    for w in scene.refuse_unstable()? {
+        eprintln!("warning: {w}");
     }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
     let (pool, threads) = worker_pool(a.threads)?;

@@ -136,6 +136,34 @@ fn a_sweep_over_a_missing_field_is_refused_before_anything_runs() {
     assert!(!out.exists());
 }
 
+/// A point whose parameters make the explicit step unstable is refused as the same scene alone
+/// is, before any run of the sweep starts.
+#[test]
+fn a_sweep_with_an_unstable_point_is_refused_as_a_single_run_is() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("sweep");
+    let file = dir.path().join("unstable.ron");
+    // dt 0.005: 4 K_s dt / c = 4.8, past the ring's limit of 2.
+    let text = SWEEP.replace(
+        "grid: [(\"params.p_tilde\", [0.1, 0.4])]",
+        "grid: [(\"params.dt\", [0.001, 0.005])]",
+    );
+    assert!(text.contains("params.dt"));
+    std::fs::write(&file, &text).unwrap();
+    let o = runner::scene_output(&file, &out, &[]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("sweep run 2") && err.contains("dt=0.005") && err.contains("c/K_s over dt"),
+        "{err}"
+    );
+    assert!(!out.exists(), "no run started");
+    // The same scene alone, at the unstable point, gives the same refusal.
+    let o = runner::scene_output(&file, &out, &["--set", "sweep=None", "--set", "params.dt=0.005"]);
+    let alone = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success() && alone.contains("c/K_s over dt"), "{alone}");
+}
+
 /// A sweep killed mid-run (SIGKILL) continues that run from its checkpoint on the next
 /// invocation, and its tables equal those of a sweep that was never stopped.
 #[test]

@@ -468,22 +468,8 @@ impl Sim {
                 None,
             ));
         }
-        if let Some(r) = stability(&loaded.params)
-            .into_iter()
-            .find(|r| r.severity == Severity::Error)
-        {
-            return Err(error(
-                py,
-                "SceneError",
-                format!(
-                    "{}: {} = {:.4}: {} (Scene.check() gives every derived quantity)",
-                    loaded.file.display(),
-                    r.name,
-                    r.value,
-                    r.note
-                ),
-                None,
-            ));
+        if let Err(e) = loaded.refuse_unstable() {
+            return Err(error(py, "SceneError", e.to_string(), None));
         }
         let (pool, threads) = pool(threads)?;
         let options = OpenOptions {

@@ -421,6 +421,20 @@ pub enum SceneError {
         /// Every problem found.
         errors: Vec<FieldError>,
     },
+    /// The parameters make the explicit step unstable: the run would blow up.
+    #[error(
+        "{file}: {name} = {value:.4}: {note} (`tissue-ecs check`, or `Scene.check()` in Python, gives every derived quantity)"
+    )]
+    Unstable {
+        /// The scene file.
+        file: PathBuf,
+        /// The stability ratio.
+        name: &'static str,
+        /// Its value.
+        value: f64,
+        /// Why it is refused.
+        note: String,
+    },
 }
 
 fn format_field_errors(file: &Path, errors: &[FieldError]) -> String {
@@ -465,6 +479,38 @@ fn ron_options() -> ron::Options {
 }
 
 impl LoadedScene {
+    /// The refusal every front end applies before a run (a single scene, each run of a sweep or
+    /// a boundary search, Python): an error when a stability ratio of the explicit step says
+    /// the run would blow up, else the warnings, one line each.
+    ///
+    /// # Errors
+    /// [`SceneError::Unstable`] naming the ratio.
+    pub fn refuse_unstable(&self) -> Result<Vec<String>, SceneError> {
+        use crate::params::{Severity, stability};
+        let mut warnings = Vec::new();
+        for r in stability(&self.params) {
+            match r.severity {
+                Severity::Ok => {}
+                Severity::Warning => warnings.push(format!(
+                    "{}: {} = {:.4}: {}",
+                    self.file.display(),
+                    r.name,
+                    r.value,
+                    r.note
+                )),
+                Severity::Error => {
+                    return Err(SceneError::Unstable {
+                        file: self.file.clone(),
+                        name: r.name,
+                        value: r.value,
+                        note: r.note,
+                    });
+                }
+            }
+        }
+        Ok(warnings)
+    }
+
     /// Loads the scene a command-line argument names: the file if it exists, otherwise the
     /// shipped scene of that name (`passive_jamming`, `scenes/passive_jamming.ron`; see
     /// [`crate::shipped`]), whose relative paths resolve against the current directory. Returns

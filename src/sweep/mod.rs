@@ -26,10 +26,10 @@ pub mod search;
 pub use crate::sweep_plan::*;
 
 /// The scene of one run: the sweep scene's text with `extra` edits (the command line's `--set`)
-/// and the run's own.
+/// and the run's own, refused as a single scene is when its parameters make the step unstable.
 ///
 /// # Errors
-/// The edited scene is invalid (the message names the point).
+/// The edited scene is invalid or unstable (the caller names the point).
 pub fn run_scene(
     base: &LoadedScene,
     extra: &[String],
@@ -37,7 +37,9 @@ pub fn run_scene(
 ) -> Result<LoadedScene, SceneError> {
     let mut sets = extra.to_vec();
     sets.extend(run.sets());
-    LoadedScene::from_text(base.file.clone(), &base.text, &sets)
+    let scene = LoadedScene::from_text(base.file.clone(), &base.text, &sets)?;
+    scene.refuse_unstable()?;
+    Ok(scene)
 }
 
 /// The swept parameters' paths, in the order of every run's values.

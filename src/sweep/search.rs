@@ -18,7 +18,6 @@ use crate::boundary::fit::Observation;
 use crate::boundary::plan::{self, Estimate, Stop};
 use crate::boundary::spec::{BoundarySpec, Estimator};
 use crate::output::{self, Columns, OutputError, Tables};
-use crate::params::{Severity, stability};
 use crate::scene::{LoadedScene, SceneError};
 use crate::sweep::runner::{self, Outcome, RunOptions};
 use crate::sweep_plan::{SweepRun, column_name, fmt_value, splitmix};
@@ -307,18 +306,9 @@ pub(crate) fn scene_of(
     sets.extend(r.sets());
     let scene =
         LoadedScene::from_text(base.file.clone(), &base.text, &sets).map_err(|e| e.to_string())?;
-    if let Some(bad) = stability(&scene.params)
-        .into_iter()
-        .find(|s| matches!(s.severity, Severity::Error))
-    {
-        return Err(format!(
-            "{} = {:.4}: {} (at {})",
-            bad.name,
-            bad.value,
-            bad.note,
-            label(r)
-        ));
-    }
+    scene
+        .refuse_unstable()
+        .map_err(|e| format!("{e} (at {})", label(r)))?;
     Ok(scene)
 }
 
