@@ -21,6 +21,7 @@ use vtkio::model::{
 use crate::analysis::contacts::{contact_pairs, coordination_from_pairs};
 use crate::analysis::run::{AnalyzeError, Lineage, RestLengths, for_each_frame_in, run_info};
 use crate::geometry;
+use crate::manifest::RunStatus;
 use crate::output;
 use crate::tissue::Beads;
 
@@ -45,7 +46,7 @@ pub struct VtkReport {
     /// Their first and last steps.
     pub steps: (i64, i64),
     /// The run's status when it is not `completed`: its frames are exported as far as written.
-    pub unfinished: Option<String>,
+    pub unfinished: Option<RunStatus>,
     /// Bytes written.
     pub bytes: u64,
 }
@@ -368,7 +369,7 @@ pub fn export_vtk(
             out.display()
         )));
     }
-    let status = output::run_status(dir);
+    let status = RunStatus::of(dir);
     let lineage = Lineage::read(dir)?;
     let rest = RestLengths::of_run(dir, &info)?;
     let name = out
@@ -456,7 +457,7 @@ pub fn export_vtk(
     Ok(VtkReport {
         frames: written.len(),
         steps: (written[0].0, written[written.len() - 1].0),
-        unfinished: (status != "completed").then_some(status),
+        unfinished: (status != RunStatus::Completed).then_some(status),
         bytes,
     })
 }

@@ -37,6 +37,7 @@ pub mod init;
 pub mod kernels;
 pub mod lock;
 pub(crate) mod loops;
+pub mod manifest;
 pub mod neighbour;
 pub mod observe;
 pub mod output;

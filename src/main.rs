@@ -449,7 +449,7 @@ fn resume(a: &ResumeArgs) -> Result<ExitCode> {
         a.dir.join("manifest.json").exists(),
         "{dir}: not a run directory (no manifest.json)"
     );
-    if tissue_ecs::output::run_status(&a.dir) == "completed" {
+    if tissue_ecs::manifest::RunStatus::of(&a.dir) == tissue_ecs::manifest::RunStatus::Completed {
         eprintln!("{dir}: the run is complete; nothing to resume");
         return Ok(ExitCode::SUCCESS);
     }

@@ -42,6 +42,9 @@ pub enum OutputError {
     /// A column that should be in a batch is missing (`true`) or of another type (`false`).
     #[error("column `{0}` {what}", what = if *.1 { "is missing" } else { "has an unexpected type" })]
     Column(String, bool),
+    /// A run's manifest is missing, unreadable or not a run's.
+    #[error("{0}: {1}")]
+    Manifest(PathBuf, String),
 }
 
 impl OutputError {
@@ -488,17 +491,6 @@ pub fn remove_dir(dir: &Path) -> Result<(), OutputError> {
         fs::remove_dir_all(dir).map_err(io(dir))?;
     }
     Ok(())
-}
-
-/// Status of a run directory: `completed`, `failed`, `interrupted`, `running` (or killed), or
-/// `missing`.
-#[must_use]
-pub fn run_status(dir: &Path) -> String {
-    std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|m| m["status"].as_str().map(str::to_string))
-        .unwrap_or_else(|| "missing".into())
 }
 
 /// The columns of one batch for [`Tables::write`], named and typed, each non-nullable; the schema

@@ -159,9 +159,16 @@ fn a_sweep_with_an_unstable_point_is_refused_as_a_single_run_is() {
     );
     assert!(!out.exists(), "no run started");
     // The same scene alone, at the unstable point, gives the same refusal.
-    let o = runner::scene_output(&file, &out, &["--set", "sweep=None", "--set", "params.dt=0.005"]);
+    let o = runner::scene_output(
+        &file,
+        &out,
+        &["--set", "sweep=None", "--set", "params.dt=0.005"],
+    );
     let alone = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && alone.contains("c/K_s over dt"), "{alone}");
+    assert!(
+        !o.status.success() && alone.contains("c/K_s over dt"),
+        "{alone}"
+    );
 }
 
 /// A sweep killed mid-run (SIGKILL) continues that run from its checkpoint on the next

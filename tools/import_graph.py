@@ -24,7 +24,7 @@ ROOT = next((pathlib.Path(a) for a in sys.argv[1:] if not a.startswith("--")),
 # Top to bottom; a module imports its own layer and those below. A module listed by a prefix
 # (`analysis`) covers its children unless a child is listed itself.
 LAYERS = [
-    ("run", ["sweep", "sweep::runner", "sweep::search", "slurm", "render"]),
+    ("run", ["sweep", "sweep::runner", "sweep::search", "slurm", "render", "export"]),
     ("driver", ["sim", "lock"]),
     ("scene", ["scene", "check", "ronpath", "sweep_plan", "boundary", "init"]),
     ("step", ["schedule", "systems", "topology", "state", "checkpoint", "overlap"]),
@@ -32,7 +32,7 @@ LAYERS = [
     ("data model", ["tissue", "observe", "growth"]),
     ("kernels", ["kernels", "neighbour"]),
     ("vector", ["simd"]),
-    ("leaves", ["loops", "geometry", "output", "par", "params", "trigger", "shipped"]),
+    ("leaves", ["loops", "geometry", "manifest", "output", "par", "params", "trigger", "shipped"]),
 ]
 
 

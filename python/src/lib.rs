@@ -892,7 +892,12 @@ fn export_vtk(
     let r = py
         .detach(|| tissue_ecs::export::export_vtk(&dir, &opts, &out, &mut |_| {}))
         .map_err(|e| error(py, "RunError", e.to_string(), None))?;
-    Ok((r.frames, r.steps.0, r.steps.1, r.unfinished))
+    Ok((
+        r.frames,
+        r.steps.0,
+        r.steps.1,
+        r.unfinished.map(|s| s.as_str().to_string()),
+    ))
 }
 
 /// The runs of a sweep scene, point-major with repeats innermost: dicts of `index`, `dir`
@@ -1197,7 +1202,9 @@ fn shipped_scenes() -> Vec<String> {
 /// `missing`).
 #[pyfunction]
 fn run_status(dir: PathBuf) -> String {
-    tissue_ecs::output::run_status(Path::new(&dir)).to_string()
+    tissue_ecs::manifest::RunStatus::of(Path::new(&dir))
+        .as_str()
+        .to_string()
 }
 
 #[pymodule]

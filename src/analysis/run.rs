@@ -8,6 +8,7 @@ use arrow_array::{Float64Array, Int32Array, Int64Array};
 use super::pipeline::{
     AnalysisConfig, Analyzer, PipelineError, Roster, RunInfo, Summary, default_from,
 };
+use crate::manifest::{BoxKind, Manifest};
 use crate::output::{self, OutputError, column};
 
 /// Why an analysis could not run.
@@ -306,12 +307,10 @@ pub fn for_each_frame_in(
     Ok(count)
 }
 
-/// A run's `manifest.json`, parsed.
-fn read_manifest(dir: &Path) -> Result<serde_json::Value, AnalyzeError> {
-    std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok())
-        .ok_or_else(|| AnalyzeError::run_in(dir)("no readable manifest.json".into()))
+/// A run's `manifest.json`.
+fn read_manifest(dir: &Path) -> Result<Manifest, AnalyzeError> {
+    Manifest::read(dir)
+        .map_err(|e| AnalyzeError::run_in(dir)(format!("no readable manifest.json ({e})")))
 }
 
 /// The [`RunInfo`] and default reference step of a run, from its `manifest.json`.
@@ -321,20 +320,15 @@ fn read_manifest(dir: &Path) -> Result<serde_json::Value, AnalyzeError> {
 pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
     let manifest = read_manifest(dir)?;
-    let p: crate::params::Params = serde_json::from_value(manifest["params"].clone())
-        .map_err(|e| fail(format!("manifest.json: params: {e}")))?;
-    let side = manifest["box_side"]
-        .as_f64()
-        .ok_or_else(|| fail("manifest lacks box_side".into()))?;
-    let cells = manifest["cells"]
-        .as_u64()
-        .ok_or_else(|| fail("manifest lacks cells".into()))? as usize;
-    let mut l0 = vec![p.l0; cells];
-    for o in manifest["scene"]["overrides"]
-        .as_array()
-        .into_iter()
-        .flatten()
-    {
+    let p = manifest
+        .params
+        .ok_or_else(|| fail("manifest.json has no params".into()))?;
+    let mut l0 = vec![p.l0; manifest.cells];
+    let overrides = manifest
+        .scene
+        .as_ref()
+        .and_then(|s| s["overrides"].as_array());
+    for o in overrides.into_iter().flatten() {
         if let (Some(first), Some(count), Some(v)) =
             (o["first"].as_u64(), o["count"].as_u64(), o["l0"].as_f64())
         {
@@ -343,24 +337,22 @@ pub fn run_info(dir: &Path) -> Result<(RunInfo, i64), AnalyzeError> {
             }
         }
     }
-    let stages: Vec<(bool, i64, i64)> = manifest["stages"]
-        .as_array()
-        .into_iter()
-        .flatten()
-        .filter_map(|s| {
-            let first = s["first_step"].as_i64()? - 1;
-            let last = s["last_step"].as_i64()?;
-            Some((s["kind"] == "active", first, last - first))
+    let stages: Vec<(bool, i64, i64)> = manifest
+        .stages
+        .iter()
+        .map(|s| {
+            let first = s.first_step as i64 - 1;
+            (s.kind == "active", first, s.last_step as i64 - first)
         })
         .collect();
     let info = RunInfo {
         dt: p.dt,
         d0: p.d0(),
-        side,
+        side: manifest.box_side,
         rc_adh: p.rc_adh,
         rc_rep: p.rc_rep,
         l0,
-        rigid: manifest["box_kind"] == "rigid",
+        rigid: manifest.box_kind == BoxKind::Rigid,
     };
     Ok((info, default_from(&stages)))
 }
@@ -415,7 +407,12 @@ impl Reanalysis {
 /// No readable manifest, or a section this version cannot read (a run of another version).
 pub fn scene_analysis(dir: &Path) -> Result<Option<AnalysisConfig>, AnalyzeError> {
     let fail = AnalyzeError::run_in(dir);
-    match &read_manifest(dir)?["scene"]["analysis"] {
+    let manifest = read_manifest(dir)?;
+    match manifest
+        .scene
+        .as_ref()
+        .map_or(&serde_json::Value::Null, |s| &s["analysis"])
+    {
         serde_json::Value::Null => Ok(None),
         v => serde_json::from_value(v.clone())
             .map(Some)

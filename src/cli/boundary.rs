@@ -6,6 +6,7 @@ use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::time::Instant;
 
 use anyhow::Result;
+use tissue_ecs::manifest::RunStatus;
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sweep::search::{self, Ended, Hooks};
 
@@ -93,8 +94,8 @@ pub fn run_boundary(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
             return Ok(ExitCode::from(130));
         }
         anyhow::ensure!(locked.is_empty(), "{}", locked.join("; "));
-        let status = tissue_ecs::output::run_status(&out.join("runs").join(format!("run={k:04}")));
-        return Ok(if status == "completed" {
+        let status = RunStatus::of(&out.join("runs").join(format!("run={k:04}")));
+        return Ok(if status == RunStatus::Completed {
             ExitCode::SUCCESS
         } else {
             ExitCode::FAILURE

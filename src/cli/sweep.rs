@@ -5,6 +5,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
+use tissue_ecs::manifest::RunStatus;
 use tissue_ecs::scene::LoadedScene;
 
 use crate::{SceneArgs, SlurmArgs, default_out, stop_flag, terminal_bar, thread_count};
@@ -145,18 +146,16 @@ pub fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
                 out.join(&r.dir).display(),
                 r.label(),
                 r.seed,
-                tissue_ecs::output::run_status(&out.join(&r.dir))
+                RunStatus::of(&out.join(&r.dir))
             );
         }
         return Ok(ExitCode::SUCCESS);
     }
     if a.summarize {
         let summary = sweep::write_summary(&out, &runs)?;
-        let mut counts = std::collections::BTreeMap::<String, usize>::new();
+        let mut counts = std::collections::BTreeMap::<RunStatus, usize>::new();
         for r in &runs {
-            *counts
-                .entry(tissue_ecs::output::run_status(&out.join(&r.dir)))
-                .or_default() += 1;
+            *counts.entry(RunStatus::of(&out.join(&r.dir))).or_default() += 1;
         }
         let list: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
         eprintln!(
@@ -165,7 +164,7 @@ pub fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
             list.join(", "),
             summary.display()
         );
-        let done = counts.get("completed").copied().unwrap_or(0);
+        let done = counts.get(&RunStatus::Completed).copied().unwrap_or(0);
         if done < runs.len() {
             eprintln!(
                 "error: {} run(s) not completed; run the sweep again (or resubmit its array) to finish them",
@@ -190,7 +189,7 @@ pub fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
         None => (0..runs.len()).collect(),
     };
     let (todo, done): (Vec<usize>, Vec<usize>) = chosen.into_iter().partition(|&k| {
-        a.overwrite || tissue_ecs::output::run_status(&out.join(&runs[k].dir)) != "completed"
+        a.overwrite || RunStatus::of(&out.join(&runs[k].dir)) != RunStatus::Completed
     });
     if !done.is_empty() {
         eprintln!(

@@ -12,8 +12,9 @@ use crate::checkpoint;
 use crate::init::{self, Configuration, InitError};
 use crate::kernels::{self, PairLaw, RingConstants};
 use crate::lock::RunLock;
+use crate::manifest::RunStatus;
 use crate::observe::builtin_schemas;
-use crate::output::{self, OutputError, Tables};
+use crate::output::{OutputError, Tables};
 use crate::params::Params;
 use crate::scene::{CellsSpec, LoadedScene, Precision};
 use crate::schedule::{SampleOnly, SetTimers, step_schedule};
@@ -167,7 +168,7 @@ impl Simulation {
                 std::fs::create_dir_all(dir).map_err(io)?;
                 lock = Some(RunLock::acquire(dir, break_lock).map_err(Box::new)?);
                 if dir.join("manifest.json").exists() {
-                    let completed = output::run_status(dir) == "completed";
+                    let completed = RunStatus::of(dir) == RunStatus::Completed;
                     match mode {
                         OpenMode::New(Existing::Refuse) => {
                             return Err(SetupError::Exists(dir.to_path_buf()));

@@ -14,7 +14,8 @@ use crate::analysis::run::AnalyzeError;
 use crate::checkpoint;
 use crate::init::InitError;
 use crate::lock::{LockError, RunLock};
-use crate::output::{self, OutputError, Tables};
+use crate::manifest::{BoxKind, Dimensionless, Manifest, RunStatus, StageRecord, TableRecord};
+use crate::output::{OutputError, Tables};
 use crate::scene::{LoadedScene, Stage};
 use crate::schedule::{SampleOnly, SetTimers, StepSet};
 use crate::systems::*;
@@ -295,7 +296,7 @@ impl Simulation {
     /// Writing the manifest failed.
     fn start(&mut self) -> Result<Started, OutputError> {
         self.started.get_or_insert_with(chrono::Utc::now);
-        self.write_manifest("running", None, None)?;
+        self.write_manifest(RunStatus::Running, None, None)?;
         self.world.resource_mut::<SetTimers>().totals = [Duration::ZERO; crate::schedule::SETS];
         let started = Started {
             at: Instant::now(),
@@ -431,12 +432,7 @@ impl Simulation {
             dir: self.world.resource::<Tables>().dir().map(Path::to_path_buf),
             analysis,
         };
-        let name = match status {
-            Status::Failed => "failed",
-            Status::Interrupted => "interrupted",
-            Status::Completed => "completed",
-        };
-        self.write_manifest(name, fault.as_ref(), Some(&report))?;
+        self.write_manifest(status.into(), fault.as_ref(), Some(&report))?;
         Ok(report)
     }
 
@@ -457,17 +453,18 @@ impl Simulation {
     /// [`SetupError::Locked`] when another process writes the run.
     pub fn resume(dir: &Path, break_lock: bool) -> Result<(Self, Vec<String>), SetupError> {
         let resume_err = |m: String| SetupError::Resume(dir.to_path_buf(), m);
-        let text = std::fs::read_to_string(dir.join("manifest.json"))
-            .map_err(|e| resume_err(format!("cannot read manifest.json: {e}")))?;
-        let manifest: serde_json::Value = serde_json::from_str(&text)
-            .map_err(|e| resume_err(format!("manifest.json is not valid JSON: {e}")))?;
-        let field = |k: &str| manifest[k].as_str().map(str::to_string);
-        let scene_text = field("scene_text")
+        let manifest = Manifest::read(dir).map_err(|e| resume_err(e.to_string()))?;
+        let scene_text = manifest
+            .scene_text
+            .clone()
             .ok_or_else(|| resume_err("the manifest has no scene_text".into()))?;
-        let scene_file = field("scene_file").unwrap_or_else(|| "scene.ron".into());
+        let scene_file = manifest
+            .scene_file
+            .clone()
+            .unwrap_or_else(|| "scene.ron".into());
         let mut loaded = LoadedScene::from_text(PathBuf::from(&scene_file), &scene_text, &[])
             .map_err(|e| resume_err(format!("the recorded scene no longer loads: {e}")))?;
-        if let Some(base) = field("scene_dir") {
+        if let Some(base) = &manifest.scene_dir {
             loaded.base_dir = PathBuf::from(base);
         }
         let (ckpt, refused) = checkpoint::latest_valid(dir, crc32fast::hash(scene_text.as_bytes()));
@@ -483,13 +480,12 @@ impl Simulation {
             ))
         })?;
         let mut sim = Self::build(&loaded, Some(dir), OpenMode::Resume, break_lock)?;
-        sim.started = field("start_time")
-            .and_then(|t| chrono::DateTime::parse_from_rfc3339(&t).ok())
+        sim.started = manifest
+            .start_time
+            .as_deref()
+            .and_then(|t| chrono::DateTime::parse_from_rfc3339(t).ok())
             .map(|t| t.with_timezone(&chrono::Utc));
-        sim.resumes = manifest["resumed_from_steps"]
-            .as_array()
-            .map(|v| v.iter().filter_map(serde_json::Value::as_u64).collect())
-            .unwrap_or_default();
+        sim.resumes = manifest.resumed_from_steps;
         sim.resumes.push(ckpt.clock.step);
         ckpt.restore(&mut sim.world).map_err(resume_err)?;
         Ok((sim, refused))
@@ -503,7 +499,7 @@ impl Simulation {
 
     fn write_manifest(
         &self,
-        status: &str,
+        status: RunStatus,
         fault: Option<&Fault>,
         report: Option<&RunReport>,
     ) -> Result<(), OutputError> {
@@ -512,55 +508,71 @@ impl Simulation {
             return Ok(());
         };
         let mut first = 0u64;
-        let stages: Vec<serde_json::Value> = self
+        let stages = self
             .stages
             .iter()
             .enumerate()
-            .map(|(k, s)| {
-                let v = serde_json::json!({
-                    "index": k, "kind": s.name(), "steps": s.steps(),
-                    "first_step": first + 1, "last_step": first + s.steps(),
-                });
+            .map(|(index, s)| {
+                let r = StageRecord {
+                    index,
+                    kind: s.name().into(),
+                    steps: s.steps(),
+                    first_step: first + 1,
+                    last_step: first + s.steps(),
+                };
                 first += s.steps();
-                v
+                r
             })
             .collect();
         let beads = self.world.resource::<Beads>();
         let scene = self.scene.as_ref();
-        let value = serde_json::json!({
-            "format": "tissue-ecs run",
-            "format_version": 1,
-            "crate_version": env!("CARGO_PKG_VERSION"),
-            "status": status,
-            "message": fault.map(ToString::to_string),
-            "scene_file": scene.map(|s| s.file.display().to_string()),
-            "scene_text": scene.map(|s| s.text.clone()),
-            "sets": scene.map(|s| s.sets.clone()),
-            "scene_dir": scene.map(|s| s.base_dir.display().to_string()),
-            "resumed_from_steps": self.resumes,
-            "scene": scene.and_then(|s| serde_json::to_value(&s.scene).ok()),
-            "seed": scene.map(|s| s.scene.seed),
-            "params": scene.map(|s| s.params),
-            "dimensionless": scene.map(|s| serde_json::json!({
-                "p_tilde": s.params.p_tilde(),
-                "k_adh_tilde": s.params.k_adh_tilde(),
-                "v0_tilde": s.params.v0_tilde(),
-                "d_r_tilde": s.params.d_r_tilde(),
-            })),
-            "box_side": self.world.resource::<SimBox>().side,
-            "box_kind": if self.world.resource::<SimBox>().rigid { "rigid" } else { "periodic" },
-            "cells": beads.cells(),
-            "beads": beads.len(),
-            "stages": stages,
-            "command_line": self.meta.command_line,
-            "threads": self.meta.threads,
-            "start_time": self.started.map(|t| t.to_rfc3339()),
-            "end_time": report.map(|_| chrono::Utc::now().to_rfc3339()),
-            "steps_done": report.map(|r| r.steps),
-            "wall_seconds": report.map(|r| r.wall.as_secs_f64()),
-            "bead_steps_per_second": report.map(RunReport::bead_steps_per_second),
-            "tables": tables.summary().iter().map(|(n, p, r)| serde_json::json!({"name": n, "parts": p, "rows": r})).collect::<Vec<_>>(),
-        });
-        output::write_json_atomic(&dir.join("manifest.json"), &value)
+        let sim_box = self.world.resource::<SimBox>();
+        let manifest = Manifest {
+            format: Manifest::FORMAT.into(),
+            format_version: 1,
+            crate_version: env!("CARGO_PKG_VERSION").into(),
+            status,
+            message: fault.map(ToString::to_string),
+            scene_file: scene.map(|s| s.file.display().to_string()),
+            scene_text: scene.map(|s| s.text.clone()),
+            sets: scene.map(|s| s.sets.clone()),
+            scene_dir: scene.map(|s| s.base_dir.display().to_string()),
+            resumed_from_steps: self.resumes.clone(),
+            scene: scene.and_then(|s| serde_json::to_value(&s.scene).ok()),
+            seed: scene.map(|s| s.scene.seed),
+            params: scene.map(|s| s.params),
+            dimensionless: scene.map(|s| Dimensionless {
+                p_tilde: s.params.p_tilde(),
+                k_adh_tilde: s.params.k_adh_tilde(),
+                v0_tilde: s.params.v0_tilde(),
+                d_r_tilde: s.params.d_r_tilde(),
+            }),
+            box_side: sim_box.side,
+            box_kind: if sim_box.rigid {
+                BoxKind::Rigid
+            } else {
+                BoxKind::Periodic
+            },
+            cells: beads.cells(),
+            beads: beads.len(),
+            stages,
+            command_line: self.meta.command_line.clone(),
+            threads: self.meta.threads,
+            start_time: self.started.map(|t| t.to_rfc3339()),
+            end_time: report.map(|_| chrono::Utc::now().to_rfc3339()),
+            steps_done: report.map(|r| r.steps),
+            wall_seconds: report.map(|r| r.wall.as_secs_f64()),
+            bead_steps_per_second: report.map(RunReport::bead_steps_per_second),
+            tables: tables
+                .summary()
+                .iter()
+                .map(|(name, parts, rows)| TableRecord {
+                    name: name.clone(),
+                    parts: *parts as u64,
+                    rows: *rows,
+                })
+                .collect(),
+        };
+        manifest.write(dir)
     }
 }

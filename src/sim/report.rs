@@ -34,6 +34,16 @@ pub enum Status {
     Interrupted,
 }
 
+impl From<Status> for crate::manifest::RunStatus {
+    fn from(s: Status) -> Self {
+        match s {
+            Status::Completed => Self::Completed,
+            Status::Failed => Self::Failed,
+            Status::Interrupted => Self::Interrupted,
+        }
+    }
+}
+
 /// What a finished run reports.
 #[derive(Debug)]
 pub struct RunReport {

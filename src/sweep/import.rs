@@ -13,6 +13,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use crate::manifest::{Manifest, RunStatus};
 use crate::ronpath::{RonDoc, parse_path};
 use crate::scene::LoadedScene;
 use crate::sweep::search::{
@@ -83,26 +84,15 @@ struct Candidate {
 /// Why the run in `dir` cannot be taken into the search, or what it is.
 fn examine(base: &LoadedScene, extra: &[String], dir: &Path) -> Result<Candidate, String> {
     let spec = spec_of(base).map_err(|e| e.to_string())?;
-    let text = std::fs::read_to_string(dir.join("manifest.json"))
-        .map_err(|e| format!("unreadable manifest ({e})"))?;
-    let m: serde_json::Value =
-        serde_json::from_str(&text).map_err(|e| format!("unreadable manifest ({e})"))?;
-    let status = m["status"].as_str().unwrap_or("unknown");
-    if status != "completed" {
-        return Err(format!("not completed (status {status})"));
+    let m = Manifest::read(dir).map_err(|e| format!("unreadable manifest ({e})"))?;
+    if m.status != RunStatus::Completed {
+        return Err(format!("not completed (status {})", m.status));
     }
-    let (Some(scene_text), Some(seed)) = (m["scene_text"].as_str(), m["seed"].as_u64()) else {
+    let (Some(scene_text), Some(seed)) = (m.scene_text.as_deref(), m.seed) else {
         return Err("its manifest has no scene text or seed".into());
     };
-    let sets: Vec<String> = m["sets"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .filter_map(|v| v.as_str().map(String::from))
-                .collect()
-        })
-        .unwrap_or_default();
-    let file = PathBuf::from(m["scene_file"].as_str().unwrap_or("scene.ron"));
+    let sets = m.sets.clone().unwrap_or_default();
+    let file = PathBuf::from(m.scene_file.as_deref().unwrap_or("scene.ron"));
     let theirs = LoadedScene::from_text(file, scene_text, &sets)
         .map_err(|e| format!("its scene no longer loads ({e})"))?;
     let x = value_at(&theirs.text, &spec.axis)

@@ -15,6 +15,7 @@ use arrow_array::{Array, Float64Array, Int64Array, RecordBatch, StringArray};
 
 use crate::analysis::msd as fit;
 use crate::analysis::pipeline::{PhaseRule, phase_of};
+use crate::manifest::RunStatus;
 use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 
@@ -130,7 +131,8 @@ pub fn write_summary(out: &Path, runs: &[SweepRun]) -> Result<PathBuf, OutputErr
         .str("seed", runs.iter().map(|r| r.seed.to_string()))
         .str(
             "status",
-            runs.iter().map(|r| output::run_status(&out.join(&r.dir))),
+            runs.iter()
+                .map(|r| RunStatus::of(&out.join(&r.dir)).as_str()),
         )
         .str("dir", runs.iter().map(|r| r.dir.to_string_lossy()));
     let analysed: Vec<_> = runs
@@ -329,7 +331,7 @@ pub fn write_points(out: &Path, runs: &[SweepRun]) -> Result<(), OutputError> {
         let mut setup = None;
         for r in g {
             let dir = out.join(&r.dir);
-            if output::run_status(&dir) != "completed" {
+            if RunStatus::of(&dir) != RunStatus::Completed {
                 continue;
             }
             let tables = analysis_tables(&dir, ["msd", "diffusivity", "tissue"]);

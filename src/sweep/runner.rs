@@ -6,7 +6,7 @@ use std::path::Path;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-use crate::output::run_status;
+use crate::manifest::RunStatus;
 use crate::scene::LoadedScene;
 use crate::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
 use crate::sweep_plan::SweepRun;
@@ -142,7 +142,7 @@ fn run_one(
         break_lock: options.break_lock,
     };
     let start = || Simulation::open(scene, Some(dir), &fresh);
-    let opened = if matches!(run_status(dir).as_str(), "interrupted" | "running") {
+    let opened = if RunStatus::of(dir).resumable() {
         match Simulation::resume(dir, options.break_lock) {
             Ok((sim, _)) => Ok((sim, true)),
             Err(e @ (SetupError::Locked(_) | SetupError::Completed(_))) => Err(e),

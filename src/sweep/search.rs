@@ -17,6 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::boundary::fit::Observation;
 use crate::boundary::plan::{self, Estimate, Stop};
 use crate::boundary::spec::{BoundarySpec, Estimator};
+use crate::manifest::{Manifest, RunStatus};
 use crate::output::{self, Columns, OutputError, Tables};
 use crate::scene::{LoadedScene, SceneError};
 use crate::sweep::runner::{self, Outcome, RunOptions};
@@ -234,12 +235,7 @@ pub fn run_result(dir: &Path) -> RunResult {
         let b = table.as_deref()?;
         Some((column(b, v)?, column(b, se)))
     };
-    let manifest: Option<serde_json::Value> = std::fs::read_to_string(dir.join("manifest.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str(&t).ok());
-    let cpu_hours = manifest.and_then(|m| {
-        Some(m["wall_seconds"].as_f64()? * m["threads"].as_f64().unwrap_or(1.0) / 3600.0)
-    });
+    let cpu_hours = Manifest::read(dir).ok().and_then(|m| m.cpu_hours());
     RunResult {
         ratio: pair("d_eff", "d_eff_se_cells"),
         paper: pair("d_eff_paper", "d_eff_paper_se_cells"),
@@ -410,13 +406,13 @@ pub fn plan(
                 .filter(|r| r.crossing == j)
                 .cloned()
                 .collect();
-            let status = |r: &SearchRun| output::run_status(&out.join(&r.dir));
+            let status = |r: &SearchRun| RunStatus::of(&out.join(&r.dir));
             let pending: Vec<SearchRun> = mine
                 .iter()
-                .filter(|r| status(r) != "completed")
+                .filter(|r| status(r) != RunStatus::Completed)
                 .cloned()
                 .collect();
-            if let Some(bad) = pending.iter().find(|r| status(r) == "failed") {
+            if let Some(bad) = pending.iter().find(|r| status(r) == RunStatus::Failed) {
                 let c = &mut state.crossings[j];
                 c.status = Some("failed".into());
                 c.reason = Some(format!(
@@ -743,7 +739,7 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
             state
                 .runs
                 .iter()
-                .map(|r| output::run_status(&out.join(&r.dir))),
+                .map(|r| RunStatus::of(&out.join(&r.dir)).as_str()),
         )
         .opt_f64("d_eff", results.iter().map(|r| r.ratio.map(|v| v.0)))
         .opt_f64(
