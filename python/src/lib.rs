@@ -40,7 +40,9 @@ fn scene_error(py: Python<'_>, e: &EngineSceneError) -> PyErr {
     let kw = PyDict::new(py);
     let fill = || -> PyResult<()> {
         match e {
-            EngineSceneError::NotFound { file, .. } | EngineSceneError::Io(file, _) => {
+            EngineSceneError::NotFound { file, .. }
+            | EngineSceneError::Io(file, _)
+            | EngineSceneError::Unstable { file, .. } => {
                 kw.set_item("file", file.display().to_string())?;
             }
             EngineSceneError::Set { file, arg, .. } => {
@@ -469,7 +471,7 @@ impl Sim {
             ));
         }
         if let Err(e) = loaded.refuse_unstable() {
-            return Err(error(py, "SceneError", e.to_string(), None));
+            return Err(scene_error(py, &e));
         }
         let (pool, threads) = pool(threads)?;
         let options = OpenOptions {
