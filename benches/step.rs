@@ -11,7 +11,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use tissue_ecs::kernels;
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{BEAD_CHUNK, Beads, InterCell, SimBox, StepConfig, Workspace};
+use tissue_ecs::tissue::{BEAD_CHUNK, Beads, SimBox, StepParams, Workspace};
 
 fn relaxed_paper_tissue() -> Simulation {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fluid_solid.ron");
@@ -33,9 +33,8 @@ fn bench(c: &mut Criterion) {
         b.iter(|| black_box(sim.advance(1, true)))
     });
     let beads = sim.world.resource::<Beads>().clone();
-    let law = sim.world.resource::<InterCell>().0;
+    let StepParams { law, skin, .. } = *sim.world.resource::<StepParams>();
     let sbox = *sim.world.resource::<SimBox>();
-    let skin = sim.world.resource::<StepConfig>().skin;
     let ws = sim.world.resource_mut::<Workspace>().into_inner();
     let (mut fx, mut fy) = (vec![0.0; beads.len()], vec![0.0; beads.len()]);
     let within = (0..beads.len())

@@ -18,7 +18,7 @@ use tissue_ecs::output::{self, Tables};
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::schedule::StepSet;
 use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{Beads, Clock, Health, Probe, probe_due};
+use tissue_ecs::tissue::{Beads, Health, Now, Probe, probe_due};
 use tissue_ecs::trigger::Trigger;
 
 /// Marks the probe entity that carries the trigger.
@@ -44,7 +44,7 @@ fn elongation(x: &[f64], y: &[f64]) -> (f64, f64) {
 
 /// The system: one row per cell each time the probe is due.
 fn record_elongation(
-    clock: Res<Clock>,
+    now: Now,
     beads: Res<Beads>,
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
@@ -56,14 +56,14 @@ fn record_elongation(
             elongation(x, y)
         })
         .unzip();
-    let cols = clock
+    let cols = now
         .columns(n)
         .i32("cell", 0..n as i32)
         .f64("elongation", e)
         .f64("orientation", theta);
     // A failed write stops the run, as a built-in table's does.
     if let Err(err) = tables.write("elongation", cols) {
-        health.output_failed(clock.step, &err);
+        health.output_failed(now.step(), &err);
     }
 }
 

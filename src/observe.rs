@@ -6,7 +6,7 @@ use rayon::prelude::*;
 
 use crate::geometry;
 use crate::output::{Columns, Precision};
-use crate::tissue::{Beads, Clock, StepState};
+use crate::tissue::{Beads, StepState};
 
 /// Per-cell geometry of the current configuration, in cell order.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -63,25 +63,22 @@ pub fn tissue_observables(geo: &[CellGeometry], bonds: usize, side: f64) -> Tiss
         mean_tension: geo.iter().map(|g| g.tension_sum).sum::<f64>() / bonds as f64,
     }
 }
-/// The `observables` row: the tissue's observables `o`, the last step's largest bead move and
-/// the list builds so far.
+/// The `observables` row after the `step`, `stage` and `time` columns `at` (one row): the
+/// tissue's observables `o`, the last step's largest bead move and the list builds so far.
 #[must_use]
-pub fn observables_columns(clock: &Clock, o: &TissueObservables, state: &StepState) -> Columns {
-    clock
-        .columns(1)
-        .f64("area_fraction", [o.area_fraction])
+pub fn observables_columns(at: Columns, o: &TissueObservables, state: &StepState) -> Columns {
+    at.f64("area_fraction", [o.area_fraction])
         .f64("mean_shape_index", [o.mean_shape_index])
         .f64("mean_tension", [o.mean_tension])
         .f64("max_bead_step", [state.last_max_step])
         .i64("list_builds", [state.list_builds as i64])
 }
 
-/// The `frames` rows: every bead's cell (its id, `ids` per slot), index in its ring and position.
+/// The `frames` rows after their `step`, `stage` and `time` columns `at`: every bead's cell (its id, `ids` per slot), index in its ring and position.
 #[must_use]
-pub fn frames_columns(clock: &Clock, beads: &Beads, ids: &[u32], precision: Precision) -> Columns {
+pub fn frames_columns(at: Columns, beads: &Beads, ids: &[u32], precision: Precision) -> Columns {
     let bead = (0..beads.cells()).flat_map(|a| 0..beads.layout().range(a).len() as i32);
-    let cols = clock
-        .columns(beads.len())
+    let cols = at
         .i32("cell", beads.cell.iter().map(|&c| ids[c as usize] as i32))
         .i32("bead", bead);
     match precision {
@@ -94,13 +91,11 @@ pub fn frames_columns(clock: &Clock, beads: &Beads, ids: &[u32], precision: Prec
     }
 }
 
-/// The `cells` rows: every cell's id (`ids` per slot), centre, polarity angle `theta`, area,
+/// The `cells` rows after their `step`, `stage` and `time` columns `at`: every cell's id (`ids` per slot), centre, polarity angle `theta`, area,
 /// perimeter and shape index.
 #[must_use]
-pub fn cells_columns(clock: &Clock, geo: &[CellGeometry], theta: &[f64], ids: &[u32]) -> Columns {
-    clock
-        .columns(geo.len())
-        .i32("cell", ids.iter().map(|&c| c as i32))
+pub fn cells_columns(at: Columns, geo: &[CellGeometry], theta: &[f64], ids: &[u32]) -> Columns {
+    at.i32("cell", ids.iter().map(|&c| c as i32))
         .f64("x", geo.iter().map(|g| g.centre.0))
         .f64("y", geo.iter().map(|g| g.centre.1))
         .f64("polarity", theta.iter().copied())
@@ -115,17 +110,17 @@ pub fn cells_columns(clock: &Clock, geo: &[CellGeometry], theta: &[f64], ids: &[
 /// The schemas of the built-in per-step tables, to register them before their first rows.
 #[must_use]
 pub fn builtin_schemas(precision: Precision) -> [(&'static str, SchemaRef); 3] {
-    let clock = Clock::default();
+    let at = |rows| Columns::at(0, 0, 0.0, rows);
     let o = TissueObservables::default();
     [
         (
             "observables",
-            observables_columns(&clock, &o, &StepState::default()).schema(),
+            observables_columns(at(1), &o, &StepState::default()).schema(),
         ),
         (
             "frames",
-            frames_columns(&clock, &Beads::default(), &[], precision).schema(),
+            frames_columns(at(0), &Beads::default(), &[], precision).schema(),
         ),
-        ("cells", cells_columns(&clock, &[], &[], &[]).schema()),
+        ("cells", cells_columns(at(0), &[], &[], &[]).schema()),
     ]
 }

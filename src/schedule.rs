@@ -21,7 +21,7 @@
 //! By default `compute_forces` also takes the Euler step, in the same parallel pass
 //! ([`kernels::forces_and_euler`](crate::kernels::forces_and_euler), the same bits), and `euler_step` and `freeze_wall_beads`
 //! only check what it measured; [`Simulation::add_systems`](crate::sim::Simulation::add_systems) into `Forces` or `Integrate` turns
-//! that off ([`StepConfig::fused`](crate::tissue::StepConfig::fused)), so a system added there sees the forces before the move.
+//! that off ([`StepParams::fused`](crate::tissue::StepParams::fused)), so a system added there sees the forces before the move.
 //!
 //! The parallel systems (list build, forces, Euler step) run their rayon loops through
 //! [`crate::par::region`], which keeps idle workers awake until the next one; a user's heavy

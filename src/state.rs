@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::output::Tables;
 use crate::tissue::{
-    Beads, Birth, CellId, CellIds, Clock, InterCell, Mechanics, Motility, NoiseRng, Ring, SceneCrc,
-    SimBox, StepConfig, StepState, TargetArea, Workspace,
+    Beads, Birth, CellId, CellIds, Clock, Mechanics, Motility, NoiseRng, Ring, SceneCrc, SimBox,
+    StepParams, StepState, TargetArea, Workspace,
 };
 use crate::topology::{CellRecord, TopologyRng};
 
@@ -216,8 +216,8 @@ impl SavedState {
         }
         world.insert_resource(NoiseRng(self.noise.clone()));
         world.insert_resource(TopologyRng(self.topology.clone()));
-        let radius = world.resource::<InterCell>().0.rc_adh;
-        let skin = world.resource::<StepConfig>().skin;
+        let params = world.resource::<StepParams>();
+        let (radius, skin) = (params.law.rc_adh, params.skin);
         let side = world.resource::<SimBox>().search_side(radius + skin);
         let cell_of = world.resource::<Beads>().cell.clone();
         {

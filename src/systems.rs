@@ -41,13 +41,12 @@ pub struct FramePrecision(pub Precision);
 pub fn maintain_neighbour_list(
     beads: Res<Beads>,
     sbox: Res<SimBox>,
-    law: Res<InterCell>,
-    config: Res<StepConfig>,
+    params: Res<StepParams>,
     mut state: ResMut<StepState>,
     mut ws: ResMut<Workspace>,
 ) {
     let (ws, state) = (&mut *ws, &mut *state);
-    let skin = config.skin;
+    let skin = params.skin;
     // The drift is measured from the references rounded to f32, which are within `ref_error`
     // of the build's positions.
     let allowed = (0.5 * skin - ws.list.ref_error).max(0.0);
@@ -60,8 +59,8 @@ pub fn maintain_neighbour_list(
                 &beads.x,
                 &beads.y,
                 &beads.cell,
-                sbox.search_side(law.0.rc_adh + skin),
-                law.0.rc_adh + skin,
+                sbox.search_side(params.law.rc_adh + skin),
+                params.law.rc_adh + skin,
             );
         });
         state.ref_x.clone_from(&beads.x);
@@ -76,7 +75,7 @@ pub fn maintain_neighbour_list(
 pub fn freeze_wall_beads(
     beads: Res<Beads>,
     sbox: Res<SimBox>,
-    law: Res<InterCell>,
+    params: Res<StepParams>,
     pass: Res<PassResult>,
     mut ws: ResMut<Workspace>,
 ) {
@@ -89,7 +88,7 @@ pub fn freeze_wall_beads(
         (&beads.x, &beads.y),
         (&mut ws.fx, &mut ws.fy),
         sbox.side,
-        law.0.rc_rep,
+        params.law.rc_rep,
     );
 }
 
@@ -144,26 +143,24 @@ pub fn gather_cells(
 }
 
 /// Ring + motility forces, then the inter-cell pair forces, then the net force. When
-/// [`StepConfig::fused`](crate::tissue::StepConfig::fused) is set (the default unless systems were added to the `Forces` or
+/// [`StepParams::fused`](crate::tissue::StepParams::fused) is set (the default unless systems were added to the `Forces` or
 /// `Integrate` sets), it also takes the Euler step in the same parallel pass
 /// ([`kernels::forces_and_euler`]), leaving [`euler_step`] only its checks; the result is the
 /// same to the bit.
 pub fn compute_forces(
     mut beads: ResMut<Beads>,
-    law: Res<InterCell>,
-    integ: Res<Integrator>,
+    params: Res<StepParams>,
     sbox: Res<SimBox>,
-    config: Res<StepConfig>,
     mut pass: ResMut<PassResult>,
     mut ws: ResMut<Workspace>,
 ) {
     let ws = &mut *ws;
-    let centre_of_mass = integ.frame == crate::tissue::Frame::CentreOfMass;
+    let centre_of_mass = params.frame == crate::tissue::Frame::CentreOfMass;
     // A parallel region only after a list build (most steps have nothing to rederive).
     if !ws.pairs.is_current(&ws.list, &ws.groups) {
         crate::par::region(|| ws.pairs.rebuild(&ws.list, beads.layout(), &ws.groups));
     }
-    if config.fused {
+    if params.fused {
         // The beads' packed positions are where the last pass moved them unless something else
         // changed the beads since (a user system, a restore: bevy's change detection sees it).
         let packed = ws.scratch.packed && !beads.is_changed();
@@ -176,12 +173,12 @@ pub fn compute_forces(
             groups: &ws.groups,
             list: &ws.list,
             pairs: &ws.pairs,
-            law: &law.0,
+            law: &params.law,
         };
         let euler = kernels::EulerParams {
-            scale: integ.dt / integ.drag,
+            scale: params.dt / params.drag,
             centre_of_mass,
-            walls: sbox.rigid.then_some((sbox.side, law.0.rc_rep)),
+            walls: sbox.rigid.then_some((sbox.side, params.law.rc_rep)),
         };
         let (positions, forces) = (
             (&mut beads.x[..], &mut beads.y[..]),
@@ -212,7 +209,7 @@ pub fn compute_forces(
         groups: &ws.groups,
         list: &ws.list,
         pairs: &ws.pairs,
-        law: &law.0,
+        law: &params.law,
     };
     let (positions, forces) = (
         (&beads.x[..], &beads.y[..]),
@@ -230,12 +227,12 @@ pub fn euler_step(
     ws: Res<Workspace>,
     mut pass: ResMut<PassResult>,
     mut state: ResMut<StepState>,
-    integ: Res<Integrator>,
+    params: Res<StepParams>,
     (clock, ids): (Res<Clock>, Res<CellIds>),
     mut health: ResMut<Health>,
 ) {
     let n = beads.x.len();
-    let scale = integ.dt / integ.drag;
+    let scale = params.dt / params.drag;
     let net_force = pass.net_force;
     let (mx, my) = (net_force.0 / n as f64, net_force.1 / n as f64);
     let stats = match pass.moved.take() {
@@ -284,7 +281,7 @@ pub fn euler_step(
         });
     }
     let last_max_step = big.sqrt();
-    if last_max_step > integ.max_step {
+    if last_max_step > params.max_step {
         // Rare: find which bead it was.
         let at = (0..n)
             .max_by(|&i, &j| {
@@ -297,7 +294,7 @@ pub fn euler_step(
             bead: at,
             cell: ids.id(beads.cell[at]),
             distance: last_max_step,
-            bound: integ.max_step,
+            bound: params.max_step,
         });
     }
     state.max_drift_squared = drift_max;
@@ -308,12 +305,12 @@ pub fn euler_step(
 /// The Gaussian draws are taken in cell order from one stream, so the result does not depend on
 /// query order or threads.
 pub fn rotate_polarity(
-    clock: Res<Clock>,
+    now: Now,
     mut rng: ResMut<NoiseRng>,
     mut ws: ResMut<Workspace>,
     mut cells: Query<(&Slot, &Motility, &mut Polarity)>,
 ) {
-    if !clock.active {
+    if !now.clock.active {
         return;
     }
     let rng = &mut rng.0;
@@ -321,7 +318,7 @@ pub fn rotate_polarity(
     for xi in noise.iter_mut() {
         *xi = StandardNormal.sample(rng);
     }
-    let dt = clock.dt;
+    let dt = now.params.dt;
     for (id, mot, mut pol) in &mut cells {
         pol.theta += (2.0 * mot.d_r * dt).sqrt() * noise[id.0 as usize];
     }
@@ -341,15 +338,15 @@ fn rest_lengths(cells: &Query<(&Slot, &Mechanics)>, n: usize) -> Vec<f64> {
 }
 
 /// Writes a batch of a built-in table; a failure is a fault of the run.
-fn write_table(clock: &Clock, tables: &mut Tables, health: &mut Health, name: &str, cols: Columns) {
+fn write_table(step: u64, tables: &mut Tables, health: &mut Health, name: &str, cols: Columns) {
     if let Err(e) = tables.write(name, cols) {
-        health.output_failed(clock.step, &e);
+        health.output_failed(step, &e);
     }
 }
 
 /// Appends one row of tissue observables.
 pub fn record_observables(
-    clock: Res<Clock>,
+    now: Now,
     beads: Res<Beads>,
     sbox: Res<SimBox>,
     state: Res<StepState>,
@@ -360,26 +357,26 @@ pub fn record_observables(
     let l0 = rest_lengths(&cells, beads.cells());
     let geo = cell_geometry(&beads, &l0);
     let o = tissue_observables(&geo, beads.len(), sbox.side);
-    let cols = observables_columns(&clock, &o, &state);
-    write_table(&clock, &mut tables, &mut health, "observables", cols);
+    let cols = observables_columns(now.columns(1), &o, &state);
+    write_table(now.step(), &mut tables, &mut health, "observables", cols);
 }
 
 /// Appends the bead positions of the current step.
 pub fn write_frames(
-    clock: Res<Clock>,
+    now: Now,
     beads: Res<Beads>,
     ids: Res<CellIds>,
     precision: Res<FramePrecision>,
     mut tables: ResMut<Tables>,
     mut health: ResMut<Health>,
 ) {
-    let cols = frames_columns(&clock, &beads, &ids.of_slot, precision.0);
-    write_table(&clock, &mut tables, &mut health, "frames", cols);
+    let cols = frames_columns(now.columns(beads.len()), &beads, &ids.of_slot, precision.0);
+    write_table(now.step(), &mut tables, &mut health, "frames", cols);
 }
 
 /// Appends the per-cell table of the current step.
 pub fn write_cells(
-    clock: Res<Clock>,
+    now: Now,
     beads: Res<Beads>,
     ids: Res<CellIds>,
     cells: Query<(&Slot, &Mechanics)>,
@@ -394,8 +391,8 @@ pub fn write_cells(
     for (id, p) in &polarity {
         theta[id.0 as usize] = p.theta;
     }
-    let cols = cells_columns(&clock, &geo, &theta, &ids.of_slot);
-    write_table(&clock, &mut tables, &mut health, "cells", cols);
+    let cols = cells_columns(now.columns(n), &geo, &theta, &ids.of_slot);
+    write_table(now.step(), &mut tables, &mut health, "cells", cols);
 }
 
 /// Marker of the interpenetration check.
@@ -447,7 +444,7 @@ pub struct InRunAnalysis {
 /// shape indices, as the `cells` table has them) and the bead frame, rings in ascending id
 /// order as the tables have them (a changing tissue's slots are not: the frame is reordered).
 pub fn analysis_probe(
-    clock: Res<Clock>,
+    now: Now,
     beads: Res<Beads>,
     ids: Res<CellIds>,
     cells: Query<(&Slot, &Mechanics)>,
@@ -459,7 +456,7 @@ pub fn analysis_probe(
     let Some(a) = analyzer.as_mut().filter(|_| error.is_none()) else {
         return;
     };
-    let step = clock.step as i64;
+    let (step, stage, time) = (now.step() as i64, now.clock.stage as i32, now.time());
     let l0 = rest_lengths(&cells, beads.cells());
     let ascending = ids.of_slot.windows(2).all(|w| w[0] < w[1]);
     let pushed = if ascending {
@@ -467,7 +464,7 @@ pub fn analysis_probe(
             ids: &ids.of_slot,
             l0: &l0,
         };
-        a.push_sample(step, clock.stage as i32, clock.time(), &beads, roster)
+        a.push_sample(step, stage, time, &beads, roster)
     } else {
         let mut order: Vec<usize> = (0..beads.cells()).collect();
         order.sort_unstable_by_key(|&s| ids.of_slot[s]);
@@ -475,7 +472,7 @@ pub fn analysis_probe(
         let ids: Vec<u32> = order.iter().map(|&s| ids.of_slot[s]).collect();
         let l0: Vec<f64> = order.iter().map(|&s| l0[s]).collect();
         let roster = Roster { ids: &ids, l0: &l0 };
-        a.push_sample(step, clock.stage as i32, clock.time(), &sorted, roster)
+        a.push_sample(step, stage, time, &sorted, roster)
     };
     if let Err(e) = pushed {
         *error = Some(crate::analysis::run::AnalyzeError::InRun(Some(step), e));

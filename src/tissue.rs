@@ -1,6 +1,6 @@
 //! The ECS data model: what defines the tissue (components and state resources, which a checkpoint
-//! saves, [`StepState`] among them) apart from the configuration ([`StepConfig`]) and the scratch
-//! the step needs (the [`Workspace`], rebuilt, never saved).
+//! saves, [`StepState`] among them) apart from the step's parameters ([`StepParams`], one
+//! definition of each) and the scratch the step needs (the [`Workspace`], rebuilt, never saved).
 //!
 //! Cells are entities with [`CellId`], [`Slot`], [`Ring`], [`Polarity`], [`Mechanics`],
 //! [`Motility`], [`Birth`] and [`TargetArea`]. Beads are not entities: their positions live in the
@@ -218,13 +218,12 @@ pub enum Frame {
     Lab,
 }
 
-/// The inter-cell law (Eq. 2), tissue-wide.
+/// The step's parameters, set up from the scene and read by every system that needs them (the
+/// Euler step, the polarity noise, the time columns, growth, the neighbour list): each is
+/// defined here and nowhere else, as rapier's `IntegrationParameters`. Not saved: a resumed run
+/// takes them from its scene.
 #[derive(Resource, Clone, Copy, Debug)]
-pub struct InterCell(pub PairLaw);
-
-/// Integration settings.
-#[derive(Resource, Clone, Copy, Debug)]
-pub struct Integrator {
+pub struct StepParams {
     /// Time step `dt`.
     pub dt: f64,
     /// Drag `c`.
@@ -233,6 +232,45 @@ pub struct Integrator {
     pub frame: Frame,
     /// A bead moving further than this in one step stops the run (length).
     pub max_step: f64,
+    /// The inter-cell law (Eq. 2), tissue-wide.
+    pub law: PairLaw,
+    /// Verlet skin of the neighbour list.
+    pub skin: f64,
+    /// Take the Euler step in the force pass ([`crate::kernels::forces_and_euler`]): one
+    /// parallel pass per step instead of two, same results. Cleared by
+    /// [`crate::sim::Simulation::add_systems`] when a system is added to the `Forces` or
+    /// `Integrate` set, which must run between the two.
+    pub fused: bool,
+}
+
+/// The time now, as a system parameter: the [`Clock`] and the step's `dt`. `now.columns(n)`
+/// gives the `step`, `stage` and `time` columns of `n` rows of a table written now.
+#[derive(bevy_ecs::system::SystemParam)]
+pub struct Now<'w> {
+    /// The clock.
+    pub clock: Res<'w, Clock>,
+    /// The step's parameters (`dt`).
+    pub params: Res<'w, StepParams>,
+}
+
+impl Now<'_> {
+    /// The global step.
+    #[must_use]
+    pub fn step(&self) -> u64 {
+        self.clock.step
+    }
+
+    /// Time since the start of the current stage.
+    #[must_use]
+    pub fn time(&self) -> f64 {
+        self.clock.time(self.params.dt)
+    }
+
+    /// The `step`, `stage` and `time` columns of `rows` rows of a table written now.
+    #[must_use]
+    pub fn columns(&self, rows: usize) -> crate::output::Columns {
+        self.clock.columns(self.params.dt, rows)
+    }
 }
 
 /// Simulation clock.
@@ -246,21 +284,20 @@ pub struct Clock {
     pub stage_start: u64,
     /// Whether motility and polarity noise are on in this stage.
     pub active: bool,
-    /// Time step.
-    pub dt: f64,
 }
 
 impl Clock {
-    /// Time since the start of the current stage.
+    /// Time since the start of the current stage, at time step `dt` ([`StepParams::dt`]; a
+    /// system reads both through [`Now`]).
     #[must_use]
-    pub fn time(&self) -> f64 {
-        (self.step - self.stage_start) as f64 * self.dt
+    pub fn time(&self, dt: f64) -> f64 {
+        (self.step - self.stage_start) as f64 * dt
     }
 
     /// The `step`, `stage` and `time` columns of `rows` rows of a table written now.
     #[must_use]
-    pub fn columns(&self, rows: usize) -> crate::output::Columns {
-        crate::output::Columns::at(self.step, self.stage, self.time(), rows)
+    pub fn columns(&self, dt: f64, rows: usize) -> crate::output::Columns {
+        crate::output::Columns::at(self.step, self.stage, self.time(dt), rows)
     }
 }
 
@@ -460,18 +497,6 @@ pub struct StepState {
     pub max_drift_squared: f64,
     /// Largest bead displacement of the last step.
     pub last_max_step: f64,
-}
-
-/// How the step is computed: set up from the scene, never changed by the step.
-#[derive(Resource, Clone, Copy, Debug)]
-pub struct StepConfig {
-    /// Verlet skin of the neighbour list.
-    pub skin: f64,
-    /// Take the Euler step in the force pass ([`crate::kernels::forces_and_euler`]): one
-    /// parallel pass per step instead of two, same results. Cleared by
-    /// [`crate::sim::Simulation::add_systems`] when a system is added to the `Forces` or
-    /// `Integrate` set, which must run between the two.
-    pub fused: bool,
 }
 
 /// What the force pass tells the Euler step within one step.

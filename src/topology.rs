@@ -17,8 +17,8 @@ use crate::growth::{self, GrowthSpec};
 use crate::neighbour::{KeptBeads, patch_verlet_list};
 use crate::output::{Columns, Tables};
 use crate::tissue::{
-    Beads, Birth, CellId, CellIds, Clock, Health, InterCell, Mechanics, Motility, Polarity, Ring,
-    SimBox, Slot, StepConfig, StepState, TargetArea, Workspace, force_group_beads,
+    Beads, Birth, CellId, CellIds, Clock, Health, Mechanics, Motility, Polarity, Ring, SimBox,
+    Slot, StepParams, StepState, TargetArea, Workspace, force_group_beads,
 };
 
 /// How a cell's life ended (the `end` column of the `lineage` table).
@@ -326,7 +326,7 @@ pub fn apply_edits(world: &mut World) {
         return;
     }
     let step = world.resource::<Clock>().step;
-    let gap = 0.5 * world.resource::<InterCell>().0.rc_rep;
+    let gap = 0.5 * world.resource::<StepParams>().law.rc_rep;
     let mut next = world.resource::<CellIds>().next;
     let mut cells: Vec<(Option<Entity>, CellRecord, Fate, Vec<CellRecord>)> = records(world)
         .into_iter()
@@ -521,7 +521,8 @@ fn patch_list(world: &mut World, kept: &[u32], before: &StepState) {
         reference(&beads.y, &before.ref_y),
     );
     let cell_of = beads.cell.clone();
-    let radius = world.resource::<InterCell>().0.rc_adh + world.resource::<StepConfig>().skin;
+    let params = world.resource::<StepParams>();
+    let radius = params.law.rc_adh + params.skin;
     let side = world.resource::<SimBox>().search_side(radius);
     {
         let mut ws = world.resource_mut::<Workspace>();
@@ -573,7 +574,7 @@ pub fn growth_due(clock: Res<Clock>, law: Option<Res<GrowthLaw>>) -> bool {
 /// ratio, else one bead more or fewer towards the target (the ring re-sampled evenly). A cell whose birth target is 0
 /// does not take part. Only queues edits; [`apply_edits`] applies them.
 pub fn grow_cells(
-    clock: Res<Clock>,
+    params: Res<StepParams>,
     law: Res<GrowthLaw>,
     beads: Res<Beads>,
     mut rng: ResMut<TopologyRng>,
@@ -581,7 +582,7 @@ pub fn grow_cells(
     mut edits: ResMut<TissueEdits>,
 ) {
     let law = &law.0;
-    let span = clock.dt * law.check_every as f64;
+    let span = params.dt * law.check_every as f64;
     let growth = (law.rate * span).exp();
     let death = -(-law.death_rate * span).exp_m1();
     let mut order: Vec<_> = cells.iter_mut().collect();

@@ -9,7 +9,7 @@ use tissue_ecs::params::Params;
 use tissue_ecs::scene::{Frame, LoadedScene};
 use tissue_ecs::schedule::StepSet;
 use tissue_ecs::sim::{Simulation, WorldConfig};
-use tissue_ecs::tissue::{Beads, CellId, Integrator, Polarity, StepConfig, StepState, Workspace};
+use tissue_ecs::tissue::{Beads, CellId, Polarity, StepParams, StepState, Workspace};
 
 fn scene(text: &str) -> LoadedScene {
     LoadedScene::from_text("test.ron".into(), text, &[]).expect("valid scene")
@@ -79,7 +79,7 @@ fn single_active_cell_moves_at_v0_along_its_polarity() {
         ..Params::default()
     };
     let mut sim = isolated_cells(1, &p, |_| 0.7);
-    sim.world.resource_mut::<Integrator>().frame = Frame::Lab;
+    sim.world.resource_mut::<StepParams>().frame = Frame::Lab;
     sim.advance(3000, false); // inflate to the regular polygon first
     let before = centres(&sim)[0];
     let steps = 2000;
@@ -129,7 +129,7 @@ fn isolated_active_cells_follow_the_active_brownian_msd() {
         ..Params::default()
     };
     let mut sim = isolated_cells(20, &p, |a| 0.37 * a as f64);
-    sim.world.resource_mut::<Integrator>().frame = Frame::Lab;
+    sim.world.resource_mut::<StepParams>().frame = Frame::Lab;
     sim.advance(2000, false);
     let mut track = vec![centres(&sim)];
     let sample = 100;
@@ -402,8 +402,8 @@ fn final_positions_nudged(text: &str, fused: bool, nudge: u64) -> (Vec<f64>, Vec
         .unwrap();
     pool.install(|| {
         let mut sim = Simulation::new(&s, None, false).unwrap();
-        assert!(sim.world.resource::<StepConfig>().fused, "fused by default");
-        sim.world.resource_mut::<StepConfig>().fused = fused;
+        assert!(sim.world.resource::<StepParams>().fused, "fused by default");
+        sim.world.resource_mut::<StepParams>().fused = fused;
         if nudge == 0 {
             let r = sim.run(&mut |_| {}).unwrap();
             assert!(r.fault.is_none(), "{:?}", r.fault);
@@ -449,9 +449,9 @@ fn fused_force_and_euler_pass_matches_the_separate_systems() {
     // A system between the forces and the step turns the fusion off; an observer does not.
     let mut sim = Simulation::new(&scene(&DENSE.replace("SEED", "1")), None, false).unwrap();
     sim.add_systems(StepSet::Observe, || {});
-    assert!(sim.world.resource::<StepConfig>().fused);
+    assert!(sim.world.resource::<StepParams>().fused);
     sim.add_systems(StepSet::Forces, || {});
-    assert!(!sim.world.resource::<StepConfig>().fused);
+    assert!(!sim.world.resource::<StepParams>().fused);
 }
 
 /// The fused pass's streaming stores of the next packed positions (`STREAM_BEADS_PER_WORKER`,

@@ -683,7 +683,7 @@ fn after_an_edit_the_patched_list_is_the_list_a_build_would_give() {
 
 fn patched_list_matches_a_build(domain: &str) {
     use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
-    use tissue_ecs::tissue::{InterCell, SimBox, StepConfig, StepState, Workspace};
+    use tissue_ecs::tissue::{SimBox, StepParams, StepState, Workspace};
     let text = format!(
         "Scene(seed: 5, box: {domain},
         cells: Random(count: 8, beads: 20, radius: 0.5), params: (k_adh: 5.0),
@@ -701,12 +701,11 @@ fn patched_list_matches_a_build(domain: &str) {
               state: Res<StepState>,
               ws: Res<Workspace>,
               sbox: Res<SimBox>,
-              law: Res<InterCell>,
-              config: Res<StepConfig>| {
+              params: Res<StepParams>| {
             if state.ref_x.is_empty() {
                 return;
             }
-            let radius = law.0.rc_adh + config.skin;
+            let radius = params.law.rc_adh + params.skin;
             let (mut built, mut bins) = (NeighbourList::default(), CellList::default());
             let side = sbox.search_side(radius);
             build_verlet_list(

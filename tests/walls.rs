@@ -8,7 +8,7 @@ use tissue_ecs::output::Tables;
 use tissue_ecs::params::Params;
 use tissue_ecs::scene::Frame;
 use tissue_ecs::sim::{Simulation, WorldConfig};
-use tissue_ecs::tissue::{Beads, Integrator, SimBox};
+use tissue_ecs::tissue::{Beads, SimBox, StepParams};
 
 /// One ring of `m` beads of radius `r` centred at (cx, cy), polarity `theta`.
 fn ring(m: usize, r: f64, cx: f64, cy: f64, theta: f64) -> Configuration {
@@ -31,7 +31,7 @@ fn walled(conf: Configuration, p: &Params, side: f64) -> Simulation {
         Simulation::with_config(conf, &WorldConfig::uniform(p, side, 0.2), Tables::new(None))
             .unwrap();
     sim.world.resource_mut::<SimBox>().rigid = true;
-    sim.world.resource_mut::<Integrator>().frame = Frame::Lab;
+    sim.world.resource_mut::<StepParams>().frame = Frame::Lab;
     sim
 }
 

@@ -21,7 +21,7 @@ use tissue_ecs::schedule::StepSet;
 use tissue_ecs::sim::{
     Existing, OpenOptions, Progress, RunMeta, RunReport, SetupError, Simulation, Status,
 };
-use tissue_ecs::tissue::{Beads, Clock, Fault, Health, Polarity, Slot};
+use tissue_ecs::tissue::{Beads, Clock, Fault, Health, Now, Polarity, Slot, StepParams};
 use tissue_ecs::trigger::Trigger;
 
 /// An instance of one of the package's exception classes (`tissue_ecs.errors`).
@@ -280,9 +280,9 @@ impl ArrayView {
 
 /// The rows a Python probe returned (`tissue_ecs._probe.rows`: a dict of equal-length lists
 /// of int, float, str or bool) as table columns after `step`, `stage` and `time`.
-fn probe_columns(clock: &Clock, rows: &Bound<'_, PyDict>) -> PyResult<Columns> {
+fn probe_columns(now: &Now<'_>, rows: &Bound<'_, PyDict>) -> PyResult<Columns> {
     let n = rows.values().iter().next().map_or(Ok(0), |v| v.len())?;
-    let mut cols = clock.columns(n);
+    let mut cols = now.columns(n);
     for (k, v) in rows.iter() {
         let name: String = k.extract()?;
         let list = v.cast::<PyList>()?;
@@ -616,7 +616,10 @@ impl Sim {
     /// Time since the start of the current stage (`step` in the stage times dt).
     #[getter]
     fn time(&self) -> PyResult<f64> {
-        Ok(self.sim()?.world.resource::<Clock>().time())
+        let world = &self.sim()?.world;
+        Ok(world
+            .resource::<Clock>()
+            .time(world.resource::<StepParams>().dt))
     }
 
     /// Total steps of the scene's stages.
@@ -701,12 +704,12 @@ impl Sim {
         let name = name.to_string();
         let trigger = Trigger::every(every);
         let nanos = Arc::clone(&self.probe_nanos);
-        let system = move |clock: Res<Clock>,
+        let system = move |now: Now,
                            beads: Res<Beads>,
                            cells: Query<(&Slot, &Polarity)>,
                            mut tables: ResMut<Tables>,
                            mut health: ResMut<Health>| {
-            if !trigger.fires(clock.step) {
+            if !trigger.fires(now.step()) {
                 return;
             }
             let started = std::time::Instant::now();
@@ -722,12 +725,12 @@ impl Sim {
                 };
                 let pol = PyByteArray::new(py, &polarity);
                 let rows = call
-                    .call1(py, (clock.step, clock.time(), clock.stage, x, y, pol))
+                    .call1(py, (now.step(), now.time(), now.clock.stage, x, y, pol))
                     .and_then(|r| {
                         if r.is_none(py) {
                             Ok(None)
                         } else {
-                            probe_columns(&clock, r.bind(py).cast::<PyDict>()?).map(Some)
+                            probe_columns(&now, r.bind(py).cast::<PyDict>()?).map(Some)
                         }
                     });
                 rows.map_err(|e| traceback(py, &e))
@@ -740,7 +743,7 @@ impl Sim {
             nanos.fetch_add(spent, Ordering::Relaxed);
             if let Err(message) = result {
                 health.raise(Fault::Probe {
-                    step: clock.step,
+                    step: now.step(),
                     name: name.clone(),
                     message,
                 });

@@ -166,7 +166,7 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
         if a.compare_unfused {
             return compare(&mut sim, a.steps, ["fused", "separate"], |sim, first| {
                 sim.world
-                    .resource_mut::<tissue_ecs::tissue::StepConfig>()
+                    .resource_mut::<tissue_ecs::tissue::StepParams>()
                     .fused = first;
             })
             .map(|()| (0.0, Vec::new(), 0, 0));

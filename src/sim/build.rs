@@ -356,10 +356,6 @@ impl Simulation {
             noise: vec![0.0; n_cells],
             ..Workspace::default()
         });
-        world.insert_resource(StepConfig {
-            skin: config.skin,
-            fused: true,
-        });
         world.insert_resource(StepState::default());
         world.insert_resource(PassResult::default());
         world.insert_resource(beads);
@@ -367,22 +363,21 @@ impl Simulation {
             side: config.side,
             rigid: config.rigid,
         });
-        world.insert_resource(InterCell(PairLaw {
-            k_rep: p.k_rep,
-            rc_rep: p.rc_rep,
-            k_adh: p.k_adh,
-            rc_adh: p.rc_adh,
-        }));
-        world.insert_resource(Integrator {
+        world.insert_resource(StepParams {
             dt: p.dt,
             drag: p.drag,
             frame: config.frame,
             max_step: config.max_step,
+            law: PairLaw {
+                k_rep: p.k_rep,
+                rc_rep: p.rc_rep,
+                k_adh: p.k_adh,
+                rc_adh: p.rc_adh,
+            },
+            skin: config.skin,
+            fused: true,
         });
-        world.insert_resource(Clock {
-            dt: p.dt,
-            ..Clock::default()
-        });
+        world.insert_resource(Clock::default());
         world.insert_resource(NoiseRng(config.noise.clone()));
         world.insert_resource(CellIds::first(n_cells));
         world.insert_resource(TopologyRng(topology));

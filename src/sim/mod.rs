@@ -159,7 +159,7 @@ impl Simulation {
     }
 
     /// Adds systems to one of the step's sets, e.g. a probe gated by [`probe_due`]. Adding to
-    /// `Forces` or `Integrate` clears [`StepConfig::fused`](crate::tissue::StepConfig::fused), so that the force pass and the Euler
+    /// `Forces` or `Integrate` clears [`StepParams::fused`](crate::tissue::StepParams::fused), so that the force pass and the Euler
     /// step run as separate systems with the added ones between them (a little slower).
     ///
     /// A custom analysis: the largest cell area every 100 steps, into a table of its own written
@@ -170,18 +170,18 @@ impl Simulation {
     /// use tissue_ecs::{geometry, output, scene::LoadedScene, trigger::Trigger};
     /// use tissue_ecs::schedule::StepSet;
     /// use tissue_ecs::sim::Simulation;
-    /// use tissue_ecs::tissue::{probe_due, Beads, Clock, Probe, Ring};
+    /// use tissue_ecs::tissue::{probe_due, Beads, Now, Probe, Ring};
     ///
     /// #[derive(Component)]
     /// struct LargestCell;
     ///
-    /// fn largest_cell(clock: Res<Clock>, beads: Res<Beads>, rings: Query<&Ring>,
+    /// fn largest_cell(now: Now, beads: Res<Beads>, rings: Query<&Ring>,
     ///                 mut tables: ResMut<output::Tables>) {
     ///     let biggest = rings.iter().map(|r| {
     ///         let range = r.range();
     ///         geometry::area(&beads.x[range.clone()], &beads.y[range])
     ///     }).fold(0.0, f64::max);
-    ///     tables.write("largest_cell", clock.columns(1).f64("largest_area", [biggest])).unwrap();
+    ///     tables.write("largest_cell", now.columns(1).f64("largest_area", [biggest])).unwrap();
     /// }
     ///
     /// let text = "(seed: 2, box: Periodic(side: 12.0), cells: Random(count: 2, beads: 30),
@@ -201,7 +201,7 @@ impl Simulation {
     ) -> &mut Self {
         if matches!(set, StepSet::Forces | StepSet::Integrate) {
             // A system between the forces and the step must see them apart.
-            self.world.resource_mut::<StepConfig>().fused = false;
+            self.world.resource_mut::<StepParams>().fused = false;
         }
         self.schedule.add_systems(systems.in_set(set));
         self
