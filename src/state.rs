@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::output::Tables;
 use crate::tissue::{
-    Beads, Birth, CellId, CellIds, Clock, Mechanics, Motility, NoiseRng, Ring, SceneCrc, SimBox,
-    StepParams, StepState, TargetArea, Workspace,
+    Beads, CellId, CellIds, CellState, Clock, NoiseRng, Ring, SceneCrc, SimBox, StepParams,
+    StepState, Workspace,
 };
 use crate::topology::{CellRecord, TopologyRng};
 
@@ -37,16 +37,8 @@ pub struct SavedCell {
     pub id: u32,
     /// [`Ring`]: its beads in [`SavedState::x`], [`SavedState::y`].
     pub ring: Ring,
-    /// [`Polarity`](crate::tissue::Polarity) angle.
-    pub theta: f64,
-    /// [`Mechanics`].
-    pub mechanics: Mechanics,
-    /// [`Motility`].
-    pub motility: Motility,
-    /// [`Birth`].
-    pub birth: Birth,
-    /// [`TargetArea`].
-    pub target: TargetArea,
+    /// Its per-cell components ([`CellState`]: on the wire, in its fields' order).
+    pub state: CellState,
 }
 
 /// Everything a run needs to continue to the bit.
@@ -95,11 +87,7 @@ impl SavedState {
             cells.push(SavedCell {
                 id: r.id,
                 ring,
-                theta: r.theta,
-                mechanics: r.mechanics,
-                motility: r.motility,
-                birth: r.birth,
-                target: r.target,
+                state: r.state,
             });
         }
         let clock = world.resource::<Clock>();
@@ -195,11 +183,7 @@ impl SavedState {
                 let r = c.ring.range();
                 let record = CellRecord {
                     id: c.id,
-                    theta: c.theta,
-                    mechanics: c.mechanics,
-                    motility: c.motility,
-                    birth: c.birth,
-                    target: c.target,
+                    state: c.state,
                     x: self.x[r.clone()].to_vec(),
                     y: self.y[r].to_vec(),
                 };

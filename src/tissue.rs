@@ -100,7 +100,7 @@ impl Ring {
 }
 
 /// Direction of self-propulsion, as an angle (radians, unwrapped: it diffuses freely).
-#[derive(Component, Clone, Copy, Debug, PartialEq)]
+#[derive(Component, Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Polarity {
     /// Angle `theta` of the polarity vector `(cos theta, sin theta)`.
     pub theta: f64,
@@ -124,6 +124,59 @@ pub struct Motility {
     pub f_mot: f64,
     /// Rotational diffusion `D_r` of the polarity.
     pub d_r: f64,
+}
+
+/// Declares [`CellState`] and [`CellStateQuery`] from one list of fields, so that a per-cell
+/// component is named once: the spawn bundle, the record of a tissue edit, the saved cell of a
+/// checkpoint and the query that reads them all follow from the list.
+macro_rules! cell_state {
+    ($($(#[$doc:meta])* $field:ident: $ty:ty,)*) => {
+        /// A cell's state apart from its identity and place (its [`CellId`], [`Slot`] and
+        /// [`Ring`]) and its beads: every per-cell component a checkpoint saves and an edit
+        /// carries. A new per-cell component is a component type and one field here; the
+        /// spawn, the edit records ([`crate::topology::CellRecord`]), the checkpoint
+        /// ([`crate::state::SavedCell`]) and the query ([`CellStateQuery`]) take it from here.
+        /// The fields' order is the checkpoint's.
+        #[derive(Bundle, Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+        pub struct CellState {
+            $($(#[$doc])* pub $field: $ty,)*
+        }
+
+        /// The components of a [`CellState`], read by a query.
+        #[derive(bevy_ecs::query::QueryData)]
+        pub struct CellStateQuery {
+            $($(#[$doc])* pub $field: &'static $ty,)*
+        }
+
+        impl CellStateQueryItem<'_, '_> {
+            /// The cell's state, copied.
+            #[must_use]
+            pub fn state(&self) -> CellState {
+                CellState { $($field: *self.$field,)* }
+            }
+        }
+
+        /// The components of a [`CellState`], written by a query (a system that changes a
+        /// cell's state whatever its fields are).
+        #[derive(bevy_ecs::query::QueryData)]
+        #[query_data(mutable)]
+        pub struct CellStateMut {
+            $($(#[$doc])* pub $field: &'static mut $ty,)*
+        }
+    };
+}
+
+cell_state! {
+    /// Its polarity.
+    polarity: Polarity,
+    /// Its mechanics.
+    mechanics: Mechanics,
+    /// Its motility.
+    motility: Motility,
+    /// Where it came from.
+    birth: Birth,
+    /// Its target area.
+    target: TargetArea,
 }
 
 /// Bead state in structure-of-arrays form (unwrapped coordinates).

@@ -17,8 +17,8 @@ use crate::growth::{self, GrowthSpec};
 use crate::neighbour::{KeptBeads, patch_verlet_list};
 use crate::output::{Columns, Tables};
 use crate::tissue::{
-    Beads, Birth, CellId, CellIds, Clock, Health, Mechanics, Motility, Polarity, Ring, SimBox,
-    Slot, StepParams, StepState, TargetArea, Workspace, force_group_beads,
+    Beads, Birth, CellId, CellIds, CellState, CellStateQuery, Clock, Health, Mechanics, Motility,
+    Polarity, Ring, SimBox, Slot, StepParams, StepState, TargetArea, Workspace, force_group_beads,
 };
 
 /// How a cell's life ended (the `end` column of the `lineage` table).
@@ -157,16 +157,8 @@ pub struct GrowthLaw(pub GrowthSpec);
 pub struct CellRecord {
     /// Its id.
     pub id: u32,
-    /// Polarity angle.
-    pub theta: f64,
-    /// Mechanics.
-    pub mechanics: Mechanics,
-    /// Motility.
-    pub motility: Motility,
-    /// Where it came from.
-    pub birth: Birth,
-    /// Its target area.
-    pub target: TargetArea,
+    /// Its per-cell components.
+    pub state: CellState,
     /// Bead x.
     pub x: Vec<f64>,
     /// Bead y.
@@ -194,28 +186,15 @@ pub fn lineage_columns(rows: &[(u32, Birth)], step: u64, ending: &[Option<Ending
 /// The cells of `world` in slot order, with their entities.
 #[must_use]
 pub fn records(world: &mut World) -> Vec<(Entity, CellRecord)> {
-    let mut q = world.query::<(
-        Entity,
-        &CellId,
-        &Slot,
-        &Polarity,
-        &Mechanics,
-        &Motility,
-        &Birth,
-        &TargetArea,
-    )>();
+    let mut q = world.query::<(Entity, &CellId, &Slot, CellStateQuery)>();
     let mut cells: Vec<(u32, Entity, CellRecord)> = {
         let beads = world.resource::<Beads>();
         q.iter(world)
-            .map(|(e, id, slot, p, m, mot, birth, target)| {
+            .map(|(e, id, slot, state)| {
                 let (x, y) = beads.ring(slot.0 as usize);
                 let rec = CellRecord {
                     id: id.0,
-                    theta: p.theta,
-                    mechanics: *m,
-                    motility: *mot,
-                    birth: *birth,
-                    target: *target,
+                    state: state.state(),
                     x: x.to_vec(),
                     y: y.to_vec(),
                 };
@@ -262,16 +241,7 @@ pub fn install(world: &mut World, cells: Vec<(Option<Entity>, CellRecord)>, next
             .extend(std::iter::repeat_n(slot as u32, c.x.len()));
         beads.ring_start.push(beads.x.len() as u32);
         ids.of_slot.push(c.id);
-        let bundle = (
-            CellId(c.id),
-            Slot(slot as u32),
-            ring,
-            Polarity { theta: c.theta },
-            c.mechanics,
-            c.motility,
-            c.birth,
-            c.target,
-        );
+        let bundle = (CellId(c.id), Slot(slot as u32), ring, c.state);
         match entity {
             Some(e) => {
                 world.entity_mut(e).insert(bundle);
@@ -368,15 +338,17 @@ pub fn apply_edits(world: &mut World) {
                     let generation = c.parent.map_or(0, |_| 1);
                     added.push(CellRecord {
                         id,
-                        theta,
-                        mechanics: c.mechanics,
-                        motility: c.motility,
-                        birth: Birth {
-                            parent: c.parent,
-                            step,
-                            generation,
+                        state: CellState {
+                            polarity: Polarity { theta },
+                            mechanics: c.mechanics,
+                            motility: c.motility,
+                            birth: Birth {
+                                parent: c.parent,
+                                step,
+                                generation,
+                            },
+                            target: c.target,
                         },
-                        target: c.target,
                         x: c.x,
                         y: c.y,
                     });
@@ -412,22 +384,25 @@ pub fn apply_edits(world: &mut World) {
                         continue;
                     };
                     let target = TargetArea {
-                        now: 0.5 * mother.target.now,
-                        birth: 0.5 * mother.target.now,
+                        now: 0.5 * mother.state.target.now,
+                        birth: 0.5 * mother.state.target.now,
                     };
                     let daughters: Vec<CellRecord> = halves
                         .into_iter()
                         .map(|(x, y)| CellRecord {
                             id: new_id(&mut next),
-                            theta: rng.0.random_range(0.0..std::f64::consts::TAU),
-                            mechanics: mother.mechanics,
-                            motility: mother.motility,
-                            birth: Birth {
-                                parent: Some(mother.id),
-                                step,
-                                generation: mother.birth.generation + 1,
+                            state: CellState {
+                                polarity: Polarity {
+                                    theta: rng.0.random_range(0.0..std::f64::consts::TAU),
+                                },
+                                birth: Birth {
+                                    parent: Some(mother.id),
+                                    step,
+                                    generation: mother.state.birth.generation + 1,
+                                },
+                                target,
+                                ..mother.state
                             },
-                            target,
                             x,
                             y,
                         })
@@ -447,7 +422,7 @@ pub fn apply_edits(world: &mut World) {
     let ended: Vec<((u32, Birth), Option<Ending>)> = cells
         .iter()
         .filter_map(|c| match c.2 {
-            Fate::Ended(e) => Some(((c.1.id, c.1.birth), Some(e))),
+            Fate::Ended(e) => Some(((c.1.id, c.1.state.birth), Some(e))),
             Fate::Lives => None,
         })
         .collect();

@@ -200,31 +200,37 @@ fn damaged_checkpoints_are_refused_and_the_previous_one_is_used() {
 fn checkpoint_format_round_trips_and_detects_every_single_byte_flip() {
     use rand::SeedableRng;
     use tissue_ecs::state::{SavedCell, SavedClock, SavedState};
-    use tissue_ecs::tissue::{Birth, Mechanics, Motility, Ring, StepState, TargetArea};
+    use tissue_ecs::tissue::{
+        Birth, CellState, Mechanics, Motility, Polarity, Ring, StepState, TargetArea,
+    };
     let mut noise = rand_chacha::ChaCha8Rng::from_seed(std::array::from_fn(|k| k as u8));
     noise.set_stream(1);
     noise.set_word_pos(123_456_789_012_345_678_901_234_567);
     let cell = |id: u32, first: u32, pressure: f64| SavedCell {
         id,
         ring: Ring { first, len: 3 },
-        theta: 17.25 + f64::from(id),
-        mechanics: Mechanics {
-            k_s: 1.0,
-            l0: 0.1,
-            pressure,
-        },
-        motility: Motility {
-            f_mot: 0.04,
-            d_r: 1e-3,
-        },
-        birth: Birth {
-            parent: (id > 4).then_some(2),
-            step: 40 + u64::from(id),
-            generation: id,
-        },
-        target: TargetArea {
-            now: 3.5 + f64::from(id),
-            birth: 2.0,
+        state: CellState {
+            polarity: Polarity {
+                theta: 17.25 + f64::from(id),
+            },
+            mechanics: Mechanics {
+                k_s: 1.0,
+                l0: 0.1,
+                pressure,
+            },
+            motility: Motility {
+                f_mot: 0.04,
+                d_r: 1e-3,
+            },
+            birth: Birth {
+                parent: (id > 4).then_some(2),
+                step: 40 + u64::from(id),
+                generation: id,
+            },
+            target: TargetArea {
+                now: 3.5 + f64::from(id),
+                birth: 2.0,
+            },
         },
     };
     let state = SavedState {
@@ -392,4 +398,91 @@ fn what_a_users_system_changes_in_a_cell_survives_a_resume_to_the_bit() {
     assert_eq!(sim.run(&mut |_| {}).unwrap().status, Status::Completed);
     assert_eq!(pressures(&mut sim), at_end);
     assert!(runner::rows(&run, "frames") == runner::rows(&reference, "frames"));
+}
+
+/// Every per-cell component moves a little each step (a user's system), in a tissue that grows
+/// and divides, so that every field of `CellState` differs from cell to cell and from the scene.
+fn perturb_every_cell(
+    mut cells: bevy_ecs::prelude::Query<(
+        &tissue_ecs::tissue::CellId,
+        tissue_ecs::tissue::CellStateMut,
+    )>,
+) {
+    for (id, mut c) in &mut cells {
+        let k = 1.0 + 1e-6 * f64::from(id.0 + 1);
+        c.polarity.theta += 1e-4 * f64::from(id.0 % 7);
+        c.mechanics.pressure *= k;
+        c.motility.d_r *= k;
+        c.target.now *= 1.0 + 1e-7;
+    }
+}
+
+/// The one definition of a cell's state (`CellState`): whatever a system does to any of its
+/// fields is saved by a checkpoint, restored by a resume (through the same install as a tissue
+/// edit), and carried through the divisions after it, field for field, to the bit.
+#[test]
+fn every_field_of_a_cells_state_is_saved_restored_and_carried_through_edits() {
+    use std::sync::Arc;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use tissue_ecs::scene::LoadedScene;
+    use tissue_ecs::schedule::StepSet;
+    use tissue_ecs::sim::{Simulation, Status};
+    use tissue_ecs::tissue::{CellId, CellState, CellStateQuery};
+    let text = "Scene(seed: 12, box: Periodic(side: 12.0),
+        cells: Random(count: 6, beads: 20, radius: 0.5), params: (k_adh: 5.0),
+        stages: [Passive(steps: 200), Active(steps: 2600)],
+        growth: (rate: 0.6931, check_every: 20),
+        output: (frames: (trigger: Periodic(period: 100)), checkpoint: Periodic(period: 100000)))";
+    let scene = LoadedScene::from_text("state.ron".into(), text, &[]).unwrap();
+    let states = |sim: &mut Simulation| -> Vec<(u32, CellState)> {
+        let mut q = sim.world.query::<(&CellId, CellStateQuery)>();
+        let mut v: Vec<(u32, CellState)> = q
+            .iter(&sim.world)
+            .map(|(id, s)| (id.0, s.state()))
+            .collect();
+        v.sort_by_key(|c| c.0);
+        v
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let (reference, run) = (dir.path().join("reference"), dir.path().join("run"));
+    let mut sim = Simulation::new(&scene, Some(&reference), false).unwrap();
+    sim.add_systems(StepSet::Constrain, perturb_every_cell);
+    assert_eq!(sim.run(&mut |_| {}).unwrap().status, Status::Completed);
+    let at_end = states(&mut sim);
+    drop(sim);
+    // Divisions happened after the stop below: births, targets and the other fields of daughters.
+    assert!(at_end.len() > 12, "{} cells", at_end.len());
+    assert!(at_end.iter().any(|c| c.1.birth.generation >= 2));
+    let mut sim = Simulation::new(&scene, Some(&run), false).unwrap();
+    sim.add_systems(StepSet::Constrain, perturb_every_cell);
+    let stop = Arc::new(AtomicBool::new(false));
+    sim.set_stop_flag(Arc::clone(&stop));
+    sim.add_systems(
+        StepSet::Observe,
+        move |clock: bevy_ecs::prelude::Res<tissue_ecs::tissue::Clock>| {
+            if clock.step == 1300 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        },
+    );
+    assert_eq!(sim.run(&mut |_| {}).unwrap().status, Status::Interrupted);
+    let at_stop = states(&mut sim);
+    drop(sim);
+    let (mut sim, refused) = Simulation::resume(&run, false).unwrap();
+    assert!(refused.is_empty(), "{refused:?}");
+    // Every field, of every cell, as it was: not as the scene or the spawn would make it.
+    let restored = states(&mut sim);
+    assert_eq!(restored, at_stop);
+    let fresh = {
+        let mut s = Simulation::new(&scene, None, false).unwrap();
+        states(&mut s)
+    };
+    for (a, b) in at_stop.iter().zip(&fresh) {
+        assert_ne!(a.1.mechanics, b.1.mechanics);
+        assert_ne!(a.1.motility, b.1.motility);
+        assert_ne!(a.1.target, b.1.target);
+    }
+    sim.add_systems(StepSet::Constrain, perturb_every_cell);
+    assert_eq!(sim.run(&mut |_| {}).unwrap().status, Status::Completed);
+    assert_eq!(states(&mut sim), at_end);
 }

@@ -155,7 +155,11 @@ impl Simulation {
                     .map_err(|e| InitError::FromRun(path.clone(), e.to_string()))?;
                 Configuration {
                     ring_start: c.ring_start(),
-                    theta: c.cells.iter().map(|cell| cell.theta).collect(),
+                    theta: c
+                        .cells
+                        .iter()
+                        .map(|cell| cell.state.polarity.theta)
+                        .collect(),
                     x: c.x,
                     y: c.y,
                 }
@@ -323,13 +327,15 @@ impl Simulation {
                     first: conf.ring_start[a],
                     len,
                 },
-                Polarity {
-                    theta: conf.theta[a],
+                CellState {
+                    polarity: Polarity {
+                        theta: conf.theta[a],
+                    },
+                    mechanics,
+                    motility,
+                    birth: Birth::default(),
+                    target,
                 },
-                mechanics,
-                motility,
-                Birth::default(),
-                target,
             ));
         }
         let beads = Beads {
