@@ -153,9 +153,12 @@ pub fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
     }
     if a.summarize {
         let summary = sweep::write_summary(&out, &runs)?;
-        let mut counts = std::collections::BTreeMap::<RunStatus, usize>::new();
+        // By name, so that the line reads the same whatever the enum's order.
+        let mut counts = std::collections::BTreeMap::<&str, usize>::new();
         for r in &runs {
-            *counts.entry(RunStatus::of(&out.join(&r.dir))).or_default() += 1;
+            *counts
+                .entry(RunStatus::of(&out.join(&r.dir)).as_str())
+                .or_default() += 1;
         }
         let list: Vec<String> = counts.iter().map(|(s, n)| format!("{n} {s}")).collect();
         eprintln!(
@@ -164,7 +167,10 @@ pub fn run_sweep(a: &SceneArgs, base: &LoadedScene) -> Result<ExitCode> {
             list.join(", "),
             summary.display()
         );
-        let done = counts.get(&RunStatus::Completed).copied().unwrap_or(0);
+        let done = counts
+            .get(RunStatus::Completed.as_str())
+            .copied()
+            .unwrap_or(0);
         if done < runs.len() {
             eprintln!(
                 "error: {} run(s) not completed; run the sweep again (or resubmit its array) to finish them",
