@@ -48,18 +48,36 @@ pub struct PairLaw {
 }
 
 impl PairLaw {
+    /// The law's one formula (Eq. 2): the signed magnitude at `r` inside the adhesion cut-off,
+    /// both branches computed and one chosen, so that a loop over pairs vectorises. Every
+    /// path (the kernels' coefficients, [`Self::force`], [`Self::magnitude`]) goes through it.
+    #[inline(always)]
+    fn inside(&self, r: f64) -> f64 {
+        let rep = -self.k_rep * (self.rc_rep - r);
+        let adh = self.k_adh * (self.rc_adh - r);
+        if r < self.rc_rep { rep } else { adh }
+    }
+
     /// Signed magnitude `f(r)` of the force on bead i along the unit vector `u` from i to j:
     /// negative pushes i away from j, positive pulls it towards j.
     #[inline(always)]
     #[must_use]
     pub fn magnitude(&self, r: f64) -> f64 {
-        if r < self.rc_rep {
-            -self.k_rep * (self.rc_rep - r)
-        } else if r <= self.rc_adh {
-            self.k_adh * (self.rc_adh - r)
+        if r <= self.rc_adh {
+            self.inside(r)
         } else {
             0.0
         }
+    }
+
+    /// `s = f(r) / r` at the squared separation `q = r^2`, `0 <= q < rc_adh^2`, so that the
+    /// force on bead i is `s d` for `d = r_j - r_i`; coincident beads (`q = 0`) get 0.
+    #[inline(always)]
+    #[must_use]
+    pub fn coefficient(&self, q: f64) -> f64 {
+        let r = q.sqrt();
+        let c = self.inside(r) / r;
+        if q > 0.0 { c } else { 0.0 }
     }
 
     /// Force on bead i from bead j, where `(dx, dy) = r_j - r_i` (minimum image).
@@ -70,8 +88,7 @@ impl PairLaw {
         if r2 > self.rc_adh * self.rc_adh || r2 == 0.0 {
             return (0.0, 0.0);
         }
-        let r = r2.sqrt();
-        let s = self.magnitude(r) / r;
+        let s = self.coefficient(r2);
         (s * dx, s * dy)
     }
 }

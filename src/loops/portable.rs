@@ -225,20 +225,12 @@ pub(crate) fn compact_scalar_from(
 }
 
 /// `s = f(r) / r` for separations `d = (dx, dy)` with `0 <= |d|^2 < rc_adh^2`, so that the force
-/// on bead i is `s d`; the same operations as [`PairLaw::force`], without branches (coincident
-/// beads, `d = 0`, get `s = 0` as there).
+/// on bead i is `s d`: [`PairLaw::coefficient`], the law's one formula, over a block.
 #[inline(always)]
 pub(crate) fn pair_coefficients(dx: &[f64], dy: &[f64], law: &PairLaw, s: &mut [f64]) {
-    let (k_rep, rc_rep, k_adh, rc_adh) = (law.k_rep, law.rc_rep, law.k_adh, law.rc_adh);
     for ((s, &x), &y) in s.iter_mut().zip(dx).zip(dy) {
         // The gather-and-keep step's square, by the same operations.
-        let q = x * x + y * y;
-        let r = q.sqrt();
-        let rep = -k_rep * (rc_rep - r);
-        let adh = k_adh * (rc_adh - r);
-        let mag = if r < rc_rep { rep } else { adh };
-        let c = mag / r;
-        *s = if q > 0.0 { c } else { 0.0 };
+        *s = law.coefficient(x * x + y * y);
     }
 }
 
