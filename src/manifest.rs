@@ -184,6 +184,11 @@ pub struct Manifest {
     /// Wall time of the last invocation.
     #[serde(default)]
     pub wall_seconds: Option<f64>,
+    /// Wall time times threads summed over every invocation that ended by writing the manifest
+    /// (a normal end, an interrupt, a failure); the time of an invocation killed outright is not
+    /// known, so for a run that was killed it is a lower bound.
+    #[serde(default)]
+    pub cpu_seconds: Option<f64>,
     /// Throughput of the last invocation.
     #[serde(default)]
     pub bead_steps_per_second: Option<f64>,
@@ -223,10 +228,14 @@ impl Manifest {
         output::write_json_atomic(&Self::path(dir), &value)
     }
 
-    /// The CPU-hours of its last invocation: wall time times threads.
+    /// The CPU-hours of the run: [`Self::cpu_seconds`] where the manifest has it, else its
+    /// last invocation's wall time times threads (a manifest of an older build).
     #[must_use]
     pub fn cpu_hours(&self) -> Option<f64> {
-        Some(self.wall_seconds? * self.threads.max(1) as f64 / 3600.0)
+        let s = self
+            .cpu_seconds
+            .or_else(|| Some(self.wall_seconds? * self.threads.max(1) as f64))?;
+        Some(s / 3600.0)
     }
 }
 

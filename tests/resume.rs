@@ -485,4 +485,9 @@ fn every_field_of_a_cells_state_is_saved_restored_and_carried_through_edits() {
     sim.add_systems(StepSet::Constrain, perturb_every_cell);
     assert_eq!(sim.run(&mut |_| {}).unwrap().status, Status::Completed);
     assert_eq!(states(&mut sim), at_end);
+    drop(sim);
+    // The run's CPU time counts both invocations, not only the last.
+    let m = tissue_ecs::manifest::Manifest::read(&run).unwrap();
+    let (total, last) = (m.cpu_seconds.unwrap(), m.wall_seconds.unwrap());
+    assert!(total > last && last > 0.0, "{total} {last}");
 }

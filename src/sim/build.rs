@@ -415,6 +415,7 @@ impl Simulation {
             session: None,
             stop: None,
             resumes: Vec::new(),
+            earlier_cpu_seconds: 0.0,
             finished: false,
             lock: None,
             lock_note: None,

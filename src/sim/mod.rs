@@ -68,6 +68,8 @@ pub struct Simulation {
     session: Option<Started>,
     stop: Option<Arc<std::sync::atomic::AtomicBool>>,
     resumes: Vec<u64>,
+    /// CPU seconds of the invocations before this one that recorded theirs (a resumed run's).
+    earlier_cpu_seconds: f64,
     /// Whether [`Self::finish`] ran.
     finished: bool,
     /// Held while the run writes its directory; released on drop.
@@ -485,6 +487,9 @@ impl Simulation {
             .as_deref()
             .and_then(|t| chrono::DateTime::parse_from_rfc3339(t).ok())
             .map(|t| t.with_timezone(&chrono::Utc));
+        sim.earlier_cpu_seconds = manifest.cpu_seconds.unwrap_or_else(|| {
+            manifest.wall_seconds.unwrap_or(0.0) * manifest.threads.max(1) as f64
+        });
         sim.resumes = manifest.resumed_from_steps;
         sim.resumes.push(ckpt.clock.step);
         ckpt.restore(&mut sim.world).map_err(resume_err)?;
@@ -562,6 +567,12 @@ impl Simulation {
             end_time: report.map(|_| chrono::Utc::now().to_rfc3339()),
             steps_done: report.map(|r| r.steps),
             wall_seconds: report.map(|r| r.wall.as_secs_f64()),
+            cpu_seconds: Some(
+                self.earlier_cpu_seconds
+                    + report.map_or(0.0, |r| {
+                        r.wall.as_secs_f64() * self.meta.threads.max(1) as f64
+                    }),
+            ),
             bead_steps_per_second: report.map(RunReport::bead_steps_per_second),
             tables: tables
                 .summary()

@@ -211,7 +211,7 @@ pub struct RunResult {
     pub ratio: Option<(f64, Option<f64>)>,
     /// D_eff by the paper's estimator and its error over cells.
     pub paper: Option<(f64, Option<f64>)>,
-    /// Wall time times threads of the run's last invocation, in hours.
+    /// The run's CPU-hours over its invocations ([`Manifest::cpu_hours`]).
     pub cpu_hours: Option<f64>,
 }
 
