@@ -167,9 +167,9 @@ impl SavedState {
     ///
     /// # Errors
     /// The state is inconsistent, or a table cannot be cut back.
-    pub fn restore(&self, world: &mut World) -> Result<(), String> {
+    pub fn restore(&self, world: &mut World) -> Result<(), RestoreError> {
         if let Some(why) = self.inconsistency() {
-            return Err(format!("the saved state is inconsistent: {why}"));
+            return Err(RestoreError::Inconsistent(why));
         }
         let by_id: std::collections::HashMap<u32, Entity> = world
             .query::<(Entity, &CellId)>()
@@ -222,9 +222,17 @@ impl SavedState {
             }
         }
         world.insert_resource(self.step.clone());
-        world
-            .resource_mut::<Tables>()
-            .restore(&self.tables)
-            .map_err(|e| e.to_string())
+        Ok(world.resource_mut::<Tables>().restore(&self.tables)?)
     }
+}
+
+/// Why a saved state could not be put into a world.
+#[derive(Debug, thiserror::Error)]
+pub enum RestoreError {
+    /// The state contradicts itself ([`SavedState::inconsistency`]).
+    #[error("the saved state is inconsistent: {0}")]
+    Inconsistent(String),
+    /// A table could not be cut back to the state's rows.
+    #[error(transparent)]
+    Table(#[from] crate::output::OutputError),
 }

@@ -492,7 +492,8 @@ impl Simulation {
         });
         sim.resumes = manifest.resumed_from_steps;
         sim.resumes.push(ckpt.clock.step);
-        ckpt.restore(&mut sim.world).map_err(resume_err)?;
+        ckpt.restore(&mut sim.world)
+            .map_err(|e| resume_err(e.to_string()))?;
         Ok((sim, refused))
     }
 
