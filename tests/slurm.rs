@@ -713,7 +713,13 @@ fn a_boundary_search_runs_round_by_round_on_slurm_and_survives_a_cancel() {
     if !jobs.is_empty() {
         let mut args = vec!["--signal=KILL", "--full"];
         args.extend(jobs.iter().map(String::as_str));
-        assert!(cluster.slurm("scancel", &args).status.success());
+        // A job that ended between squeue and scancel makes scancel fail for it: then there is
+        // nothing to cancel, and what follows checks the search all the same.
+        let o = cluster.slurm("scancel", &args);
+        let said = String::from_utf8_lossy(&o.stderr);
+        let gone =
+            said.contains("Invalid job id") || said.contains("already completing or completed");
+        assert!(o.status.success() || gone, "{}", stderr(&o));
     }
     cluster.wait_idle(Duration::from_secs(60));
     // The same command again goes on where the search was.
