@@ -171,19 +171,21 @@ fn write_frame(
         offsets.push(connectivity.len() as u64);
     }
     let ring = |a: usize| beads.ring(a);
+    // Each ring's area and perimeter once (its periodic copies share them); the shape index from
+    // them, as `geometry::shape_index` forms it.
+    let (area, perimeter): (Vec<f64>, Vec<f64>) = (0..beads.cells())
+        .map(|a| {
+            let (x, y) = ring(a);
+            (geometry::area(x, y), geometry::perimeter(x, y))
+        })
+        .unzip();
     let mut cell_data = vec![
         ints("cell", d.polygons.iter().map(|p| fields.ids[p.0]).collect()),
-        floats(
-            "area",
-            per_polygon(&|a| geometry::area(ring(a).0, ring(a).1)),
-        ),
-        floats(
-            "perimeter",
-            per_polygon(&|a| geometry::perimeter(ring(a).0, ring(a).1)),
-        ),
+        floats("area", per_polygon(&|a| area[a])),
+        floats("perimeter", per_polygon(&|a| perimeter[a])),
         floats(
             "shape_index",
-            per_polygon(&|a| geometry::shape_index(ring(a).0, ring(a).1)),
+            per_polygon(&|a| perimeter[a] / area[a].abs().sqrt()),
         ),
         ints(
             "coordination",
