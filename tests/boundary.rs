@@ -233,6 +233,22 @@ print('ok')";
     assert!(std::fs::read(&png).is_ok_and(|b| b.starts_with(b"\x89PNG")));
 }
 
+/// `tissue-ecs scene FILE --out OUT --threads 2`, with `flag VALUE` for each of `values`.
+fn scene_with(file: &Path, out: &Path, flag: &str, values: &[&str]) -> std::process::Output {
+    let mut args = vec![
+        "scene",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--threads",
+        "2",
+    ];
+    for v in values {
+        args.extend([flag, v]);
+    }
+    Command::new(BIN).args(&args).output().unwrap()
+}
+
 /// `--seed-from`: a grid's completed runs of the same scene are taken into a search before its
 /// first round, one per seed (a `seeds: Common` grid shares a seed across points), none outside
 /// the bracket or of another scene; the search goes on from them with seeds of its own, and the
@@ -252,18 +268,7 @@ fn a_search_takes_a_grids_runs_one_per_seed() {
         file
     };
     let sweep = |file: &Path, out: &Path, sets: &[&str]| {
-        let mut args = vec![
-            "scene".to_string(),
-            file.to_str().unwrap().into(),
-            "--out".into(),
-            out.to_str().unwrap().into(),
-            "--threads".into(),
-            "2".into(),
-        ];
-        for s in sets {
-            args.extend(["--set".to_string(), (*s).to_string()]);
-        }
-        let o = Command::new(BIN).args(&args).output().unwrap();
+        let o = scene_with(file, out, "--set", sets);
         assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     };
     let grid = dir.path().join("grid");
@@ -279,18 +284,8 @@ fn a_search_takes_a_grids_runs_one_per_seed() {
     std::fs::write(&file, file_text).unwrap();
     let out = dir.path().join("search");
     let with_seeds = |from: &[&Path]| {
-        let mut args = vec![
-            "scene".to_string(),
-            file.to_str().unwrap().into(),
-            "--out".into(),
-            out.to_str().unwrap().into(),
-            "--threads".into(),
-            "2".into(),
-        ];
-        for d in from {
-            args.extend(["--seed-from".to_string(), d.to_str().unwrap().into()]);
-        }
-        Command::new(BIN).args(&args).output().unwrap()
+        let dirs: Vec<&str> = from.iter().map(|d| d.to_str().unwrap()).collect();
+        scene_with(&file, &out, "--seed-from", &dirs)
     };
     let o = with_seeds(&[&grid, &other]);
     let log = String::from_utf8_lossy(&o.stderr);
