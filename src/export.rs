@@ -32,7 +32,7 @@ pub struct VtkOptions {
     pub from: Option<i64>,
     /// Last step exported (default: the last frame).
     pub to: Option<i64>,
-    /// Every n-th frame of the range (1: all).
+    /// Every n-th frame of the range (1: all; 0 is refused).
     pub every: usize,
     /// Add the periodic copies of cells that cross the box's edge.
     pub images: bool,
@@ -360,6 +360,9 @@ pub fn export_vtk(
     if parts.is_empty() {
         return Err(fail(NO_FRAMES.into()));
     }
+    if opts.every == 0 {
+        return Err(fail("--every must be at least 1".into()));
+    }
     if let (Some(a), Some(b)) = (opts.from, opts.to)
         && a > b
     {
@@ -384,7 +387,7 @@ pub fn export_vtk(
     let frames_dir = tmp.join("frames");
     std::fs::create_dir_all(&frames_dir)
         .map_err(|e| fail(format!("cannot write {}: {e}", frames_dir.display())))?;
-    let every = opts.every.max(1);
+    let every = opts.every;
     let search = geometry::search_side(info.side, info.rigid, info.rc_adh);
     let mut path: HashMap<i32, ((f64, f64), f64)> = HashMap::new();
     let mut written: Vec<(i64, f64)> = Vec::new();

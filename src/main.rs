@@ -582,7 +582,6 @@ fn analyze(a: &AnalyzeArgs) -> Result<ExitCode> {
 }
 
 fn export(a: &ExportArgs) -> Result<ExitCode> {
-    anyhow::ensure!(a.every >= 1, "--every must be at least 1");
     let started = Instant::now();
     let bar = terminal_bar(0, "{pos} frames written");
     let opts = tissue_ecs::export::VtkOptions {
