@@ -5,6 +5,14 @@
 //! beads of different cells, self-propulsion along a diffusing polarity, and overdamped Euler
 //! dynamics in a periodic box. The model is written out in `docs/model.md`.
 //!
+//! This crate is the top of a workspace cut by layer (`docs/architecture.md`), each crate importing
+//! only those below it: `tissue-ecs-kernels` (geometry, neighbour search, force kernels),
+//! `tissue-ecs-model` (the tissue, parameters, observables, the run directory),
+//! `tissue-ecs-analysis`, `tissue-ecs-step` (the schedule, systems, topology, saved state) and
+//! `tissue-ecs-render` (pictures, movies, VTK). Their modules are re-exported here under the
+//! names they have always had (`tissue_ecs::tissue`, `tissue_ecs::analysis::msd`, ...); this
+//! crate itself holds the scene, the run driver ([`sim`]), sweeps, boundary searches and Slurm.
+//!
 //! The engine is a bevy_ecs [`World`](bevy_ecs::world::World) stepped by one schedule of ordered
 //! sets ([`schedule::StepSet`]): `Bin -> Forces -> Integrate -> Constrain -> Topology -> Observe ->
 //! Write`. Cells are entities ([`tissue::CellId`], [`tissue::Slot`], [`tissue::Ring`],
@@ -26,36 +34,22 @@
 //! assert_eq!(report.steps, 200);
 //! ```
 
-pub mod analysis;
+// The layers below, re-exported so a user (and the command line) names one crate.
+pub use tissue_ecs_analysis as analysis;
+pub use tissue_ecs_kernels::{geometry, kernels, neighbour, par, simd};
+pub use tissue_ecs_model::{growth, manifest, observe, output, params, tissue, trigger};
+pub use tissue_ecs_render::{export, render};
+pub use tissue_ecs_step::{checkpoint, overlap, schedule, state, systems, topology};
+
+// The scene and everything that runs one.
 pub mod boundary;
 pub mod check;
-pub mod checkpoint;
-pub mod export;
-pub mod geometry;
-pub mod growth;
 pub mod init;
-pub mod kernels;
 pub mod lock;
-pub(crate) mod loops;
-pub mod manifest;
-pub mod neighbour;
-pub mod observe;
-pub mod output;
-pub mod overlap;
-pub mod par;
-pub mod params;
-pub mod render;
 pub mod ronpath;
 pub mod scene;
-pub mod schedule;
 pub mod shipped;
 pub mod sim;
-pub mod simd;
 pub mod slurm;
-pub mod state;
 pub mod sweep;
 pub mod sweep_plan;
-pub mod systems;
-pub mod tissue;
-pub mod topology;
-pub mod trigger;

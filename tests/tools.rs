@@ -466,11 +466,11 @@ end program stand_in
     }
 }
 
-/// The library's import graph between source files has no circle and runs down the declared
-/// layers (`docs/architecture.md`), and the script that says so finds a circle and an upward
-/// import in crates that have them.
+/// No crate of the workspace has a circle among its modules (Cargo orders the crates
+/// themselves, `docs/architecture.md`), and the script that says so finds a circle in a crate that
+/// has one and names only the modules in it.
 #[test]
-fn the_import_graph_has_no_circle_and_runs_down_the_layers() {
+fn no_crate_has_a_circle_among_its_modules() {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tools/import_graph.py");
     let py = pyenv::python();
     let o = Command::new(&py).arg(&script).output().unwrap();
@@ -480,8 +480,21 @@ fn the_import_graph_has_no_circle_and_runs_down_the_layers() {
         "{}{graph}",
         String::from_utf8_lossy(&o.stderr)
     );
+    for name in [
+        "# tissue-ecs",
+        "# kernels",
+        "# model",
+        "# analysis",
+        "# step",
+        "# render",
+        "# python",
+    ] {
+        assert!(graph.contains(&format!("{name}\n")), "{name}: {graph}");
+    }
     assert!(
-        graph.contains("simd::avx2") && graph.contains("loops::portable"),
+        graph.contains("simd::avx2")
+            && graph.contains("loops::portable")
+            && graph.contains("cli::jobs"),
         "{graph}"
     );
     let dir = tempfile::tempdir().unwrap();
@@ -489,40 +502,15 @@ fn the_import_graph_has_no_circle_and_runs_down_the_layers() {
     std::fs::write(src.join("lib.rs"), "mod a;\nmod b;\nmod c;\n").unwrap();
     std::fs::write(src.join("a.rs"), "use crate::b::B;\npub struct A;\n").unwrap();
     std::fs::write(src.join("b.rs"), "pub struct B(crate::a::A);\n").unwrap();
-    std::fs::write(src.join("c.rs"), "use crate::a::A;\n").unwrap();
+    std::fs::write(
+        src.join("c.rs"),
+        "use crate::a::A;\nuse other_crate::b::B;\n",
+    )
+    .unwrap();
     let o = Command::new(&py).arg(&script).arg(src).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        !o.status.success() && err.contains("circle: a <-> b"),
-        "{err}"
-    );
+    assert!(!o.status.success() && err.contains(": a <-> b"), "{err}");
     assert!(!err.contains("<-> c") && !err.contains("c <->"), "{err}");
-    // An import up the declared layers (data model -> driver) is refused, one down is not, and
-    // so is a module that is in no layer.
-    let dir = tempfile::tempdir().unwrap();
-    let src = dir.path();
-    std::fs::write(
-        src.join("lib.rs"),
-        "mod sim;\nmod tissue;\nmod geometry;\nmod extra;\n",
-    )
-    .unwrap();
-    std::fs::write(src.join("sim.rs"), "use crate::tissue::T;\npub struct S;\n").unwrap();
-    std::fs::write(
-        src.join("tissue.rs"),
-        "pub struct T(crate::sim::S, crate::geometry::G);\n",
-    )
-    .unwrap();
-    std::fs::write(src.join("geometry.rs"), "pub struct G;\n").unwrap();
-    std::fs::write(src.join("extra.rs"), "use crate::geometry::G;\n").unwrap();
-    let o = Command::new(&py).arg(&script).arg(src).output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success(), "{err}");
-    assert!(
-        err.contains("layer: tissue (data model) imports sim (driver), a layer above"),
-        "{err}"
-    );
-    assert!(err.contains("layer: extra is in no layer"), "{err}");
-    assert_eq!(err.matches("layer:").count(), 2, "only those two: {err}");
 }
 
 /// The plots of the committed validation tables redraw from the tables alone (`--table`), and

@@ -199,7 +199,7 @@ pub fn slurm_boundary(
     use anyhow::Context;
     use tissue_ecs::slurm;
     // The job's scene, output directory and name, before anything is planned.
-    let mut job = crate::cli::sweep::slurm_job(a, shipped, 0, None, "search")?;
+    let mut job = crate::cli::jobs::slurm_job(a, shipped, 0, None, "search")?;
     let out = job.out.clone();
     take_runs(scene, &a.sets, &out, &a.seed_from)?;
     let batch = a.max_parallel.map_or(4, |k| k as usize);
@@ -238,10 +238,10 @@ pub fn slurm_boundary(
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let array_id = crate::cli::sweep::sbatch(&[array.as_os_str()])?;
+    let array_id = crate::cli::jobs::sbatch(&[array.as_os_str()])?;
     let dependency = format!("--dependency=afterany:{array_id}");
     let planner_id =
-        crate::cli::sweep::sbatch(&[std::ffi::OsStr::new(&dependency), planner.as_os_str()])?;
+        crate::cli::jobs::sbatch(&[std::ffi::OsStr::new(&dependency), planner.as_os_str()])?;
     println!("array job {array_id} ({} tasks)", runs.len());
     println!("planner job {planner_id} (after the array)");
     Ok(ExitCode::SUCCESS)

@@ -2,4 +2,5 @@
 
 pub mod bench;
 pub mod boundary;
+pub mod jobs;
 pub mod sweep;

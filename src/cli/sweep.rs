@@ -46,7 +46,7 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
     })?;
     let runs = sweep::runs(&spec, scene.scene.seed).map_err(|m| anyhow::anyhow!("{m}"))?;
     point_scenes(&scene, &a.sets, &runs)?;
-    let job = slurm_job(a, shipped, runs.len(), None, "sweep")?;
+    let job = crate::cli::jobs::slurm_job(a, shipped, runs.len(), None, "sweep")?;
     let out = job.out.clone();
     let (array, summary) = job
         .write()
@@ -64,67 +64,13 @@ pub fn slurm(a: &SlurmArgs) -> Result<ExitCode> {
         }
         return Ok(ExitCode::SUCCESS);
     }
-    let array_id = sbatch(&[array.as_os_str()])?;
+    let array_id = crate::cli::jobs::sbatch(&[array.as_os_str()])?;
     let dependency = format!("--dependency=afterany:{array_id}");
-    let summary_id = sbatch(&[std::ffi::OsStr::new(&dependency), summary.as_os_str()])?;
+    let summary_id =
+        crate::cli::jobs::sbatch(&[std::ffi::OsStr::new(&dependency), summary.as_os_str()])?;
     println!("array job {array_id} ({} tasks)", runs.len());
     println!("summary job {summary_id} (after the array)");
     Ok(ExitCode::SUCCESS)
-}
-
-/// The job of `tissue-ecs slurm` as its arguments give it: the scene as the tasks pass it (a
-/// shipped scene's name, else the absolute file), the absolute output directory, the name
-/// (default `tissue-<scene name>`, `tissue-<fallback>` without one), `points` tasks, or the ids
-/// `tasks`.
-pub fn slurm_job(
-    a: &SlurmArgs,
-    shipped: Option<&tissue_ecs::shipped::ShippedScene>,
-    points: usize,
-    tasks: Option<Vec<usize>>,
-    fallback: &str,
-) -> Result<tissue_ecs::slurm::SlurmJob> {
-    anyhow::ensure!(a.cpus_per_task >= 1, "--cpus-per-task must be at least 1");
-    let cwd = std::env::current_dir().context("the current directory")?;
-    let scene = match shipped {
-        Some(s) => s.name.to_string(),
-        None => std::fs::canonicalize(&a.scene)
-            .unwrap_or_else(|_| cwd.join(&a.scene))
-            .to_string_lossy()
-            .into_owned(),
-    };
-    let stem = default_out(&a.scene)
-        .file_name()
-        .map_or_else(|| fallback.into(), |s| s.to_string_lossy().into_owned());
-    Ok(tissue_ecs::slurm::SlurmJob {
-        binary: std::env::current_exe().context("the path of this program")?,
-        scene,
-        sets: a.sets.clone(),
-        out: cwd.join(a.out.clone().unwrap_or_else(|| default_out(&a.scene))),
-        points,
-        name: a.name.clone().unwrap_or_else(|| format!("tissue-{stem}")),
-        time: a.time.clone(),
-        cpus_per_task: a.cpus_per_task,
-        partition: a.partition.clone(),
-        max_parallel: a.max_parallel,
-        signal_lead: a.signal_lead,
-        tasks,
-    })
-}
-
-/// `sbatch --parsable ARGS`: the job id it prints.
-pub fn sbatch(args: &[&std::ffi::OsStr]) -> Result<String> {
-    let o = std::process::Command::new("sbatch")
-        .arg("--parsable")
-        .args(args)
-        .output()
-        .context("cannot run sbatch (is Slurm's client on the PATH?)")?;
-    anyhow::ensure!(
-        o.status.success(),
-        "sbatch failed: {}",
-        String::from_utf8_lossy(&o.stderr).trim()
-    );
-    let id = String::from_utf8_lossy(&o.stdout);
-    Ok(id.trim().split(';').next().unwrap_or("").to_string())
 }
 
 /// Runs (or lists) the runs of a sweep scene, several at once, with one progress bar.
