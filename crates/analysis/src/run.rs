@@ -129,7 +129,7 @@ impl RestLengths {
     /// # Errors
     /// A cell born in the run whose first ancestor the `lineage` table does not name (a run
     /// that has not ended, in a tissue whose cells differ in rest length).
-    pub fn of(&self, id: u32) -> Result<f64, String> {
+    pub fn of(&self, id: u32) -> Result<f64, UnknownRestLength> {
         if let Some(&l0) = self.first.get(id as usize) {
             return Ok(l0);
         }
@@ -138,14 +138,19 @@ impl RestLengths {
         }
         let root = self.lineage.as_ref().and_then(|l| l.root(id as i32));
         root.and_then(|r| self.first.get(r as usize).copied())
-            .ok_or_else(|| {
-                format!(
-                    "cell {id} was born in the run and its first ancestor is not in the lineage \
-                     table (the run has not ended); the first cells' rest lengths differ, so its \
-                     own is unknown"
-                )
-            })
+            .ok_or(UnknownRestLength { cell: id })
     }
+}
+
+/// A cell whose rest length [`RestLengths::of`] cannot give.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "cell {cell} was born in the run and its first ancestor is not in the lineage table (the run \
+     has not ended); the first cells' rest lengths differ, so its own is unknown"
+)]
+pub struct UnknownRestLength {
+    /// The cell's id.
+    pub cell: u32,
 }
 
 /// Calls `each` with every sample of the run's `cells` table with `from <= step <= to`, in
@@ -231,60 +236,55 @@ pub fn for_each_frame(
 
 /// [`for_each_frame`] over some of the `frames` parts only (each step's rows are in one part),
 /// with the cell ids of the frame's rings (ascending: ring `a` is the cell `ids[a]` of the
-/// `cell` column).
+/// `cell` column). The caller's error type `E` is `each`'s, so a reader of frames (a picture, an
+/// export) keeps its own errors.
 ///
 /// # Errors
-/// Unreadable parts, missing columns, or broken rings.
-pub fn for_each_frame_in(
+/// Unreadable parts, missing columns, or broken rings; and any error of `each`, as it is.
+pub fn for_each_frame_in<E: From<AnalyzeError>>(
     dir: &Path,
     parts: &[PathBuf],
     from: Option<i64>,
     to: Option<i64>,
-    mut each: impl FnMut(
-        i64,
-        i32,
-        f64,
-        &tissue_ecs_model::tissue::Beads,
-        &[i32],
-    ) -> Result<(), AnalyzeError>,
-) -> Result<usize, AnalyzeError> {
+    mut each: impl FnMut(i64, i32, f64, &tissue_ecs_model::tissue::Beads, &[i32]) -> Result<(), E>,
+) -> Result<usize, E> {
     let fail = AnalyzeError::run_in(dir);
     let mut count = 0;
     let mut current: Option<(i64, i32, f64)> = None;
     let mut rows: Vec<(i32, i32, f64, f64)> = Vec::new();
-    let mut flush =
-        |key: (i64, i32, f64), rows: &mut Vec<(i32, i32, f64, f64)>| -> Result<(), AnalyzeError> {
-            rows.sort_by_key(|r| (r.0, r.1));
-            let mut b = tissue_ecs_model::tissue::Beads {
-                ring_start: vec![0],
-                ..Default::default()
-            };
-            let mut ids = Vec::new();
-            for (k, r) in rows.iter().enumerate() {
-                if k > 0 && rows[k - 1].0 != r.0 {
-                    b.ring_start.push(k as u32);
-                }
-                if k == 0 || rows[k - 1].0 != r.0 {
-                    ids.push(r.0);
-                }
-                b.x.push(r.2);
-                b.y.push(r.3);
-                b.cell.push(b.ring_start.len() as u32 - 1);
-            }
-            b.ring_start.push(rows.len() as u32);
-            if b.ring_start.windows(2).any(|w| w[1] < w[0] + 3) {
-                return Err(fail(format!(
-                    "frame at step {} has a ring with fewer than 3 beads",
-                    key.0
-                )));
-            }
-            each(key.0, key.1, key.2, &b, &ids)?;
-            count += 1;
-            rows.clear();
-            Ok(())
+    let mut flush = |key: (i64, i32, f64), rows: &mut Vec<(i32, i32, f64, f64)>| -> Result<(), E> {
+        rows.sort_by_key(|r| (r.0, r.1));
+        let mut b = tissue_ecs_model::tissue::Beads {
+            ring_start: vec![0],
+            ..Default::default()
         };
+        let mut ids = Vec::new();
+        for (k, r) in rows.iter().enumerate() {
+            if k > 0 && rows[k - 1].0 != r.0 {
+                b.ring_start.push(k as u32);
+            }
+            if k == 0 || rows[k - 1].0 != r.0 {
+                ids.push(r.0);
+            }
+            b.x.push(r.2);
+            b.y.push(r.3);
+            b.cell.push(b.ring_start.len() as u32 - 1);
+        }
+        b.ring_start.push(rows.len() as u32);
+        if b.ring_start.windows(2).any(|w| w[1] < w[0] + 3) {
+            return Err(fail(format!(
+                "frame at step {} has a ring with fewer than 3 beads",
+                key.0
+            ))
+            .into());
+        }
+        each(key.0, key.1, key.2, &b, &ids)?;
+        count += 1;
+        rows.clear();
+        Ok(())
+    };
     for part in parts {
-        for b in output::read_part(part)? {
+        for b in output::read_part(part).map_err(AnalyzeError::from)? {
             let s = column::<Int64Array>(&b, "step").map_err(|e| fail(e.to_string()))?;
             let g = column::<Int32Array>(&b, "stage").map_err(|e| fail(e.to_string()))?;
             let t = column::<Float64Array>(&b, "time").map_err(|e| fail(e.to_string()))?;
@@ -452,7 +452,7 @@ pub fn analyze(
         let l0 = ids
             .iter()
             .map(|&id| rest.of(id))
-            .collect::<Result<Vec<f64>, String>>()
+            .collect::<Result<Vec<f64>, UnknownRestLength>>()
             .map_err(|m| fail(format!("frame at step {step}: {m}")))?;
         let roster = Roster { ids: &ids, l0: &l0 };
         a.push_frame(step, stage, time, beads, roster).map_err(pipe)

@@ -19,7 +19,11 @@ use vtkio::model::{
 };
 
 use tissue_ecs_analysis::contacts::{contact_pairs, coordination_from_pairs};
-use tissue_ecs_analysis::run::{AnalyzeError, Lineage, RestLengths, for_each_frame_in, run_info};
+use tissue_ecs_analysis::run::{
+    AnalyzeError, Lineage, RestLengths, UnknownRestLength, for_each_frame_in, run_info,
+};
+
+use crate::error::RenderError;
 use tissue_ecs_kernels::geometry;
 use tissue_ecs_model::manifest::RunStatus;
 use tissue_ecs_model::output;
@@ -122,7 +126,11 @@ fn floats(name: &str, v: Vec<f64>) -> Attribute {
     Attribute::scalars(name, 1).with_data(v)
 }
 
-fn write_vtp(path: &Path, piece: PolyDataPiece) -> Result<u64, String> {
+fn write_vtp(path: &Path, piece: PolyDataPiece) -> Result<u64, RenderError> {
+    let encode = |e: vtkio::xml::Error| RenderError::Encode {
+        path: path.to_path_buf(),
+        source: e.into(),
+    };
     let vtk = Vtk {
         version: Version::new_xml(1, 0),
         byte_order: ByteOrder::LittleEndian,
@@ -132,9 +140,8 @@ fn write_vtp(path: &Path, piece: PolyDataPiece) -> Result<u64, String> {
     };
     let file = vtk
         .try_into_xml_format(vtkio::xml::Compressor::ZLib, 6)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
-    file.export(path)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+        .map_err(encode)?;
+    file.export(path).map_err(encode)?;
     Ok(std::fs::metadata(path).map_or(0, |m| m.len()))
 }
 
@@ -152,9 +159,9 @@ fn write_frame(
     step: i64,
     beads: &Beads,
     fields: &CellFields<'_>,
-    l0: &dyn Fn(i32) -> Result<f64, String>,
+    l0: &dyn Fn(i32) -> Result<f64, UnknownRestLength>,
     (side, rigid, images): (f64, bool, bool),
-) -> Result<u64, String> {
+) -> Result<u64, RenderError> {
     let d = draw(beads, side, rigid, images);
     let per_polygon =
         |f: &dyn Fn(usize) -> f64| -> Vec<f64> { d.polygons.iter().map(|p| f(p.0)).collect() };
@@ -285,13 +292,20 @@ fn write_frame(
 }
 
 /// Writes a ParaView collection (`.pvd`): one dataset per frame at its time.
-fn write_pvd(path: &Path, kind: &str, frames: &[(i64, f64)]) -> Result<u64, String> {
+fn write_pvd(path: &Path, kind: &str, frames: &[(i64, f64)]) -> Result<u64, RenderError> {
     use quick_xml::events::{BytesDecl, Event};
-    let fail = |e: &dyn std::fmt::Display| format!("{}: {e}", path.display());
-    let file = std::fs::File::create(path).map_err(|e| fail(&e))?;
+    let io = |source| RenderError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let xml = |e: quick_xml::Error| RenderError::Encode {
+        path: path.to_path_buf(),
+        source: e.into(),
+    };
+    let file = std::fs::File::create(path).map_err(io)?;
     let mut w = quick_xml::Writer::new_with_indent(std::io::BufWriter::new(file), b' ', 2);
     w.write_event(Event::Decl(BytesDecl::new("1.0", None, None)))
-        .map_err(|e| fail(&e))?;
+        .map_err(xml)?;
     w.create_element("VTKFile")
         .with_attributes([
             ("type", "Collection"),
@@ -317,17 +331,17 @@ fn write_pvd(path: &Path, kind: &str, frames: &[(i64, f64)]) -> Result<u64, Stri
                 })?;
             Ok(())
         })
-        .map_err(|e| fail(&e))?;
+        .map_err(xml)?;
     let mut inner = w.into_inner();
-    inner.write_all(b"\n").map_err(|e| fail(&e))?;
-    inner.flush().map_err(|e| fail(&e))?;
+    inner.write_all(b"\n").map_err(io)?;
+    inner.flush().map_err(io)?;
     Ok(std::fs::metadata(path).map_or(0, |m| m.len()))
 }
 
 /// The steps the run's frames span, for a message.
 fn frame_span(dir: &Path, parts: &[PathBuf]) -> Option<(i64, i64, usize)> {
     let mut span: Option<(i64, i64, usize)> = None;
-    for_each_frame_in(dir, parts, None, None, |step, _, _, _, _| {
+    for_each_frame_in::<AnalyzeError>(dir, parts, None, None, |step, _, _, _, _| {
         span = Some(span.map_or((step, step, 1), |(a, b, n)| {
             (a.min(step), b.max(step), n + 1)
         }));
@@ -352,8 +366,8 @@ pub fn export_vtk(
     opts: &VtkOptions,
     out: &Path,
     progress: &mut dyn FnMut(usize),
-) -> Result<VtkReport, AnalyzeError> {
-    let fail = AnalyzeError::run_in(dir);
+) -> Result<VtkReport, RenderError> {
+    let fail = |message: String| RenderError::from(AnalyzeError::run_in(dir)(message));
     let (info, _) = run_info(dir)?;
     let frames_table = dir.join("frames");
     let parts = output::table_parts(&frames_table).unwrap_or_default();
@@ -385,59 +399,66 @@ pub fn export_vtk(
         output::remove_dir(&tmp)?;
     }
     let frames_dir = tmp.join("frames");
-    std::fs::create_dir_all(&frames_dir)
-        .map_err(|e| fail(format!("cannot write {}: {e}", frames_dir.display())))?;
+    std::fs::create_dir_all(&frames_dir).map_err(|source| RenderError::Io {
+        path: frames_dir.clone(),
+        source,
+    })?;
     let every = opts.every;
     let search = geometry::search_side(info.side, info.rigid, info.rc_adh);
     let mut path: HashMap<i32, ((f64, f64), f64)> = HashMap::new();
     let mut written: Vec<(i64, f64)> = Vec::new();
     let mut bytes = 0u64;
     let mut seen = 0usize;
-    let result = for_each_frame_in(dir, &parts, opts.from, opts.to, |step, _, _, beads, ids| {
-        // Each cell's path since the first frame of the range, from every frame in it.
-        let mut next = HashMap::with_capacity(ids.len());
-        for (a, &id) in ids.iter().enumerate() {
-            let (x, y) = beads.ring(a);
-            let c = geometry::centre(x, y);
-            let walked = path
-                .get(&id)
-                .map_or(0.0, |&(p, s)| s + (c.0 - p.0).hypot(c.1 - p.1));
-            next.insert(id, (c, walked));
-        }
-        path = next;
-        seen += 1;
-        if !(seen - 1).is_multiple_of(every) {
-            return Ok(());
-        }
-        let total: f64 = path.values().map(|v| v.1).sum();
-        let mobility = ids
-            .iter()
-            .map(|id| {
-                let p = path.get(id).map_or(0.0, |v| v.1);
-                if total > 0.0 { p / total } else { 0.0 }
-            })
-            .collect();
-        let fields = CellFields {
-            ids,
-            lineage: lineage.as_ref(),
-            z: coordination_from_pairs(&contact_pairs(beads, search, info.rc_adh), ids.len()),
-            mobility,
-        };
-        let l0 = |id: i32| rest.of(id as u32);
-        bytes += write_frame(
-            &frames_dir,
-            step,
-            beads,
-            &fields,
-            &l0,
-            (info.side, info.rigid, opts.images),
-        )
-        .map_err(fail)?;
-        written.push((step, step as f64 * info.dt));
-        progress(written.len());
-        Ok(())
-    });
-    let finish = || -> Result<(), AnalyzeError> {
+    let result = for_each_frame_in::<RenderError>(
+        dir,
+        &parts,
+        opts.from,
+        opts.to,
+        |step, _, _, beads, ids| {
+            // Each cell's path since the first frame of the range, from every frame in it.
+            let mut next = HashMap::with_capacity(ids.len());
+            for (a, &id) in ids.iter().enumerate() {
+                let (x, y) = beads.ring(a);
+                let c = geometry::centre(x, y);
+                let walked = path
+                    .get(&id)
+                    .map_or(0.0, |&(p, s)| s + (c.0 - p.0).hypot(c.1 - p.1));
+                next.insert(id, (c, walked));
+            }
+            path = next;
+            seen += 1;
+            if !(seen - 1).is_multiple_of(every) {
+                return Ok(());
+            }
+            let total: f64 = path.values().map(|v| v.1).sum();
+            let mobility = ids
+                .iter()
+                .map(|id| {
+                    let p = path.get(id).map_or(0.0, |v| v.1);
+                    if total > 0.0 { p / total } else { 0.0 }
+                })
+                .collect();
+            let fields = CellFields {
+                ids,
+                lineage: lineage.as_ref(),
+                z: coordination_from_pairs(&contact_pairs(beads, search, info.rc_adh), ids.len()),
+                mobility,
+            };
+            let l0 = |id: i32| rest.of(id as u32);
+            bytes += write_frame(
+                &frames_dir,
+                step,
+                beads,
+                &fields,
+                &l0,
+                (info.side, info.rigid, opts.images),
+            )?;
+            written.push((step, step as f64 * info.dt));
+            progress(written.len());
+            Ok(())
+        },
+    );
+    let finish = || -> Result<(), RenderError> {
         result?;
         if written.is_empty() {
             return Err(fail(match frame_span(dir, &parts) {
@@ -450,10 +471,12 @@ pub fn export_vtk(
             }));
         }
         for kind in ["cells", "bonds"] {
-            bytes += write_pvd(&tmp.join(format!("{kind}.pvd")), kind, &written).map_err(fail)?;
+            bytes += write_pvd(&tmp.join(format!("{kind}.pvd")), kind, &written)?;
         }
-        std::fs::rename(&tmp, out)
-            .map_err(|e| fail(format!("cannot move into {}: {e}", out.display())))
+        std::fs::rename(&tmp, out).map_err(|source| RenderError::Io {
+            path: out.to_path_buf(),
+            source,
+        })
     };
     if let Err(e) = finish() {
         let _ = std::fs::remove_dir_all(&tmp);

@@ -4,5 +4,6 @@
 //! ([`render`]), and ParaView's VTK files ([`export`]). Both read a finished (or stopped) run
 //! directory and never step a tissue.
 
+mod error;
 pub mod export;
 pub mod render;
