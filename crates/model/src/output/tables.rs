@@ -1,61 +1,20 @@
-//! Parquet output: chunked tables that survive a killed run, and the run manifest
-//! (`docs/output.md` documents every table and column).
-//!
-//! Each table is a directory of self-contained Parquet files `part-000000.parquet`,
-//! `part-000001.parquet`, ... Rows are buffered in memory and written out as a new part when the
-//! scene's flush trigger fires, when a table's buffer grows past [`MAX_PENDING_ROWS`], and when the
-//! run ends (normally or not). A part is written to a hidden temporary file (`.part-....tmp`,
-//! ignored by pyarrow, pandas and polars), synced, and renamed into place, so a run killed at any
-//! moment leaves only complete parts behind.
+//! The run's tables: `TableWriter`, one chunked table, and `Tables`, all of them by name, each
+//! registered on first use and flushed as a part.
 
 use std::collections::BTreeMap;
 use std::fs::{self, File};
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
 
-use arrow_array::{
-    Array, BooleanArray, Float32Array, Float64Array, Int32Array, Int64Array, RecordBatch,
-    StringArray,
-};
+use arrow_array::RecordBatch;
 use arrow_schema::SchemaRef;
 use bevy_ecs::prelude::Resource;
 use parquet::arrow::ArrowWriter;
-use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::Compression;
 use parquet::file::properties::WriterProperties;
 
-/// A table writes a part by itself once this many rows are buffered.
-pub const MAX_PENDING_ROWS: usize = 4 << 20;
-
-/// Why output failed.
-#[derive(Debug, thiserror::Error)]
-pub enum OutputError {
-    /// A file system operation on a file or directory failed.
-    #[error("{0}: {1}")]
-    Io(PathBuf, #[source] std::io::Error),
-    /// Parquet encoding or decoding of a file failed.
-    #[error("{0}: {1}")]
-    Parquet(PathBuf, #[source] parquet::errors::ParquetError),
-    /// A batch does not match its table: the table, and what is wrong.
-    #[error("table `{0}`: {1}")]
-    Table(String, String),
-    /// A column that should be in a batch is missing (`true`) or of another type (`false`).
-    #[error("column `{0}` {what}", what = if *.1 { "is missing" } else { "has an unexpected type" })]
-    Column(String, bool),
-    /// A run's manifest is missing, unreadable or not a run's.
-    #[error("{0}: {1}")]
-    Manifest(PathBuf, String),
-}
-
-impl OutputError {
-    fn table(table: &str, message: impl Into<String>) -> Self {
-        Self::Table(table.to_string(), message.into())
-    }
-}
-
-fn io(path: &Path) -> impl FnOnce(std::io::Error) -> OutputError + '_ {
-    move |source| OutputError::Io(path.to_path_buf(), source)
-}
+use super::columns::Columns;
+use super::writer::sync_dir;
+use super::{MAX_PENDING_ROWS, OutputError, io};
 
 /// One chunked Parquet table.
 #[derive(Debug)]
@@ -133,10 +92,6 @@ impl TableWriter {
         self.pending_rows = 0;
         Ok(())
     }
-}
-
-fn sync_dir(dir: &Path) -> Result<(), OutputError> {
-    File::open(dir).and_then(|d| d.sync_all()).map_err(io(dir))
 }
 
 /// The run's tables, by name. Built-in probes and user systems write through the same resource.
@@ -371,240 +326,6 @@ fn valid_name(name: &str) -> bool {
     word(name) || name.strip_prefix("analysis/").is_some_and(word)
 }
 
-/// The part files of a table directory (`part-*.parquet`), in part order; hidden temporaries
-/// are skipped.
-///
-/// # Errors
-/// The directory cannot be listed.
-pub fn table_parts(dir: &Path) -> Result<Vec<PathBuf>, OutputError> {
-    let mut parts: Vec<PathBuf> = fs::read_dir(dir)
-        .map_err(io(dir))?
-        .filter_map(Result::ok)
-        .map(|e| e.path())
-        .filter(|p| {
-            p.file_name()
-                .and_then(|n| n.to_str())
-                .is_some_and(|n| n.starts_with("part-") && n.ends_with(".parquet"))
-        })
-        .collect();
-    parts.sort();
-    Ok(parts)
-}
-
-/// Reads one Parquet part file.
-///
-/// # Errors
-/// The file cannot be opened or decoded.
-pub fn read_part(path: &Path) -> Result<Vec<RecordBatch>, OutputError> {
-    let file = File::open(path).map_err(io(path))?;
-    let perr = |source| OutputError::Parquet(path.to_path_buf(), source);
-    let reader = ParquetRecordBatchReaderBuilder::try_new(file)
-        .map_err(perr)?
-        .build()
-        .map_err(perr)?;
-    reader.map(|b| b.map_err(|e| perr(e.into()))).collect()
-}
-
-/// Reads every part of a table directory, in part order.
-///
-/// # Errors
-/// A part that cannot be opened or decoded.
-pub fn read_table(dir: &Path) -> Result<Vec<RecordBatch>, OutputError> {
-    let mut out = Vec::new();
-    for p in table_parts(dir)? {
-        out.extend(read_part(&p)?);
-    }
-    Ok(out)
-}
-
-/// A column of a batch by name, downcast to its array type; the message names what is wrong.
-///
-/// # Errors
-/// The column is missing or of another type.
-pub fn column<'a, T: 'static>(b: &'a RecordBatch, name: &str) -> Result<&'a T, OutputError> {
-    let err = |missing| OutputError::Column(name.into(), missing);
-    b.column_by_name(name)
-        .ok_or_else(|| err(true))?
-        .as_any()
-        .downcast_ref::<T>()
-        .ok_or_else(|| err(false))
-}
-
-/// Writes `value` as pretty JSON to `path` atomically (temporary file, sync, rename).
-///
-/// # Errors
-/// Any failed file operation.
-pub fn write_json_atomic(path: &Path, value: &serde_json::Value) -> Result<(), OutputError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let name = path
-        .file_name()
-        .and_then(|n| n.to_str())
-        .unwrap_or("manifest.json");
-    let tmp = dir.join(format!(".{name}.tmp"));
-    let text = serde_json::to_string_pretty(value).unwrap_or_default() + "\n";
-    write_via_temporary(&tmp, path, text.as_bytes())
-        .map_err(|(path, source)| OutputError::Io(path, source))?;
-    sync_dir(dir)
-}
-
-/// Writes `bytes` to `path` through the temporary `tmp` (written, synced, then renamed), so that
-/// `path` is complete or untouched; on failure the temporary is removed (a full disk leaves
-/// nothing behind). The error names the file that failed.
-///
-/// # Errors
-/// The failed file operation, with its file.
-pub fn write_via_temporary(
-    tmp: &Path,
-    path: &Path,
-    bytes: &[u8],
-) -> Result<(), (PathBuf, std::io::Error)> {
-    use std::io::Write;
-    let written = File::create(tmp)
-        .and_then(|mut f| {
-            f.write_all(bytes)?;
-            f.sync_all()
-        })
-        .map_err(|e| (tmp.to_path_buf(), e))
-        .and_then(|()| fs::rename(tmp, path).map_err(|e| (path.to_path_buf(), e)));
-    if written.is_err() {
-        let _ = fs::remove_file(tmp);
-    }
-    written
-}
-
-/// Floating-point width of written coordinates.
-#[derive(Clone, Copy, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq, Eq)]
-pub enum Precision {
-    /// float64 (default).
-    #[default]
-    F64,
-    /// float32 (half the size).
-    F32,
-}
-
-/// Removes the directory `dir` and everything in it, if it exists.
-///
-/// # Errors
-/// The removal failed, with the directory.
-pub fn remove_dir(dir: &Path) -> Result<(), OutputError> {
-    if dir.exists() {
-        fs::remove_dir_all(dir).map_err(io(dir))?;
-    }
-    Ok(())
-}
-
-/// The columns of one batch for [`Tables::write`], named and typed, each non-nullable; the schema
-/// follows from them, so a probe writes a table without building one.
-///
-/// ```
-/// use tissue_ecs_model::output::{Columns, Tables};
-/// let mut tables = Tables::new(None);
-/// let cols = Columns::at(100, 1, 0.1, 2).i32("cell", [0, 1]).f64("area", [3.1, 2.9]);
-/// tables.write("areas", cols).unwrap();
-/// assert_eq!(tables.summary()[0], ("areas".to_string(), 0, 2));
-/// ```
-#[derive(Debug, Default)]
-pub struct Columns {
-    fields: Vec<arrow_schema::Field>,
-    arrays: Vec<arrow_array::ArrayRef>,
-}
-
-impl Columns {
-    /// No columns yet.
-    #[must_use]
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// The `step`, `stage` and `time` columns every built-in table starts with, repeated for
-    /// `rows` rows.
-    #[must_use]
-    pub fn at(step: u64, stage: u32, time: f64, rows: usize) -> Self {
-        Self::new()
-            .i64("step", std::iter::repeat_n(step as i64, rows))
-            .i32("stage", std::iter::repeat_n(stage as i32, rows))
-            .f64("time", std::iter::repeat_n(time, rows))
-    }
-
-    fn push(mut self, name: &str, array: impl Array + 'static, nullable: bool) -> Self {
-        let field = arrow_schema::Field::new(name, array.data_type().clone(), nullable);
-        self.fields.push(field);
-        self.arrays.push(Arc::new(array));
-        self
-    }
-
-    /// A float64 column.
-    #[must_use]
-    pub fn f64(self, name: &str, values: impl IntoIterator<Item = f64>) -> Self {
-        self.push(name, Float64Array::from_iter_values(values), false)
-    }
-
-    /// A float32 column.
-    #[must_use]
-    pub fn f32(self, name: &str, values: impl IntoIterator<Item = f32>) -> Self {
-        self.push(name, Float32Array::from_iter_values(values), false)
-    }
-
-    /// An int64 column.
-    #[must_use]
-    pub fn i64(self, name: &str, values: impl IntoIterator<Item = i64>) -> Self {
-        self.push(name, Int64Array::from_iter_values(values), false)
-    }
-
-    /// An int32 column.
-    #[must_use]
-    pub fn i32(self, name: &str, values: impl IntoIterator<Item = i32>) -> Self {
-        self.push(name, Int32Array::from_iter_values(values), false)
-    }
-
-    /// A float64 column with nulls (`None`).
-    #[must_use]
-    pub fn opt_f64(self, name: &str, values: impl IntoIterator<Item = Option<f64>>) -> Self {
-        self.push(name, values.into_iter().collect::<Float64Array>(), true)
-    }
-
-    /// An int64 column with nulls.
-    #[must_use]
-    pub fn opt_i64(self, name: &str, values: impl IntoIterator<Item = Option<i64>>) -> Self {
-        self.push(name, values.into_iter().collect::<Int64Array>(), true)
-    }
-
-    /// An int32 column with nulls.
-    #[must_use]
-    pub fn opt_i32(self, name: &str, values: impl IntoIterator<Item = Option<i32>>) -> Self {
-        self.push(name, values.into_iter().collect::<Int32Array>(), true)
-    }
-
-    /// A string column.
-    #[must_use]
-    pub fn str<S: AsRef<str>>(self, name: &str, values: impl IntoIterator<Item = S>) -> Self {
-        self.push(name, StringArray::from_iter_values(values), false)
-    }
-
-    /// A string column with nulls.
-    #[must_use]
-    pub fn opt_str<S: AsRef<str>>(
-        self,
-        name: &str,
-        v: impl IntoIterator<Item = Option<S>>,
-    ) -> Self {
-        self.push(name, v.into_iter().collect::<StringArray>(), true)
-    }
-
-    /// A boolean column.
-    #[must_use]
-    pub fn bool(self, name: &str, values: impl IntoIterator<Item = bool>) -> Self {
-        let values: Vec<bool> = values.into_iter().collect();
-        self.push(name, BooleanArray::from(values), false)
-    }
-
-    /// The schema these columns make.
-    #[must_use]
-    pub fn schema(&self) -> SchemaRef {
-        schema(self.fields.clone())
-    }
-}
-
 impl Tables {
     /// Buffers `columns` as a batch of table `name`, registering the table on first use.
     ///
@@ -614,28 +335,4 @@ impl Tables {
         let schema = columns.schema();
         self.append_columns(name, schema, columns.arrays)
     }
-}
-
-/// A float column as f64 values, whether stored as float64 or float32 (frames written with
-/// `precision: F32`).
-///
-/// # Errors
-/// The column is missing or not a float column.
-pub fn floats(b: &RecordBatch, name: &str) -> Result<Vec<f64>, OutputError> {
-    let c = b
-        .column_by_name(name)
-        .ok_or_else(|| OutputError::Column(name.to_string(), true))?;
-    if let Some(a) = c.as_any().downcast_ref::<Float64Array>() {
-        Ok(a.values().to_vec())
-    } else if let Some(a) = c.as_any().downcast_ref::<Float32Array>() {
-        Ok(a.values().iter().map(|&v| f64::from(v)).collect())
-    } else {
-        Err(OutputError::Column(name.to_string(), false))
-    }
-}
-
-/// Shared helper: an `Arc`'d schema from fields.
-#[must_use]
-pub fn schema(fields: Vec<arrow_schema::Field>) -> SchemaRef {
-    Arc::new(arrow_schema::Schema::new(fields))
 }
