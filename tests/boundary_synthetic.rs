@@ -263,6 +263,7 @@ fn a_bracket_that_does_not_bracket_fails_at_once_saying_which_way() {
     let d = decide(&s, &obs, None);
     match d.stop {
         Some(Stop::Failed(why)) => {
+            let why = why.to_string();
             assert!(why.contains("every run is solid"), "{why}");
             assert!(why.contains("lower the bracket's low end"), "{why}");
         }

@@ -162,8 +162,51 @@ pub enum Stop {
     Converged,
     /// The run budget is spent; the estimate is what it reached.
     Budget,
-    /// The search cannot go on (the reason).
-    Failed(String),
+    /// The search cannot go on: why.
+    Failed(SearchFailure),
+}
+
+/// Why a search cannot go on.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum SearchFailure {
+    /// Every run is one phase, the bracket's end on that side included.
+    #[error(
+        "the bracket does not bracket: every run is {phase}, its {end} end {x:.4e} included; the \
+         {other} side lies beyond it: {way} the bracket's {end} end",
+        other = if *.phase == "fluid" { "solid" } else { "fluid" },
+        way = if *.end == "high" { "raise" } else { "lower" }
+    )]
+    NotBracketed {
+        /// The phase of every run: `fluid` or `solid`.
+        phase: &'static str,
+        /// The end that was run: `high` or `low`.
+        end: &'static str,
+        /// Its axis value.
+        x: f64,
+    },
+    /// A run has no estimate of D_eff by the search's estimator.
+    #[error("run {index} ({}) has no {estimator} estimate of D_eff in analysis/diffusivity{hint}", .dir.display())]
+    NoEstimate {
+        /// The run's index.
+        index: usize,
+        /// Its directory.
+        dir: std::path::PathBuf,
+        /// The estimator's name.
+        estimator: &'static str,
+        /// What to change.
+        hint: &'static str,
+    },
+    /// A run the planner chose has a scene that cannot run.
+    #[error(transparent)]
+    Unrunnable(std::sync::Arc<dyn std::error::Error + Send + Sync>),
+}
+
+/// Two failures are the same when they say the same (an unrunnable scene's error is not
+/// comparable itself).
+impl PartialEq for SearchFailure {
+    fn eq(&self, other: &Self) -> bool {
+        self.to_string() == other.to_string()
+    }
 }
 
 impl Stop {
@@ -607,21 +650,21 @@ pub fn decide(s: &Settings, obs: &[Observation], guess: Option<(f64, f64)>) -> D
             .iter()
             .any(|p| (p.u - u).abs() <= 1e-12 * u.abs().max(1.0))
     };
-    for (have, end, side, other) in [
-        (have_fluid, fluid_end, "fluid", "solid"),
-        (have_solid, solid_end, "solid", "fluid"),
+    // A side with no run yet, its end, and the phase every run then has.
+    for (have, end, other) in [
+        (have_fluid, fluid_end, "solid"),
+        (have_solid, solid_end, "fluid"),
     ] {
         if have {
             continue;
         }
         if ran(end) {
-            let which = if end == uhi { "high" } else { "low" };
-            let way = if end == uhi { "raise" } else { "lower" };
             return stop(
-                Stop::Failed(format!(
-                    "the bracket does not bracket: every run is {other}, its {which} end {:.4e} included; the {side} side lies beyond it: {way} the bracket's {which} end",
-                    s.scale.to_x(end)
-                )),
+                Stop::Failed(SearchFailure::NotBracketed {
+                    phase: other,
+                    end: if end == uhi { "high" } else { "low" },
+                    x: s.scale.to_x(end),
+                }),
                 estimate,
             );
         }

@@ -14,11 +14,12 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use crate::manifest::{Manifest, RunStatus};
+use crate::output::OutputError;
 use crate::ronpath::{RonDoc, parse_path};
-use crate::scene::LoadedScene;
+use crate::scene::{LoadedScene, SceneError};
 use crate::sweep::search::{
-    self, Crossing, Round, SearchError, SearchRun, State, estimator_value, run_result, scene_of,
-    spec_of, sweep_run,
+    self, Crossing, Round, SearchError, SearchRun, State, UnrunnableScene, estimator_value,
+    run_result, scene_of, spec_of, sweep_run,
 };
 use crate::sweep_plan::fmt_value;
 
@@ -81,42 +82,98 @@ struct Candidate {
     seed: u64,
 }
 
+/// Why a completed run is not taken into a search (each is said in the import's notes).
+#[derive(Debug, thiserror::Error)]
+pub enum LeftOut {
+    /// The search's own scene has no boundary section.
+    #[error(transparent)]
+    Search(#[from] SearchError),
+    /// Its manifest cannot be read.
+    #[error("unreadable manifest ({0})")]
+    Manifest(#[source] OutputError),
+    /// It did not complete.
+    #[error("not completed (status {0})")]
+    NotCompleted(RunStatus),
+    /// Its manifest lacks the scene text or the seed.
+    #[error("its manifest has no scene text or seed")]
+    NoScene,
+    /// Its scene no longer loads.
+    #[error("its scene no longer loads ({0})")]
+    SceneLoads(#[source] SceneError),
+    /// Its scene sets no value of this path (the axis or the line).
+    #[error("its scene does not set `{0}`")]
+    Unset(String),
+    /// Its axis value lies outside the search's bracket.
+    #[error("{axis} = {} lies outside the bracket ({}, {})", fmt_value(*x), fmt_value(*lo), fmt_value(*hi))]
+    OutsideBracket {
+        /// The axis.
+        axis: String,
+        /// Its value.
+        x: f64,
+        /// The bracket's low end.
+        lo: f64,
+        /// Its high end.
+        hi: f64,
+    },
+    /// Its value of the line's path is none of the line's values.
+    #[error("{path} = {} is not one of the line's values", fmt_value(*value))]
+    OffTheLine {
+        /// The line's path.
+        path: String,
+        /// The run's value.
+        value: f64,
+    },
+    /// The search's scene at its values cannot run.
+    #[error(transparent)]
+    Unrunnable(#[from] UnrunnableScene),
+    /// Its scene differs from the search's at its values (the top-level fields that differ).
+    #[error("its scene differs from the search's at {axis} = {} in: {}", fmt_value(*x), .differ.join(", "))]
+    Differs {
+        /// The axis.
+        axis: String,
+        /// Its value.
+        x: f64,
+        /// The fields that differ.
+        differ: Vec<String>,
+    },
+    /// Its analysis has no estimate of D_eff by the search's estimator.
+    #[error("analysis/diffusivity has no {0} estimate of D_eff")]
+    NoEstimate(&'static str),
+}
+
 /// Why the run in `dir` cannot be taken into the search, or what it is.
-fn examine(base: &LoadedScene, extra: &[String], dir: &Path) -> Result<Candidate, String> {
-    let spec = spec_of(base).map_err(|e| e.to_string())?;
-    let m = Manifest::read(dir).map_err(|e| format!("unreadable manifest ({e})"))?;
+fn examine(base: &LoadedScene, extra: &[String], dir: &Path) -> Result<Candidate, LeftOut> {
+    let spec = spec_of(base)?;
+    let m = Manifest::read(dir).map_err(LeftOut::Manifest)?;
     if m.status != RunStatus::Completed {
-        return Err(format!("not completed (status {})", m.status));
+        return Err(LeftOut::NotCompleted(m.status));
     }
     let (Some(scene_text), Some(seed)) = (m.scene_text.as_deref(), m.seed) else {
-        return Err("its manifest has no scene text or seed".into());
+        return Err(LeftOut::NoScene);
     };
     let sets = m.sets.clone().unwrap_or_default();
     let file = PathBuf::from(m.scene_file.as_deref().unwrap_or("scene.ron"));
-    let theirs = LoadedScene::from_text(file, scene_text, &sets)
-        .map_err(|e| format!("its scene no longer loads ({e})"))?;
-    let x = value_at(&theirs.text, &spec.axis)
-        .ok_or_else(|| format!("its scene does not set `{}`", spec.axis))?;
+    let theirs = LoadedScene::from_text(file, scene_text, &sets).map_err(LeftOut::SceneLoads)?;
+    let x = value_at(&theirs.text, &spec.axis).ok_or_else(|| LeftOut::Unset(spec.axis.clone()))?;
     let (lo, hi) = spec.bracket;
     if !(lo..=hi).contains(&x) {
-        return Err(format!(
-            "{} = {} lies outside the bracket ({}, {})",
-            spec.axis,
-            fmt_value(x),
-            fmt_value(lo),
-            fmt_value(hi)
-        ));
+        return Err(LeftOut::OutsideBracket {
+            axis: spec.axis.clone(),
+            x,
+            lo,
+            hi,
+        });
     }
     let (crossing, line) = match &spec.line {
         None => (0, None),
         Some((path, values)) => {
-            let v = value_at(&theirs.text, path)
-                .ok_or_else(|| format!("its scene does not set the line's `{path}`"))?;
+            let v = value_at(&theirs.text, path).ok_or_else(|| LeftOut::Unset(path.clone()))?;
             let j = values
                 .iter()
                 .position(|&w| w.to_bits() == v.to_bits())
-                .ok_or_else(|| {
-                    format!("{path} = {} is not one of the line's values", fmt_value(v))
+                .ok_or_else(|| LeftOut::OffTheLine {
+                    path: path.clone(),
+                    value: v,
                 })?;
             (j, Some(v))
         }
@@ -149,18 +206,14 @@ fn examine(base: &LoadedScene, extra: &[String], dir: &Path) -> Result<Candidate
                 .collect(),
             _ => vec!["(scene)".into()],
         };
-        return Err(format!(
-            "its scene differs from the search's at {} = {} in: {}",
-            spec.axis,
-            fmt_value(x),
-            differ.join(", ")
-        ));
+        return Err(LeftOut::Differs {
+            axis: spec.axis.clone(),
+            x,
+            differ,
+        });
     }
     if estimator_value(&spec, &run_result(dir)).is_none() {
-        return Err(format!(
-            "analysis/diffusivity has no {} estimate of D_eff",
-            spec.estimator.name()
-        ));
+        return Err(LeftOut::NoEstimate(spec.estimator.name()));
     }
     Ok(Candidate {
         dir: dir.to_path_buf(),
@@ -229,7 +282,7 @@ pub fn import(
     for d in found {
         match examine(base, extra, &d) {
             Ok(c) => by_seed.entry(c.seed).or_default().push(c),
-            Err(why) => left_out.push((d, why)),
+            Err(why) => left_out.push((d, why.to_string())),
         }
     }
     let centre = 0.5 * (spec.scale.to_u(spec.bracket.0) + spec.scale.to_u(spec.bracket.1));

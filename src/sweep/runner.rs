@@ -7,9 +7,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
 use crate::manifest::RunStatus;
+use crate::output::OutputError;
 use crate::scene::LoadedScene;
 use crate::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
 use crate::sweep_plan::SweepRun;
+use crate::tissue::Fault;
 
 /// How the runs are executed.
 #[derive(Clone, Debug, Default)]
@@ -39,11 +41,35 @@ pub enum Outcome {
     /// Stopped on request, after a checkpoint.
     Interrupted,
     /// Stopped by a fault or an error.
-    Failed(String),
+    Failed(RunFailure),
     /// Another process writes its directory.
     Locked(String),
     /// Another process completed it meanwhile.
     Skipped,
+}
+
+/// Why a run of a sweep failed.
+#[derive(Clone, Debug, thiserror::Error)]
+pub enum RunFailure {
+    /// It could not be opened or resumed.
+    #[error(transparent)]
+    Setup(Arc<SetupError>),
+    /// Writing its tables failed.
+    #[error(transparent)]
+    Output(Arc<OutputError>),
+    /// A fault stopped it (a NaN, a bead escaping, cells interpenetrating): when and where.
+    #[error("{0}")]
+    Fault(Fault),
+    /// It stopped as failed without a fault of its own.
+    #[error("the run failed")]
+    Unknown,
+}
+
+/// Two failures are the same when they say the same (the errors inside are not comparable).
+impl PartialEq for RunFailure {
+    fn eq(&self, other: &Self) -> bool {
+        self.to_string() == other.to_string()
+    }
 }
 
 impl Outcome {
@@ -155,7 +181,7 @@ fn run_one(
         Ok(x) => x,
         Err(SetupError::Completed(_)) => return Outcome::Skipped,
         Err(SetupError::Locked(e)) => return Outcome::Locked(e.to_string()),
-        Err(e) => return Outcome::Failed(e.to_string()),
+        Err(e) => return Outcome::Failed(RunFailure::Setup(Arc::new(e))),
     };
     if let Some(note) = sim.lock_note() {
         eprintln!("note: {note}");
@@ -174,7 +200,7 @@ fn run_one(
     });
     let report = match report {
         Ok(r) => r,
-        Err(e) => return Outcome::Failed(e.to_string()),
+        Err(e) => return Outcome::Failed(RunFailure::Output(Arc::new(e))),
     };
     advanced(report.final_step.saturating_sub(last));
     match report.status {
@@ -187,6 +213,8 @@ fn run_one(
             },
         },
         Status::Interrupted => Outcome::Interrupted,
-        Status::Failed => Outcome::Failed(report.fault.map_or_else(String::new, |f| f.to_string())),
+        Status::Failed => {
+            Outcome::Failed(report.fault.map_or(RunFailure::Unknown, RunFailure::Fault))
+        }
     }
 }

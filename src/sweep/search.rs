@@ -15,7 +15,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use serde::{Deserialize, Serialize};
 
 use crate::boundary::fit::Observation;
-use crate::boundary::plan::{self, Estimate, Stop};
+use crate::boundary::plan::{self, Estimate, SearchFailure, Stop};
 use crate::boundary::spec::{BoundarySpec, Estimator};
 use crate::manifest::{Manifest, RunStatus};
 use crate::output::{self, Columns, OutputError, Tables};
@@ -291,20 +291,39 @@ fn label(r: &SweepRun) -> String {
         .join(" ")
 }
 
+/// A search run whose scene cannot run.
+#[derive(Debug, thiserror::Error)]
+pub enum UnrunnableScene {
+    /// The values the search sets make the scene invalid.
+    #[error(transparent)]
+    Invalid(SceneError),
+    /// The parameters at the run's values are numerically unstable: the values, and the refusal.
+    #[error("{source} (at {at})")]
+    Unstable {
+        /// The run's values.
+        at: String,
+        /// The refusal.
+        source: SceneError,
+    },
+}
+
 /// The scene of search run `r`, refused like a single run when its parameters are numerically
 /// unstable.
 pub(crate) fn scene_of(
     base: &LoadedScene,
     extra: &[String],
     r: &SweepRun,
-) -> Result<LoadedScene, String> {
+) -> Result<LoadedScene, UnrunnableScene> {
     let mut sets = extra.to_vec();
     sets.extend(r.sets());
-    let scene =
-        LoadedScene::from_text(base.file.clone(), &base.text, &sets).map_err(|e| e.to_string())?;
+    let scene = LoadedScene::from_text(base.file.clone(), &base.text, &sets)
+        .map_err(UnrunnableScene::Invalid)?;
     scene
         .refuse_unstable()
-        .map_err(|e| format!("{e} (at {})", label(r)))?;
+        .map_err(|source| UnrunnableScene::Unstable {
+            at: label(r),
+            source,
+        })?;
     Ok(scene)
 }
 
@@ -448,17 +467,16 @@ pub fn plan(
                 let mut decision = plan::decide(&settings, &obs, guess);
                 if let Some(r) = missing {
                     decision.round.clear();
-                    decision.stop = Some(Stop::Failed(format!(
-                        "run {} ({}) has no {} estimate of D_eff in analysis/diffusivity{}",
-                        r.index,
-                        r.dir.display(),
-                        spec.estimator.name(),
-                        if spec.estimator == Estimator::Paper {
+                    decision.stop = Some(Stop::Failed(SearchFailure::NoEstimate {
+                        index: r.index,
+                        dir: r.dir.clone(),
+                        estimator: spec.estimator.name(),
+                        hint: if spec.estimator == Estimator::Paper {
                             ": the paper's estimator needs runs whose MSD reaches a lag of 9900 time units; use estimator: Ratio or lengthen the active stage"
                         } else {
                             ": give the scene an `analysis` section with the diffusivity probe"
-                        }
-                    )));
+                        },
+                    }));
                 }
                 if decision.stop.is_none()
                     && let Some(max) = spec.max_cpu_hours
@@ -499,13 +517,13 @@ pub fn plan(
                     })
                 {
                     new_runs.clear();
-                    decision.stop = Some(Stop::Failed(why));
+                    decision.stop = Some(Stop::Failed(SearchFailure::Unrunnable(Arc::new(why))));
                 }
                 let c = &mut state.crossings[j];
                 if let Some(s) = decision.stop {
                     c.status = Some(s.name().into());
                     c.reason = match &s {
-                        Stop::Failed(why) => Some(why.clone()),
+                        Stop::Failed(why) => Some(why.to_string()),
                         Stop::Budget => Some(format!(
                             "the budget ({} runs{}) is spent; the interval is what it reached",
                             spec.max_runs,
@@ -586,7 +604,7 @@ fn execute_runs(
     for (r, s) in sweep_runs.iter().zip(runs) {
         scenes.push(scene_of(base, extra, r).map_err(|why| SearchError::State {
             path: out.join(&s.dir),
-            why,
+            why: why.to_string(),
         })?);
     }
     let steps: u64 = base.scene.stages.iter().map(|s| s.steps()).sum();
