@@ -389,12 +389,7 @@ fn thread_count(threads: Option<usize>) -> Result<usize> {
 }
 
 fn worker_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize)> {
-    let threads = thread_count(threads)?;
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .context("cannot start the worker threads")?;
-    Ok((pool, threads))
+    Ok(tissue_ecs::sim::worker_pool(threads)?)
 }
 
 /// SIGINT and SIGTERM set this flag; the run stops at the end of the step, checkpointed.
@@ -425,22 +420,21 @@ fn run_scene(a: &SceneArgs) -> Result<ExitCode> {
         "{}: --point and --list-points are for scenes with a `sweep`",
         a.file.display()
     );
-    for w in scene.refuse_unstable()? {
-        eprintln!("warning: {w}");
-    }
     let out = a.out.clone().unwrap_or_else(|| default_out(&a.file));
-    let (pool, threads) = worker_pool(a.threads)?;
     let existing = [Existing::Refuse, Existing::Replace][usize::from(a.overwrite)];
     let options = OpenOptions {
         existing,
         break_lock: a.break_lock,
     };
-    let sim = pool.install(|| Simulation::open(&scene, Some(&out), &options))?;
-    if let Some(note) = sim.lock_note() {
+    let run = tissue_ecs::sim::launch(&scene, Some(&out), &options, a.threads)?;
+    for w in &run.warnings {
+        eprintln!("warning: {w}");
+    }
+    if let Some(note) = run.sim.lock_note() {
         eprintln!("note: {note}");
     }
     eprintln!("running {} -> {}", scene.file.display(), out.display());
-    drive(sim, &pool, threads, &out)
+    drive(run.sim, &run.pool, run.threads, &out)
 }
 
 fn resume(a: &ResumeArgs) -> Result<ExitCode> {
@@ -453,20 +447,19 @@ fn resume(a: &ResumeArgs) -> Result<ExitCode> {
         eprintln!("{dir}: the run is complete; nothing to resume");
         return Ok(ExitCode::SUCCESS);
     }
-    let (pool, threads) = worker_pool(a.threads)?;
-    let (sim, refused) = pool.install(|| Simulation::resume(&a.dir, a.break_lock))?;
-    if let Some(note) = sim.lock_note() {
+    let run = tissue_ecs::sim::relaunch(&a.dir, a.break_lock, a.threads)?;
+    if let Some(note) = run.sim.lock_note() {
         eprintln!("note: {note}");
     }
-    for r in refused {
+    for r in &run.refused {
         eprintln!("warning: checkpoint refused: {r}");
     }
-    let step = sim.world.resource::<tissue_ecs::tissue::Clock>().step;
+    let step = run.sim.world.resource::<tissue_ecs::tissue::Clock>().step;
     eprintln!(
         "resuming {} from the checkpoint at step {step}",
         a.dir.display()
     );
-    drive(sim, &pool, threads, &a.dir)
+    drive(run.sim, &run.pool, run.threads, &a.dir)
 }
 
 /// Runs a prepared simulation with progress, summary and signal handling.

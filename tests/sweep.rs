@@ -171,6 +171,40 @@ fn a_sweep_with_an_unstable_point_is_refused_as_a_single_run_is() {
     );
 }
 
+/// The one entry point every front-end opens a run through (`sim::launch`: the command line,
+/// the sweep runner, Python) refuses the unstable scene and zero threads and opens a stable one;
+/// `Simulation::open`, the mechanism beneath, applies no policy.
+#[test]
+fn the_launch_policy_refuses_an_unstable_scene_wherever_a_run_is_opened() {
+    use tissue_ecs::scene::LoadedScene;
+    use tissue_ecs::sim::{Existing, LaunchError, OpenOptions, Simulation, launch};
+    let sets = |dt: &str| vec!["sweep=None".to_string(), format!("params.dt={dt}")];
+    let scene = LoadedScene::from_text("unstable.ron".into(), SWEEP, &sets("0.005")).unwrap();
+    let options = OpenOptions {
+        existing: Existing::Refuse,
+        break_lock: false,
+    };
+    match launch(&scene, None, &options, Some(1)) {
+        Err(LaunchError::Scene(e)) => assert!(e.to_string().contains("c/K_s over dt"), "{e}"),
+        Err(e) => panic!("refused for another reason: {e}"),
+        Ok(_) => panic!("an unstable scene was launched"),
+    }
+    assert!(matches!(
+        launch(&scene, None, &options, Some(0)),
+        Err(LaunchError::Scene(_))
+    ));
+    let stable = LoadedScene::from_text("stable.ron".into(), SWEEP, &sets("0.001")).unwrap();
+    assert!(matches!(
+        launch(&stable, None, &options, Some(0)),
+        Err(LaunchError::NoThreads)
+    ));
+    assert!(launch(&stable, None, &options, Some(1)).is_ok());
+    assert!(
+        Simulation::open(&scene, None, &options).is_ok(),
+        "the mechanism has no policy"
+    );
+}
+
 /// A sweep killed mid-run (SIGKILL) continues that run from its checkpoint on the next
 /// invocation, and its tables equal those of a sweep that was never stopped.
 #[test]

@@ -22,9 +22,11 @@ use crate::systems::*;
 use crate::tissue::*;
 
 mod build;
+pub mod launch;
 mod report;
 
 pub use build::WorldConfig;
+pub use launch::{LaunchError, Launched, launch, relaunch, worker_pool};
 pub use report::{Progress, RunMeta, RunReport, Status};
 
 /// Why a simulation could not be set up.

@@ -9,7 +9,10 @@ use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use crate::manifest::RunStatus;
 use crate::output::OutputError;
 use crate::scene::LoadedScene;
-use crate::sim::{Existing, OpenOptions, Progress, RunMeta, SetupError, Simulation, Status};
+use crate::sim::{
+    Existing, LaunchError, Launched, OpenOptions, Progress, RunMeta, SetupError, Status, launch,
+    relaunch,
+};
 use crate::sweep_plan::SweepRun;
 use crate::tissue::Fault;
 
@@ -51,9 +54,9 @@ pub enum Outcome {
 /// Why a run of a sweep failed.
 #[derive(Clone, Debug, thiserror::Error)]
 pub enum RunFailure {
-    /// It could not be opened or resumed.
+    /// It could not be opened or resumed (or its scene is refused).
     #[error(transparent)]
-    Setup(Arc<SetupError>),
+    Setup(Arc<LaunchError>),
     /// Writing its tables failed.
     #[error(transparent)]
     Output(Arc<OutputError>),
@@ -122,9 +125,6 @@ pub fn execute(
     std::thread::scope(|scope| {
         for _ in 0..workers {
             scope.spawn(|| {
-                let Ok(pool) = rayon::ThreadPoolBuilder::new().num_threads(per_run).build() else {
-                    return;
-                };
                 loop {
                     let k = next.fetch_add(1, Ordering::Relaxed);
                     if k >= todo.len() || stop.load(Ordering::Relaxed) {
@@ -133,8 +133,7 @@ pub fn execute(
                     let r = &runs[todo[k]];
                     let dir = out.join(&r.dir);
                     let scene = &scenes[r.index];
-                    let outcome =
-                        pool.install(|| run_one(scene, &dir, options, per_run, stop, advanced));
+                    let outcome = run_one(scene, &dir, options, per_run, stop, advanced);
                     finished(r, &outcome);
                 }
             });
@@ -167,20 +166,22 @@ fn run_one(
         },
         break_lock: options.break_lock,
     };
-    let start = || Simulation::open(scene, Some(dir), &fresh);
+    // The same policy as a single run (stability refusal, lock, existing runs), on a pool of
+    // this run's share of the threads.
+    let start = || launch(scene, Some(dir), &fresh, Some(threads));
     let opened = if RunStatus::of(dir).resumable() {
-        match Simulation::resume(dir, options.break_lock) {
-            Ok((sim, _)) => Ok((sim, true)),
-            Err(e @ (SetupError::Locked(_) | SetupError::Completed(_))) => Err(e),
-            Err(_) => start().map(|sim| (sim, false)),
+        match relaunch(dir, options.break_lock, Some(threads)) {
+            Ok(run) => Ok((run, true)),
+            Err(e @ LaunchError::Setup(SetupError::Locked(_) | SetupError::Completed(_))) => Err(e),
+            Err(_) => start().map(|run| (run, false)),
         }
     } else {
-        start().map(|sim| (sim, false))
+        start().map(|run| (run, false))
     };
-    let (mut sim, resumed) = match opened {
+    let (Launched { mut sim, pool, .. }, resumed) = match opened {
         Ok(x) => x,
-        Err(SetupError::Completed(_)) => return Outcome::Skipped,
-        Err(SetupError::Locked(e)) => return Outcome::Locked(e.to_string()),
+        Err(LaunchError::Setup(SetupError::Completed(_))) => return Outcome::Skipped,
+        Err(LaunchError::Setup(SetupError::Locked(e))) => return Outcome::Locked(e.to_string()),
         Err(e) => return Outcome::Failed(RunFailure::Setup(Arc::new(e))),
     };
     if let Some(note) = sim.lock_note() {
@@ -194,9 +195,11 @@ fn run_one(
     sim.set_stop_flag(Arc::clone(stop));
     advanced(first);
     let mut last = first;
-    let report = sim.run(&mut |p: &Progress| {
-        advanced(p.step - last);
-        last = p.step;
+    let report = pool.install(|| {
+        sim.run(&mut |p: &Progress| {
+            advanced(p.step - last);
+            last = p.step;
+        })
     });
     let report = match report {
         Ok(r) => r,

@@ -3,11 +3,12 @@
 
 use std::path::Path;
 
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use tissue_ecs::scene::SceneError as EngineSceneError;
-use tissue_ecs::sim::SetupError;
+use tissue_ecs::sim::{LaunchError, SetupError};
 
 /// An instance of one of the package's exception classes (`tissue_ecs.errors`).
 pub(crate) fn error(
@@ -75,6 +76,16 @@ pub(crate) fn setup_error(py: Python<'_>, e: &SetupError) -> PyErr {
         _ => "RunError",
     };
     error(py, class, e.to_string(), None)
+}
+
+/// A run that could not be launched: an unstable scene as `SceneError`, no threads as
+/// `ValueError`, the rest as [`setup_error`] maps them.
+pub(crate) fn launch_error(py: Python<'_>, e: &LaunchError) -> PyErr {
+    match e {
+        LaunchError::Scene(e) => scene_error(py, e),
+        LaunchError::NoThreads | LaunchError::Threads(_) => PyValueError::new_err(e.to_string()),
+        LaunchError::Setup(e) => setup_error(py, e),
+    }
 }
 
 /// The text of a Python exception with its traceback.

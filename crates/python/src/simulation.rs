@@ -14,11 +14,13 @@ use pyo3::types::{PyByteArray, PyDict};
 use bevy_ecs::prelude::{Query, Res, ResMut};
 use tissue_ecs::output::Tables;
 use tissue_ecs::schedule::StepSet;
-use tissue_ecs::sim::{Existing, OpenOptions, Progress, RunMeta, RunReport, Simulation, Status};
+use tissue_ecs::sim::{
+    Existing, OpenOptions, Progress, RunMeta, RunReport, Simulation, Status, launch, relaunch,
+};
 use tissue_ecs::tissue::{Beads, Clock, Fault, Health, Now, Polarity, Slot, StepParams};
 use tissue_ecs::trigger::Trigger;
 
-use crate::errors::{error, require_run, scene_error, setup_error, traceback};
+use crate::errors::{error, launch_error, require_run, traceback};
 use crate::probe::{ArrayView, polarity_bytes, probe_columns};
 use crate::scene::Scene;
 
@@ -48,19 +50,6 @@ pub(crate) fn report_dict<'py>(py: Python<'py>, r: &RunReport) -> PyResult<Bound
         },
     )?;
     Ok(d)
-}
-
-pub(crate) fn pool(threads: Option<usize>) -> PyResult<(rayon::ThreadPool, usize)> {
-    let all = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
-    let threads = threads.unwrap_or(all);
-    if threads == 0 {
-        return Err(PyValueError::new_err("threads must be at least 1"));
-    }
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| PyValueError::new_err(format!("cannot start the worker threads: {e}")))?;
-    Ok((pool, threads))
 }
 
 /// A run of one scene, stepped from Python; see `tissue_ecs.Simulation`.
@@ -143,10 +132,6 @@ impl Sim {
                 None,
             ));
         }
-        if let Err(e) = loaded.refuse_unstable() {
-            return Err(scene_error(py, &e));
-        }
-        let (pool, threads) = pool(threads)?;
         let options = OpenOptions {
             existing: if overwrite {
                 Existing::Replace
@@ -155,10 +140,10 @@ impl Sim {
             },
             break_lock,
         };
-        let sim = py
-            .detach(|| pool.install(|| Simulation::open(loaded, out.as_deref(), &options)))
-            .map_err(|e| setup_error(py, &e))?;
-        Self::wrap(py, sim, pool, threads, out)
+        let run = py
+            .detach(|| launch(loaded, out.as_deref(), &options, threads))
+            .map_err(|e| launch_error(py, &e))?;
+        Self::wrap(py, run.sim, run.pool, run.threads, out)
     }
 
     /// Reopens a killed or interrupted run at its newest intact checkpoint.
@@ -171,11 +156,10 @@ impl Sim {
         break_lock: bool,
     ) -> PyResult<Self> {
         require_run(py, &dir)?;
-        let (pool, threads) = pool(threads)?;
-        let (sim, _refused) = py
-            .detach(|| pool.install(|| Simulation::resume(&dir, break_lock)))
-            .map_err(|e| setup_error(py, &e))?;
-        Self::wrap(py, sim, pool, threads, Some(dir))
+        let run = py
+            .detach(|| relaunch(&dir, break_lock, threads))
+            .map_err(|e| launch_error(py, &e))?;
+        Self::wrap(py, run.sim, run.pool, run.threads, Some(dir))
     }
 
     /// Steps the run: `steps` more steps (`None`: to the end of its stages), calling
