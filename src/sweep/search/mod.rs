@@ -8,20 +8,26 @@
 //! and their runs, the search's memory), and the tables `OUT/boundary/runs/`,
 //! `OUT/boundary/rounds/` and `OUT/boundary/crossings/` (`docs/output.md`).
 
+mod results;
+mod state;
+mod tables;
+
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use serde::{Deserialize, Serialize};
-
 use crate::boundary::fit::Observation;
-use crate::boundary::plan::{self, Estimate, SearchFailure, Stop};
+use crate::boundary::plan::{self, SearchFailure, Stop};
 use crate::boundary::spec::{BoundarySpec, Estimator};
-use crate::manifest::{Manifest, RunStatus};
-use crate::output::{self, Columns, OutputError, Tables};
+use crate::manifest::RunStatus;
+use crate::output::OutputError;
 use crate::scene::{LoadedScene, SceneError};
 use crate::sweep::runner::{self, Outcome, RunOptions};
 use crate::sweep_plan::{SweepRun, column_name, fmt_value, splitmix};
+
+pub use results::{RunResult, run_result};
+pub use state::{Crossing, EstimateRecord, Round, SearchRun, State};
+pub use tables::write_tables;
 
 /// Why a search could not go on.
 #[derive(Debug, thiserror::Error)]
@@ -59,188 +65,6 @@ pub enum SearchError {
 pub fn run_seed(seed: u64, index: usize) -> u64 {
     // "tissue-ecs boundary", a stream of its own.
     splitmix(splitmix(seed ^ 0x626f_756e_6461_7279) ^ index as u64)
-}
-
-/// One run of the search.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct SearchRun {
-    /// Index over the whole search.
-    pub index: usize,
-    /// Which crossing (index into the line's values; 0 without a line).
-    pub crossing: usize,
-    /// The round of that crossing.
-    pub round: usize,
-    /// The axis value.
-    pub x: f64,
-    /// The line's value, if the search traces a line.
-    pub line: Option<f64>,
-    /// The run's seed.
-    pub seed: u64,
-    /// Why the planner put it there.
-    pub why: String,
-    /// Run directory relative to the search's output directory.
-    pub dir: PathBuf,
-}
-
-/// The estimate as recorded.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct EstimateRecord {
-    /// Point estimate.
-    pub x: Option<f64>,
-    /// Interval low end (None: unbounded).
-    pub low: Option<f64>,
-    /// Interval high end.
-    pub high: Option<f64>,
-    /// Runs in the local fit.
-    pub runs_in_fit: usize,
-    /// Between-run standard deviation on the fit's scale.
-    pub tau: Option<f64>,
-    /// Whether the data are monotone near the line.
-    pub monotone: bool,
-    /// What limits it.
-    pub note: String,
-}
-
-impl From<&Estimate> for EstimateRecord {
-    fn from(e: &Estimate) -> Self {
-        Self {
-            x: e.x,
-            low: e.low,
-            high: e.high,
-            runs_in_fit: e.runs_in_fit,
-            tau: e.tau,
-            monotone: e.monotone,
-            note: e.note.clone(),
-        }
-    }
-}
-
-/// One round: the estimate from the runs before it and the runs it started.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Round {
-    /// Runs finished before it.
-    pub runs_before: usize,
-    /// The estimate from them.
-    pub estimate: Option<EstimateRecord>,
-    /// The runs it started (indices).
-    pub runs: Vec<usize>,
-}
-
-/// One crossing (one value of the line, or the only one).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Crossing {
-    /// The line's value.
-    pub line: Option<f64>,
-    /// Its rounds so far.
-    pub rounds: Vec<Round>,
-    /// `converged`, `budget` or `failed`, once stopped.
-    pub status: Option<String>,
-    /// Why it failed, or what limited it.
-    pub reason: Option<String>,
-    /// The final estimate.
-    pub answer: Option<EstimateRecord>,
-}
-
-/// The search's memory, `OUT/boundary/state.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct State {
-    /// `tissue-ecs boundary`.
-    pub format: String,
-    /// The boundary section it was made for (a search is not continued under another).
-    pub spec: BoundarySpec,
-    /// Every run started.
-    pub runs: Vec<SearchRun>,
-    /// Every crossing begun.
-    pub crossings: Vec<Crossing>,
-    /// The directories completed runs were taken from before the first round (`--seed-from`).
-    #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub imported_from: Vec<PathBuf>,
-}
-
-const FORMAT: &str = "tissue-ecs boundary";
-
-impl State {
-    fn path(out: &Path) -> PathBuf {
-        out.join("boundary").join("state.json")
-    }
-
-    /// The state of the search in `out`, or a new one for `spec`.
-    ///
-    /// # Errors
-    /// An unreadable state, or one made for another boundary section.
-    pub fn load_or_new(out: &Path, spec: &BoundarySpec) -> Result<Self, SearchError> {
-        let path = Self::path(out);
-        let Ok(text) = std::fs::read_to_string(&path) else {
-            return Ok(Self {
-                format: FORMAT.into(),
-                spec: spec.clone(),
-                runs: Vec::new(),
-                crossings: Vec::new(),
-                imported_from: Vec::new(),
-            });
-        };
-        let state: Self = serde_json::from_str(&text).map_err(|e| SearchError::State {
-            path: path.clone(),
-            why: format!("not a boundary search's state ({e})"),
-        })?;
-        if state.spec != *spec {
-            return Err(SearchError::State {
-                path,
-                why: "made for another `boundary` section; give another --out, or remove the directory to start afresh".into(),
-            });
-        }
-        Ok(state)
-    }
-
-    pub(crate) fn save(&self, out: &Path) -> Result<(), SearchError> {
-        let value = serde_json::to_value(self).map_err(|e| SearchError::State {
-            path: Self::path(out),
-            why: e.to_string(),
-        })?;
-        std::fs::create_dir_all(out.join("boundary"))
-            .map_err(|e| OutputError::Io(out.join("boundary"), e))?;
-        output::write_json_atomic(&Self::path(out), &value)?;
-        Ok(())
-    }
-}
-
-/// What a finished run gave.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct RunResult {
-    /// D_eff by the ratio and its error over cells.
-    pub ratio: Option<(f64, Option<f64>)>,
-    /// D_eff by the paper's estimator and its error over cells.
-    pub paper: Option<(f64, Option<f64>)>,
-    /// The run's CPU-hours over its invocations ([`Manifest::cpu_hours`]).
-    pub cpu_hours: Option<f64>,
-}
-
-/// The first non-null value of a float64 column.
-fn column(batches: &[arrow_array::RecordBatch], name: &str) -> Option<f64> {
-    use arrow_array::Array;
-    batches.iter().find_map(|b| {
-        let a = b
-            .column_by_name(name)?
-            .as_any()
-            .downcast_ref::<arrow_array::Float64Array>()?;
-        (0..a.len()).find(|&i| a.is_valid(i)).map(|i| a.value(i))
-    })
-}
-
-/// The results of a completed run directory.
-#[must_use]
-pub fn run_result(dir: &Path) -> RunResult {
-    let table = output::read_table(&dir.join("analysis").join("diffusivity")).ok();
-    let pair = |v: &str, se: &str| {
-        let b = table.as_deref()?;
-        Some((column(b, v)?, column(b, se)))
-    };
-    let cpu_hours = Manifest::read(dir).ok().and_then(|m| m.cpu_hours());
-    RunResult {
-        ratio: pair("d_eff", "d_eff_se_cells"),
-        paper: pair("d_eff_paper", "d_eff_paper_se_cells"),
-        cpu_hours,
-    }
 }
 
 /// What the caller is told as the search goes.
@@ -718,157 +542,6 @@ pub fn describe(e: Option<&EstimateRecord>, level: f64) -> String {
     } else {
         format!("{text}; {}", e.note)
     }
-}
-
-/// Writes `OUT/boundary/{runs,rounds,crossings}/` (replaced) from the state and the finished
-/// runs.
-///
-/// # Errors
-/// A failed write.
-pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<(), SearchError> {
-    let dir = out.join("boundary");
-    for t in ["runs", "rounds", "crossings"] {
-        output::remove_dir(&dir.join(t))?;
-    }
-    let results: Vec<RunResult> = state
-        .runs
-        .iter()
-        .map(|r| run_result(&out.join(&r.dir)))
-        .collect();
-    let by = |r: &RunResult| match spec.estimator {
-        Estimator::Ratio => r.ratio,
-        Estimator::Paper => r.paper,
-    };
-    let axis = column_name(&spec.axis);
-    let line = spec.line.as_ref().map(|l| column_name(&l.0));
-    let mut tables = Tables::new(Some(dir.clone()));
-    let mut runs = Columns::new()
-        .i64("run", state.runs.iter().map(|r| r.index as i64))
-        .i64("crossing", state.runs.iter().map(|r| r.crossing as i64))
-        .i64("round", state.runs.iter().map(|r| r.round as i64));
-    if let Some(l) = &line {
-        runs = runs.opt_f64(l, state.runs.iter().map(|r| r.line));
-    }
-    runs = runs
-        .f64(&axis, state.runs.iter().map(|r| r.x))
-        .str("seed", state.runs.iter().map(|r| r.seed.to_string()))
-        .str(
-            "status",
-            state
-                .runs
-                .iter()
-                .map(|r| RunStatus::of(&out.join(&r.dir)).as_str()),
-        )
-        .opt_f64("d_eff", results.iter().map(|r| r.ratio.map(|v| v.0)))
-        .opt_f64(
-            "d_eff_se_cells",
-            results.iter().map(|r| r.ratio.and_then(|v| v.1)),
-        )
-        .opt_f64("d_eff_paper", results.iter().map(|r| r.paper.map(|v| v.0)))
-        .opt_f64(
-            "d_eff_paper_se_cells",
-            results.iter().map(|r| r.paper.and_then(|v| v.1)),
-        )
-        .opt_str(
-            "phase",
-            results.iter().map(|r| {
-                by(r).map(|v| {
-                    if v.0 > spec.threshold {
-                        "fluid"
-                    } else {
-                        "solid"
-                    }
-                })
-            }),
-        )
-        .str(
-            "estimator",
-            state.runs.iter().map(|_| spec.estimator.name()),
-        )
-        .opt_f64("cpu_hours", results.iter().map(|r| r.cpu_hours))
-        .str("why", state.runs.iter().map(|r| r.why.clone()))
-        .str(
-            "dir",
-            state
-                .runs
-                .iter()
-                .map(|r| r.dir.to_string_lossy().into_owned()),
-        );
-    tables.write("runs", runs)?;
-    let rounds: Vec<(usize, &Crossing, usize, &Round)> = state
-        .crossings
-        .iter()
-        .enumerate()
-        .flat_map(|(j, c)| c.rounds.iter().enumerate().map(move |(k, r)| (j, c, k, r)))
-        .collect();
-    let est = |r: &Round| r.estimate.clone().unwrap_or_default();
-    let mut cols = Columns::new().i64("crossing", rounds.iter().map(|r| r.0 as i64));
-    if let Some(l) = &line {
-        cols = cols.opt_f64(l, rounds.iter().map(|r| r.1.line));
-    }
-    cols = cols
-        .i64("round", rounds.iter().map(|r| r.2 as i64))
-        .i64("runs_before", rounds.iter().map(|r| r.3.runs_before as i64))
-        .opt_f64("estimate", rounds.iter().map(|r| est(r.3).x))
-        .opt_f64("low", rounds.iter().map(|r| est(r.3).low))
-        .opt_f64("high", rounds.iter().map(|r| est(r.3).high))
-        .f64("level", rounds.iter().map(|_| spec.level))
-        .str(
-            "chosen",
-            rounds.iter().map(|r| {
-                r.3.runs
-                    .iter()
-                    .map(|&i| fmt_value(state.runs[i].x))
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            }),
-        )
-        .str(
-            "why",
-            rounds.iter().map(|r| {
-                r.3.runs
-                    .first()
-                    .map_or(String::new(), |&i| state.runs[i].why.clone())
-            }),
-        )
-        .str("note", rounds.iter().map(|r| est(r.3).note));
-    tables.write("rounds", cols)?;
-    let cpu = |j: usize| -> f64 {
-        state
-            .runs
-            .iter()
-            .zip(&results)
-            .filter(|(r, _)| r.crossing == j)
-            .filter_map(|(_, res)| res.cpu_hours)
-            .sum()
-    };
-    let count = |j: usize| state.runs.iter().filter(|r| r.crossing == j).count() as i64;
-    let c = &state.crossings;
-    let answer = |k: usize| c[k].answer.clone().unwrap_or_default();
-    let mut cols = Columns::new().i64("crossing", (0..c.len()).map(|k| k as i64));
-    if let Some(l) = &line {
-        cols = cols.opt_f64(l, c.iter().map(|c| c.line));
-    }
-    cols = cols
-        .str("axis", c.iter().map(|_| spec.axis.clone()))
-        .opt_str("status", c.iter().map(|c| c.status.clone()))
-        .opt_f64("estimate", (0..c.len()).map(|k| answer(k).x))
-        .opt_f64("low", (0..c.len()).map(|k| answer(k).low))
-        .opt_f64("high", (0..c.len()).map(|k| answer(k).high))
-        .f64("level", c.iter().map(|_| spec.level))
-        .str("estimator", c.iter().map(|_| spec.estimator.name()))
-        .f64("threshold", c.iter().map(|_| spec.threshold))
-        .i64("runs", (0..c.len()).map(count))
-        .i64(
-            "runs_in_fit",
-            (0..c.len()).map(|k| answer(k).runs_in_fit as i64),
-        )
-        .f64("cpu_hours", (0..c.len()).map(cpu))
-        .opt_str("reason", c.iter().map(|c| c.reason.clone()))
-        .str("note", (0..c.len()).map(|k| answer(k).note));
-    tables.write("crossings", cols)?;
-    tables.finish()?;
-    Ok(())
 }
 
 #[cfg(test)]
