@@ -4,9 +4,9 @@ mod common;
 
 use rand::RngExt;
 use tissue_ecs::kernels::{
-    GroupPairs, PairBlock, PairLaw, RingConstants, RingLayout, cell_groups, pair_forces,
-    pair_forces_brute_force, pair_forces_group, pair_forces_group_scalar, pair_forces_range,
-    pair_forces_range_scalar, ring_forces, ring_forces_range,
+    GroupPairs, PairBlock, PairLaw, PairPotential, RingConstants, RingLayout, cell_groups,
+    pair_forces, pair_forces_brute_force, pair_forces_group, pair_forces_group_scalar,
+    pair_forces_range, pair_forces_range_scalar, ring_forces, ring_forces_range,
 };
 use tissue_ecs::neighbour::{CellList, NeighbourList, brute_force_pairs, build_verlet_list};
 use tissue_ecs::params::Params;
@@ -297,6 +297,70 @@ fn vector_pair_kernel_gives_the_scalar_bits() {
         compared += list.offsets[beads.end] - list.offsets[beads.start];
     });
     assert!(compared > 100_000, "only {compared} entries compared");
+}
+
+/// A pair law of a user's own: a soft harmonic repulsion `f(r) = -k (rc - r)` inside `rc`, with
+/// no adhesion. Adding it is this type and nothing else of the engine.
+struct SoftRepulsion {
+    k: f64,
+    rc: f64,
+}
+
+impl PairPotential for SoftRepulsion {
+    fn cutoff(&self) -> f64 {
+        self.rc
+    }
+
+    fn coefficient(&self, q: f64) -> f64 {
+        let r = q.sqrt();
+        let c = -self.k * (self.rc - r) / r;
+        if q > 0.0 { c } else { 0.0 }
+    }
+}
+
+/// Every pair kernel runs a law that is not the model's, through the `PairPotential` trait: the
+/// list-based forces match the brute-force sum over all pairs (to 1e-12 of the largest), sum to
+/// zero, and the vector path gives the portable path's bits, as for the model's law.
+#[test]
+fn a_new_pair_law_is_one_type_and_every_kernel_runs_it() {
+    let side = 6.1;
+    let soft = SoftRepulsion { k: 40.0, rc: 0.3 };
+    for seed in 0..3 {
+        let (x, y, cell) = common::scattered_beads(70 + seed, 1200, 30, side);
+        let mut list = NeighbourList::default();
+        let mut bins = CellList::default();
+        build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, soft.rc + 0.2);
+        let n = x.len();
+        let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces(&x, &y, &list, &soft, 256, &mut fx, &mut fy);
+        let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces_brute_force(&x, &y, &cell, &soft, Some(side), &mut bx, &mut by);
+        let scale = fx.iter().map(|f| f.abs()).fold(0.0, f64::max);
+        assert!(scale > 1.0, "configuration has contacts");
+        for i in 0..n {
+            assert!(
+                (fx[i] - bx[i]).abs() < 1e-12 * scale && (fy[i] - by[i]).abs() < 1e-12 * scale,
+                "bead {i}"
+            );
+        }
+        let total = fx.iter().map(|f| f.abs()).sum::<f64>();
+        assert!(fx.iter().sum::<f64>().abs() < 1e-12 * total);
+        assert!(fy.iter().sum::<f64>().abs() < 1e-12 * total);
+        // The vector and portable paths give the same bits for it too.
+        let mut pos = Vec::new();
+        list.pack_positions(&x, &y, &mut pos);
+        let mut block = PairBlock::default();
+        let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces_range(&pos, &list, &soft, 0..n, &mut block, &mut vx, &mut vy);
+        let (mut sx, mut sy) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces_range_scalar(&pos, &list, &soft, 0..n, &mut block, &mut sx, &mut sy);
+        assert_eq!(vx, sx);
+        assert_eq!(vy, sy);
+        // And it differs from the model's law on the same list (the trait is what ran).
+        let (mut mx, mut my) = (vec![0.0; n], vec![0.0; n]);
+        pair_forces(&x, &y, &list, &law(), 256, &mut mx, &mut my);
+        assert!(fx != mx && fy != my);
+    }
 }
 
 /// A list whose partner index lies beyond the packed positions panics in both kernels instead of

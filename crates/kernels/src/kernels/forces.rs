@@ -75,7 +75,7 @@ pub struct ForceScratch {
 /// ([`cell_groups`]), the neighbour list with its pairs by group ([`GroupPairs::sync`]) and the
 /// pair law.
 #[derive(Clone, Copy, Debug)]
-pub struct ForceInputs<'a> {
+pub struct ForceInputs<'a, L: PairPotential = PairLaw> {
     /// The rings.
     pub layout: RingLayout<'a>,
     /// Per-cell constants.
@@ -87,7 +87,7 @@ pub struct ForceInputs<'a> {
     /// The list's pairs by group, derived from `list` and `groups`.
     pub pairs: &'a GroupPairs,
     /// The pair law.
-    pub law: &'a PairLaw,
+    pub law: &'a L,
 }
 
 thread_local! {
@@ -101,9 +101,9 @@ thread_local! {
 /// partial sums) and then over groups in order, so it is the same for any number of threads. One
 /// parallel region per call instead of one per kernel: waking the worker threads costs more than a
 /// small kernel does.
-pub fn all_forces(
+pub fn all_forces<L: PairPotential>(
     (x, y): (&[f64], &[f64]),
-    inputs: ForceInputs<'_>,
+    inputs: ForceInputs<'_, L>,
     scratch: &mut ForceScratch,
     (fx, fy): (&mut [f64], &mut [f64]),
 ) -> (f64, f64) {
@@ -215,24 +215,24 @@ pub fn freeze_near_walls(
 /// ([`crate::simd`]); the operations are the same IEEE operations in the same order (no fused
 /// multiply-adds), so the result is bit-identical to [`pair_forces_range_scalar`], which runs
 /// everywhere else and is the reference the vector path is tested against.
-pub fn pair_forces_range(
+pub fn pair_forces_range<L: PairPotential>(
     pos: &[[f64; 2]],
     list: &NeighbourList,
-    law: &PairLaw,
+    law: &L,
     beads: std::ops::Range<usize>,
     block: &mut PairBlock,
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
     let entries = list.entries_of(beads.clone());
-    crate::simd::pair_entries::<false>(pos, entries, law, beads.start, block, fx, fy);
+    crate::simd::pair_entries::<false, L>(pos, entries, law, beads.start, block, fx, fy);
 }
 
 /// [`pair_forces_range`] in portable scalar code, whatever the processor.
-pub fn pair_forces_range_scalar(
+pub fn pair_forces_range_scalar<L: PairPotential>(
     pos: &[[f64; 2]],
     list: &NeighbourList,
-    law: &PairLaw,
+    law: &L,
     beads: std::ops::Range<usize>,
     block: &mut PairBlock,
     fx: &mut [f64],
@@ -240,7 +240,7 @@ pub fn pair_forces_range_scalar(
 ) {
     let entries = list.entries_of(beads.clone());
     let start = beads.start;
-    pair_blocks::<false>(pos, entries, law, start, block, (fx, fy), compact_scalar);
+    pair_blocks::<false, L>(pos, entries, law, start, block, (fx, fy), compact_scalar);
 }
 
 /// The pair forces of cell group `g` of `pairs` (whose beads `fx`, `fy` hold exactly, the first
@@ -248,43 +248,43 @@ pub fn pair_forces_range_scalar(
 /// the partner, in list order), then its one-sided entries, added to their owners. Like
 /// [`pair_forces_range`], vector code where the processor has AVX-512, with the same bits as
 /// [`pair_forces_group_scalar`].
-pub fn pair_forces_group(
+pub fn pair_forces_group<L: PairPotential>(
     pos: &[[f64; 2]],
     pairs: &GroupPairs,
     g: usize,
-    law: &PairLaw,
+    law: &L,
     base: usize,
     block: &mut PairBlock,
     (fx, fy): (&mut [f64], &mut [f64]),
 ) {
     let (mutual, one_sided) = pairs.of_group(g);
-    crate::simd::pair_entries::<true>(pos, mutual, law, base, block, fx, fy);
-    crate::simd::pair_entries::<false>(pos, one_sided, law, base, block, fx, fy);
+    crate::simd::pair_entries::<true, L>(pos, mutual, law, base, block, fx, fy);
+    crate::simd::pair_entries::<false, L>(pos, one_sided, law, base, block, fx, fy);
 }
 
 /// [`pair_forces_group`] in portable scalar code, whatever the processor.
-pub fn pair_forces_group_scalar(
+pub fn pair_forces_group_scalar<L: PairPotential>(
     pos: &[[f64; 2]],
     pairs: &GroupPairs,
     g: usize,
-    law: &PairLaw,
+    law: &L,
     base: usize,
     block: &mut PairBlock,
     (fx, fy): (&mut [f64], &mut [f64]),
 ) {
     let (mutual, one_sided) = pairs.of_group(g);
-    pair_blocks::<true>(pos, mutual, law, base, block, (fx, fy), compact_scalar);
-    pair_blocks::<false>(pos, one_sided, law, base, block, (fx, fy), compact_scalar);
+    pair_blocks::<true, L>(pos, mutual, law, base, block, (fx, fy), compact_scalar);
+    pair_blocks::<false, L>(pos, one_sided, law, base, block, (fx, fy), compact_scalar);
 }
 
 /// Pair forces of all beads in parallel chunks; bit-identical to [`pair_forces_range`] over all
 /// beads, whatever the chunking, because each bead's sum is formed by one thread in list order.
 /// Allocates its buffers (the step loop uses [`all_forces`] with a kept [`ForceScratch`]).
-pub fn pair_forces(
+pub fn pair_forces<L: PairPotential>(
     x: &[f64],
     y: &[f64],
     list: &NeighbourList,
-    law: &PairLaw,
+    law: &L,
     chunk: usize,
     fx: &mut [f64],
     fy: &mut [f64],
@@ -303,11 +303,11 @@ pub fn pair_forces(
 /// Reference implementation of the pair forces: every pair of beads of different cells, minimum
 /// image in a periodic square box of side `side` (or no images if `side` is `None`). O(N^2); for
 /// tests only.
-pub fn pair_forces_brute_force(
+pub fn pair_forces_brute_force<L: PairPotential>(
     x: &[f64],
     y: &[f64],
     cell_of: &[u32],
-    law: &PairLaw,
+    law: &L,
     side: Option<f64>,
     fx: &mut [f64],
     fy: &mut [f64],

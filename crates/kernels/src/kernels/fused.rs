@@ -92,9 +92,9 @@ struct GroupPiece<'a> {
 /// being computed (always by a running worker), then moves first the groups it computed itself.
 /// The force on a bead near a rigid wall is zeroed before its step (`freeze_near_walls`, as
 /// `freeze_wall_beads` does in the separate systems).
-pub fn forces_and_euler(
+pub fn forces_and_euler<L: PairPotential>(
     (x, y): (&mut [f64], &mut [f64]),
-    inputs: ForceInputs<'_>,
+    inputs: ForceInputs<'_, L>,
     scratch: &mut ForceScratch,
     (fx, fy): (&mut [f64], &mut [f64]),
     reference: (&[f32], &[f32]),

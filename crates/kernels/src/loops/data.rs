@@ -93,6 +93,50 @@ impl PairLaw {
     }
 }
 
+/// A pair force between beads of different cells, written once: the force on bead i from bead j
+/// at separation `d = r_j - r_i` is `coefficient(|d|^2) d` inside [`Self::cutoff`], zero beyond.
+/// Every pair kernel (portable, AVX2, AVX-512, the fused pass) is generic over it and computes the
+/// coefficient through it, so a new law is a type implementing this trait (and a test against
+/// [`pair_forces_brute_force`](crate::kernels::pair_forces_brute_force)); [`PairLaw`] is the
+/// model's.
+pub trait PairPotential: Sync {
+    /// The separation beyond which the force is zero; the neighbour list must reach it.
+    fn cutoff(&self) -> f64;
+
+    /// `s = f(r) / r` at the squared separation `q = r^2`, `0 <= q < cutoff^2`, written so that
+    /// a loop over pairs vectorises (no early exit); 0 at `q = 0`.
+    fn coefficient(&self, q: f64) -> f64;
+
+    /// Force on bead i from bead j, where `(dx, dy) = r_j - r_i` (minimum image).
+    #[inline(always)]
+    fn force(&self, dx: f64, dy: f64) -> (f64, f64) {
+        let r2 = dx * dx + dy * dy;
+        let rc = self.cutoff();
+        if r2 > rc * rc || r2 == 0.0 {
+            return (0.0, 0.0);
+        }
+        let s = self.coefficient(r2);
+        (s * dx, s * dy)
+    }
+}
+
+impl PairPotential for PairLaw {
+    #[inline(always)]
+    fn cutoff(&self) -> f64 {
+        self.rc_adh
+    }
+
+    #[inline(always)]
+    fn coefficient(&self, q: f64) -> f64 {
+        PairLaw::coefficient(self, q)
+    }
+
+    #[inline(always)]
+    fn force(&self, dx: f64, dy: f64) -> (f64, f64) {
+        PairLaw::force(self, dx, dy)
+    }
+}
+
 /// The ring topology: cell `a` owns beads `starts[a] .. starts[a + 1]`, counter-clockwise.
 #[derive(Clone, Copy, Debug)]
 pub struct RingLayout<'a> {

@@ -4,7 +4,7 @@
 //! intrinsics that give the same bits.
 
 use crate::loops::data::{
-    BondTerms, PAIR_BLOCK, PairBlock, PairLaw, RingConstants, RingLayout, RingPositions,
+    BondTerms, PAIR_BLOCK, PairBlock, PairPotential, RingConstants, RingLayout, RingPositions,
 };
 
 /// [`ring_forces_range`] with `positions` (`(x, y)` slices or packed pairs) holding, like `fx`,
@@ -155,16 +155,16 @@ pub fn euler_chunk<const PACK: bool>(
 /// how many it kept. With `MUTUAL` the force is also subtracted from the partner, which must then
 /// be one of `fx`'s beads.
 #[inline(always)]
-pub(crate) fn pair_blocks<const MUTUAL: bool>(
+pub(crate) fn pair_blocks<const MUTUAL: bool, L: PairPotential>(
     pos: &[[f64; 2]],
     entries: &[[u32; 2]],
-    law: &PairLaw,
+    law: &L,
     base: usize,
     block: &mut PairBlock,
     (fx, fy): (&mut [f64], &mut [f64]),
     mut compact: impl FnMut(&[[f64; 2]], &[[u32; 2]], f64, &mut PairBlock) -> usize,
 ) {
-    let rc2 = law.rc_adh * law.rc_adh;
+    let rc2 = law.cutoff() * law.cutoff();
     for chunk in entries.chunks(PAIR_BLOCK) {
         let m = compact(pos, chunk, rc2, block);
         let PairBlock { dx, dy, s, kept } = block;
@@ -227,7 +227,7 @@ pub(crate) fn compact_scalar_from(
 /// `s = f(r) / r` for separations `d = (dx, dy)` with `0 <= |d|^2 < rc_adh^2`, so that the force
 /// on bead i is `s d`: [`PairLaw::coefficient`], the law's one formula, over a block.
 #[inline(always)]
-pub(crate) fn pair_coefficients(dx: &[f64], dy: &[f64], law: &PairLaw, s: &mut [f64]) {
+pub(crate) fn pair_coefficients<L: PairPotential>(dx: &[f64], dy: &[f64], law: &L, s: &mut [f64]) {
     for ((s, &x), &y) in s.iter_mut().zip(dx).zip(dy) {
         // The gather-and-keep step's square, by the same operations.
         *s = law.coefficient(x * x + y * y);

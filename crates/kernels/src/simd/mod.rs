@@ -45,7 +45,7 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-use crate::loops::data::{BondTerms, PairBlock, PairLaw, RingConstants, RingLayout};
+use crate::loops::data::{BondTerms, PairBlock, PairPotential, RingConstants, RingLayout};
 
 use crate::loops::bins::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
 
@@ -155,13 +155,13 @@ fn detected() -> Level {
 /// [`Level::Portable`] (or off x86-64) it does nothing, and the caller's portable code follows.
 /// The one place the level is dispatched.
 macro_rules! at_level {
-    ($f:ident $(::<$g:ident>)? ($($a:expr),* $(,)?)) => {
+    ($f:ident $(::<$($g:ident),+>)? ($($a:expr),* $(,)?)) => {
         #[cfg(target_arch = "x86_64")]
         match level() {
             // SAFETY: `level` has checked at run time that the processor supports the target
             // features the level's functions are compiled for.
-            Level::Avx512 => return unsafe { avx512::$f$(::<$g>)?($($a),*) },
-            Level::Avx2 => return unsafe { avx2::$f$(::<$g>)?($($a),*) },
+            Level::Avx512 => return unsafe { avx512::$f$(::<$($g),+>)?($($a),*) },
+            Level::Avx2 => return unsafe { avx2::$f$(::<$($g),+>)?($($a),*) },
             Level::Portable => {}
         }
     };
@@ -176,20 +176,20 @@ pub fn pair_kernel_name() -> &'static str {
 /// The pair kernel's block loop (`kernels::pair_blocks`) over `entries`, with the vector
 /// gather of the [`level`], else the portable one (`kernels::compact_scalar`).
 #[allow(unsafe_code)]
-pub(crate) fn pair_entries<const MUTUAL: bool>(
+pub(crate) fn pair_entries<const MUTUAL: bool, L: PairPotential>(
     pos: &[[f64; 2]],
     entries: &[[u32; 2]],
-    law: &PairLaw,
+    law: &L,
     base: usize,
     block: &mut PairBlock,
     fx: &mut [f64],
     fy: &mut [f64],
 ) {
-    at_level!(pair_entries::<MUTUAL>(
+    at_level!(pair_entries::<MUTUAL, L>(
         pos, entries, law, base, block, fx, fy
     ));
     let compact = crate::loops::portable::compact_scalar;
-    crate::loops::portable::pair_blocks::<MUTUAL>(
+    crate::loops::portable::pair_blocks::<MUTUAL, L>(
         pos,
         entries,
         law,
@@ -383,17 +383,17 @@ macro_rules! shared_entry_points {
         }
 
         #[target_feature(enable = $features)]
-        pub(super) fn pair_entries<const MUTUAL: bool>(
+        pub(super) fn pair_entries<const MUTUAL: bool, L: crate::loops::data::PairPotential>(
             pos: &[[f64; 2]],
             entries: &[[u32; 2]],
-            law: &crate::loops::data::PairLaw,
+            law: &L,
             base: usize,
             block: &mut crate::loops::data::PairBlock,
             fx: &mut [f64],
             fy: &mut [f64],
         ) {
             let compact = |pos: &_, pairs: &_, rc2, block: &mut _| compact(pos, pairs, rc2, block);
-            crate::loops::portable::pair_blocks::<MUTUAL>(
+            crate::loops::portable::pair_blocks::<MUTUAL, L>(
                 pos,
                 entries,
                 law,
