@@ -56,8 +56,10 @@ def main() -> None:
         for phase, marker in (("fluid", "o"), ("solid", "^")):
             p = g.filter(pl.col("phase") == phase)
             if len(p):
+                # One legend entry per crossing, on whichever phase it has first.
                 ax.errorbar(p[axis], p[value], yerr=p[se].fill_null(0.0), fmt=marker, color=c,
-                            ms=5, capsize=2, lw=0.8, label=label if phase == "fluid" else None)
+                            ms=5, capsize=2, lw=0.8, label=label)
+                label = None
         row = crossings.filter(pl.col("crossing") == j)
         if len(row) and row["low"][0] is not None and row["high"][0] is not None:
             ax.axvspan(row["low"][0], row["high"][0], color=c, alpha=0.15)
@@ -92,6 +94,15 @@ def main() -> None:
         for r in ok.iter_rows(named=True):
             ax2.annotate(f"{r['status']}, {r['runs']} runs", (r[line], r["estimate"]),
                          fontsize=6, xytext=(3, 3), textcoords="offset points")
+        # A crossing that failed (a bracket that does not bracket, say) has no estimate: marked
+        # at its nearest run to the line's answer, with its status.
+        for r in crossings.filter(pl.col("estimate").is_null() & (pl.col("status") == "failed")).iter_rows(named=True):
+            its = done.filter(pl.col("crossing") == r["crossing"])
+            if len(its):
+                y = its[axis].min()
+                ax2.scatter([r[line]], [y], marker="x", s=40, color="C3")
+                ax2.annotate(f"failed, {r['runs']} runs: no crossing in the bracket", (r[line], y),
+                             fontsize=6, xytext=(3, 3), textcoords="offset points")
         if len(ok) or a.grid:
             ax2.set_xscale("log")
             ax2.set_yscale("log")
