@@ -140,10 +140,7 @@ fn default_out(file: &Path) -> PathBuf {
 
 /// `--threads`, all cores by default.
 fn thread_count(threads: Option<usize>) -> Result<usize> {
-    let all = || std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
-    let threads = threads.unwrap_or_else(all);
-    anyhow::ensure!(threads >= 1, "--threads must be at least 1");
-    Ok(threads)
+    Ok(tissue_ecs::sim::thread_count(threads)?)
 }
 
 fn worker_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize)> {

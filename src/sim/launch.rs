@@ -40,16 +40,24 @@ pub enum LaunchError {
     Setup(#[from] SetupError),
 }
 
+/// The number of worker threads asked for: `threads`, or every core.
+///
+/// # Errors
+/// Zero threads.
+pub fn thread_count(threads: Option<usize>) -> Result<usize, LaunchError> {
+    let all = || std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    match threads.unwrap_or_else(all) {
+        0 => Err(LaunchError::NoThreads),
+        n => Ok(n),
+    }
+}
+
 /// A pool of `threads` workers (default: every core); the count it has.
 ///
 /// # Errors
 /// Zero threads, or threads that cannot be started.
 pub fn worker_pool(threads: Option<usize>) -> Result<(rayon::ThreadPool, usize), LaunchError> {
-    let all = || std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
-    let threads = threads.unwrap_or_else(all);
-    if threads == 0 {
-        return Err(LaunchError::NoThreads);
-    }
+    let threads = thread_count(threads)?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
         .build()?;

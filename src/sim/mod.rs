@@ -26,7 +26,7 @@ pub mod launch;
 mod report;
 
 pub use build::WorldConfig;
-pub use launch::{LaunchError, Launched, launch, relaunch, worker_pool};
+pub use launch::{LaunchError, Launched, launch, relaunch, thread_count, worker_pool};
 pub use report::{Progress, RunMeta, RunReport, Status};
 
 /// Why a simulation could not be set up.
