@@ -80,16 +80,12 @@ impl PairLaw {
         if q > 0.0 { c } else { 0.0 }
     }
 
-    /// Force on bead i from bead j, where `(dx, dy) = r_j - r_i` (minimum image).
+    /// Force on bead i from bead j, where `(dx, dy) = r_j - r_i` (minimum image): the
+    /// [`PairPotential`] rule, so callers need not import the trait.
     #[inline(always)]
     #[must_use]
     pub fn force(&self, dx: f64, dy: f64) -> (f64, f64) {
-        let r2 = dx * dx + dy * dy;
-        if r2 > self.rc_adh * self.rc_adh || r2 == 0.0 {
-            return (0.0, 0.0);
-        }
-        let s = self.coefficient(r2);
-        (s * dx, s * dy)
+        PairPotential::force(self, dx, dy)
     }
 }
 
@@ -129,11 +125,6 @@ impl PairPotential for PairLaw {
     #[inline(always)]
     fn coefficient(&self, q: f64) -> f64 {
         PairLaw::coefficient(self, q)
-    }
-
-    #[inline(always)]
-    fn force(&self, dx: f64, dy: f64) -> (f64, f64) {
-        PairLaw::force(self, dx, dy)
     }
 }
 
