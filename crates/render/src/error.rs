@@ -1,6 +1,6 @@
 //! What drawing or exporting a run can fail on.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use tissue_ecs_analysis::run::AnalyzeError;
 
@@ -108,6 +108,26 @@ pub enum Unfit {
         /// The last (or "the last").
         to: String,
     },
+}
+
+impl RenderError {
+    /// The [`RenderError::Io`] of an operation on `path`, for `map_err`.
+    pub(crate) fn io(path: &Path) -> impl Fn(std::io::Error) -> Self + Copy + '_ {
+        move |source| Self::Io {
+            path: path.to_path_buf(),
+            source,
+        }
+    }
+
+    /// The [`RenderError::Encode`] of an encoder's error on the file `path`, for `map_err`.
+    pub(crate) fn encode<E: Into<Box<dyn std::error::Error + Send + Sync>>>(
+        path: &Path,
+    ) -> impl Fn(E) -> Self + Copy + '_ {
+        move |e| Self::Encode {
+            path: path.to_path_buf(),
+            source: e.into(),
+        }
+    }
 }
 
 impl From<tissue_ecs_model::output::OutputError> for RenderError {

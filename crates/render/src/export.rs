@@ -127,10 +127,7 @@ fn floats(name: &str, v: Vec<f64>) -> Attribute {
 }
 
 fn write_vtp(path: &Path, piece: PolyDataPiece) -> Result<u64, RenderError> {
-    let encode = |e: vtkio::xml::Error| RenderError::Encode {
-        path: path.to_path_buf(),
-        source: e.into(),
-    };
+    let encode = RenderError::encode::<vtkio::xml::Error>(path);
     let vtk = Vtk {
         version: Version::new_xml(1, 0),
         byte_order: ByteOrder::LittleEndian,
@@ -294,14 +291,8 @@ fn write_frame(
 /// Writes a ParaView collection (`.pvd`): one dataset per frame at its time.
 fn write_pvd(path: &Path, kind: &str, frames: &[(i64, f64)]) -> Result<u64, RenderError> {
     use quick_xml::events::{BytesDecl, Event};
-    let io = |source| RenderError::Io {
-        path: path.to_path_buf(),
-        source,
-    };
-    let xml = |e: quick_xml::Error| RenderError::Encode {
-        path: path.to_path_buf(),
-        source: e.into(),
-    };
+    let io = RenderError::io(path);
+    let xml = RenderError::encode::<quick_xml::Error>(path);
     let file = std::fs::File::create(path).map_err(io)?;
     let mut w = quick_xml::Writer::new_with_indent(std::io::BufWriter::new(file), b' ', 2);
     w.write_event(Event::Decl(BytesDecl::new("1.0", None, None)))
@@ -399,10 +390,7 @@ pub fn export_vtk(
         output::remove_dir(&tmp)?;
     }
     let frames_dir = tmp.join("frames");
-    std::fs::create_dir_all(&frames_dir).map_err(|source| RenderError::Io {
-        path: frames_dir.clone(),
-        source,
-    })?;
+    std::fs::create_dir_all(&frames_dir).map_err(RenderError::io(&frames_dir))?;
     let every = opts.every;
     let search = geometry::search_side(info.side, info.rigid, info.rc_adh);
     let mut path: HashMap<i32, ((f64, f64), f64)> = HashMap::new();
@@ -473,10 +461,7 @@ pub fn export_vtk(
         for kind in ["cells", "bonds"] {
             bytes += write_pvd(&tmp.join(format!("{kind}.pvd")), kind, &written)?;
         }
-        std::fs::rename(&tmp, out).map_err(|source| RenderError::Io {
-            path: out.to_path_buf(),
-            source,
-        })
+        std::fs::rename(&tmp, out).map_err(RenderError::io(out))
     };
     if let Err(e) = finish() {
         let _ = std::fs::remove_dir_all(&tmp);

@@ -114,15 +114,9 @@ pub fn render(dir: &Path, opts: &RenderOptions, out: &Path) -> Result<i64, Rende
         }
     })?;
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|source| RenderError::Io {
-            path: parent.to_path_buf(),
-            source,
-        })?;
+        std::fs::create_dir_all(parent).map_err(RenderError::io(parent))?;
     }
-    pix.save_png(out).map_err(|e| RenderError::Encode {
-        path: out.to_path_buf(),
-        source: e.into(),
-    })?;
+    pix.save_png(out).map_err(RenderError::encode(out))?;
     Ok(step)
 }
 

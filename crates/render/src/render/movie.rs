@@ -50,10 +50,7 @@ impl Encoder {
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase)
             .unwrap_or_default();
-        let encode = |e: gif::EncodingError| RenderError::Encode {
-            path: path.to_path_buf(),
-            source: e.into(),
-        };
+        let encode = RenderError::encode::<gif::EncodingError>(path);
         let unfit = |why| RenderError::Unfit {
             dir: path.parent().unwrap_or(Path::new("")).to_path_buf(),
             why,
@@ -63,10 +60,7 @@ impl Encoder {
                 (Ok(w), Ok(h)) => (w, h),
                 _ => return Err(unfit(Unfit::GifSize(size.0, size.1))),
             };
-            let file = std::fs::File::create(tmp).map_err(|source| RenderError::Io {
-                path: tmp.to_path_buf(),
-                source,
-            })?;
+            let file = std::fs::File::create(tmp).map_err(RenderError::io(tmp))?;
             let mut enc =
                 gif::Encoder::new(std::io::BufWriter::new(file), w, h, &[]).map_err(encode)?;
             enc.set_repeat(gif::Repeat::Infinite).map_err(encode)?;
@@ -133,10 +127,7 @@ impl Encoder {
                 let (w, h) = (pix.width() as u16, pix.height() as u16);
                 let mut frame = gif::Frame::from_rgba_speed(w, h, &mut rgba, 10);
                 frame.delay = *delay;
-                enc.write_frame(&frame).map_err(|e| RenderError::Encode {
-                    path: path.to_path_buf(),
-                    source: e.into(),
-                })
+                enc.write_frame(&frame).map_err(RenderError::encode(path))
             }
             Self::Ffmpeg(child) => {
                 use std::io::Write;
@@ -153,17 +144,11 @@ impl Encoder {
 
     /// Ends the file; `path` is the movie's file, for the error.
     fn finish(self, path: &Path) -> Result<(), RenderError> {
-        let io = |source| RenderError::Io {
-            path: path.to_path_buf(),
-            source,
-        };
+        let io = RenderError::io(path);
         match self {
             Self::Gif(enc, _) => {
                 use std::io::Write;
-                let mut w = enc.into_inner().map_err(|e| RenderError::Encode {
-                    path: path.to_path_buf(),
-                    source: e.into(),
-                })?;
+                let mut w = enc.into_inner().map_err(RenderError::encode(path))?;
                 w.flush().map_err(io)
             }
             Self::Ffmpeg(mut child) => {
@@ -202,6 +187,12 @@ pub fn movie(
         dir: dir.to_path_buf(),
         why,
     };
+    let no_frames = || {
+        unfit(Unfit::NoFrames {
+            from: movie.from.map_or("the first".into(), |s| s.to_string()),
+            to: movie.to.map_or("the last".into(), |s| s.to_string()),
+        })
+    };
     let (info, _) = run_info(dir)?;
     let track = read_track(dir, opts, movie.to)?;
     let lineage = Lineage::read(dir)?;
@@ -222,17 +213,11 @@ pub fn movie(
         Ok(())
     })?;
     if selected == 0 {
-        return Err(unfit(Unfit::NoFrames {
-            from: movie.from.map_or("the first".into(), |s| s.to_string()),
-            to: movie.to.map_or("the last".into(), |s| s.to_string()),
-        }));
+        return Err(no_frames());
     }
     // Pass 2: draw and encode.
     if let Some(parent) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(parent).map_err(|source| RenderError::Io {
-            path: parent.to_path_buf(),
-            source,
-        })?;
+        std::fs::create_dir_all(parent).map_err(RenderError::io(parent))?;
     }
     let name = out
         .file_name()
@@ -264,19 +249,13 @@ pub fn movie(
             }
             Err(e)
         }
-        (Ok(_), None) => Err(unfit(Unfit::NoFrames {
-            from: movie.from.map_or("the first".into(), |s| s.to_string()),
-            to: movie.to.map_or("the last".into(), |s| s.to_string()),
-        })),
+        (Ok(_), None) => Err(no_frames()),
     };
     if let Err(e) = finished {
         let _ = std::fs::remove_file(&tmp);
         return Err(e);
     }
-    std::fs::rename(&tmp, out).map_err(|source| RenderError::Io {
-        path: out.to_path_buf(),
-        source,
-    })?;
+    std::fs::rename(&tmp, out).map_err(RenderError::io(out))?;
     Ok(MovieReport {
         frames: done,
         size,
