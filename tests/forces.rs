@@ -229,34 +229,65 @@ fn verlet_list_finds_exactly_the_brute_force_pairs() {
     }
 }
 
+/// Scattered beads of `seed` in a box of side `side`, their Verlet list for `law` (its cut-off
+/// plus a skin of 0.2), and the pair forces from the list (`pair_forces`, chunks of 256), after
+/// asserting that they match the brute-force sum over all pairs to 1e-12 of the largest force
+/// (which must exceed 1: the configuration has contacts) and sum to zero to 1e-12 of the total.
+struct Checked {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    list: NeighbourList,
+    fx: Vec<f64>,
+    fy: Vec<f64>,
+}
+
+fn pair_forces_checked_against_brute_force<L: PairPotential>(
+    law: &L,
+    seed: u64,
+    side: f64,
+) -> Checked {
+    let (x, y, cell) = common::scattered_beads(seed, 1200, 30, side);
+    let mut list = NeighbourList::default();
+    let mut bins = CellList::default();
+    build_verlet_list(
+        &mut list,
+        &mut bins,
+        &x,
+        &y,
+        &cell,
+        side,
+        law.cutoff() + 0.2,
+    );
+    let n = x.len();
+    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+    pair_forces(&x, &y, &list, law, 256, &mut fx, &mut fy);
+    let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+    pair_forces_brute_force(&x, &y, &cell, law, Some(side), &mut bx, &mut by);
+    let scale = fx.iter().map(|f| f.abs()).fold(0.0, f64::max);
+    assert!(scale > 1.0, "configuration has contacts");
+    for i in 0..n {
+        assert!(
+            (fx[i] - bx[i]).abs() < 1e-12 * scale && (fy[i] - by[i]).abs() < 1e-12 * scale,
+            "bead {i}"
+        );
+    }
+    let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
+    let total = fx.iter().map(|f| f.abs()).sum::<f64>();
+    assert!(
+        sx.abs() < 1e-12 * total && sy.abs() < 1e-12 * total,
+        "{sx} {sy}"
+    );
+    Checked { x, y, list, fx, fy }
+}
+
 #[test]
 fn pair_forces_from_the_list_match_brute_force_and_sum_to_zero() {
     let side = 6.1;
     let l = law();
     for seed in 0..6 {
-        let (x, y, cell) = common::scattered_beads(50 + seed, 1200, 30, side);
-        let mut list = NeighbourList::default();
-        let mut bins = CellList::default();
-        build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, l.rc_adh + 0.2);
+        let Checked { x, y, list, fx, fy } =
+            pair_forces_checked_against_brute_force(&l, 50 + seed, side);
         let n = x.len();
-        let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
-        pair_forces(&x, &y, &list, &l, 256, &mut fx, &mut fy);
-        let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
-        pair_forces_brute_force(&x, &y, &cell, &l, Some(side), &mut bx, &mut by);
-        let scale = fx.iter().map(|f| f.abs()).fold(0.0, f64::max);
-        assert!(scale > 1.0, "configuration has contacts");
-        for i in 0..n {
-            assert!(
-                (fx[i] - bx[i]).abs() < 1e-12 * scale && (fy[i] - by[i]).abs() < 1e-12 * scale,
-                "bead {i}"
-            );
-        }
-        let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
-        let total = fx.iter().map(|f| f.abs()).sum::<f64>();
-        assert!(
-            sx.abs() < 1e-12 * total && sy.abs() < 1e-12 * total,
-            "{sx} {sy}"
-        );
         // Different chunkings give the same bits.
         let (mut gx, mut gy) = (vec![0.0; n], vec![0.0; n]);
         pair_forces(&x, &y, &list, &l, 97, &mut gx, &mut gy);
@@ -326,26 +357,9 @@ fn a_new_pair_law_is_one_type_and_every_kernel_runs_it() {
     let side = 6.1;
     let soft = SoftRepulsion { k: 40.0, rc: 0.3 };
     for seed in 0..3 {
-        let (x, y, cell) = common::scattered_beads(70 + seed, 1200, 30, side);
-        let mut list = NeighbourList::default();
-        let mut bins = CellList::default();
-        build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, soft.rc + 0.2);
+        let Checked { x, y, list, fx, fy } =
+            pair_forces_checked_against_brute_force(&soft, 70 + seed, side);
         let n = x.len();
-        let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
-        pair_forces(&x, &y, &list, &soft, 256, &mut fx, &mut fy);
-        let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
-        pair_forces_brute_force(&x, &y, &cell, &soft, Some(side), &mut bx, &mut by);
-        let scale = fx.iter().map(|f| f.abs()).fold(0.0, f64::max);
-        assert!(scale > 1.0, "configuration has contacts");
-        for i in 0..n {
-            assert!(
-                (fx[i] - bx[i]).abs() < 1e-12 * scale && (fy[i] - by[i]).abs() < 1e-12 * scale,
-                "bead {i}"
-            );
-        }
-        let total = fx.iter().map(|f| f.abs()).sum::<f64>();
-        assert!(fx.iter().sum::<f64>().abs() < 1e-12 * total);
-        assert!(fy.iter().sum::<f64>().abs() < 1e-12 * total);
         // The vector and portable paths give the same bits for it too.
         let mut pos = Vec::new();
         list.pack_positions(&x, &y, &mut pos);
