@@ -207,15 +207,41 @@ fn main() {
     let (pairs, calls) = (env("GATE_PAIRS", 10), env("GATE_CALLS", 200));
     // Whether a partner with no lane inside the cut-off is skipped (a branch) or computed.
     let skip = env("GATE_SKIP", 1) == 1;
+    if std::env::var("GATE_LEVEL").is_ok_and(|v| v == "avx2") {
+        tissue_ecs::simd::set_max_level(tissue_ecs::simd::Level::Avx2);
+    }
     let mut sim = relaxed_tissue();
     let beads = sim.world.resource::<Beads>().clone();
     let StepParams { law, .. } = *sim.world.resource::<StepParams>();
     let side = sim.world.resource::<SimBox>().side;
     let ws = sim.world.resource_mut::<Workspace>().into_inner();
+    // The step runs the block kernel, so the group pairs are derived here.
+    ws.pairs.sync(&ws.list, beads.layout(), &ws.groups);
     let list = &ws.list;
     let n = beads.len();
     let mut blocks = Blocks::new(&beads, list, side);
     let partners = blocks.partner.len();
+    {
+        blocks.pack(&beads.x, &beads.y);
+        let ra2 = law.rc_adh * law.rc_adh;
+        let mut skipped = 0;
+        for b in 0..blocks.first.len() {
+            for e in blocks.offsets[b] as usize..blocks.offsets[b + 1] as usize {
+                let j = blocks.partner[e] as usize;
+                let s = blocks.shifts[blocks.shift[e] as usize];
+                let (xj, yj) = (beads.x[j] + s[0], beads.y[j] + s[1]);
+                let inside = (0..LANES).any(|l| {
+                    let (dx, dy) = (xj - blocks.bx[LANES * b + l], yj - blocks.by[LANES * b + l]);
+                    dx * dx + dy * dy <= ra2
+                });
+                skipped += usize::from(!inside);
+            }
+        }
+        eprintln!(
+            "prototype entries {partners}, skipped {:.2}",
+            skipped as f64 / partners as f64
+        );
+    }
     eprintln!(
         "{n} beads, {} blocks of {LANES}; Verlet list {:.2} entries per bead; {:.2} block-bead pairs per bead",
         blocks.first.len(),
@@ -251,6 +277,55 @@ fn main() {
             );
             let slices = (&mut fx[a..b], &mut fy[a..b]);
             kernels::pair_forces_group(&pos2, group_pairs, g, &law, a, &mut block2, slices);
+        }
+    };
+    // The production block kernel (`kernels::pair_forces_blocks`, per group), from the same list.
+    let mut group_blocks = kernels::GroupBlocks::default();
+    group_blocks.rebuild(list, layout, groups);
+    eprintln!(
+        "production blocks: {} blocks, {:.2} block-partner entries per bead",
+        group_blocks.blocks(),
+        group_blocks.len() as f64 / n as f64
+    );
+    {
+        // How often a partner has no lane inside the cut-off (skipped), per block entries.
+        let mut pos = Vec::new();
+        list.pack_positions(&beads.x, &beads.y, &mut pos);
+        let rc2 = law.rc_adh * law.rc_adh;
+        let (mut total, mut skipped, mut mutual, mut hist) = (0usize, 0usize, 0usize, [0usize; 16]);
+        for g in 0..group_blocks.groups() {
+            for (first, live, m, o) in group_blocks.of_group(g) {
+                hist[(m.len() + o.len()).min(15)] += 1;
+                mutual += m.len();
+                for &j in m.iter().chain(o) {
+                    total += 1;
+                    let pj = pos[j as usize];
+                    let inside = (first..first + live).any(|i| {
+                        let (dx, dy) = (pj[0] - pos[i][0], pj[1] - pos[i][1]);
+                        dx * dx + dy * dy < rc2
+                    });
+                    skipped += usize::from(!inside);
+                }
+            }
+        }
+        eprintln!(
+            "block entries: {total}, mutual {:.2}, skipped {:.2}; partners per block {hist:?}",
+            mutual as f64 / total as f64,
+            skipped as f64 / total as f64
+        );
+    }
+    let mut pos3 = Vec::new();
+    let mut production_blocks = |fx: &mut [f64], fy: &mut [f64]| {
+        list.pack_positions(&beads.x, &beads.y, &mut pos3);
+        fx.fill(0.0);
+        fy.fill(0.0);
+        for (g, cells) in groups.iter().enumerate() {
+            let (a, b) = (
+                layout.starts[cells.start] as usize,
+                layout.starts[cells.end] as usize,
+            );
+            let slices = (&mut fx[a..b], &mut fy[a..b]);
+            kernels::pair_forces_blocks(&pos3, &group_blocks, g, &law, a, slices);
         }
     };
     let (mut fx1, mut fy1) = (vec![0.0; n], vec![0.0; n]);
@@ -306,6 +381,15 @@ fn main() {
         .unwrap_or(f64::NAN);
     let (mut ta, mut tb, mut ratio) = (Vec::new(), Vec::new(), Vec::new());
     let (mut tc, mut ratio_c) = (Vec::new(), Vec::new());
+    let (mut td, mut ratio_d) = (Vec::new(), Vec::new());
+    let (mut fx3, mut fy3) = (vec![0.0; n], vec![0.0; n]);
+    production_blocks(&mut fx3, &mut fy3);
+    let diff3 = fx0
+        .iter()
+        .zip(&fx3)
+        .chain(fy0.iter().zip(&fy3))
+        .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    assert!(diff3 <= 1e-12 * scale, "the block kernel's forces differ");
     let time = |f: &mut dyn FnMut(&mut [f64], &mut [f64]), fx: &mut [f64], fy: &mut [f64]| {
         let t = Instant::now();
         for _ in 0..calls {
@@ -317,6 +401,9 @@ fn main() {
         let a = time(&mut today, &mut fx0, &mut fy0);
         let b = time(&mut proto, &mut fx1, &mut fy1);
         let c = time(&mut production, &mut fx2, &mut fy2);
+        let d = time(&mut production_blocks, &mut fx3, &mut fy3);
+        td.push(d);
+        ratio_d.push(d / c);
         ta.push(a);
         tb.push(b);
         tc.push(c);
@@ -346,6 +433,13 @@ fn main() {
         "prototype {:8.1} us per call, {:5.1} cycles per bead",
         b * 1e6,
         cycles(b)
+    );
+    let (md, lod, hid) = quartiles(ratio_d);
+    let d = median(&mut td);
+    println!(
+        "blocks    {:8.1} us per call, {:5.1} cycles per bead (the production block kernel); against the step's group path {md:.3} ({lod:.3}-{hid:.3})",
+        d * 1e6,
+        cycles(d)
     );
     println!(
         "prototype / today over {pairs} triples of {calls} calls: median {m:.3} (quartiles {lo:.3}-{hi:.3}); against the step's group path {mc:.3} ({loc:.3}-{hic:.3}); the gate asks at most 0.5"

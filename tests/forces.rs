@@ -480,6 +480,8 @@ fn grouped_force_pass_matches_the_separate_kernels() {
         let groups = cell_groups(layout, target);
         let mut pairs = GroupPairs::default();
         pairs.sync(&list, layout, &groups);
+        let mut blocks = tissue_ecs::kernels::GroupBlocks::default();
+        blocks.sync(&list, layout, &groups);
         let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
         let inputs = tissue_ecs::kernels::ForceInputs {
             layout,
@@ -487,6 +489,7 @@ fn grouped_force_pass_matches_the_separate_kernels() {
             groups: &groups,
             list: &list,
             pairs: &pairs,
+            blocks: &blocks,
             law: &l,
         };
         let forces = (&mut bx[..], &mut by[..]);

@@ -580,6 +580,9 @@ pub struct Workspace {
     /// `list` and `groups` by [`tissue_ecs_step::systems::compute_forces`] whenever it is no longer current
     /// ([`tissue_ecs_kernels::kernels::GroupPairs::is_current`]).
     pub pairs: tissue_ecs_kernels::kernels::GroupPairs,
+    /// The list rearranged into ring blocks by group for the block pair kernel, rederived like
+    /// `pairs` (each only while its [`tissue_ecs_kernels::kernels::pair_path`] runs).
+    pub blocks: tissue_ecs_kernels::kernels::GroupBlocks,
     /// Bins used to build it.
     pub bins: CellList,
     /// Buffers of the force pass.

@@ -157,8 +157,16 @@ pub fn compute_forces(
     let ws = &mut *ws;
     let centre_of_mass = params.frame == tissue_ecs_model::tissue::Frame::CentreOfMass;
     // A parallel region only after a list build (most steps have nothing to rederive).
-    if !ws.pairs.is_current(&ws.list, &ws.groups) {
-        tissue_ecs_kernels::par::region(|| ws.pairs.rebuild(&ws.list, beads.layout(), &ws.groups));
+    match kernels::pair_path() {
+        kernels::PairPath::Blocks if !ws.blocks.is_current(&ws.list, &ws.groups) => {
+            let (blocks, list) = (&mut ws.blocks, &ws.list);
+            tissue_ecs_kernels::par::region(|| blocks.rebuild(list, beads.layout(), &ws.groups));
+        }
+        kernels::PairPath::Groups if !ws.pairs.is_current(&ws.list, &ws.groups) => {
+            let (pairs, list) = (&mut ws.pairs, &ws.list);
+            tissue_ecs_kernels::par::region(|| pairs.rebuild(list, beads.layout(), &ws.groups));
+        }
+        _ => {}
     }
     if params.fused {
         // The beads' packed positions are where the last pass moved them unless something else
@@ -173,6 +181,7 @@ pub fn compute_forces(
             groups: &ws.groups,
             list: &ws.list,
             pairs: &ws.pairs,
+            blocks: &ws.blocks,
             law: &params.law,
         };
         let euler = kernels::EulerParams {
@@ -209,6 +218,7 @@ pub fn compute_forces(
         groups: &ws.groups,
         list: &ws.list,
         pairs: &ws.pairs,
+        blocks: &ws.blocks,
         law: &params.law,
     };
     let (positions, forces) = (

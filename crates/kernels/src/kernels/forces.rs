@@ -3,6 +3,7 @@
 
 use rayon::prelude::*;
 
+use crate::kernels::blocks::{GroupBlocks, pair_forces_blocks};
 use crate::loops::data::*;
 use crate::loops::portable::*;
 use crate::neighbour::NeighbourList;
@@ -84,10 +85,76 @@ pub struct ForceInputs<'a, L: PairPotential = PairLaw> {
     pub groups: &'a [std::ops::Range<usize>],
     /// The neighbour list.
     pub list: &'a NeighbourList,
-    /// The list's pairs by group, derived from `list` and `groups`.
+    /// The list's pairs by group, derived from `list` and `groups` (read by [`PairPath::Groups`]).
     pub pairs: &'a GroupPairs,
+    /// The list's ring blocks by group, derived from `list` and `groups` (read by
+    /// [`PairPath::Blocks`]).
+    pub blocks: &'a GroupBlocks,
     /// The pair law.
     pub law: &'a L,
+}
+
+/// The pair kernels a force pass can run: the same forces to about 1e-13 of the largest (another
+/// order of summation), not the same bits.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PairPath {
+    /// Ring blocks against their partners ([`GroupBlocks`], [`pair_forces_blocks`]).
+    Blocks,
+    /// Per group its mutual pairs and one-sided entries ([`GroupPairs`], [`pair_forces_group`]).
+    Groups,
+}
+
+static PAIR_PATH: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(true);
+
+/// Picks the pair kernel of every later force pass of the process ([`PairPath::Blocks`] unless
+/// set), for `tissue-ecs bench --compare-pairs`, which times one against the other.
+pub fn set_pair_path(path: PairPath) {
+    PAIR_PATH.store(
+        path == PairPath::Blocks,
+        std::sync::atomic::Ordering::Relaxed,
+    );
+}
+
+/// The pair kernel the force passes run ([`set_pair_path`]).
+#[must_use]
+pub fn pair_path() -> PairPath {
+    if PAIR_PATH.load(std::sync::atomic::Ordering::Relaxed) {
+        PairPath::Blocks
+    } else {
+        PairPath::Groups
+    }
+}
+
+/// The pair forces of group `g` by the [`pair_path`], added to `fx`, `fy` (the group's beads,
+/// bead `base` first).
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn group_pair_forces<L: PairPotential>(
+    path: PairPath,
+    pos: &[[f64; 2]],
+    (pairs, blocks): (&GroupPairs, &GroupBlocks),
+    g: usize,
+    law: &L,
+    base: usize,
+    block: &mut PairBlock,
+    forces: (&mut [f64], &mut [f64]),
+) {
+    match path {
+        PairPath::Blocks => pair_forces_blocks(pos, blocks, g, law, base, forces),
+        PairPath::Groups => pair_forces_group(pos, pairs, g, law, base, block, forces),
+    }
+}
+
+/// Checks that the derived arrays the [`pair_path`] reads are those of `groups`.
+pub(crate) fn assert_current_pairs(
+    path: PairPath,
+    (pairs, blocks): (&GroupPairs, &GroupBlocks),
+    groups: usize,
+) {
+    let have = match path {
+        PairPath::Blocks => blocks.groups(),
+        PairPath::Groups => pairs.groups(),
+    };
+    assert_eq!(have, groups, "group pairs of other groups");
 }
 
 thread_local! {
@@ -113,9 +180,11 @@ pub fn all_forces<L: PairPotential>(
         groups,
         list,
         pairs,
+        blocks,
         law,
     } = inputs;
-    assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
+    let path = pair_path();
+    assert_current_pairs(path, (pairs, blocks), groups.len());
     list.pack_positions(x, y, &mut scratch.pos);
     scratch.packed = false;
     scratch.ghosts_of_build = None;
@@ -129,7 +198,8 @@ pub fn all_forces<L: PairPotential>(
             let base = layout.starts[cells.start] as usize;
             GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
                 ring_forces_range((x, y), layout, constants, cells, bonds, fx, fy);
-                pair_forces_group(pos, pairs, g, law, base, block, (fx, fy));
+                let forces = (&mut *fx, &mut *fy);
+                group_pair_forces(path, pos, (pairs, blocks), g, law, base, block, forces);
             });
             (sum4(fx), sum4(fy))
         })

@@ -107,11 +107,13 @@ pub fn forces_and_euler<L: PairPotential>(
         groups,
         list,
         pairs,
+        blocks,
         law,
     } = inputs;
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-    assert_eq!(pairs.groups(), groups.len(), "group pairs of other groups");
+    let path = pair_path();
+    assert_current_pairs(path, (pairs, blocks), groups.len());
     let n = x.len();
     let ghosts = list.ghost_source.len();
     if !packed || scratch.pos.len() < n {
@@ -188,7 +190,10 @@ pub fn forces_and_euler<L: PairPotential>(
                 let p = &mut *guard;
                 let base = layout.starts[p.cells.start] as usize;
                 let ahead = if partners_first {
-                    Lookahead::Partners(pairs.partner_lines(g))
+                    Lookahead::Partners(match path {
+                        PairPath::Blocks => blocks.partner_lines(g),
+                        PairPath::Groups => pairs.partner_lines(g),
+                    })
                 } else {
                     Lookahead::NextGroup(groups.get(g + 1).map_or(0..0, |h| {
                         layout.starts[h.start] as usize..layout.starts[h.end] as usize
@@ -214,7 +219,8 @@ pub fn forces_and_euler<L: PairPotential>(
                         (pos, ahead),
                         claim,
                     );
-                    pair_forces_group(pos, pairs, g, law, base, block, (p.fx, p.fy));
+                    let forces = (&mut *p.fx, &mut *p.fy);
+                    group_pair_forces(path, pos, (pairs, blocks), g, law, base, block, forces);
                 });
                 nets[g][0].store(sum4(p.fx).to_bits(), Ordering::Relaxed);
                 nets[g][1].store(sum4(p.fy).to_bits(), Ordering::Relaxed);

@@ -11,11 +11,13 @@
 //! outside the group). The groups depend only on the cells, never on the threads, so the result
 //! is bit-identical for any number of threads.
 
+pub(crate) mod blocks;
 pub(crate) mod forces;
 pub(crate) mod fused;
 
 pub use crate::loops::data::*;
 /// The Euler step of one chunk, which the integrate system runs per chunk of beads.
 pub use crate::loops::portable::euler_chunk;
+pub use blocks::*;
 pub use forces::*;
 pub use fused::*;

@@ -103,6 +103,22 @@ pub trait PairPotential: Sync {
     /// a loop over pairs vectorises (no early exit); 0 at `q = 0`.
     fn coefficient(&self, q: f64) -> f64;
 
+    /// [`Self::coefficient`] of `N` squared separations at once (eight), what the block pair kernel
+    /// calls; it may be called with separations beyond the cut-off (whose coefficients it
+    /// discards), so it must not panic there. The default maps `coefficient` over the lanes,
+    /// which the compiler vectorises at each level; a law may override it with code that gives
+    /// the same bits.
+    #[inline(always)]
+    fn coefficients<const N: usize>(&self, q: [f64; N]) -> [f64; N] {
+        // A plain loop: `array::map` is not always inlined, and out of line it is not compiled
+        // for the caller's vector level.
+        let mut c = [0.0; N];
+        for k in 0..N {
+            c[k] = self.coefficient(q[k]);
+        }
+        c
+    }
+
     /// Force on bead i from bead j, where `(dx, dy) = r_j - r_i` (minimum image).
     #[inline(always)]
     fn force(&self, dx: f64, dy: f64) -> (f64, f64) {

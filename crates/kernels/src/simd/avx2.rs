@@ -369,3 +369,15 @@ fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock
     }
     crate::loops::portable::compact_scalar_from(pos, &pairs[whole..], rc2, block, m)
 }
+
+/// The block pair kernel of this level (`super::blocks`).
+#[target_feature(enable = "avx2,popcnt")]
+pub(super) fn block_pairs<L: crate::loops::data::PairPotential>(
+    pos: &[[f64; 2]],
+    blocks: crate::loops::blocks::BlockView<'_>,
+    law: &L,
+    base: usize,
+    forces: (&mut [f64], &mut [f64]),
+) {
+    super::blocks::block_pairs_avx2(pos, blocks, law, base, forces);
+}

@@ -399,3 +399,15 @@ fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock
     );
     m
 }
+
+/// The block pair kernel of this level (`super::blocks`).
+#[target_feature(enable = "avx512f,popcnt")]
+pub(super) fn block_pairs<L: crate::loops::data::PairPotential>(
+    pos: &[[f64; 2]],
+    blocks: crate::loops::blocks::BlockView<'_>,
+    law: &L,
+    base: usize,
+    forces: (&mut [f64], &mut [f64]),
+) {
+    super::blocks::block_pairs_avx512(pos, blocks, law, base, forces);
+}

@@ -200,6 +200,20 @@ pub(crate) fn pair_entries<const MUTUAL: bool, L: PairPotential>(
     );
 }
 
+/// The block pair kernel (`loops::blocks::block_pairs`) in the [`level`]'s intrinsics (module
+/// `blocks`), else the portable code: the same operations, so the same bits.
+#[allow(unsafe_code)]
+pub(crate) fn block_pairs<L: PairPotential>(
+    pos: &[[f64; 2]],
+    blocks: crate::loops::blocks::BlockView<'_>,
+    law: &L,
+    base: usize,
+    forces: (&mut [f64], &mut [f64]),
+) {
+    at_level!(block_pairs::<L>(pos, blocks, law, base, forces));
+    crate::loops::blocks::block_pairs(pos, blocks, law, base, forces);
+}
+
 /// Asks the processor to bring the cache lines of `points` into its caches (a hint: nothing is
 /// read, nothing can fault, results are unaffected). On x86-64 a `prefetcht0` per 64-byte line;
 /// elsewhere nothing.
@@ -430,3 +444,6 @@ mod avx2;
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code)]
 mod avx512;
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+mod blocks;

@@ -1,0 +1,404 @@
+//! The block pair kernel (`kernels::GroupBlocks`, `pair_forces_blocks`) against the brute-force
+//! sum over all pairs: on rings of every length modulo four, periodic images, groups from one
+//! cell to the whole tissue, a law of a user's own, and the force pass of real tissues (periodic,
+//! rigid walls, grown by divisions); its vector levels against its portable code, to the bit.
+
+mod common;
+
+use rand::{RngExt, SeedableRng};
+use tissue_ecs::kernels::{
+    self, GroupBlocks, GroupPairs, PairLaw, PairPotential, RingLayout, cell_groups,
+    pair_forces_blocks, pair_forces_blocks_scalar, pair_forces_brute_force,
+};
+use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
+use tissue_ecs::scene::LoadedScene;
+use tissue_ecs::sim::Simulation;
+use tissue_ecs::tissue::{Beads, SimBox, StepParams, Workspace};
+
+fn law() -> PairLaw {
+    let p = tissue_ecs::params::Params {
+        k_adh: 30.0,
+        ..tissue_ecs::params::Params::default()
+    };
+    PairLaw {
+        k_rep: p.k_rep,
+        rc_rep: p.rc_rep,
+        k_adh: p.k_adh,
+        rc_adh: p.rc_adh,
+    }
+}
+
+/// Beads scattered over a periodic box of side `side` (shifted by whole sides, so positions are
+/// unwrapped), owned by consecutive "rings" of 1 to 13 beads: every length modulo four, so
+/// blocks with one to four live lanes. A ring's beads are scattered too, so a block's lanes lie
+/// far apart and a partner is often inside the cut-off of one lane only.
+struct Scattered {
+    x: Vec<f64>,
+    y: Vec<f64>,
+    cell: Vec<u32>,
+    starts: Vec<u32>,
+}
+
+fn scattered_rings(seed: u64, beads: usize, side: f64) -> Scattered {
+    let mut r = rand::rngs::StdRng::seed_from_u64(seed);
+    let (mut x, mut y, mut cell, mut starts) = (Vec::new(), Vec::new(), Vec::new(), vec![0u32]);
+    while x.len() < beads {
+        let m = r.random_range(1..=13);
+        let a = starts.len() as u32 - 1;
+        for _ in 0..m {
+            let k = |r: &mut rand::rngs::StdRng| f64::from(r.random_range(-2i32..=2)) * side;
+            let (kx, ky) = (k(&mut r), k(&mut r));
+            x.push(r.random_range(0.0..side) + kx);
+            y.push(r.random_range(0.0..side) + ky);
+            cell.push(a);
+        }
+        starts.push(x.len() as u32);
+    }
+    Scattered { x, y, cell, starts }
+}
+
+/// A block kernel's signature (`pair_forces_blocks` or its portable reference).
+type BlockKernel<L> = fn(&[[f64; 2]], &GroupBlocks, usize, &L, usize, (&mut [f64], &mut [f64]));
+
+/// The block kernel's pair forces over every group of `groups`, starting from `init` on every
+/// bead (so that the additions onto existing forces are checked too), with `kernel`.
+fn block_forces<L: PairPotential>(
+    pos: &[[f64; 2]],
+    blocks: &GroupBlocks,
+    layout: RingLayout<'_>,
+    groups: &[std::ops::Range<usize>],
+    law: &L,
+    init: (f64, f64),
+    kernel: BlockKernel<L>,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = layout.starts[layout.cells()] as usize;
+    let (mut fx, mut fy) = (vec![init.0; n], vec![init.1; n]);
+    for (g, cells) in groups.iter().enumerate() {
+        let (a, b) = (
+            layout.starts[cells.start] as usize,
+            layout.starts[cells.end] as usize,
+        );
+        kernel(pos, blocks, g, law, a, (&mut fx[a..b], &mut fy[a..b]));
+    }
+    (fx, fy)
+}
+
+fn bits(v: &[f64]) -> Vec<u64> {
+    v.iter().map(|f| f.to_bits()).collect()
+}
+
+/// The block kernel against the brute-force sum over all pairs of beads of different cells
+/// (minimum image): within 1e-12 of the largest force on every bead, summing to zero within
+/// 1e-12 of the total, for groups of one cell (every pair one-sided) to the whole tissue (every
+/// pair mutual but those through images); the vector level's bits equal the portable code's.
+fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
+    let side = 6.1;
+    let s = scattered_rings(seed, 1200, side);
+    let layout = RingLayout { starts: &s.starts };
+    let n = s.x.len();
+    let mut list = NeighbourList::default();
+    let mut bins = CellList::default();
+    build_verlet_list(
+        &mut list,
+        &mut bins,
+        &s.x,
+        &s.y,
+        &s.cell,
+        side,
+        law.cutoff() + 0.2,
+    );
+    let mut pos = Vec::new();
+    list.pack_positions(&s.x, &s.y, &mut pos);
+    let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+    pair_forces_brute_force(&s.x, &s.y, &s.cell, law, Some(side), &mut bx, &mut by);
+    let scale = bx.iter().chain(&by).fold(0.0f64, |m, f| m.max(f.abs()));
+    assert!(scale > 1.0, "configuration has contacts");
+    let mut checked = 0;
+    for target in [1, 20, 150, n] {
+        let groups = cell_groups(layout, target);
+        let mut blocks = GroupBlocks::default();
+        blocks.sync(&list, layout, &groups);
+        assert!(blocks.is_current(&list, &groups));
+        assert_eq!(blocks.groups(), groups.len());
+        let (fx, fy) = block_forces(
+            &pos,
+            &blocks,
+            layout,
+            &groups,
+            law,
+            (0.0, 0.0),
+            pair_forces_blocks,
+        );
+        for i in 0..n {
+            assert!(
+                (fx[i] - bx[i]).abs() <= 1e-12 * scale && (fy[i] - by[i]).abs() <= 1e-12 * scale,
+                "seed {seed}, groups of {target} beads, bead {i}: ({}, {}) against ({}, {})",
+                fx[i],
+                fy[i],
+                bx[i],
+                by[i]
+            );
+        }
+        let total = fx.iter().chain(&fy).map(|f| f.abs()).sum::<f64>();
+        let (sx, sy) = (fx.iter().sum::<f64>(), fy.iter().sum::<f64>());
+        assert!(
+            sx.abs() < 1e-12 * total && sy.abs() < 1e-12 * total,
+            "net ({sx}, {sy})"
+        );
+        // Onto existing forces, vector level and portable code: the same bits.
+        let init = (0.5, -0.25);
+        let v = block_forces(
+            &pos,
+            &blocks,
+            layout,
+            &groups,
+            law,
+            init,
+            pair_forces_blocks,
+        );
+        let p = block_forces(
+            &pos,
+            &blocks,
+            layout,
+            &groups,
+            law,
+            init,
+            pair_forces_blocks_scalar,
+        );
+        assert_eq!(bits(&v.0), bits(&p.0), "seed {seed}, groups of {target}");
+        assert_eq!(bits(&v.1), bits(&p.1), "seed {seed}, groups of {target}");
+        checked += blocks.len();
+    }
+    checked
+}
+
+#[test]
+fn block_kernel_matches_brute_force_on_rings_of_every_length() {
+    let l = law();
+    let entries: usize = (0..4)
+        .map(|seed| check_against_brute_force(&l, 10 + seed))
+        .sum();
+    assert!(entries > 20_000, "only {entries} block entries checked");
+}
+
+/// A law of a user's own (soft repulsion, no adhesion) runs through the block kernel by the
+/// `PairPotential` trait alone, to the same brute-force check.
+#[test]
+fn block_kernel_runs_a_users_pair_law() {
+    struct Soft;
+    impl PairPotential for Soft {
+        fn cutoff(&self) -> f64 {
+            0.3
+        }
+        fn coefficient(&self, q: f64) -> f64 {
+            let r = q.sqrt();
+            let c = -40.0 * (0.3 - r) / r;
+            if q > 0.0 { c } else { 0.0 }
+        }
+    }
+    for seed in 0..2 {
+        check_against_brute_force(&Soft, 40 + seed);
+    }
+}
+
+/// Every bead pair of different cells within the list's reach is met exactly once in a group's
+/// blocks, as a mutual entry of the earlier block or as a one-sided entry of each side: the
+/// blocks' entries, expanded to bead pairs, cover the list and count each in-group pair once;
+/// blocks are fours of a ring from its first bead (the blocks without partners left out).
+#[test]
+fn block_entries_cover_the_list_once() {
+    let side = 6.1;
+    let s = scattered_rings(7, 900, side);
+    let layout = RingLayout { starts: &s.starts };
+    let n = s.x.len();
+    let mut list = NeighbourList::default();
+    let mut bins = CellList::default();
+    build_verlet_list(
+        &mut list,
+        &mut bins,
+        &s.x,
+        &s.y,
+        &s.cell,
+        side,
+        law().rc_adh + 0.2,
+    );
+    for target in [1, 60, n] {
+        let groups = cell_groups(layout, target);
+        let mut blocks = GroupBlocks::default();
+        blocks.rebuild(&list, layout, &groups);
+        let mut met = std::collections::HashMap::<(u32, u32), u32>::new();
+        for (g, cells) in groups.iter().enumerate() {
+            let beads = s.starts[cells.start]..s.starts[cells.end];
+            for (first, live, mutual, one_sided) in blocks.of_group(g) {
+                assert!((1..=4).contains(&live));
+                let own = first as u32..(first + live) as u32;
+                assert!(
+                    own.clone().all(|i| s.cell[i as usize] == s.cell[first]),
+                    "a block spans two cells"
+                );
+                // Blocks of four from the ring's first bead, the last holding what is left.
+                let a = s.cell[first] as usize;
+                let ring = s.starts[a] as usize..s.starts[a + 1] as usize;
+                assert_eq!((first - ring.start) % 4, 0, "a block off the ring's fours");
+                assert_eq!(
+                    live,
+                    (ring.end - first).min(4),
+                    "a block of the wrong length"
+                );
+                for &j in mutual {
+                    assert!(
+                        beads.contains(&j) && j >= own.end,
+                        "mutual partner {j} of block at {first}"
+                    );
+                    for i in own.clone() {
+                        *met.entry((i, j)).or_default() += 1;
+                        *met.entry((j, i)).or_default() += 1;
+                    }
+                }
+                for &j in one_sided {
+                    assert!(
+                        !beads.contains(&j),
+                        "one-sided partner {j} inside the group"
+                    );
+                    for i in own.clone() {
+                        *met.entry((i, j)).or_default() += 1;
+                    }
+                }
+            }
+        }
+        for i in 0..n {
+            for e in list.entries(i) {
+                let j = list.pairs[e][1];
+                assert_eq!(
+                    met.get(&(i as u32, j)),
+                    Some(&1),
+                    "groups of {target}: entry ({i}, {j}) met other than once"
+                );
+            }
+        }
+    }
+}
+
+/// A real tissue's force pass (the production [`kernels::all_forces`], ring forces plus the
+/// block kernel), minus its ring forces, against the brute-force pair sum: `sets` change the
+/// shipped `scene`, which runs `steps` steps first (2000 passive, the rest active).
+fn tissue_pairs_match_brute_force(scene: &str, sets: &[&str], steps: u64) -> Vec<usize> {
+    assert_eq!(
+        kernels::pair_path(),
+        kernels::PairPath::Blocks,
+        "the default path"
+    );
+    let path = format!("{}/scenes/{scene}", env!("CARGO_MANIFEST_DIR"));
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let scene = LoadedScene::from_file(&path, &sets).expect("scene");
+    let mut sim = Simulation::new(&scene, None, false).expect("setup");
+    // Passive first (the cells inflate into contact), then active (motility, growth).
+    let passive = steps.min(2000);
+    assert!(
+        sim.advance(passive, false).is_none(),
+        "{path}: the run failed"
+    );
+    assert!(
+        sim.advance(steps - passive, true).is_none(),
+        "{path}: the run failed"
+    );
+    let beads = sim.world.resource::<Beads>().clone();
+    let law = sim.world.resource::<StepParams>().law;
+    let sbox = *sim.world.resource::<SimBox>();
+    let ws = sim.world.resource_mut::<Workspace>().into_inner();
+    let layout = beads.layout();
+    let n = beads.len();
+    let mut blocks = GroupBlocks::default();
+    blocks.sync(&ws.list, layout, &ws.groups);
+    let inputs = kernels::ForceInputs {
+        layout,
+        constants: &ws.constants,
+        groups: &ws.groups,
+        list: &ws.list,
+        pairs: &GroupPairs::default(),
+        blocks: &blocks,
+        law: &law,
+    };
+    let (mut fx, mut fy) = (vec![0.0; n], vec![0.0; n]);
+    let mut scratch = kernels::ForceScratch::default();
+    kernels::all_forces(
+        (&beads.x, &beads.y),
+        inputs,
+        &mut scratch,
+        (&mut fx, &mut fy),
+    );
+    let (mut rx, mut ry) = (vec![0.0; n], vec![0.0; n]);
+    // One group of every cell: the ring forces alone.
+    #[allow(clippy::single_range_in_vec_init)]
+    let all = [0..layout.cells()];
+    kernels::ring_forces(
+        &beads.x,
+        &beads.y,
+        layout,
+        &ws.constants,
+        &all,
+        &mut rx,
+        &mut ry,
+    );
+    let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
+    let side = (!sbox.rigid).then_some(sbox.side);
+    pair_forces_brute_force(
+        &beads.x,
+        &beads.y,
+        &beads.cell,
+        &law,
+        side,
+        &mut bx,
+        &mut by,
+    );
+    let scale = bx.iter().chain(&by).fold(0.0f64, |m, f| m.max(f.abs()));
+    let contacts = bx.iter().filter(|f| **f != 0.0).count();
+    assert!(contacts > n / 4, "{path}: only {contacts} beads in contact");
+    let ring_scale = rx.iter().chain(&ry).fold(0.0f64, |m, f| m.max(f.abs()));
+    for i in 0..n {
+        let (px, py) = (fx[i] - rx[i], fy[i] - ry[i]);
+        let tol = 1e-12 * scale + 1e-15 * ring_scale;
+        assert!(
+            (px - bx[i]).abs() <= tol && (py - by[i]).abs() <= tol,
+            "{path}: bead {i}: pair force ({px}, {py}) against ({}, {})",
+            bx[i],
+            by[i]
+        );
+    }
+    (0..layout.cells()).map(|a| layout.range(a).len()).collect()
+}
+
+#[test]
+fn a_periodic_tissues_pair_forces_match_brute_force() {
+    tissue_pairs_match_brute_force(
+        "quickstart.ron",
+        &["stages=[Passive(steps: 3000), Active(steps: 2000)]"],
+        5000,
+    );
+}
+
+#[test]
+fn a_walled_tissues_pair_forces_match_brute_force() {
+    tissue_pairs_match_brute_force(
+        "passive_jamming.ron",
+        &[
+            "sweep=None",
+            "cells=Random(count: 64, beads: 50, radius: 1.0)",
+            "box=Rigid(side: 23.0)",
+        ],
+        4000,
+    );
+}
+
+/// Divisions leave rings of other lengths than 50 (and so other block tails).
+#[test]
+fn a_grown_tissues_pair_forces_match_brute_force() {
+    tissue_pairs_match_brute_force(
+        "proliferation.ron",
+        &[
+            "growth.rate=0.35",
+            "stages=[Passive(steps: 2000), Active(steps: 20000)]",
+        ],
+        22_000,
+    );
+}
