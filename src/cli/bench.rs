@@ -57,25 +57,31 @@ pub struct BenchArgs {
     /// Like --compare-unfused, alternating the vector code (AVX-512 or AVX2, the highest the
     /// processor has: pair kernel, ring kernel, Euler step, list build) with the portable scalar
     /// code. The two give the same bits.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "compare_unfused")]
     compare_scalar: bool,
+    /// Like --compare-unfused, alternating the pair kernels: ring blocks against their partners
+    /// (the default, `kernels::GroupBlocks`) with per group its mutual pairs and one-sided
+    /// entries (`kernels::GroupPairs`). The same forces to rounding, not the same bits, so the
+    /// tissue's path differs from a run on either kernel alone.
+    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar"])]
+    compare_pairs: bool,
     /// Also print where the timed steps' time went: each step section's microseconds per step
     /// (the timing table of a scene run), and per worker the fused pass's phases (computing
     /// forces, waiting for the other workers' last groups, moving the beads).
-    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar"])]
+    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar", "compare_pairs"])]
     phases: bool,
     /// Instead of segments, build a second tissue of this many cells (same density and
     /// parameters), relax both, and alternate blocks of equal bead-steps between them (200 steps
     /// of the larger one and as many bead-steps of the other): prints each one's bead-steps/s and
     /// the ratio of the --cells tissue's rate to this one's. Both see the same drift of a shared
     /// machine, so the ratio measures the scaling where separate runs cannot.
-    #[arg(long, value_name = "CELLS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases"])]
+    #[arg(long, value_name = "CELLS", conflicts_with_all = ["compare_unfused", "compare_scalar", "compare_pairs", "phases"])]
     against: Option<u32>,
     /// Instead of segments, relax the tissue twice, once on --threads workers and once on a
     /// second pool of this many, and alternate 200-step blocks between the two: prints each
     /// one's bead-steps/s, the ratio of the --threads rate to this one's, and whether the two
     /// runs ended with the same bits (they must: results do not depend on the thread count).
-    #[arg(long, value_name = "THREADS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases", "against"])]
+    #[arg(long, value_name = "THREADS", conflicts_with_all = ["compare_unfused", "compare_scalar", "compare_pairs", "phases", "against"])]
     against_threads: Option<usize>,
 }
 
@@ -159,7 +165,7 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let mut before = None;
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
         // Only the summary line (not the alternated comparisons) prints the memory.
-        if !(a.compare_unfused || a.compare_scalar) {
+        if !(a.compare_unfused || a.compare_scalar || a.compare_pairs) {
             before = program_memory(a, &dir)?;
         }
         let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
@@ -170,6 +176,17 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
                     .fused = first;
             })
             .map(|()| (0.0, Vec::new(), 0, 0));
+        }
+        if a.compare_pairs {
+            let compared = compare(&mut sim, a.steps, ["blocks", "groups"], |_, first| {
+                tissue_ecs::kernels::set_pair_path(if first {
+                    tissue_ecs::kernels::PairPath::Blocks
+                } else {
+                    tissue_ecs::kernels::PairPath::Groups
+                });
+            });
+            tissue_ecs::kernels::set_pair_path(tissue_ecs::kernels::PairPath::Blocks);
+            return compared.map(|()| (0.0, Vec::new(), 0, 0));
         }
         if a.compare_scalar {
             anyhow::ensure!(
@@ -217,7 +234,7 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
     });
     let _ = std::fs::remove_dir_all(&dir);
     let (wall, mut rates, beads, builds) = result?;
-    if a.compare_unfused || a.compare_scalar {
+    if a.compare_unfused || a.compare_scalar || a.compare_pairs {
         return Ok(ExitCode::SUCCESS);
     }
     rates.sort_by(f64::total_cmp);
@@ -358,7 +375,9 @@ fn bench_against(
         let steps = beads.map(|b| per_block.div_ceil(b.max(1) as u64));
         let blocks = (a.steps / BLOCK).max(2);
         ticks[0] = host_cpu_ticks();
-        let seconds = alternate_blocks(blocks, |k| sims[k].advance(steps[k], true))?;
+        let seconds = total(&alternate_blocks(blocks, |k| {
+            sims[k].advance(steps[k], true)
+        })?);
         ticks[1] = host_cpu_ticks();
         let rates = [0, 1].map(|k| (blocks * steps[k]) as f64 * beads[k] as f64 / seconds[k]);
         Ok((rates, beads, blocks))
@@ -380,19 +399,28 @@ fn bench_against(
 fn alternate_blocks(
     rounds: u64,
     mut advance: impl FnMut(usize) -> Option<tissue_ecs::tissue::Fault>,
-) -> Result<[f64; 2]> {
-    let mut seconds = [0.0f64; 2];
+) -> Result<Vec<[f64; 2]>> {
+    let mut seconds = Vec::with_capacity(rounds as usize);
     for round in 0..rounds {
         let order = if round % 2 == 0 { [0, 1] } else { [1, 0] };
+        let mut pair = [0.0; 2];
         for k in order {
             let t = Instant::now();
             if let Some(f) = advance(k) {
                 anyhow::bail!("timed run failed: {f}");
             }
-            seconds[k] += t.elapsed().as_secs_f64();
+            pair[k] = t.elapsed().as_secs_f64();
         }
+        seconds.push(pair);
     }
     Ok(seconds)
+}
+
+/// Each run's seconds over all rounds of [`alternate_blocks`].
+fn total(rounds: &[[f64; 2]]) -> [f64; 2] {
+    rounds
+        .iter()
+        .fold([0.0; 2], |t, r| [t[0] + r[0], t[1] + r[1]])
 }
 
 /// `bench --against-threads`: the tissue relaxed and run on `pool` (of `threads` workers) and,
@@ -429,7 +457,7 @@ fn bench_against_threads(
     let beads = sims[0].world.resource::<tissue_ecs::tissue::Beads>().len();
     drop(sims);
     let _ = std::fs::remove_dir_all(dir);
-    let rates = seconds?.map(|s| (blocks * BLOCK) as f64 * beads as f64 / s);
+    let rates = total(&seconds?).map(|s| (blocks * BLOCK) as f64 * beads as f64 / s);
     println!(
         "{blocks} blocks alternated, cells {} ({beads} beads): {threads} threads {:.3e}, {other} threads {:.3e} bead-steps/s, ratio {:.3}; same bits: {}; {}",
         a.cells,
@@ -462,19 +490,44 @@ fn compare(
 ) -> Result<()> {
     const BLOCK: u64 = 200;
     let rounds = (steps / BLOCK / 2).max(2) / 2 * 2;
-    let seconds = alternate_blocks(rounds, |k| {
+    let ticks = host_cpu_ticks();
+    let per_round = alternate_blocks(rounds, |k| {
         set(sim, k == 0);
         sim.advance(BLOCK, true)
     })?;
+    let steal = host_steal(ticks, host_cpu_ticks());
+    let seconds = total(&per_round);
     let beads = sim.world.resource::<tissue_ecs::tissue::Beads>().len() as f64;
     // Each round runs one block of each setting.
     let bead_steps = (rounds * BLOCK) as f64 * beads;
     let [a, b] = names;
+    // The ratio per round (the second setting's time over the first's), its median and
+    // quartiles: what a drift of the host touches least.
+    let mut ratios: Vec<f64> = per_round.iter().map(|r| r[1] / r[0]).collect();
+    ratios.sort_by(f64::total_cmp);
+    let q = |p: f64| ratios[((ratios.len() - 1) as f64 * p).round() as usize];
+    let cycles = |s: f64| match nominal_mhz() {
+        Some(mhz) => format!("{:.1}", s * mhz * 1e6 / bead_steps),
+        None => "?".into(),
+    };
     println!(
-        "{rounds} x {BLOCK} steps each: {a} {:.3e}, {b} {:.3e} bead-steps/s, {a}/{b} {:.3}",
+        "{rounds} x {BLOCK} steps each: {a} {:.3e}, {b} {:.3e} bead-steps/s ({} and {} cycles per bead-step at the nominal clock), {a}/{b} {:.3}; per round: median {:.3} (quartiles {:.3}-{:.3}); {steal}",
         bead_steps / seconds[0],
         bead_steps / seconds[1],
-        seconds[1] / seconds[0]
+        cycles(seconds[0]),
+        cycles(seconds[1]),
+        seconds[1] / seconds[0],
+        q(0.5),
+        q(0.25),
+        q(0.75),
     );
     Ok(())
+}
+
+/// The processor's nominal clock in MHz (`cpu MHz` of `/proc/cpuinfo`), if known: what cycles
+/// per bead-step are quoted at, as `perf stat` has no cycle counter in most virtual machines.
+fn nominal_mhz() -> Option<f64> {
+    let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    let line = info.lines().find(|l| l.starts_with("cpu MHz"))?;
+    line.split(':').nth(1)?.trim().parse().ok()
 }
