@@ -6,10 +6,12 @@
 //! after the beads' ([`crate::neighbour::NeighbourList::pack_positions`]).
 //!
 //! Each bead's force is summed by the thread that owns that bead's cell group, in a fixed order:
-//! ring neighbours, then the pair forces of its group in [`GroupPairs`] order (the pairs with both
-//! beads in the group, each computed once and added to both, then the entries whose partner is
-//! outside the group). The groups depend only on the cells, never on the threads, so the result
-//! is bit-identical for any number of threads.
+//! ring neighbours, then the pair forces of its group block by block in [`GroupBlocks`] order
+//! (each block of four ring beads against its partners: those in a later block of the group
+//! computed once and added to both sides, those outside the group to the block only). The groups
+//! depend only on the cells, never on the threads, so the result is bit-identical for any number
+//! of threads. ([`PairPath::Groups`] runs the per-entry [`GroupPairs`] path instead, by the same
+//! rule, for comparison.)
 
 pub(crate) mod blocks;
 pub(crate) mod forces;

@@ -83,7 +83,7 @@ pub(crate) fn ring_forces_local<P: RingPositions>(
 /// Euler update of one chunk with its statistics, four lanes at a time so the compiler keeps
 /// the running maxima in vector registers; with `PACK`, the new positions also go into
 /// `packed` as `[x, y]` (which then holds exactly the chunk's beads). The drift is measured from
-/// the list's rounded references ([`NeighbourList::ref32_x`]).
+/// the list's rounded references ([`NeighbourList::ref32_x`](crate::neighbour::NeighbourList::ref32_x)).
 #[inline(always)]
 pub fn euler_chunk<const PACK: bool>(
     x: &mut [f64],

@@ -50,7 +50,7 @@ pub struct NeighbourList {
     /// allows for it.
     pub ref_error: f64,
     /// Number of builds of this list (a version the force pass's derived arrays are stamped
-    /// with; the run's count is [`tissue_ecs_model::tissue::StepState::list_builds`]).
+    /// with; the run's count is `tissue_ecs_model::tissue::StepState::list_builds`).
     pub builds: u64,
 }
 
