@@ -136,7 +136,27 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
     };
     let count = |j: usize| state.runs.iter().filter(|r| r.crossing == j).count() as i64;
     let c = &state.crossings;
-    let answer = |k: usize| c[k].answer.clone().unwrap_or_default();
+    // A crossing still running has no answer yet: its row carries the estimate of its last
+    // round that had one, and the note says which, so the table never loses what a search knows.
+    let answer = |k: usize| match &c[k].answer {
+        Some(a) => a.clone(),
+        None => c[k]
+            .rounds
+            .iter()
+            .enumerate()
+            .rev()
+            .find_map(|(i, r)| r.estimate.clone().map(|e| (i, e)))
+            .map(|(i, mut e)| {
+                let then = if e.note.is_empty() {
+                    String::new()
+                } else {
+                    format!("; {}", e.note)
+                };
+                e.note = format!("running: the estimate of round {i}{then}");
+                e
+            })
+            .unwrap_or_default(),
+    };
     let mut cols = Columns::new().i64("crossing", (0..c.len()).map(|k| k as i64));
     if let Some(l) = &line {
         cols = cols.opt_f64(l, c.iter().map(|c| c.line));
@@ -161,4 +181,84 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
     tables.write("crossings", cols)?;
     tables.finish()?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sweep::search::state::EstimateRecord;
+
+    /// A crossing still running has no answer: its row carries the estimate of its last round
+    /// that had one (not a later round without a fit), and the note names that round; once
+    /// stopped, the answer.
+    #[test]
+    fn a_running_crossing_row_carries_its_last_estimate() {
+        let spec: BoundarySpec =
+            ron::from_str("(axis: \"params.k_adh\", bracket: (0.01, 1.0))").unwrap();
+        let estimate = |x: f64| EstimateRecord {
+            x: Some(x),
+            low: Some(0.9 * x),
+            high: Some(1.1 * x),
+            runs_in_fit: 5,
+            note: "a note".into(),
+            ..EstimateRecord::default()
+        };
+        let round = |e: Option<EstimateRecord>| Round {
+            runs_before: 4,
+            estimate: e,
+            runs: Vec::new(),
+        };
+        let mut state = State {
+            format: "tissue-ecs boundary".into(),
+            spec: spec.clone(),
+            runs: Vec::new(),
+            crossings: vec![Crossing {
+                line: None,
+                rounds: vec![
+                    round(None),
+                    round(Some(estimate(0.3))),
+                    round(Some(estimate(0.2))),
+                    round(None),
+                ],
+                status: None,
+                reason: None,
+                answer: None,
+            }],
+            imported_from: Vec::new(),
+        };
+        let dir = tempfile::tempdir().unwrap();
+        let row = |state: &State| {
+            write_tables(dir.path(), state, &spec).unwrap();
+            let b = crate::output::read_table(&dir.path().join("boundary/crossings")).unwrap();
+            let f = |name: &str| {
+                let c = b[0].column_by_name(name).unwrap();
+                let a = c
+                    .as_any()
+                    .downcast_ref::<arrow_array::Float64Array>()
+                    .unwrap();
+                arrow_array::Array::is_valid(a, 0).then(|| a.value(0))
+            };
+            let note = b[0].column_by_name("note").unwrap();
+            let note = note
+                .as_any()
+                .downcast_ref::<arrow_array::StringArray>()
+                .unwrap();
+            (
+                f("estimate"),
+                f("low"),
+                f("high"),
+                note.value(0).to_string(),
+            )
+        };
+        let (x, low, high, note) = row(&state);
+        assert_eq!(
+            (x, low, high),
+            (Some(0.2), Some(0.9 * 0.2), Some(1.1 * 0.2))
+        );
+        assert_eq!(note, "running: the estimate of round 2; a note");
+        state.crossings[0].status = Some("converged".into());
+        state.crossings[0].answer = Some(estimate(0.25));
+        let (x, _, _, note) = row(&state);
+        assert_eq!((x, note.as_str()), (Some(0.25), "a note"));
+    }
 }
