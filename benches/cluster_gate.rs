@@ -179,6 +179,25 @@ unsafe fn block_pairs<const SKIP: bool>(
     }
 }
 
+/// Zeroes `fx`, `fy` and hands `kernel` each cell group's index, first bead and its beads'
+/// force slices, as the step's pass does.
+fn per_group(
+    groups: &[std::ops::Range<usize>],
+    layout: tissue_ecs::kernels::RingLayout<'_>,
+    (fx, fy): (&mut [f64], &mut [f64]),
+    mut kernel: impl FnMut(usize, usize, (&mut [f64], &mut [f64])),
+) {
+    fx.fill(0.0);
+    fy.fill(0.0);
+    for (g, cells) in groups.iter().enumerate() {
+        let (a, b) = (
+            layout.starts[cells.start] as usize,
+            layout.starts[cells.end] as usize,
+        );
+        kernel(g, a, (&mut fx[a..b], &mut fy[a..b]));
+    }
+}
+
 fn relaxed_tissue() -> Simulation {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fig2_paper.ron");
     let sets = [
@@ -268,16 +287,9 @@ fn main() {
     let mut block2 = PairBlock::default();
     let mut production = |fx: &mut [f64], fy: &mut [f64]| {
         list.pack_positions(&beads.x, &beads.y, &mut pos2);
-        fx.fill(0.0);
-        fy.fill(0.0);
-        for (g, cells) in groups.iter().enumerate() {
-            let (a, b) = (
-                layout.starts[cells.start] as usize,
-                layout.starts[cells.end] as usize,
-            );
-            let slices = (&mut fx[a..b], &mut fy[a..b]);
+        per_group(groups, layout, (fx, fy), |g, a, slices| {
             kernels::pair_forces_group(&pos2, group_pairs, g, &law, a, &mut block2, slices);
-        }
+        });
     };
     // The production block kernel (`kernels::pair_forces_blocks`, per group), from the same list.
     let mut group_blocks = kernels::GroupBlocks::default();
@@ -317,16 +329,9 @@ fn main() {
     let mut pos3 = Vec::new();
     let mut production_blocks = |fx: &mut [f64], fy: &mut [f64]| {
         list.pack_positions(&beads.x, &beads.y, &mut pos3);
-        fx.fill(0.0);
-        fy.fill(0.0);
-        for (g, cells) in groups.iter().enumerate() {
-            let (a, b) = (
-                layout.starts[cells.start] as usize,
-                layout.starts[cells.end] as usize,
-            );
-            let slices = (&mut fx[a..b], &mut fy[a..b]);
+        per_group(groups, layout, (fx, fy), |g, a, slices| {
             kernels::pair_forces_blocks(&pos3, &group_blocks, g, &law, a, slices);
-        }
+        });
     };
     let (mut fx1, mut fy1) = (vec![0.0; n], vec![0.0; n]);
     let (mut fx2, mut fy2) = (vec![0.0; n], vec![0.0; n]);

@@ -17,44 +17,34 @@ use std::time::{Duration, Instant};
 
 const CHAINS: usize = 16;
 
-/// Square-root chains for `wall` seconds; returns chain steps per second.
-fn square_roots(wall: Duration) -> f64 {
-    let mut x = [0.0f64; CHAINS];
-    for (k, v) in x.iter_mut().enumerate() {
-        *v = 1.0 + k as f64;
-    }
-    let c = black_box(0.75);
-    let (start, mut steps) = (Instant::now(), 0u64);
-    while start.elapsed() < wall {
+/// `CHAINS` independent chains from `start(k)`, each stepped by `step` for `wall` seconds;
+/// returns chain steps per second.
+#[inline(always)]
+fn chains(wall: Duration, start: impl Fn(usize) -> f64, step: impl Fn(f64) -> f64) -> f64 {
+    let mut x: [f64; CHAINS] = std::array::from_fn(start);
+    let (begin, mut steps) = (Instant::now(), 0u64);
+    while begin.elapsed() < wall {
         for _ in 0..10_000 {
             for v in &mut x {
-                *v = (*v + c).sqrt();
+                *v = step(*v);
             }
         }
         steps += 10_000;
     }
     black_box(x);
-    (steps * CHAINS as u64) as f64 / start.elapsed().as_secs_f64()
+    (steps * CHAINS as u64) as f64 / begin.elapsed().as_secs_f64()
 }
 
-/// Multiply-add chains for `wall` seconds; returns chain steps per second.
+/// Square-root chains `x = sqrt(x + c)`.
+fn square_roots(wall: Duration) -> f64 {
+    let c = black_box(0.75);
+    chains(wall, |k| 1.0 + k as f64, |v| (v + c).sqrt())
+}
+
+/// Multiply-add chains `x = x a + b`.
 fn multiply_adds(wall: Duration) -> f64 {
-    let mut x = [0.0f64; CHAINS];
-    for (k, v) in x.iter_mut().enumerate() {
-        *v = k as f64;
-    }
     let (a, b) = (black_box(0.999_999), black_box(1e-3));
-    let (start, mut steps) = (Instant::now(), 0u64);
-    while start.elapsed() < wall {
-        for _ in 0..10_000 {
-            for v in &mut x {
-                *v = *v * a + b;
-            }
-        }
-        steps += 10_000;
-    }
-    black_box(x);
-    (steps * CHAINS as u64) as f64 / start.elapsed().as_secs_f64()
+    chains(wall, |k| k as f64, |v| v * a + b)
 }
 
 /// The loop alone, then two copies at once: the rate of one alone and the mean rate of the two.

@@ -39,6 +39,18 @@ struct Scattered {
     starts: Vec<u32>,
 }
 
+impl Scattered {
+    /// The Verlet list of these beads within `radius` in the periodic box of side `side`.
+    fn list(&self, side: f64, radius: f64) -> NeighbourList {
+        let mut list = NeighbourList::default();
+        let mut bins = CellList::default();
+        build_verlet_list(
+            &mut list, &mut bins, &self.x, &self.y, &self.cell, side, radius,
+        );
+        list
+    }
+}
+
 fn scattered_rings(seed: u64, beads: usize, side: f64) -> Scattered {
     let mut r = rand::rngs::StdRng::seed_from_u64(seed);
     let (mut x, mut y, mut cell, mut starts) = (Vec::new(), Vec::new(), Vec::new(), vec![0u32]);
@@ -96,17 +108,7 @@ fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
     let s = scattered_rings(seed, 1200, side);
     let layout = RingLayout { starts: &s.starts };
     let n = s.x.len();
-    let mut list = NeighbourList::default();
-    let mut bins = CellList::default();
-    build_verlet_list(
-        &mut list,
-        &mut bins,
-        &s.x,
-        &s.y,
-        &s.cell,
-        side,
-        law.cutoff() + 0.2,
-    );
+    let list = s.list(side, law.cutoff() + 0.2);
     let mut pos = Vec::new();
     list.pack_positions(&s.x, &s.y, &mut pos);
     let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
@@ -211,17 +213,7 @@ fn block_entries_cover_the_list_once() {
     let s = scattered_rings(7, 900, side);
     let layout = RingLayout { starts: &s.starts };
     let n = s.x.len();
-    let mut list = NeighbourList::default();
-    let mut bins = CellList::default();
-    build_verlet_list(
-        &mut list,
-        &mut bins,
-        &s.x,
-        &s.y,
-        &s.cell,
-        side,
-        law().rc_adh + 0.2,
-    );
+    let list = s.list(side, law().rc_adh + 0.2);
     for target in [1, 60, n] {
         let groups = cell_groups(layout, target);
         let mut blocks = GroupBlocks::default();

@@ -5,6 +5,7 @@
 
 use rayon::prelude::*;
 
+use crate::kernels::forces::ListStamp;
 use crate::loops::blocks::{BLOCK_LANES, BlockView, NO_SINK};
 use crate::loops::data::{PairPotential, RingLayout};
 use crate::neighbour::NeighbourList;
@@ -34,7 +35,7 @@ use crate::neighbour::NeighbourList;
 pub struct GroupBlocks {
     groups: Vec<Blocks>,
     /// The list build and groups these blocks were derived from.
-    stamp: Option<(u64, usize, Vec<std::ops::Range<usize>>)>,
+    stamp: ListStamp,
 }
 
 /// One group's blocks (see [`BlockView`]) and the partners its one-sided entries read.
@@ -117,9 +118,7 @@ impl GroupBlocks {
     /// `groups`.
     #[must_use]
     pub fn is_current(&self, list: &NeighbourList, groups: &[std::ops::Range<usize>]) -> bool {
-        self.stamp.as_ref().is_some_and(|(builds, len, g)| {
-            *builds == list.builds && *len == list.len() && g.as_slice() == groups
-        })
+        self.stamp.is_current(list, groups)
     }
 
     /// Rederives the blocks from `list` and `groups` unless they are current
@@ -149,7 +148,7 @@ impl GroupBlocks {
             .zip(groups)
             .with_max_len(crate::par::job_len(1))
             .for_each(|(blocks, cells)| blocks.rebuild(list, layout, cells.clone()));
-        self.stamp = Some((list.builds, list.len(), groups.to_vec()));
+        self.stamp = ListStamp::of(list, groups);
     }
 }
 

@@ -441,7 +441,7 @@ pub struct GroupPairs {
     /// line of packed positions), in bead order ([`Self::partner_lines`]).
     partner_lines: Vec<Vec<u32>>,
     /// The list build and groups these entries were derived from.
-    stamp: Option<(u64, usize, Vec<std::ops::Range<usize>>)>,
+    stamp: ListStamp,
 }
 
 impl GroupPairs {
@@ -483,9 +483,7 @@ impl GroupPairs {
     /// these `groups`.
     #[must_use]
     pub fn is_current(&self, list: &NeighbourList, groups: &[std::ops::Range<usize>]) -> bool {
-        self.stamp.as_ref().is_some_and(|(builds, len, g)| {
-            *builds == list.builds && *len == list.len() && g.as_slice() == groups
-        })
+        self.stamp.is_current(list, groups)
     }
 
     /// Rederives the entries from `list` and `groups` unless they are current
@@ -533,7 +531,30 @@ impl GroupPairs {
                 lines.sort_unstable();
                 lines.dedup_by_key(|j| *j / 4);
             });
-        self.stamp = Some((list.builds, list.len(), groups.to_vec()));
+        self.stamp = ListStamp::of(list, groups);
+    }
+}
+
+/// What arrays derived from the neighbour list and the cell groups ([`GroupPairs`],
+/// [`GroupBlocks`]) were derived from: the list's build count and length, and the groups.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ListStamp(Option<(u64, usize, Vec<std::ops::Range<usize>>)>);
+
+impl ListStamp {
+    /// The stamp of `list` and `groups`.
+    pub(crate) fn of(list: &NeighbourList, groups: &[std::ops::Range<usize>]) -> Self {
+        Self(Some((list.builds, list.len(), groups.to_vec())))
+    }
+
+    /// Whether this is the stamp of `list` and `groups`.
+    pub(crate) fn is_current(
+        &self,
+        list: &NeighbourList,
+        groups: &[std::ops::Range<usize>],
+    ) -> bool {
+        self.0.as_ref().is_some_and(|(builds, len, g)| {
+            *builds == list.builds && *len == list.len() && g.as_slice() == groups
+        })
     }
 }
 

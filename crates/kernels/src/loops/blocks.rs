@@ -31,6 +31,23 @@ pub(crate) struct BlockView<'a> {
     pub(crate) sinks: &'a [u32],
 }
 
+impl BlockView<'_> {
+    /// Checks the lengths every block kernel indexes by: two offsets per block (and one), a sink
+    /// per partner.
+    pub(crate) fn check(&self) {
+        assert_eq!(
+            self.offsets.len(),
+            2 * self.first.len() + 1,
+            "block offsets of other blocks"
+        );
+        assert_eq!(
+            self.partners.len(),
+            self.sinks.len(),
+            "sinks of other partners"
+        );
+    }
+}
+
 /// The sink of a one-sided partner: past every group's beads.
 pub(crate) const NO_SINK: u32 = u32::MAX;
 
@@ -51,6 +68,7 @@ pub(crate) fn block_pairs<L: PairPotential>(
     base: usize,
     (fx, fy): (&mut [f64], &mut [f64]),
 ) {
+    blocks.check();
     let rc2 = law.cutoff() * law.cutoff();
     let BlockView {
         first,
@@ -59,12 +77,6 @@ pub(crate) fn block_pairs<L: PairPotential>(
         partners,
         sinks,
     } = blocks;
-    assert_eq!(
-        offsets.len(),
-        2 * first.len() + 1,
-        "block offsets of other blocks"
-    );
-    assert_eq!(partners.len(), sinks.len(), "sinks of other partners");
     for (b, (&first, &live)) in first.iter().zip(live).enumerate() {
         let (first, live) = (first as usize, live as usize);
         let (mut bx, mut by) = ([FAR; BLOCK_LANES], [FAR; BLOCK_LANES]);

@@ -400,7 +400,7 @@ fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock
     m
 }
 
-/// The block pair kernel of this level (`super::blocks`).
+/// The block pair kernel of this level: the AVX2 code of `super::blocks`.
 #[target_feature(enable = "avx512f,popcnt")]
 pub(super) fn block_pairs<L: crate::loops::data::PairPotential>(
     pos: &[[f64; 2]],
@@ -409,5 +409,5 @@ pub(super) fn block_pairs<L: crate::loops::data::PairPotential>(
     base: usize,
     forces: (&mut [f64], &mut [f64]),
 ) {
-    super::blocks::block_pairs_avx512(pos, blocks, law, base, forces);
+    super::blocks::block_pairs_avx2(pos, blocks, law, base, forces);
 }

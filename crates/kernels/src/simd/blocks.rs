@@ -133,35 +133,9 @@ fn horizontal_sum(v: __m256d) -> f64 {
     _mm_cvtsd_f64(_mm_add_sd(s, _mm_unpackhi_pd(s, s)))
 }
 
-/// Checks what the kernels index without bounds checks.
-fn check(blocks: &BlockView<'_>) {
-    assert_eq!(
-        blocks.offsets.len(),
-        2 * blocks.first.len() + 1,
-        "block offsets of other blocks"
-    );
-    assert_eq!(
-        blocks.partners.len(),
-        blocks.sinks.len(),
-        "sinks of other partners"
-    );
-}
-
-/// [`crate::loops::blocks::block_pairs`] at the AVX-512 level: the AVX2 code (four lanes are
-/// what a block has; two partners in one eight-lane register measured slower, as more of them
-/// are computed).
-#[target_feature(enable = "avx512f,popcnt")]
-pub(super) fn block_pairs_avx512<L: PairPotential>(
-    pos: &[[f64; 2]],
-    blocks: BlockView<'_>,
-    law: &L,
-    base: usize,
-    forces: (&mut [f64], &mut [f64]),
-) {
-    block_pairs_avx2(pos, blocks, law, base, forces);
-}
-
-/// [`crate::loops::blocks::block_pairs`] in AVX2.
+/// [`crate::loops::blocks::block_pairs`] in AVX2, which the AVX-512 level runs too (four lanes
+/// are what a block has; two partners in one eight-lane register measured slower, as more of
+/// them are computed).
 #[target_feature(enable = "avx2,popcnt")]
 pub(super) fn block_pairs_avx2<L: PairPotential>(
     pos: &[[f64; 2]],
@@ -170,7 +144,7 @@ pub(super) fn block_pairs_avx2<L: PairPotential>(
     base: usize,
     (fx, fy): (&mut [f64], &mut [f64]),
 ) {
-    check(&blocks);
+    blocks.check();
     let rc2 = _mm256_set1_pd(law.cutoff() * law.cutoff());
     let BlockView {
         first,
