@@ -5,7 +5,6 @@
 
 use rayon::prelude::*;
 
-use crate::kernels::forces::ListStamp;
 use crate::loops::blocks::{BLOCK_LANES, BlockView, NO_SINK};
 use crate::loops::data::{PairPotential, RingLayout};
 use crate::neighbour::NeighbourList;
@@ -232,6 +231,29 @@ impl Blocks {
         }
         self.partner_lines.sort_unstable();
         self.partner_lines.dedup_by_key(|j| *j / 4);
+    }
+}
+
+/// What arrays derived from the neighbour list and the cell groups ([`GroupPairs`],
+/// [`GroupBlocks`]) were derived from: the list's build count and length, and the groups.
+#[derive(Clone, Debug, Default)]
+pub(crate) struct ListStamp(Option<(u64, usize, Vec<std::ops::Range<usize>>)>);
+
+impl ListStamp {
+    /// The stamp of `list` and `groups`.
+    pub(crate) fn of(list: &NeighbourList, groups: &[std::ops::Range<usize>]) -> Self {
+        Self(Some((list.builds, list.len(), groups.to_vec())))
+    }
+
+    /// Whether this is the stamp of `list` and `groups`.
+    pub(crate) fn is_current(
+        &self,
+        list: &NeighbourList,
+        groups: &[std::ops::Range<usize>],
+    ) -> bool {
+        self.0.as_ref().is_some_and(|(builds, len, g)| {
+            *builds == list.builds && *len == list.len() && g.as_slice() == groups
+        })
     }
 }
 

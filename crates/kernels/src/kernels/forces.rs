@@ -3,7 +3,7 @@
 
 use rayon::prelude::*;
 
-use crate::kernels::blocks::{GroupBlocks, pair_forces_blocks};
+use crate::kernels::blocks::{GroupBlocks, ListStamp, pair_forces_blocks};
 use crate::loops::data::*;
 use crate::loops::portable::*;
 use crate::neighbour::NeighbourList;
@@ -532,29 +532,6 @@ impl GroupPairs {
                 lines.dedup_by_key(|j| *j / 4);
             });
         self.stamp = ListStamp::of(list, groups);
-    }
-}
-
-/// What arrays derived from the neighbour list and the cell groups ([`GroupPairs`],
-/// [`GroupBlocks`]) were derived from: the list's build count and length, and the groups.
-#[derive(Clone, Debug, Default)]
-pub(crate) struct ListStamp(Option<(u64, usize, Vec<std::ops::Range<usize>>)>);
-
-impl ListStamp {
-    /// The stamp of `list` and `groups`.
-    pub(crate) fn of(list: &NeighbourList, groups: &[std::ops::Range<usize>]) -> Self {
-        Self(Some((list.builds, list.len(), groups.to_vec())))
-    }
-
-    /// Whether this is the stamp of `list` and `groups`.
-    pub(crate) fn is_current(
-        &self,
-        list: &NeighbourList,
-        groups: &[std::ops::Range<usize>],
-    ) -> bool {
-        self.0.as_ref().is_some_and(|(builds, len, g)| {
-            *builds == list.builds && *len == list.len() && g.as_slice() == groups
-        })
     }
 }
 
