@@ -5,12 +5,10 @@
 
 mod common;
 
-use rand::{RngExt, SeedableRng};
 use tissue_ecs::kernels::{
-    self, GroupBlocks, GroupPairs, PairLaw, PairPotential, RingLayout, cell_groups,
-    pair_forces_blocks, pair_forces_blocks_scalar, pair_forces_brute_force,
+    self, GroupBlocks, PairLaw, PairPotential, RingLayout, cell_groups, pair_forces_blocks,
+    pair_forces_blocks_scalar, pair_forces_brute_force,
 };
-use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::Simulation;
 use tissue_ecs::tissue::{Beads, SimBox, StepParams, Workspace};
@@ -26,47 +24,6 @@ fn law() -> PairLaw {
         k_adh: p.k_adh,
         rc_adh: p.rc_adh,
     }
-}
-
-/// Beads scattered over a periodic box of side `side` (shifted by whole sides, so positions are
-/// unwrapped), owned by consecutive "rings" of 1 to 13 beads: every length modulo four, so
-/// blocks with one to four live lanes. A ring's beads are scattered too, so a block's lanes lie
-/// far apart and a partner is often inside the cut-off of one lane only.
-struct Scattered {
-    x: Vec<f64>,
-    y: Vec<f64>,
-    cell: Vec<u32>,
-    starts: Vec<u32>,
-}
-
-impl Scattered {
-    /// The Verlet list of these beads within `radius` in the periodic box of side `side`.
-    fn list(&self, side: f64, radius: f64) -> NeighbourList {
-        let mut list = NeighbourList::default();
-        let mut bins = CellList::default();
-        build_verlet_list(
-            &mut list, &mut bins, &self.x, &self.y, &self.cell, side, radius,
-        );
-        list
-    }
-}
-
-fn scattered_rings(seed: u64, beads: usize, side: f64) -> Scattered {
-    let mut r = rand::rngs::StdRng::seed_from_u64(seed);
-    let (mut x, mut y, mut cell, mut starts) = (Vec::new(), Vec::new(), Vec::new(), vec![0u32]);
-    while x.len() < beads {
-        let m = r.random_range(1..=13);
-        let a = starts.len() as u32 - 1;
-        for _ in 0..m {
-            let k = |r: &mut rand::rngs::StdRng| f64::from(r.random_range(-2i32..=2)) * side;
-            let (kx, ky) = (k(&mut r), k(&mut r));
-            x.push(r.random_range(0.0..side) + kx);
-            y.push(r.random_range(0.0..side) + ky);
-            cell.push(a);
-        }
-        starts.push(x.len() as u32);
-    }
-    Scattered { x, y, cell, starts }
 }
 
 /// A block kernel's signature (`pair_forces_blocks` or its portable reference).
@@ -105,7 +62,7 @@ fn bits(v: &[f64]) -> Vec<u64> {
 /// pair mutual but those through images); the vector level's bits equal the portable code's.
 fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
     let side = 6.1;
-    let s = scattered_rings(seed, 1200, side);
+    let s = common::scattered_rings(seed, 1200, side);
     let layout = RingLayout { starts: &s.starts };
     let n = s.x.len();
     let list = s.list(side, law.cutoff() + 0.2);
@@ -206,11 +163,12 @@ fn block_kernel_runs_a_users_pair_law() {
 /// Every bead pair of different cells within the list's reach is met exactly once in a group's
 /// blocks, as a mutual entry of the earlier block or as a one-sided entry of each side: the
 /// blocks' entries, expanded to bead pairs, cover the list and count each in-group pair once;
-/// blocks are fours of a ring from its first bead (the blocks without partners left out).
+/// blocks are fours of a ring from its first bead (the blocks without partners left out); the
+/// partner lines name each line of one-sided partners once; `sync` follows a rebuilt list.
 #[test]
 fn block_entries_cover_the_list_once() {
     let side = 6.1;
-    let s = scattered_rings(7, 900, side);
+    let s = common::scattered_rings(7, 900, side);
     let layout = RingLayout { starts: &s.starts };
     let n = s.x.len();
     let list = s.list(side, law().rc_adh + 0.2);
@@ -257,6 +215,22 @@ fn block_entries_cover_the_list_once() {
                     }
                 }
             }
+            // The partner lines name each run of four slots (a 64-byte line of packed
+            // positions) that holds a one-sided partner, once, in order, by one such partner.
+            let mut runs: Vec<u32> = blocks
+                .of_group(g)
+                .flat_map(|(.., one_sided)| one_sided.iter().map(|j| j / 4))
+                .collect();
+            runs.sort_unstable();
+            runs.dedup();
+            let lines = blocks.partner_lines(g);
+            let line_runs: Vec<u32> = lines.iter().map(|j| j / 4).collect();
+            assert_eq!(line_runs, runs, "groups of {target}, group {g}");
+            assert!(lines.iter().all(|j| {
+                blocks
+                    .of_group(g)
+                    .any(|(.., one_sided)| one_sided.contains(j))
+            }));
         }
         for i in 0..n {
             for e in list.entries(i) {
@@ -269,17 +243,41 @@ fn block_entries_cover_the_list_once() {
             }
         }
     }
+    // After a list build from moved beads, `sync` rederives the blocks, as a fresh build does.
+    let groups = cell_groups(layout, 60);
+    let all = |b: &GroupBlocks| {
+        (0..b.groups())
+            .flat_map(|g| {
+                b.of_group(g)
+                    .map(|(f, l, m, o)| (f, l, m.to_vec(), o.to_vec()))
+            })
+            .collect::<Vec<_>>()
+    };
+    let mut blocks = GroupBlocks::default();
+    blocks.sync(&list, layout, &groups);
+    let before = all(&blocks);
+    // Every bead moved by its own amount, the list rebuilt in place (its build count advances).
+    let x: Vec<f64> =
+        s.x.iter()
+            .enumerate()
+            .map(|(i, v)| v + 0.3 * (i as f64).sin())
+            .collect();
+    let mut list = list;
+    let mut bins = tissue_ecs::neighbour::CellList::default();
+    let radius = law().rc_adh + 0.2;
+    tissue_ecs::neighbour::build_verlet_list(&mut list, &mut bins, &x, &s.y, &s.cell, side, radius);
+    assert!(!blocks.is_current(&list, &groups));
+    blocks.sync(&list, layout, &groups);
+    let mut fresh = GroupBlocks::default();
+    fresh.rebuild(&list, layout, &groups);
+    assert_eq!(all(&blocks), all(&fresh));
+    assert_ne!(all(&blocks), before, "the rebuild changed nothing?");
 }
 
 /// A real tissue's force pass (the production [`kernels::all_forces`], ring forces plus the
 /// block kernel), minus its ring forces, against the brute-force pair sum: `sets` change the
 /// shipped `scene`, which runs `steps` steps first (2000 passive, the rest active).
 fn tissue_pairs_match_brute_force(scene: &str, sets: &[&str], steps: u64) -> Vec<usize> {
-    assert_eq!(
-        kernels::pair_path(),
-        kernels::PairPath::Blocks,
-        "the default path"
-    );
     let path = format!("{}/scenes/{scene}", env!("CARGO_MANIFEST_DIR"));
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let scene = LoadedScene::from_file(&path, &sets).expect("scene");
@@ -307,7 +305,6 @@ fn tissue_pairs_match_brute_force(scene: &str, sets: &[&str], steps: u64) -> Vec
         constants: &ws.constants,
         groups: &ws.groups,
         list: &ws.list,
-        pairs: &GroupPairs::default(),
         blocks: &blocks,
         law: &law,
     };

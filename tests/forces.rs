@@ -4,9 +4,8 @@ mod common;
 
 use rand::RngExt;
 use tissue_ecs::kernels::{
-    GroupPairs, PairBlock, PairLaw, PairPotential, RingConstants, RingLayout, cell_groups,
-    pair_forces, pair_forces_brute_force, pair_forces_group, pair_forces_group_scalar,
-    pair_forces_range, pair_forces_range_scalar, ring_forces, ring_forces_range,
+    PairBlock, PairLaw, PairPotential, RingConstants, RingLayout, cell_groups, pair_forces,
+    pair_forces_brute_force, pair_forces_range, ring_forces, ring_forces_range,
 };
 use tissue_ecs::neighbour::{CellList, NeighbourList, brute_force_pairs, build_verlet_list};
 use tissue_ecs::params::Params;
@@ -296,40 +295,6 @@ fn pair_forces_from_the_list_match_brute_force_and_sum_to_zero() {
     }
 }
 
-/// The vector pair kernel (AVX-512 or AVX2, `tissue_ecs::simd`, the highest level this processor
-/// has; `tests/simd.rs` checks every level) and the portable scalar one give the same bits: dense
-/// and sparse lists (owners of eight consecutive entries within one window of eight beads, or
-/// not), block tails that are not whole vectors, coincident beads (zero force) and a bead at NaN
-/// (its entries dropped by both), over bead ranges that start and end anywhere.
-#[test]
-fn vector_pair_kernel_gives_the_scalar_bits() {
-    assert_eq!(
-        tissue_ecs::simd::level(),
-        tissue_ecs::simd::detected_level(),
-        "the highest vector level this processor has must be the one that runs"
-    );
-    if !tissue_ecs::simd::active() {
-        eprintln!(
-            "no AVX2 or AVX-512 here: the dispatching kernel runs the scalar code on both sides"
-        );
-    }
-    let l = law();
-    let mut block = PairBlock::default();
-    let mut compared = 0;
-    common::pair_kernel_cases(900, 6, 8, l.rc_adh, |ctx, pos, list, beads| {
-        let len = beads.len();
-        let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
-        pair_forces_range(pos, list, &l, beads.clone(), &mut block, &mut vx, &mut vy);
-        let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
-        pair_forces_range_scalar(pos, list, &l, beads.clone(), &mut block, &mut sx, &mut sy);
-        let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-        assert_eq!(bits(&vx), bits(&sx), "{ctx}");
-        assert_eq!(bits(&vy), bits(&sy), "{ctx}");
-        compared += list.offsets[beads.end] - list.offsets[beads.start];
-    });
-    assert!(compared > 100_000, "only {compared} entries compared");
-}
-
 /// A pair law of a user's own: a soft harmonic repulsion `f(r) = -k (rc - r)` inside `rc`, with
 /// no adhesion. Adding it is this type and nothing else of the engine.
 struct SoftRepulsion {
@@ -350,8 +315,8 @@ impl PairPotential for SoftRepulsion {
 }
 
 /// Every pair kernel runs a law that is not the model's, through the `PairPotential` trait: the
-/// list-based forces match the brute-force sum over all pairs (to 1e-12 of the largest), sum to
-/// zero, and the vector path gives the portable path's bits, as for the model's law.
+/// list-based forces match the brute-force sum over all pairs (to 1e-12 of the largest) and sum
+/// to zero, as for the model's law (`tests/block_kernel.rs` runs it through the block kernel).
 #[test]
 fn a_new_pair_law_is_one_type_and_every_kernel_runs_it() {
     let side = 6.1;
@@ -360,25 +325,15 @@ fn a_new_pair_law_is_one_type_and_every_kernel_runs_it() {
         let Checked { x, y, list, fx, fy } =
             pair_forces_checked_against_brute_force(&soft, 70 + seed, side);
         let n = x.len();
-        // The vector and portable paths give the same bits for it too.
-        let mut pos = Vec::new();
-        list.pack_positions(&x, &y, &mut pos);
-        let mut block = PairBlock::default();
-        let (mut vx, mut vy) = (vec![0.0; n], vec![0.0; n]);
-        pair_forces_range(&pos, &list, &soft, 0..n, &mut block, &mut vx, &mut vy);
-        let (mut sx, mut sy) = (vec![0.0; n], vec![0.0; n]);
-        pair_forces_range_scalar(&pos, &list, &soft, 0..n, &mut block, &mut sx, &mut sy);
-        assert_eq!(vx, sx);
-        assert_eq!(vy, sy);
-        // And it differs from the model's law on the same list (the trait is what ran).
+        // It differs from the model's law on the same list (the trait is what ran).
         let (mut mx, mut my) = (vec![0.0; n], vec![0.0; n]);
         pair_forces(&x, &y, &list, &law(), 256, &mut mx, &mut my);
         assert!(fx != mx && fy != my);
     }
 }
 
-/// A list whose partner index lies beyond the packed positions panics in both kernels instead of
-/// reading outside them (the list's fields are public, so the vector code cannot trust them).
+/// A list whose partner index lies beyond the packed positions panics instead of reading outside
+/// them (the list's fields are public).
 #[test]
 fn pair_kernel_refuses_an_entry_beyond_the_positions() {
     let side = 6.1;
@@ -391,19 +346,12 @@ fn pair_kernel_refuses_an_entry_beyond_the_positions() {
     list.pack_positions(&x, &y, &mut pos);
     let e = list.offsets[100] as usize;
     list.pairs[e][1] = pos.len() as u32 + 5;
-    for scalar in [false, true] {
-        let caught = std::panic::catch_unwind(|| {
-            let (mut fx, mut fy) = (vec![0.0; 400], vec![0.0; 400]);
-            let mut block = PairBlock::default();
-            let kernel = if scalar {
-                pair_forces_range_scalar
-            } else {
-                pair_forces_range
-            };
-            kernel(&pos, &list, &l, 0..400, &mut block, &mut fx, &mut fy);
-        });
-        assert!(caught.is_err(), "scalar {scalar}: no panic");
-    }
+    let caught = std::panic::catch_unwind(|| {
+        let (mut fx, mut fy) = (vec![0.0; 400], vec![0.0; 400]);
+        let mut block = PairBlock::default();
+        pair_forces_range(&pos, &list, &l, 0..400, &mut block, &mut fx, &mut fy);
+    });
+    assert!(caught.is_err(), "no panic");
 }
 
 /// Sixty irregular rings of 25 beads in a box of side 9, overlapping across the periodic
@@ -455,7 +403,7 @@ fn overlapping_rings() -> (
     (x, y, starts, c, list)
 }
 
-/// The force pass over cell groups (ring kernel, then the group pairs: mutual pairs once) against
+/// The force pass over cell groups (ring kernel, then the ring blocks: pairs in a group once) against
 /// the separate kernels over the full list: equal to rounding, for groups from a few cells to the
 /// whole tissue, and its net force is the sum of its forces.
 #[test]
@@ -478,8 +426,6 @@ fn grouped_force_pass_matches_the_separate_kernels() {
     let scale = ax.iter().chain(&ay).map(|f| f.abs()).fold(0.0, f64::max);
     for target in [50, 200, 700, n] {
         let groups = cell_groups(layout, target);
-        let mut pairs = GroupPairs::default();
-        pairs.sync(&list, layout, &groups);
         let mut blocks = tissue_ecs::kernels::GroupBlocks::default();
         blocks.sync(&list, layout, &groups);
         let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
@@ -488,7 +434,6 @@ fn grouped_force_pass_matches_the_separate_kernels() {
             constants: &c,
             groups: &groups,
             list: &list,
-            pairs: &pairs,
             blocks: &blocks,
             law: &l,
         };
@@ -510,141 +455,7 @@ fn grouped_force_pass_matches_the_separate_kernels() {
             (net.0 - sx).abs() < 1e-10 && (net.1 - sy).abs() < 1e-10,
             "{net:?} vs ({sx}, {sy})"
         );
-        // The vector group kernel (where the processor has AVX-512) gives the scalar bits.
-        let mut pos = Vec::new();
-        list.pack_positions(&x, &y, &mut pos);
-        let mut block = PairBlock::default();
-        for (g, cells) in groups.iter().enumerate() {
-            let base = starts[cells.start] as usize;
-            let len = starts[cells.end] as usize - base;
-            let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
-            pair_forces_group(&pos, &pairs, g, &l, base, &mut block, (&mut vx, &mut vy));
-            let (mut qx, mut qy) = (vec![0.5; len], vec![-0.25; len]);
-            pair_forces_group_scalar(&pos, &pairs, g, &l, base, &mut block, (&mut qx, &mut qy));
-            let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&vx), bits(&qx), "groups of {target}, group {g}");
-            assert_eq!(bits(&vy), bits(&qy), "groups of {target}, group {g}");
-        }
     }
-}
-
-/// The group pairs hold every entry of the full list exactly once, as an entry of its owner's
-/// group or as the mirror of a mutual pair: the mutual pairs are the in-group pairs with owner
-/// below partner, the one-sided entries those whose partner is outside the group (ghosts
-/// included), each part in list order and padded to runs of eight whose owners fit one window of
-/// eight beads; the partner lines name each run of four beads that holds a one-sided partner
-/// once; and `sync` rederives them after a rebuild.
-#[test]
-fn group_pairs_partition_the_list() {
-    let (x, y, starts, _, mut list) = overlapping_rings();
-    let layout = RingLayout { starts: &starts };
-    let groups = cell_groups(layout, 200);
-    assert!(groups.len() > 4);
-    let mut pairs = GroupPairs::default();
-    pairs.sync(&list, layout, &groups);
-    assert_eq!(pairs.groups(), groups.len());
-    let mut covered = 0;
-    for (g, cells) in groups.iter().enumerate() {
-        let beads = starts[cells.start]..starts[cells.end];
-        let (mutual, one_sided) = pairs.of_group(g);
-        let entries: Vec<[u32; 2]> = (beads.start..beads.end)
-            .flat_map(|i| list.entries(i as usize).map(|e| list.pairs[e]))
-            .collect();
-        let expect_mutual: Vec<_> = entries
-            .iter()
-            .copied()
-            .filter(|&[o, j]| beads.contains(&j) && o < j)
-            .collect();
-        let expect_one_sided: Vec<_> = entries
-            .iter()
-            .copied()
-            .filter(|&[_, j]| !beads.contains(&j))
-            .collect();
-        for part in [mutual, one_sided] {
-            // Padding (a bead with itself) fills each run of eight entries whose owners would
-            // not fit one window of eight consecutive beads, and the end of each part.
-            assert_eq!(part.len() % 8, 0, "group {g}");
-            for run in part.chunks(8) {
-                let w = run[0][0];
-                assert!(run.iter().all(|&[o, _]| (w..w + 8).contains(&o)), "{run:?}");
-            }
-        }
-        let real = |part: &[[u32; 2]]| {
-            part.iter()
-                .copied()
-                .filter(|&[o, j]| o != j)
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(real(mutual), expect_mutual, "group {g}");
-        assert_eq!(real(one_sided), expect_one_sided, "group {g}");
-        // One partner per run of four beads holding any one-sided partner, in order: every
-        // partner's run is there, once, and nothing else.
-        let lines = pairs.partner_lines(g);
-        assert!(
-            lines.windows(2).all(|w| w[0] / 4 < w[1] / 4),
-            "group {g}: {lines:?}"
-        );
-        let mut runs: Vec<u32> = expect_one_sided.iter().map(|&[_, j]| j / 4).collect();
-        runs.sort_unstable();
-        runs.dedup();
-        assert_eq!(
-            lines.iter().map(|j| j / 4).collect::<Vec<_>>(),
-            runs,
-            "group {g}"
-        );
-        assert!(
-            lines
-                .iter()
-                .all(|j| expect_one_sided.iter().any(|&[_, p]| p == *j))
-        );
-        let padding = mutual.len() + one_sided.len() - expect_mutual.len() - expect_one_sided.len();
-        assert!(
-            padding < (mutual.len() + one_sided.len()) / 2,
-            "group {g}: {padding} pads"
-        );
-        // Each mutual pair's mirror is in the list too, so it stands for two entries.
-        for &[o, j] in &expect_mutual {
-            assert!(list.entries(j as usize).any(|e| list.pairs[e] == [j, o]));
-        }
-        covered += 2 * expect_mutual.len() + expect_one_sided.len();
-    }
-    assert_eq!(covered, list.len());
-    let real: usize = (0..pairs.groups())
-        .map(|g| {
-            let (m, o) = pairs.of_group(g);
-            m.iter().chain(o).filter(|&&[o, j]| o != j).count()
-        })
-        .sum();
-    assert!(real < list.len() * 9 / 10, "few mutual pairs");
-    // A rebuild from moved beads is picked up.
-    let all = |p: &GroupPairs| {
-        (0..p.groups())
-            .map(|g| {
-                let (m, o) = p.of_group(g);
-                (m.to_vec(), o.to_vec())
-            })
-            .collect::<Vec<_>>()
-    };
-    let before = all(&pairs);
-    let x2: Vec<f64> = x.iter().map(|v| v + 0.05).collect();
-    let cell: Vec<u32> = (0..60u32)
-        .flat_map(|a| std::iter::repeat_n(a, 25))
-        .collect();
-    let mut bins = CellList::default();
-    build_verlet_list(
-        &mut list,
-        &mut bins,
-        &x2,
-        &y,
-        &cell,
-        9.0,
-        law().rc_adh + 0.2,
-    );
-    pairs.sync(&list, layout, &groups);
-    let mut fresh = GroupPairs::default();
-    fresh.rebuild(&list, layout, &groups);
-    assert_eq!(all(&pairs), all(&fresh));
-    assert_ne!(all(&pairs), before, "the rebuild changed nothing?");
 }
 
 /// The ghost images of the list: each is a distinct (bead, non-zero shift), its packed position

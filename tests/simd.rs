@@ -5,7 +5,9 @@
 
 mod common;
 
-use tissue_ecs::kernels::{PairBlock, PairLaw, pair_forces_range, pair_forces_range_scalar};
+use tissue_ecs::kernels::{
+    GroupBlocks, PairLaw, RingLayout, cell_groups, pair_forces_blocks, pair_forces_blocks_scalar,
+};
 use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
 use tissue_ecs::simd::{Level, set_max_level};
 
@@ -147,9 +149,13 @@ fn vector_binning_gives_the_portable_bins() {
     assert!(levels.is_empty() || compared > 8000 * levels.len());
 }
 
-/// The pair kernel of every vector level gives the portable kernel's bits: dense and sparse lists,
-/// block tails that are not whole vectors, coincident beads (zero force) and a bead at NaN (its
-/// entries dropped by all), over bead ranges that start and end anywhere.
+/// A block kernel's signature (`pair_forces_blocks` or its portable reference).
+type BlockKernel = fn(&[[f64; 2]], &GroupBlocks, usize, &PairLaw, usize, (&mut [f64], &mut [f64]));
+
+/// The block pair kernel of every vector level gives the portable kernel's bits onto existing
+/// forces: rings of 1 to 13 beads (blocks of one to four live lanes), periodic images, groups of
+/// one cell (every pair one-sided) to the whole tissue (every pair mutual but those through
+/// images), and a sparse list (radius 1: most partners with no lane inside the cut-off).
 #[test]
 fn every_level_pair_kernel_gives_the_scalar_bits() {
     let levels = vector_levels();
@@ -163,25 +169,43 @@ fn every_level_pair_kernel_gives_the_scalar_bits() {
         k_adh: p.k_adh,
         rc_adh: p.rc_adh,
     };
-    let mut block = PairBlock::default();
+    let side = 6.1;
     let mut compared = 0;
-    common::pair_kernel_cases(700, 4, 6, law.rc_adh, |ctx, pos, list, beads| {
-        let len = beads.len();
-        let (mut sx, mut sy) = (vec![0.5; len], vec![-0.25; len]);
-        pair_forces_range_scalar(pos, list, &law, beads.clone(), &mut block, &mut sx, &mut sy);
-        for &level in &levels {
-            let (mut vx, mut vy) = (vec![0.5; len], vec![-0.25; len]);
-            at_level(level, || {
-                pair_forces_range(pos, list, &law, beads.clone(), &mut block, &mut vx, &mut vy);
-            });
-            assert_eq!(first_difference(&vx, &sx), None, "{level:?}: {ctx}, x");
-            assert_eq!(first_difference(&vy, &sy), None, "{level:?}: {ctx}, y");
-            compared += list.offsets[beads.end] - list.offsets[beads.start];
+    for seed in 0..3 {
+        let s = common::scattered_rings(40 + seed, 1200, side);
+        let layout = RingLayout { starts: &s.starts };
+        let n = s.x.len();
+        for radius in [law.rc_adh + 0.2, 1.0] {
+            let list = s.list(side, radius);
+            let mut pos = Vec::new();
+            list.pack_positions(&s.x, &s.y, &mut pos);
+            for target in [1, 20, n] {
+                let groups = cell_groups(layout, target);
+                let mut blocks = GroupBlocks::default();
+                blocks.rebuild(&list, layout, &groups);
+                let forces = |kernel: BlockKernel| {
+                    let (mut fx, mut fy) = (vec![0.5; n], vec![-0.25; n]);
+                    for (g, cells) in groups.iter().enumerate() {
+                        let a = s.starts[cells.start] as usize;
+                        let b = s.starts[cells.end] as usize;
+                        kernel(&pos, &blocks, g, &law, a, (&mut fx[a..b], &mut fy[a..b]));
+                    }
+                    (fx, fy)
+                };
+                let (sx, sy) = forces(pair_forces_blocks_scalar);
+                for &level in &levels {
+                    let (vx, vy) = at_level(level, || forces(pair_forces_blocks));
+                    let ctx = format!("seed {seed}, radius {radius}, groups of {target}");
+                    assert_eq!(first_difference(&vx, &sx), None, "{level:?}: {ctx}, x");
+                    assert_eq!(first_difference(&vy, &sy), None, "{level:?}: {ctx}, y");
+                    compared += blocks.len();
+                }
+            }
         }
-    });
+    }
     assert!(
-        levels.is_empty() || compared > 50_000 * levels.len() as u32,
-        "only {compared} entries compared"
+        levels.is_empty() || compared > 50_000 * levels.len(),
+        "only {compared} block entries compared"
     );
 }
 

@@ -59,29 +59,23 @@ pub struct BenchArgs {
     /// code. The two give the same bits.
     #[arg(long, conflicts_with = "compare_unfused")]
     compare_scalar: bool,
-    /// Like --compare-unfused, alternating the pair kernels: ring blocks against their partners
-    /// (the default, `kernels::GroupBlocks`) with per group its mutual pairs and one-sided
-    /// entries (`kernels::GroupPairs`). The same forces to rounding, not the same bits, so the
-    /// tissue's path differs from a run on either kernel alone.
-    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar"])]
-    compare_pairs: bool,
     /// Also print where the timed steps' time went: each step section's microseconds per step
     /// (the timing table of a scene run), and per worker the fused pass's phases (computing
     /// forces, waiting for the other workers' last groups, moving the beads).
-    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar", "compare_pairs"])]
+    #[arg(long, conflicts_with_all = ["compare_unfused", "compare_scalar"])]
     phases: bool,
     /// Instead of segments, build a second tissue of this many cells (same density and
     /// parameters), relax both, and alternate blocks of equal bead-steps between them (200 steps
     /// of the larger one and as many bead-steps of the other): prints each one's bead-steps/s and
     /// the ratio of the --cells tissue's rate to this one's. Both see the same drift of a shared
     /// machine, so the ratio measures the scaling where separate runs cannot.
-    #[arg(long, value_name = "CELLS", conflicts_with_all = ["compare_unfused", "compare_scalar", "compare_pairs", "phases"])]
+    #[arg(long, value_name = "CELLS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases"])]
     against: Option<u32>,
     /// Instead of segments, relax the tissue twice, once on --threads workers and once on a
     /// second pool of this many, and alternate 200-step blocks between the two: prints each
     /// one's bead-steps/s, the ratio of the --threads rate to this one's, and whether the two
     /// runs ended with the same bits (they must: results do not depend on the thread count).
-    #[arg(long, value_name = "THREADS", conflicts_with_all = ["compare_unfused", "compare_scalar", "compare_pairs", "phases", "against"])]
+    #[arg(long, value_name = "THREADS", conflicts_with_all = ["compare_unfused", "compare_scalar", "phases", "against"])]
     against_threads: Option<usize>,
 }
 
@@ -165,7 +159,7 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
     let mut before = None;
     let result = pool.install(|| -> Result<(f64, Vec<f64>, usize, u64)> {
         // Only the summary line (not the alternated comparisons) prints the memory.
-        if !(a.compare_unfused || a.compare_scalar || a.compare_pairs) {
+        if !(a.compare_unfused || a.compare_scalar) {
             before = program_memory(a, &dir)?;
         }
         let mut sim = relaxed_tissue(&scene, &dir, a.relax)?;
@@ -176,17 +170,6 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
                     .fused = first;
             })
             .map(|()| (0.0, Vec::new(), 0, 0));
-        }
-        if a.compare_pairs {
-            let compared = compare(&mut sim, a.steps, ["blocks", "groups"], |_, first| {
-                tissue_ecs::kernels::set_pair_path(if first {
-                    tissue_ecs::kernels::PairPath::Blocks
-                } else {
-                    tissue_ecs::kernels::PairPath::Groups
-                });
-            });
-            tissue_ecs::kernels::set_pair_path(tissue_ecs::kernels::PairPath::Blocks);
-            return compared.map(|()| (0.0, Vec::new(), 0, 0));
         }
         if a.compare_scalar {
             anyhow::ensure!(
@@ -234,7 +217,7 @@ pub fn bench(a: &BenchArgs) -> Result<ExitCode> {
     });
     let _ = std::fs::remove_dir_all(&dir);
     let (wall, mut rates, beads, builds) = result?;
-    if a.compare_unfused || a.compare_scalar || a.compare_pairs {
+    if a.compare_unfused || a.compare_scalar {
         return Ok(ExitCode::SUCCESS);
     }
     rates.sort_by(f64::total_cmp);

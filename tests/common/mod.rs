@@ -61,50 +61,43 @@ pub fn scattered_beads(
     (x, y, cell)
 }
 
-/// The cases on which the pair kernels are compared: for each of `seeds` seeds (from
-/// `seed_base`), scattered beads in a box of side 6.1 with a dense list (radius `rc_adh + 0.2`,
-/// the skin's), one at the cut-off and a sparse one (radius 1: most entries beyond the cut-off),
-/// two beads of different cells on top of each other (r = 0) and, for the last seed, a bead at
-/// NaN; then `ranges` random bead ranges, which start and end anywhere. Calls `check(context,
-/// packed positions, list, range)` for each range.
-pub fn pair_kernel_cases(
-    seed_base: u64,
-    seeds: u64,
-    ranges: usize,
-    rc_adh: f64,
-    mut check: impl FnMut(
-        &str,
-        &[[f64; 2]],
-        &tissue_ecs::neighbour::NeighbourList,
-        std::ops::Range<usize>,
-    ),
-) {
-    use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
-    let side = 6.1;
-    for seed in 0..seeds {
-        for (n, radius) in [(1200, rc_adh + 0.2), (150, rc_adh), (2500, 1.0)] {
-            let (mut x, mut y, cell) = scattered_beads(seed_base + seed, n, 30, side);
-            let twin = (0..n).find(|&j| cell[j] != cell[7]).unwrap();
-            (x[twin], y[twin]) = (x[7], y[7]);
-            let mut list = NeighbourList::default();
-            let mut bins = CellList::default();
-            build_verlet_list(&mut list, &mut bins, &x, &y, &cell, side, radius);
-            if seed == seeds - 1 {
-                x[11] = f64::NAN;
-            }
-            let mut pos = Vec::new();
-            list.pack_positions(&x, &y, &mut pos);
-            let mut r = rng(seed);
-            for _ in 0..ranges {
-                let a = r.random_range(0..n);
-                let b = r.random_range(a..=n);
-                check(
-                    &format!("seed {seed} n {n} beads {a}..{b}"),
-                    &pos,
-                    &list,
-                    a..b,
-                );
-            }
-        }
+/// Beads scattered over a periodic box of side `side` (shifted by whole sides, so positions are
+/// unwrapped), owned by consecutive "rings" of 1 to 13 beads: every length modulo four, so
+/// blocks with one to four live lanes. A ring's beads are scattered too, so a block's lanes lie
+/// far apart and a partner is often inside the cut-off of one lane only.
+pub struct Scattered {
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub cell: Vec<u32>,
+    pub starts: Vec<u32>,
+}
+
+impl Scattered {
+    /// The Verlet list of these beads within `radius` in the periodic box of side `side`.
+    pub fn list(&self, side: f64, radius: f64) -> tissue_ecs::neighbour::NeighbourList {
+        let mut list = tissue_ecs::neighbour::NeighbourList::default();
+        let mut bins = tissue_ecs::neighbour::CellList::default();
+        tissue_ecs::neighbour::build_verlet_list(
+            &mut list, &mut bins, &self.x, &self.y, &self.cell, side, radius,
+        );
+        list
     }
+}
+
+pub fn scattered_rings(seed: u64, beads: usize, side: f64) -> Scattered {
+    let mut r = rand::rngs::StdRng::seed_from_u64(seed);
+    let (mut x, mut y, mut cell, mut starts) = (Vec::new(), Vec::new(), Vec::new(), vec![0u32]);
+    while x.len() < beads {
+        let m = r.random_range(1..=13);
+        let a = starts.len() as u32 - 1;
+        for _ in 0..m {
+            let k = |r: &mut rand::rngs::StdRng| f64::from(r.random_range(-2i32..=2)) * side;
+            let (kx, ky) = (k(&mut r), k(&mut r));
+            x.push(r.random_range(0.0..side) + kx);
+            y.push(r.random_range(0.0..side) + ky);
+            cell.push(a);
+        }
+        starts.push(x.len() as u32);
+    }
+    Scattered { x, y, cell, starts }
 }

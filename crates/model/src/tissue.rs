@@ -576,12 +576,9 @@ pub struct Workspace {
     pub groups: Vec<std::ops::Range<usize>>,
     /// Neighbour list, built from [`StepState::ref_x`] and `ref_y`.
     pub list: NeighbourList,
-    /// The list rearranged by group for the force pass (mutual pairs once), rederived from
-    /// `list` and `groups` by [`tissue_ecs_step::systems::compute_forces`] whenever it is no longer current
-    /// ([`tissue_ecs_kernels::kernels::GroupPairs::is_current`]).
-    pub pairs: tissue_ecs_kernels::kernels::GroupPairs,
-    /// The list rearranged into ring blocks by group for the block pair kernel, rederived like
-    /// `pairs` (each only while its [`tissue_ecs_kernels::kernels::pair_path`] runs).
+    /// The list rearranged into ring blocks by group for the pair kernel (pairs inside a group
+    /// once), rederived from `list` and `groups` by `compute_forces` whenever it is no longer
+    /// current ([`tissue_ecs_kernels::kernels::GroupBlocks::is_current`]).
     pub blocks: tissue_ecs_kernels::kernels::GroupBlocks,
     /// Bins used to build it.
     pub bins: CellList,
@@ -607,7 +604,7 @@ pub const BEAD_CHUNK: usize = 512;
 /// what a group reads and writes (under 1 MiB) in one core's L2 from its ring kernel to its move.
 /// With the cells numbered along a Hilbert curve a group is a compact patch, so most contacts
 /// are inside one group, where the pair kernel computes each pair once
-/// ([`tissue_ecs_kernels::kernels::GroupPairs`]). The rule was chosen by alternated measurements of the
+/// ([`tissue_ecs_kernels::kernels::GroupBlocks`]). The rule was chosen by alternated measurements of the
 /// neighbouring rules (`docs/performance.md`).
 #[must_use]
 pub fn force_group_beads(beads: usize) -> usize {

@@ -157,16 +157,9 @@ pub fn compute_forces(
     let ws = &mut *ws;
     let centre_of_mass = params.frame == tissue_ecs_model::tissue::Frame::CentreOfMass;
     // A parallel region only after a list build (most steps have nothing to rederive).
-    match kernels::pair_path() {
-        kernels::PairPath::Blocks if !ws.blocks.is_current(&ws.list, &ws.groups) => {
-            let (blocks, list) = (&mut ws.blocks, &ws.list);
-            tissue_ecs_kernels::par::region(|| blocks.rebuild(list, beads.layout(), &ws.groups));
-        }
-        kernels::PairPath::Groups if !ws.pairs.is_current(&ws.list, &ws.groups) => {
-            let (pairs, list) = (&mut ws.pairs, &ws.list);
-            tissue_ecs_kernels::par::region(|| pairs.rebuild(list, beads.layout(), &ws.groups));
-        }
-        _ => {}
+    if !ws.blocks.is_current(&ws.list, &ws.groups) {
+        let (blocks, list) = (&mut ws.blocks, &ws.list);
+        tissue_ecs_kernels::par::region(|| blocks.rebuild(list, beads.layout(), &ws.groups));
     }
     if params.fused {
         // The beads' packed positions are where the last pass moved them unless something else
@@ -180,7 +173,6 @@ pub fn compute_forces(
             constants: &ws.constants,
             groups: &ws.groups,
             list: &ws.list,
-            pairs: &ws.pairs,
             blocks: &ws.blocks,
             law: &params.law,
         };
@@ -217,7 +209,6 @@ pub fn compute_forces(
         constants: &ws.constants,
         groups: &ws.groups,
         list: &ws.list,
-        pairs: &ws.pairs,
         blocks: &ws.blocks,
         law: &params.law,
     };

@@ -26,8 +26,8 @@ use crate::neighbour::NeighbourList;
 /// Each part is sorted by slot, so the order of additions on every bead is a function of the list
 /// and the groups alone, the same for any number of threads.
 ///
-/// Against [`GroupPairs`](crate::kernels::GroupPairs) the kernel keeps a block's four positions
-/// and forces in registers, meets a partner once for four beads, and tests the cut-off by a mask
+/// Against a per-entry kernel over the list, the block kernel keeps a block's four positions and
+/// forces in registers, meets a partner once for four beads, and tests the cut-off by a mask
 /// instead of compacting the kept entries; a partner with no lane inside is skipped
 /// (`docs/performance.md`).
 #[derive(Clone, Debug, Default)]
@@ -234,8 +234,7 @@ impl Blocks {
     }
 }
 
-/// What arrays derived from the neighbour list and the cell groups ([`GroupPairs`],
-/// [`GroupBlocks`]) were derived from: the list's build count and length, and the groups.
+/// What [`GroupBlocks`] were derived from: the list's build count and length, and the groups.
 #[derive(Clone, Debug, Default)]
 pub(crate) struct ListStamp(Option<(u64, usize, Vec<std::ops::Range<usize>>)>);
 

@@ -1,6 +1,7 @@
 //! The fused force-and-move pass: the work-sharing of cell groups between workers, each group's
 //! ring and pair forces, and the Euler step of each worker's groups once every force is summed.
 
+use crate::kernels::blocks::pair_forces_blocks;
 use crate::kernels::forces::*;
 use crate::loops::data::*;
 use crate::loops::portable::*;
@@ -106,14 +107,12 @@ pub fn forces_and_euler<L: PairPotential>(
         constants,
         groups,
         list,
-        pairs,
         blocks,
         law,
     } = inputs;
     use std::sync::Mutex;
     use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-    let path = pair_path();
-    assert_current_pairs(path, (pairs, blocks), groups.len());
+    assert_current_blocks(blocks, groups.len());
     let n = x.len();
     let ghosts = list.ghost_source.len();
     if !packed || scratch.pos.len() < n {
@@ -190,10 +189,7 @@ pub fn forces_and_euler<L: PairPotential>(
                 let p = &mut *guard;
                 let base = layout.starts[p.cells.start] as usize;
                 let ahead = if partners_first {
-                    Lookahead::Partners(match path {
-                        PairPath::Blocks => blocks.partner_lines(g),
-                        PairPath::Groups => pairs.partner_lines(g),
-                    })
+                    Lookahead::Partners(blocks.partner_lines(g))
                 } else {
                     Lookahead::NextGroup(groups.get(g + 1).map_or(0..0, |h| {
                         layout.starts[h.start] as usize..layout.starts[h.end] as usize
@@ -209,7 +205,7 @@ pub fn forces_and_euler<L: PairPotential>(
                     (&[], &[])
                 };
                 crate::simd::prefetch_for_write(ghosts);
-                GROUP_BUFFERS.with_borrow_mut(|(block, bonds)| {
+                BOND_TERMS.with_borrow_mut(|bonds| {
                     ring_forces_prefetching(
                         layout,
                         constants,
@@ -219,9 +215,8 @@ pub fn forces_and_euler<L: PairPotential>(
                         (pos, ahead),
                         claim,
                     );
-                    let forces = (&mut *p.fx, &mut *p.fy);
-                    group_pair_forces(path, pos, (pairs, blocks), g, law, base, block, forces);
                 });
+                pair_forces_blocks(pos, blocks, g, law, base, (&mut *p.fx, &mut *p.fy));
                 nets[g][0].store(sum4(p.fx).to_bits(), Ordering::Relaxed);
                 nets[g][1].store(sum4(p.fy).to_bits(), Ordering::Relaxed);
                 computed_by[g].store(worker + 1, Ordering::Relaxed);
@@ -310,14 +305,14 @@ pub fn stream_beads_per_worker() -> usize {
 }
 
 /// Tissues of fewer beads than this prefetch, before a group's ring kernel, the packed positions
-/// of all its one-sided entries' partners ([`GroupPairs::partner_lines`]); larger ones a share of
+/// of all its one-sided entries' partners ([`GroupBlocks::partner_lines`](crate::kernels::GroupBlocks::partner_lines)); larger ones a share of
 /// the next group's positions with each batch: beyond this size a group's partners do not stay
 /// in the first-level cache until they are used (`docs/performance.md`).
 pub const PARTNER_PREFETCH_BEADS: usize = 1 << 18;
 
 /// Which packed positions [`ring_forces_prefetching`] fetches besides the next batch's beads.
 enum Lookahead<'a> {
-    /// One partner per line of the group's one-sided entries ([`GroupPairs::partner_lines`]),
+    /// One partner per line of the group's one-sided entries ([`GroupBlocks::partner_lines`](crate::kernels::GroupBlocks::partner_lines)),
     /// all before the first batch: at 64 cells on two threads, most lie in the other worker's
     /// groups, whose last moves wrote them, so each is a transfer from the other core.
     Partners(&'a [u32]),

@@ -10,8 +10,7 @@
 //! (each block of four ring beads against its partners: those in a later block of the group
 //! computed once and added to both sides, those outside the group to the block only). The groups
 //! depend only on the cells, never on the threads, so the result is bit-identical for any number
-//! of threads. ([`PairPath::Groups`] runs the per-entry [`GroupPairs`] path instead, by the same
-//! rule, for comparison.)
+//! of threads.
 
 pub(crate) mod blocks;
 pub(crate) mod forces;

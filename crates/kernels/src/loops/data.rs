@@ -211,36 +211,23 @@ pub(crate) const PAIR_BLOCK: usize = 512;
 
 const _: () = assert!(PAIR_BLOCK.is_power_of_two());
 
-/// Lanes of the vector pair kernel (eight f64 in an AVX-512 register).
-pub(crate) const PAIR_LANES: usize = 8;
-
-const _: () = assert!(PAIR_BLOCK.is_multiple_of(PAIR_LANES));
-
-/// Slack at the end of each [`PairBlock`] array: a vector compaction stores whole vectors of
-/// eight lanes, of which only the kept ones count.
-pub(crate) const PAIR_SLACK: usize = 8;
-
-/// The compacted entries of one block of the pair kernel: of the entries inside `rc_adh`, the
-/// separations, force coefficients and the entries `[owner, partner]` themselves (one 64-bit
-/// word each, which the vector gather compresses in one instruction). The separations are kept
-/// because recomputing them in the scatter makes its additions wait on loads; the squared
-/// distances are recomputed from them (the same operations, so the same bits) because the
-/// gather-and-keep step is bound by its stores (`docs/performance.md`).
+/// The kept entries of one block of [`pair_forces_range`]: of the entries inside `rc_adh`, the
+/// separations, force coefficients and the entries `[owner, partner]` themselves.
 #[derive(Clone, Debug)]
 pub struct PairBlock {
-    pub(crate) dx: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
-    pub(crate) dy: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
-    pub(crate) s: Box<[f64; PAIR_BLOCK + PAIR_SLACK]>,
-    pub(crate) kept: Box<[[u32; 2]; PAIR_BLOCK + PAIR_SLACK]>,
+    pub(crate) dx: Box<[f64; PAIR_BLOCK]>,
+    pub(crate) dy: Box<[f64; PAIR_BLOCK]>,
+    pub(crate) s: Box<[f64; PAIR_BLOCK]>,
+    pub(crate) kept: Box<[[u32; 2]; PAIR_BLOCK]>,
 }
 
 impl Default for PairBlock {
     fn default() -> Self {
         Self {
-            dx: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
-            dy: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
-            s: Box::new([0.0; PAIR_BLOCK + PAIR_SLACK]),
-            kept: Box::new([[0; 2]; PAIR_BLOCK + PAIR_SLACK]),
+            dx: Box::new([0.0; PAIR_BLOCK]),
+            dy: Box::new([0.0; PAIR_BLOCK]),
+            s: Box::new([0.0; PAIR_BLOCK]),
+            kept: Box::new([[0; 2]; PAIR_BLOCK]),
         }
     }
 }

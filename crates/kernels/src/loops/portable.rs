@@ -149,79 +149,40 @@ pub fn euler_chunk<const PACK: bool>(
     (max4(big), max4(drift), sum.iter().sum())
 }
 
-/// The block loop of the pair kernels over `entries` (`[owner, partner]`, bead `base` first in
-/// `fx`, `fy`), with the gather-and-keep step `compact`, which writes the kept entries (those
-/// with squared separation below `rc2`, in order) to the front of the block's arrays and returns
-/// how many it kept. With `MUTUAL` the force is also subtracted from the partner, which must then
-/// be one of `fx`'s beads.
+/// The per-entry pair kernel over `entries` (`[owner, partner]`, bead `base` first in `fx`,
+/// `fy`), block by block: the separations gathered and those with squared separation below the
+/// cut-off kept at the front of the block's arrays without a branch (coincident beads have no
+/// force), their coefficients computed, and each kept entry's force added to its owner in order.
 #[inline(always)]
-pub(crate) fn pair_blocks<const MUTUAL: bool, L: PairPotential>(
+pub(crate) fn pair_entries<L: PairPotential>(
     pos: &[[f64; 2]],
     entries: &[[u32; 2]],
     law: &L,
     base: usize,
     block: &mut PairBlock,
     (fx, fy): (&mut [f64], &mut [f64]),
-    mut compact: impl FnMut(&[[f64; 2]], &[[u32; 2]], f64, &mut PairBlock) -> usize,
 ) {
     let rc2 = law.cutoff() * law.cutoff();
     for chunk in entries.chunks(PAIR_BLOCK) {
-        let m = compact(pos, chunk, rc2, block);
         let PairBlock { dx, dy, s, kept } = block;
+        let mut m = 0;
+        for &[o, j] in chunk {
+            let (pj, po) = (pos[j as usize], pos[o as usize]);
+            let (x, y) = (pj[0] - po[0], pj[1] - po[1]);
+            let q = x * x + y * y;
+            // m < PAIR_BLOCK always; the mask (a power of two) lets the compiler drop the checks.
+            let slot = m & (PAIR_BLOCK - 1);
+            (dx[slot], dy[slot], kept[slot]) = (x, y, [o, j]);
+            m += usize::from((q < rc2) & (q > 0.0));
+        }
         pair_coefficients(&dx[..m], &dy[..m], law, &mut s[..m]);
-        let (s, dx, dy, kept) = (&s[..m], &dx[..m], &dy[..m], &kept[..m]);
         for k in 0..m {
-            let (c, [o, j]) = (s[k], kept[k]);
-            let (gx, gy) = (c * dx[k], c * dy[k]);
+            let (c, [o, _]) = (s[k], kept[k]);
             let o = o as usize - base;
-            fx[o] += gx;
-            fy[o] += gy;
-            if MUTUAL {
-                let j = j as usize - base;
-                fx[j] -= gx;
-                fy[j] -= gy;
-            }
+            fx[o] += c * dx[k];
+            fy[o] += c * dy[k];
         }
     }
-}
-
-/// The scalar gather-and-keep step of [`pair_blocks`]: every entry's separation is stored, and
-/// the slot advances only for the kept ones (no branch).
-pub(crate) fn compact_scalar(
-    pos: &[[f64; 2]],
-    pairs: &[[u32; 2]],
-    rc2: f64,
-    block: &mut PairBlock,
-) -> usize {
-    compact_scalar_from(pos, pairs, rc2, block, 0)
-}
-
-/// [`compact_scalar`] with the block's first `m` slots already taken: the kept entries of
-/// `pairs` go to slots `m ..`, and the new count is returned (the vector steps finish their
-/// blocks' last entries with it). Requires `m + pairs.len() <= PAIR_BLOCK`.
-#[inline(always)]
-pub(crate) fn compact_scalar_from(
-    pos: &[[f64; 2]],
-    pairs: &[[u32; 2]],
-    rc2: f64,
-    block: &mut PairBlock,
-    mut m: usize,
-) -> usize {
-    debug_assert!(m + pairs.len() <= PAIR_BLOCK);
-    for &[o, j] in pairs {
-        let (pj, po) = (pos[j as usize], pos[o as usize]);
-        let dx = pj[0] - po[0];
-        let dy = pj[1] - po[1];
-        let q = dx * dx + dy * dy;
-        // m < PAIR_BLOCK always; the mask (a power of two) lets the compiler drop the checks.
-        let slot = m & (PAIR_BLOCK - 1);
-        block.dx[slot] = dx;
-        block.dy[slot] = dy;
-        block.kept[slot] = [o, j];
-        // Coincident beads (and padding, a bead with itself) have no force: not kept.
-        m += usize::from((q < rc2) & (q > 0.0));
-    }
-    m
 }
 
 /// `s = f(r) / r` for separations `d = (dx, dy)` with `0 <= |d|^2 < rc_adh^2`, so that the force
@@ -229,7 +190,6 @@ pub(crate) fn compact_scalar_from(
 #[inline(always)]
 pub(crate) fn pair_coefficients<L: PairPotential>(dx: &[f64], dy: &[f64], law: &L, s: &mut [f64]) {
     for ((s, &x), &y) in s.iter_mut().zip(dx).zip(dy) {
-        // The gather-and-keep step's square, by the same operations.
         *s = law.coefficient(x * x + y * y);
     }
 }

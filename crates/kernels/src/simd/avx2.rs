@@ -1,25 +1,22 @@
-//! The AVX2 level: the portable code compiled for four-lane vectors (ring kernel, Euler step,
-//! binning, list build), and the pair kernel's gather-and-keep step written with intrinsics
-//! (AVX2 has no compression instruction, so the kept lanes are moved to the front by a
-//! permutation looked up from the lanes' mask).
+//! The AVX2 level: the portable code compiled for four-lane vectors (ring kernel, binning, list
+//! build), and the Euler step and the list build's candidate test written with intrinsics (AVX2
+//! has no compression instruction, so the kept lanes are moved to the front by a permutation
+//! looked up from the lanes' mask).
 
 shared_entry_points!("avx2,popcnt");
 
 use std::arch::x86_64::{
-    __m256d, _CMP_GT_OQ, _CMP_LT_OQ, _mm_cmpeq_epi32, _mm_loadu_pd, _mm_loadu_ps, _mm_loadu_si128,
-    _mm_set1_epi32, _mm_sfence, _mm_shuffle_epi8, _mm_storeu_si128, _mm_sub_pd, _mm_unpackhi_epi32,
-    _mm_unpacklo_epi32, _mm256_add_pd, _mm256_and_pd, _mm256_andnot_pd, _mm256_castpd_ps,
-    _mm256_castpd128_pd256, _mm256_castps_pd, _mm256_castsi256_pd, _mm256_cmp_pd,
-    _mm256_cmpgt_epi64, _mm256_cvtepi32_epi64, _mm256_cvtpd_epi32, _mm256_cvtps_pd,
-    _mm256_insertf128_pd, _mm256_loadu_pd, _mm256_loadu_si256, _mm256_max_pd, _mm256_movemask_pd,
-    _mm256_mul_pd, _mm256_permute2f128_pd, _mm256_permutevar8x32_epi32, _mm256_permutevar8x32_ps,
-    _mm256_set_epi64x, _mm256_set_m128i, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_setzero_pd,
-    _mm256_storeu_pd, _mm256_storeu_si256, _mm256_stream_pd, _mm256_sub_pd, _mm256_unpackhi_pd,
-    _mm256_unpacklo_pd,
+    __m256d, _CMP_LT_OQ, _mm_cmpeq_epi32, _mm_loadu_ps, _mm_loadu_si128, _mm_set1_epi32,
+    _mm_sfence, _mm_shuffle_epi8, _mm_storeu_si128, _mm_unpackhi_epi32, _mm_unpacklo_epi32,
+    _mm256_add_pd, _mm256_andnot_pd, _mm256_castsi256_pd, _mm256_cmp_pd, _mm256_cmpgt_epi64,
+    _mm256_cvtepi32_epi64, _mm256_cvtpd_epi32, _mm256_cvtps_pd, _mm256_loadu_pd,
+    _mm256_loadu_si256, _mm256_max_pd, _mm256_movemask_pd, _mm256_mul_pd, _mm256_permute2f128_pd,
+    _mm256_permutevar8x32_epi32, _mm256_set_epi64x, _mm256_set_m128i, _mm256_set1_epi64x,
+    _mm256_set1_pd, _mm256_setzero_pd, _mm256_storeu_pd, _mm256_storeu_si256, _mm256_stream_pd,
+    _mm256_sub_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd,
 };
 
 use crate::loops::bins::{BinGrid, BoxGeometry, CANDIDATE_PAD, Candidates, NEAREST_MAGIC};
-use crate::loops::data::{PAIR_BLOCK, PairBlock};
 
 #[target_feature(enable = "avx2,popcnt")]
 pub(super) fn bin_indices(x: &[f64], y: &[f64], grid: BinGrid, bins_of: &mut [u32]) {
@@ -300,75 +297,6 @@ static COMPRESS: [[i32; 8]; 16] = {
     }
     table
 };
-
-/// The vector form of the portable gather-and-keep step (`kernels::compact_scalar`), four
-/// entries at a time: each entry's separation `pos[j] - pos[o]` (both coordinates in one
-/// two-lane subtraction, as the portable step's two) and the entry are kept, in
-/// order at the front of the block's arrays, if the square is below `rc2` and above 0.
-/// Returns the number kept. A block with an index past `pos` panics, as indexing does in the
-/// portable step.
-#[target_feature(enable = "avx2,popcnt")]
-#[inline(never)]
-fn compact(pos: &[[f64; 2]], pairs: &[[u32; 2]], rc2: f64, block: &mut PairBlock) -> usize {
-    assert!(
-        pairs.len() <= PAIR_BLOCK,
-        "a block holds at most PAIR_BLOCK entries"
-    );
-    // One check for the whole block (a loop the compiler vectorises) instead of two per
-    // entry: the list's fields are public, so its indices cannot be trusted.
-    let widest = pairs.as_flattened().iter().copied().max().unwrap_or(0);
-    assert!(
-        pairs.is_empty() || (widest as usize) < pos.len(),
-        "neighbour-list entry beyond the {} packed positions",
-        pos.len()
-    );
-    let limit = _mm256_set1_pd(rc2);
-    let zero = _mm256_setzero_pd();
-    let whole = pairs.len() - pairs.len() % 4;
-    let (out_dx, out_dy) = (block.dx.as_mut_ptr(), block.dy.as_mut_ptr());
-    let out_kept = block.kept.as_mut_ptr().cast::<u64>();
-    let mut m = 0usize;
-    for (e, four) in pairs[..whole].chunks_exact(4).enumerate() {
-        let d = |[o, j]: [u32; 2]| {
-            // SAFETY: every index of `pairs` is below pos.len() (checked above), and each
-            // pointer is that of a `[f64; 2]`, two readable f64s.
-            unsafe {
-                let (pj, po) = (pos.get_unchecked(j as usize), pos.get_unchecked(o as usize));
-                _mm_sub_pd(_mm_loadu_pd(pj.as_ptr()), _mm_loadu_pd(po.as_ptr()))
-            }
-        };
-        // [d0 | d2] and [d1 | d3]; unpacking them gives [dx0, dx1, dx2, dx3] and the dys.
-        let a = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(d(four[0])), d(four[2]));
-        let b = _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(d(four[1])), d(four[3]));
-        let dx = _mm256_unpacklo_pd(a, b);
-        let dy = _mm256_unpackhi_pd(a, b);
-        let q = _mm256_add_pd(_mm256_mul_pd(dx, dx), _mm256_mul_pd(dy, dy));
-        // 0 < q < rc2: coincident beads (and padding, a bead with itself) have no force.
-        let keep = _mm256_and_pd(
-            _mm256_cmp_pd::<_CMP_LT_OQ>(q, limit),
-            _mm256_cmp_pd::<_CMP_GT_OQ>(q, zero),
-        );
-        let mask = _mm256_movemask_pd(keep) as usize;
-        // SAFETY: `mask` < 16 indexes the table; an `[i32; 8]` is 32 readable bytes, as are
-        // the four 8-byte entries of `four`. m <= 4 * e < PAIR_BLOCK, so the four lanes
-        // stored at m end at most at PAIR_BLOCK + 3, inside arrays of PAIR_BLOCK + 8.
-        unsafe {
-            let order = _mm256_loadu_si256(COMPRESS[mask & 15].as_ptr().cast());
-            let front =
-                |v: __m256d| _mm256_castps_pd(_mm256_permutevar8x32_ps(_mm256_castpd_ps(v), order));
-            let v = _mm256_loadu_si256(four.as_ptr().cast());
-            _mm256_storeu_pd(out_dx.add(m), front(dx));
-            _mm256_storeu_pd(out_dy.add(m), front(dy));
-            _mm256_storeu_si256(
-                out_kept.add(m).cast(),
-                _mm256_permutevar8x32_epi32(v, order),
-            );
-        }
-        debug_assert!(m <= 4 * e);
-        m += mask.count_ones() as usize;
-    }
-    crate::loops::portable::compact_scalar_from(pos, &pairs[whole..], rc2, block, m)
-}
 
 /// The block pair kernel of this level (`super::blocks`).
 #[target_feature(enable = "avx2,popcnt")]

@@ -1,37 +1,28 @@
 //! Explicit vector code for the force pass and the list build, on x86-64 processors with AVX-512
 //! or AVX2 (two [`Level`]s, detected at run time).
 //!
-//! The pair kernel ([`crate::kernels::pair_forces_range`]) spends most of its time gathering the
-//! separations of neighbour-list entries and keeping the third of them inside the adhesion
-//! cut-off. The compiler does not vectorise that loop (it needs gathers and compaction), so this
-//! module writes it with AVX-512 intrinsics: eight entries at a time, the partners' coordinates
-//! gathered, the owners' taken from one window of eight consecutive beads (a bead has about four
-//! entries, so eight entries belong to two or three beads; gathered too where they do not fit),
-//! one compare, and the kept lanes compressed to the front of the block's arrays. The force
-//! coefficients of the kept entries are then computed by the same Rust loop as the portable path,
-//! compiled for 8-lane vectors.
+//! The pair kernel ([`crate::kernels::pair_forces_blocks`]) holds a block of four consecutive ring
+//! beads in one four-lane register per coordinate and meets each partner with all four at once:
+//! four separations, the cut-off as a mask, a skip when no lane is inside, four coefficients, the
+//! block's forces accumulated in registers and the partner's taken by a horizontal sum (module
+//! `blocks`, AVX2 intrinsics, which the AVX-512 level runs too: four lanes are what a block has).
 //!
 //! Every arithmetic step is the same IEEE operation as in the portable path (subtract, multiply,
 //! add, compare, square root, divide; no fused multiply-add), applied in the same order, so the
 //! forces are bit-identical with and without this module: runs agree across machines and across
-//! [`set_max_level`]. `tests/forces.rs` and `tests/simd.rs` check that on random configurations
-//! and whole runs, the latter at every level the processor has.
+//! [`set_max_level`]. `tests/block_kernel.rs` and `tests/simd.rs` check that on random
+//! configurations and whole runs, the latter at every level the processor has.
 //!
 //! The Euler step of the fused pass (`euler_chunk_packed`), the list build's candidate test
 //! (`build_chunk`) and the cell list's binning and bin-order copies (`bin_indices`,
-//! `gather_beads`) are written with the same intrinsics, by the same rule (`tests/dynamics.rs`
-//! and `tests/simd.rs` compare them with the portable code). The ring kernel is compiled a second
-//! time for AVX-512 (`ring_forces_local`): the same Rust, which the compiler then vectorises eight
-//! lanes wide instead of two (the default x86-64 target has only SSE2); the compiler never fuses a
-//! multiply and an add on its own, so it gives the same bits as well.
-//!
-//! The AVX2 level (module `avx2`) is for processors without AVX-512, such as AMD's before Zen 4.
-//! Its pair kernel takes four entries at a time: both coordinates of a separation in one
-//! two-lane subtraction, unpacked into four-lane vectors, and the kept lanes moved to the front
-//! by a permutation looked up from their mask (AVX2 has no compression). Its Euler step and the
-//! list build's candidate test are written with intrinsics too; the ring kernel and the binning
-//! are the portable code compiled for AVX2. `tissue-ecs bench --compare-scalar` measures a level
-//! against the portable code; `docs/performance.md` has the figures.
+//! `gather_beads`) are written with intrinsics by the same rule, at AVX-512 (eight lanes) and at
+//! AVX2 (four; for processors without AVX-512, such as AMD's before Zen 4), and `tests/dynamics.rs`
+//! and `tests/simd.rs` compare them with the portable code. The ring kernel is the portable Rust
+//! compiled again for each level (`ring_forces_local`), which the compiler then vectorises eight
+//! or four lanes wide instead of two (the default x86-64 target has only SSE2); the compiler
+//! never fuses a multiply and an add on its own, so it gives the same bits as well.
+//! `tissue-ecs bench --compare-scalar` measures a level against the portable code;
+//! `docs/performance.md` has the figures.
 //!
 //! Each entry point here runs the vector code of the [`level`] (the highest the processor supports,
 //! unless capped by [`set_max_level`]), else the portable code it mirrors.
@@ -45,7 +36,7 @@
 
 use std::sync::atomic::{AtomicU8, Ordering};
 
-use crate::loops::data::{BondTerms, PairBlock, PairPotential, RingConstants, RingLayout};
+use crate::loops::data::{BondTerms, PairPotential, RingConstants, RingLayout};
 
 use crate::loops::bins::{Bead, BinGrid, BoxGeometry, CellList, ChunkEntries};
 
@@ -171,33 +162,6 @@ macro_rules! at_level {
 #[must_use]
 pub fn pair_kernel_name() -> &'static str {
     level().name()
-}
-
-/// The pair kernel's block loop (`kernels::pair_blocks`) over `entries`, with the vector
-/// gather of the [`level`], else the portable one (`kernels::compact_scalar`).
-#[allow(unsafe_code)]
-pub(crate) fn pair_entries<const MUTUAL: bool, L: PairPotential>(
-    pos: &[[f64; 2]],
-    entries: &[[u32; 2]],
-    law: &L,
-    base: usize,
-    block: &mut PairBlock,
-    fx: &mut [f64],
-    fy: &mut [f64],
-) {
-    at_level!(pair_entries::<MUTUAL, L>(
-        pos, entries, law, base, block, fx, fy
-    ));
-    let compact = crate::loops::portable::compact_scalar;
-    crate::loops::portable::pair_blocks::<MUTUAL, L>(
-        pos,
-        entries,
-        law,
-        base,
-        block,
-        (fx, fy),
-        compact,
-    );
 }
 
 /// The block pair kernel (`loops::blocks::block_pairs`) in the [`level`]'s intrinsics (module
@@ -371,12 +335,10 @@ pub(crate) fn gather_beads(
 }
 
 /// The entry points that are the same Rust at every vector level, compiled for the target
-/// features `$features` inside a level's module, which must define `compact` (the pair kernel's
-/// gather-and-keep step) and `keep_candidates` (the list build's candidate test):
-/// `ring_forces_local` (the portable ring kernel, which the compiler vectorises for the level),
-/// `pair_entries` (the pair kernel's block loop with the level's `compact`, and the coefficient
-/// loop inlined into it vectorised for the level) and `build_chunk` (the list build's chunk loop
-/// with the level's `keep_candidates`). Closures inherit their function's target features, so
+/// features `$features` inside a level's module, which must define `keep_candidates` (the list
+/// build's candidate test): `ring_forces_local` (the portable ring kernel, which the compiler
+/// vectorises for the level) and `build_chunk` (the list build's chunk loop with the level's
+/// `keep_candidates`). Closures inherit their function's target features, so
 /// they may call the level's functions.
 #[cfg(target_arch = "x86_64")]
 macro_rules! shared_entry_points {
@@ -393,28 +355,6 @@ macro_rules! shared_entry_points {
         ) {
             crate::loops::portable::ring_forces_local(
                 positions, layout, constants, cells, bonds, fx, fy,
-            );
-        }
-
-        #[target_feature(enable = $features)]
-        pub(super) fn pair_entries<const MUTUAL: bool, L: crate::loops::data::PairPotential>(
-            pos: &[[f64; 2]],
-            entries: &[[u32; 2]],
-            law: &L,
-            base: usize,
-            block: &mut crate::loops::data::PairBlock,
-            fx: &mut [f64],
-            fy: &mut [f64],
-        ) {
-            let compact = |pos: &_, pairs: &_, rc2, block: &mut _| compact(pos, pairs, rc2, block);
-            crate::loops::portable::pair_blocks::<MUTUAL, L>(
-                pos,
-                entries,
-                law,
-                base,
-                block,
-                (fx, fy),
-                compact,
             );
         }
 
