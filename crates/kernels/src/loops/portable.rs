@@ -1,7 +1,7 @@
-//! The portable loops of the kernels: the ring kernel, the pair kernel's block loop and its
-//! gather-and-keep step, the force coefficients and the Euler step. The vector levels
-//! ([`crate::simd`]) compile the same Rust for their target features or replace a step with
-//! intrinsics that give the same bits.
+//! The portable loops of the kernels: the ring kernel, the per-entry pair kernel over the full
+//! list (the reference of the block kernel's tests), the force coefficients and the Euler step.
+//! The vector levels ([`crate::simd`]) compile the same Rust for their target features or replace
+//! a step with intrinsics that give the same bits.
 
 use crate::loops::data::{
     BondTerms, PAIR_BLOCK, PairBlock, PairPotential, RingConstants, RingLayout, RingPositions,
