@@ -11,7 +11,7 @@ use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use tissue_ecs::kernels;
 use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::Simulation;
-use tissue_ecs::tissue::{BEAD_CHUNK, Beads, SimBox, StepParams, Workspace};
+use tissue_ecs::tissue::{Beads, SimBox, StepParams, Workspace};
 
 fn relaxed_paper_tissue() -> Simulation {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fluid_solid.ron");
@@ -65,26 +65,28 @@ fn bench(c: &mut Criterion) {
             black_box(&fx);
         });
     });
-    g.bench_function("pair_forces", |b| {
-        b.iter(|| {
-            kernels::pair_forces(
-                &beads.x, &beads.y, &ws.list, &law, BEAD_CHUNK, &mut fx, &mut fy,
-            );
-            black_box(&fx);
+    // The step's pair kernel (blocks of four ring beads against their partners, per cell group)
+    // at the processor's vector level, then in portable code (the same bits).
+    let mut pos = Vec::new();
+    ws.list.pack_positions(&beads.x, &beads.y, &mut pos);
+    let layout = beads.layout();
+    for (name, vector) in [("pair_forces", true), ("pair_forces_scalar", false)] {
+        g.bench_function(name, |b| {
+            tissue_ecs::simd::set_enabled(vector);
+            b.iter(|| {
+                fx.fill(0.0);
+                fy.fill(0.0);
+                for (k, cells) in ws.groups.iter().enumerate() {
+                    let a = layout.starts[cells.start] as usize;
+                    let e = layout.starts[cells.end] as usize;
+                    let forces = (&mut fx[a..e], &mut fy[a..e]);
+                    kernels::pair_forces_blocks(&pos, &ws.blocks, k, &law, a, forces);
+                }
+                black_box(&fx);
+            });
+            tissue_ecs::simd::set_enabled(true);
         });
-    });
-    // The same kernel with the portable scalar gather (tissue_ecs::simd: the vector one runs by
-    // default where the processor has AVX-512; both give the same bits).
-    g.bench_function("pair_forces_scalar", |b| {
-        tissue_ecs::simd::set_enabled(false);
-        b.iter(|| {
-            kernels::pair_forces(
-                &beads.x, &beads.y, &ws.list, &law, BEAD_CHUNK, &mut fx, &mut fy,
-            );
-            black_box(&fx);
-        });
-        tissue_ecs::simd::set_enabled(true);
-    });
+    }
     let radius = law.rc_adh + skin;
     let side = sbox.search_side(radius);
     for (name, vector) in [("list_build", true), ("list_build_scalar", false)] {
