@@ -8,7 +8,8 @@
 //! `BLOCK_CALLS`; `BLOCK_LEVEL=avx2` caps the level). Prints the blocks' make-up (partners per
 //! bead, the share taken once, the share with no lane inside the cut-off), each path's median
 //! time per call with its cycles per bead and per computed partner at the nominal clock, and the
-//! ratio per round with quartiles.
+//! ratio per round with quartiles, and the time to derive the blocks from the list (what the step
+//! repeats after every list build; `RAYON_NUM_THREADS=1` for one thread).
 
 use std::time::Instant;
 
@@ -127,6 +128,22 @@ fn main() {
             t * mhz * 1e6 / computed as f64
         );
     }
+    // The blocks' derivation from the list, which the step repeats after every list build.
+    let mut rebuilds = Vec::new();
+    for _ in 0..rounds {
+        let t = Instant::now();
+        for _ in 0..calls / 10 {
+            blocks.rebuild(list, layout, groups);
+        }
+        rebuilds.push(t.elapsed().as_secs_f64() / (calls / 10) as f64);
+    }
+    let (r, ..) = quartiles(rebuilds);
+    println!(
+        "rebuild  {:8.1} us per call: {:5.1} ns per bead, on {} thread(s)",
+        r * 1e6,
+        r * 1e9 / n as f64,
+        rayon::current_num_threads()
+    );
     let (m, lo, hi) = quartiles(ratio);
     println!("portable / vector over {rounds} rounds of {calls} calls: {m:.3} ({lo:.3}-{hi:.3})");
 }
