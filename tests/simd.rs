@@ -155,7 +155,8 @@ type BlockKernel = fn(&[[f64; 2]], &GroupBlocks, usize, &PairLaw, usize, (&mut [
 /// The block pair kernel of every vector level gives the portable kernel's bits onto existing
 /// forces: rings of 1 to 13 beads (blocks of one to four live lanes), periodic images, groups of
 /// one cell (every pair one-sided) to the whole tissue (every pair mutual but those through
-/// images), and a sparse list (radius 1: most partners with no lane inside the cut-off).
+/// images), a sparse list (radius 1: most partners with no lane inside the cut-off) and two
+/// coincident beads.
 #[test]
 fn every_level_pair_kernel_gives_the_scalar_bits() {
     let levels = vector_levels();
@@ -172,7 +173,10 @@ fn every_level_pair_kernel_gives_the_scalar_bits() {
     let side = 6.1;
     let mut compared = 0;
     for seed in 0..3 {
-        let s = common::scattered_rings(40 + seed, 1200, side);
+        let mut s = common::scattered_rings(40 + seed, 1200, side);
+        // Two beads of different cells on top of each other: no force, by both codes.
+        (s.x[5], s.y[5]) = (s.x[600], s.y[600]);
+        assert_ne!(s.cell[5], s.cell[600]);
         let layout = RingLayout { starts: &s.starts };
         let n = s.x.len();
         for radius in [law.rc_adh + 0.2, 1.0] {
