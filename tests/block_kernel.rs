@@ -6,7 +6,7 @@
 mod common;
 
 use tissue_ecs::kernels::{
-    self, GroupBlocks, PairLaw, PairPotential, RingLayout, cell_groups, pair_forces_blocks,
+    self, GroupBlocks, PairLaw, PairPotential, cell_groups, pair_forces_blocks,
     pair_forces_blocks_scalar, pair_forces_brute_force,
 };
 use tissue_ecs::scene::LoadedScene;
@@ -26,32 +26,6 @@ fn law() -> PairLaw {
     }
 }
 
-/// A block kernel's signature (`pair_forces_blocks` or its portable reference).
-type BlockKernel<L> = fn(&[[f64; 2]], &GroupBlocks, usize, &L, usize, (&mut [f64], &mut [f64]));
-
-/// The block kernel's pair forces over every group of `groups`, starting from `init` on every
-/// bead (so that the additions onto existing forces are checked too), with `kernel`.
-fn block_forces<L: PairPotential>(
-    pos: &[[f64; 2]],
-    blocks: &GroupBlocks,
-    layout: RingLayout<'_>,
-    groups: &[std::ops::Range<usize>],
-    law: &L,
-    init: (f64, f64),
-    kernel: BlockKernel<L>,
-) -> (Vec<f64>, Vec<f64>) {
-    let n = layout.starts[layout.cells()] as usize;
-    let (mut fx, mut fy) = (vec![init.0; n], vec![init.1; n]);
-    for (g, cells) in groups.iter().enumerate() {
-        let (a, b) = (
-            layout.starts[cells.start] as usize,
-            layout.starts[cells.end] as usize,
-        );
-        kernel(pos, blocks, g, law, a, (&mut fx[a..b], &mut fy[a..b]));
-    }
-    (fx, fy)
-}
-
 fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|f| f.to_bits()).collect()
 }
@@ -63,9 +37,9 @@ fn bits(v: &[f64]) -> Vec<u64> {
 fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
     let side = 6.1;
     let s = common::scattered_rings(seed, 1200, side);
-    let layout = RingLayout { starts: &s.starts };
+    let layout = s.layout();
     let n = s.x.len();
-    let list = s.list(side, law.cutoff() + 0.2);
+    let list = common::verlet_list(&s, side, law.cutoff() + 0.2);
     let mut pos = Vec::new();
     list.pack_positions(&s.x, &s.y, &mut pos);
     let (mut bx, mut by) = (vec![0.0; n], vec![0.0; n]);
@@ -79,7 +53,7 @@ fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
         blocks.sync(&list, layout, &groups);
         assert!(blocks.is_current(&list, &groups));
         assert_eq!(blocks.groups(), groups.len());
-        let (fx, fy) = block_forces(
+        let (fx, fy) = common::block_forces(
             &pos,
             &blocks,
             layout,
@@ -106,7 +80,7 @@ fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
         );
         // Onto existing forces, vector level and portable code: the same bits.
         let init = (0.5, -0.25);
-        let v = block_forces(
+        let v = common::block_forces(
             &pos,
             &blocks,
             layout,
@@ -115,7 +89,7 @@ fn check_against_brute_force<L: PairPotential>(law: &L, seed: u64) -> usize {
             init,
             pair_forces_blocks,
         );
-        let p = block_forces(
+        let p = common::block_forces(
             &pos,
             &blocks,
             layout,
@@ -169,16 +143,16 @@ fn block_kernel_runs_a_users_pair_law() {
 fn block_entries_cover_the_list_once() {
     let side = 6.1;
     let s = common::scattered_rings(7, 900, side);
-    let layout = RingLayout { starts: &s.starts };
+    let layout = s.layout();
     let n = s.x.len();
-    let list = s.list(side, law().rc_adh + 0.2);
+    let list = common::verlet_list(&s, side, law().rc_adh + 0.2);
     for target in [1, 60, n] {
         let groups = cell_groups(layout, target);
         let mut blocks = GroupBlocks::default();
         blocks.rebuild(&list, layout, &groups);
         let mut met = std::collections::HashMap::<(u32, u32), u32>::new();
         for (g, cells) in groups.iter().enumerate() {
-            let beads = s.starts[cells.start]..s.starts[cells.end];
+            let beads = s.ring_start[cells.start]..s.ring_start[cells.end];
             for (first, live, mutual, one_sided) in blocks.of_group(g) {
                 assert!((1..=4).contains(&live));
                 let own = first as u32..(first + live) as u32;
@@ -188,7 +162,7 @@ fn block_entries_cover_the_list_once() {
                 );
                 // Blocks of four from the ring's first bead, the last holding what is left.
                 let a = s.cell[first] as usize;
-                let ring = s.starts[a] as usize..s.starts[a + 1] as usize;
+                let ring = s.ring_start[a] as usize..s.ring_start[a + 1] as usize;
                 assert_eq!((first - ring.start) % 4, 0, "a block off the ring's fours");
                 assert_eq!(
                     live,

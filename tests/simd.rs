@@ -6,7 +6,7 @@
 mod common;
 
 use tissue_ecs::kernels::{
-    GroupBlocks, PairLaw, RingLayout, cell_groups, pair_forces_blocks, pair_forces_blocks_scalar,
+    GroupBlocks, PairLaw, cell_groups, pair_forces_blocks, pair_forces_blocks_scalar,
 };
 use tissue_ecs::neighbour::{CellList, NeighbourList, build_verlet_list};
 use tissue_ecs::simd::{Level, set_max_level};
@@ -149,9 +149,6 @@ fn vector_binning_gives_the_portable_bins() {
     assert!(levels.is_empty() || compared > 8000 * levels.len());
 }
 
-/// A block kernel's signature (`pair_forces_blocks` or its portable reference).
-type BlockKernel = fn(&[[f64; 2]], &GroupBlocks, usize, &PairLaw, usize, (&mut [f64], &mut [f64]));
-
 /// The block pair kernel of every vector level gives the portable kernel's bits onto existing
 /// forces: rings of 1 to 13 beads (blocks of one to four live lanes), periodic images, groups of
 /// one cell (every pair one-sided) to the whole tissue (every pair mutual but those through
@@ -177,24 +174,18 @@ fn every_level_pair_kernel_gives_the_scalar_bits() {
         // Two beads of different cells on top of each other: no force, by both codes.
         (s.x[5], s.y[5]) = (s.x[600], s.y[600]);
         assert_ne!(s.cell[5], s.cell[600]);
-        let layout = RingLayout { starts: &s.starts };
+        let layout = s.layout();
         let n = s.x.len();
         for radius in [law.rc_adh + 0.2, 1.0] {
-            let list = s.list(side, radius);
+            let list = common::verlet_list(&s, side, radius);
             let mut pos = Vec::new();
             list.pack_positions(&s.x, &s.y, &mut pos);
             for target in [1, 20, n] {
                 let groups = cell_groups(layout, target);
                 let mut blocks = GroupBlocks::default();
                 blocks.rebuild(&list, layout, &groups);
-                let forces = |kernel: BlockKernel| {
-                    let (mut fx, mut fy) = (vec![0.5; n], vec![-0.25; n]);
-                    for (g, cells) in groups.iter().enumerate() {
-                        let a = s.starts[cells.start] as usize;
-                        let b = s.starts[cells.end] as usize;
-                        kernel(&pos, &blocks, g, &law, a, (&mut fx[a..b], &mut fy[a..b]));
-                    }
-                    (fx, fy)
+                let forces = |kernel: common::BlockKernel<PairLaw>| {
+                    common::block_forces(&pos, &blocks, layout, &groups, &law, (0.5, -0.25), kernel)
                 };
                 let (sx, sy) = forces(pair_forces_blocks_scalar);
                 for &level in &levels {

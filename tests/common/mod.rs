@@ -4,6 +4,9 @@
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use tissue_ecs::init::Configuration;
+use tissue_ecs::kernels::{GroupBlocks, PairPotential, RingLayout};
+use tissue_ecs::neighbour::NeighbourList;
+use tissue_ecs::tissue::Beads;
 
 /// A seeded generator.
 pub fn rng(seed: u64) -> ChaCha8Rng {
@@ -65,39 +68,65 @@ pub fn scattered_beads(
 /// unwrapped), owned by consecutive "rings" of 1 to 13 beads: every length modulo four, so
 /// blocks with one to four live lanes. A ring's beads are scattered too, so a block's lanes lie
 /// far apart and a partner is often inside the cut-off of one lane only.
-pub struct Scattered {
-    pub x: Vec<f64>,
-    pub y: Vec<f64>,
-    pub cell: Vec<u32>,
-    pub starts: Vec<u32>,
-}
-
-impl Scattered {
-    /// The Verlet list of these beads within `radius` in the periodic box of side `side`.
-    pub fn list(&self, side: f64, radius: f64) -> tissue_ecs::neighbour::NeighbourList {
-        let mut list = tissue_ecs::neighbour::NeighbourList::default();
-        let mut bins = tissue_ecs::neighbour::CellList::default();
-        tissue_ecs::neighbour::build_verlet_list(
-            &mut list, &mut bins, &self.x, &self.y, &self.cell, side, radius,
-        );
-        list
-    }
-}
-
-pub fn scattered_rings(seed: u64, beads: usize, side: f64) -> Scattered {
+pub fn scattered_rings(seed: u64, beads: usize, side: f64) -> Beads {
     let mut r = rand::rngs::StdRng::seed_from_u64(seed);
-    let (mut x, mut y, mut cell, mut starts) = (Vec::new(), Vec::new(), Vec::new(), vec![0u32]);
-    while x.len() < beads {
+    let mut b = Beads {
+        ring_start: vec![0],
+        ..Beads::default()
+    };
+    while b.x.len() < beads {
         let m = r.random_range(1..=13);
-        let a = starts.len() as u32 - 1;
+        let a = b.ring_start.len() as u32 - 1;
         for _ in 0..m {
             let k = |r: &mut rand::rngs::StdRng| f64::from(r.random_range(-2i32..=2)) * side;
             let (kx, ky) = (k(&mut r), k(&mut r));
-            x.push(r.random_range(0.0..side) + kx);
-            y.push(r.random_range(0.0..side) + ky);
-            cell.push(a);
+            b.x.push(r.random_range(0.0..side) + kx);
+            b.y.push(r.random_range(0.0..side) + ky);
+            b.cell.push(a);
         }
-        starts.push(x.len() as u32);
+        b.ring_start.push(b.x.len() as u32);
     }
-    Scattered { x, y, cell, starts }
+    b
+}
+
+/// The Verlet list of `beads` within `radius` in the periodic box of side `side`.
+pub fn verlet_list(beads: &Beads, side: f64, radius: f64) -> NeighbourList {
+    let mut list = NeighbourList::default();
+    let mut bins = tissue_ecs::neighbour::CellList::default();
+    tissue_ecs::neighbour::build_verlet_list(
+        &mut list,
+        &mut bins,
+        &beads.x,
+        &beads.y,
+        &beads.cell,
+        side,
+        radius,
+    );
+    list
+}
+
+/// A block kernel's signature (`pair_forces_blocks` or its portable reference).
+pub type BlockKernel<L> = fn(&[[f64; 2]], &GroupBlocks, usize, &L, usize, (&mut [f64], &mut [f64]));
+
+/// The block kernel's pair forces over every group of `groups`, starting from `init` on every
+/// bead (so that the additions onto existing forces are checked too), with `kernel`.
+pub fn block_forces<L: PairPotential>(
+    pos: &[[f64; 2]],
+    blocks: &GroupBlocks,
+    layout: RingLayout<'_>,
+    groups: &[std::ops::Range<usize>],
+    law: &L,
+    init: (f64, f64),
+    kernel: BlockKernel<L>,
+) -> (Vec<f64>, Vec<f64>) {
+    let n = layout.starts[layout.cells()] as usize;
+    let (mut fx, mut fy) = (vec![init.0; n], vec![init.1; n]);
+    for (g, cells) in groups.iter().enumerate() {
+        let (a, b) = (
+            layout.starts[cells.start] as usize,
+            layout.starts[cells.end] as usize,
+        );
+        kernel(pos, blocks, g, law, a, (&mut fx[a..b], &mut fy[a..b]));
+    }
+    (fx, fy)
 }
