@@ -77,13 +77,14 @@ fn main() {
     let entries = blocks.len();
     let computed = entries - skipped;
     println!(
-        "{n} beads in {} groups, {} blocks; list {:.2} entries per bead; {:.2} block partners per bead, {:.2} taken once, {:.2} with no lane inside (skipped); level {}",
+        "{n} beads in {} groups, {} blocks; list {:.2} entries per bead; {:.2} block partners per bead, {:.2} taken once, {:.2} with no lane inside (skipped); level {}, {} code",
         groups.len(),
         blocks.blocks(),
         list.len() as f64 / n as f64,
         entries as f64 / n as f64,
         mutual as f64 / entries as f64,
         skipped as f64 / entries as f64,
+        tissue_ecs::simd::level().name(),
         tissue_ecs::simd::pair_kernel_name()
     );
     type Kernel =

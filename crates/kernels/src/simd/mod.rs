@@ -158,10 +158,14 @@ macro_rules! at_level {
     };
 }
 
-/// Name of the pair kernel that [`level`] selects, for reports.
+/// Name of the pair kernel that [`level`] selects, for reports: the block kernel's AVX2 code runs
+/// at both vector levels (a block has four lanes).
 #[must_use]
 pub fn pair_kernel_name() -> &'static str {
-    level().name()
+    match level() {
+        Level::Portable => Level::Portable.name(),
+        Level::Avx2 | Level::Avx512 => Level::Avx2.name(),
+    }
 }
 
 /// The block pair kernel (`loops::blocks::block_pairs`) in the [`level`]'s intrinsics (module
