@@ -114,7 +114,9 @@ impl State {
         out.join("boundary").join("state.json")
     }
 
-    /// The state of the search in `out`, or a new one for `spec`.
+    /// The state of the search in `out`, or a new one for `spec`. A state made under another
+    /// budget (`max_runs`, `max_cpu_hours`) takes `spec`'s, and its crossings stopped by the
+    /// budget are reopened.
     ///
     /// # Errors
     /// An unreadable state, or one made for another boundary section.
@@ -133,11 +135,27 @@ impl State {
             path: path.clone(),
             why: format!("not a boundary search's state ({e})"),
         })?;
+        let mut state = state;
         if state.spec != *spec {
-            return Err(SearchError::State {
-                path,
-                why: "made for another `boundary` section; give another --out, or remove the directory to start afresh".into(),
-            });
+            let budget_only = BoundarySpec {
+                max_runs: spec.max_runs,
+                max_cpu_hours: spec.max_cpu_hours,
+                ..state.spec.clone()
+            } == *spec;
+            if !budget_only {
+                return Err(SearchError::State {
+                    path,
+                    why: "made for another `boundary` section (only `max_runs` and `max_cpu_hours` may change between calls); give another --out, or remove the directory to start afresh".into(),
+                });
+            }
+            // A new budget: the runs so far stand (the budget only caps how many runs a round
+            // starts), and the crossings the old budget stopped are decided again under it.
+            state.spec = spec.clone();
+            for c in &mut state.crossings {
+                if c.status.as_deref() == Some("budget") {
+                    (c.status, c.reason, c.answer) = (None, None, None);
+                }
+            }
         }
         Ok(state)
     }
