@@ -34,7 +34,10 @@ SWEEP/plots/table.csv).
 
 Without a sweep directory it rebuilds the interval columns of a points table written before:
 `--points POINTS.csv --from-runs RUNS.csv...` from the per-run tables of `tools/run_table.py`
-(seeds classified over all the runs given), or `--points POINTS.csv --from-se --seeds common`
+(seeds classified over all the runs given; also the columns that are means over the runs, with
+their `_se`, and `beta_runs`, the mean of the runs' own betas, whose interval `beta_t95_*` is;
+for a point whose runs are not the table's, the columns that need the run directories, such as
+`beta` of the ensemble MSD and the pooled alpha2, are left empty and said so), or `--points POINTS.csv --from-se --seeds common`
 from a table that holds only each point's mean, standard error and run count (`d_eff`, `d_eff_se`,
 `repeats` of older tables; the ratio is renamed `d_eff_ratio`), with the seed policy stated.
 """
@@ -72,7 +75,7 @@ ESTIMATORS = ("d_eff_paper", "d_eff_ratio")
 ORDER = ["n", "seeds"]
 for _e, _w in zip(ESTIMATORS, ("paper_window", "ratio_window")):
     ORDER += [_e, _e + "_sd", _e + "_t95_low", _e + "_t95_high", _w]
-ORDER += ["shape_window", "d_eff_slope", "beta", "beta_t95_low", "beta_t95_high", "phase",
+ORDER += ["shape_window", "d_eff_slope", "beta", "beta_runs", "beta_t95_low", "beta_t95_high", "phase",
           "phase_estimator", "phase_paper", "phase_ratio", "phase_point"]
 # Columns of older tables that these replace.
 REPLACED = {"repeats", "d_eff_se", "d_eff_paper_se", "d_eff_ratio_se", "beta_se"}
@@ -124,6 +127,33 @@ def intervals(values, beta_runs, seeds, estimator, point_phase):
     decided = phases["d_eff_paper" if estimator == "paper" else "d_eff_ratio"]
     row["phase"] = decided if decided is not None else point_phase
     return row
+
+
+# The points table's columns that are means over the runs of `tools/run_table.py`'s columns
+# of the same name (those of `SE_FROM_RUNS` with their standard error over runs, `_se`), which
+# `--from-runs` rebuilds; `beta_runs` is the mean of the runs' own betas (`beta` is the fit to
+# the ensemble MSD). The columns of `FROM_DIRECTORIES` need the run directories: they are left
+# empty for a point whose runs are not the table's (another count).
+MEANS_FROM_RUNS = ("d_eff_slope", "phi", "phi_prime", "z", "s", "sigma_s", "sigma_s_time", "s_vor",
+                   "k_gamma", "alpha2_peak", "dt_star")
+SE_FROM_RUNS = ("phi", "s", "sigma_s", "sigma_s_time", "k_gamma", "alpha2_peak")
+FROM_DIRECTORIES = ("beta", "alpha2_origins", "alpha2_origins_se", "phi_passive",
+                    "alpha2_pooled", "dt_star_pooled", "alpha2_origins_pooled",
+                    "dt_star_origins_pooled")
+
+
+def rebuild_means(row, runs):
+    """Sets the MEANS_FROM_RUNS columns of `row` (and their `_se`) and `beta_runs` from `runs`
+    (rows of a per-run table); a column some run lacks is left as it was."""
+    for c in MEANS_FROM_RUNS + ("beta",):
+        v = [r.get(c) for r in runs]
+        if not v or any(x is None for x in v):
+            continue
+        m = sum(v) / len(v)
+        row["beta_runs" if c == "beta" else c] = m
+        if c in SE_FROM_RUNS:
+            row[c + "_se"] = ((sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v)) ** 0.5
+                              if len(v) > 1 else None)
 
 
 def fmt(v):
@@ -178,6 +208,16 @@ if a.sweep is None:
             row.update(intervals(vals, [r.get("beta") for r in rs], sharing[k],
                                  pt.get("phase_estimator") or "ratio",
                                  pt.get("phase_point") or pt.get("phase")))
+            rebuild_means(row, rs)
+            if pt.get(count) != row["n"]:
+                # Other runs than the table's: what needs the run directories is left empty.
+                blanked = [c for c in FROM_DIRECTORIES if row.get(c) is not None]
+                for c in blanked:
+                    row[c] = None
+                if blanked:
+                    print(f"{dict(zip(swept, k))}: {pt.get(count)} -> {row['n']} runs; "
+                          f"left empty (they need the run directories): {', '.join(blanked)}",
+                          file=sys.stderr)
             rows.append(arrange(row, swept))
     else:
         if a.seeds is None:
