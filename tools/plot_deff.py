@@ -18,8 +18,10 @@ shipped sweeps') instead of directories, each as a series named LABEL, which sho
 size, length, runs and lag window; K_adh~ is the `k_adh_tilde` column, or `k_adh` over
 `--k-s`. The intervals are the table's `_t95_low`/`_t95_high` columns, else mean ± t(0.975, n-1)
 times its `_se` column over `n` (or `repeats`) runs; with `--beta-window FROM TO` the table's
-`beta_window` column is beta over those lags. `--ylabel` names the estimator, size and window
-where the tables do not."""
+`beta_window` column is beta over those lags. Where a table has `beta_runs` (the mean of the
+runs' own betas, `tools/sweep_table.py --from-runs`), beta is drawn as that mean with the
+t-interval of the same runs. `--ylabel` names the estimator, size and window where the tables
+do not."""
 import argparse
 from pathlib import Path
 
@@ -93,6 +95,9 @@ if a.table:
 
             def est(c, beta=False):
                 m = r.get(c)
+                # beta's interval is over the runs' own betas: their mean goes with it.
+                if c == "beta" and r.get("beta_runs") is not None:
+                    m = r["beta_runs"]
                 if c + "_t95_low" in r:
                     lo, hi = r[c + "_t95_low"], r[c + "_t95_high"]
                 else:

@@ -2,8 +2,9 @@
 the bulk area fraction phi, phi / phi_max (phi_max: the largest mean over pressures), the bulk
 mean shape index <S> and coordination number Z, with standard errors over repeats. Writes the
 table as SWEEP_DIR/jamming.csv (and prints it as Markdown) and the plot: phi with the paper's
-phi_max (0.883), phi/phi_max and Z against <S>, with error bars of one standard error (capped;
-most are smaller than the markers). `--table` plots a table written before instead.
+phi_max (0.883), phi/phi_max and Z against <S>, with error bars of the 95% Student-t interval
+over each pressure's repeats (t(0.975, n-1) standard errors, `tools/intervals.py`; the title
+gives n; most are smaller than the markers). `--table` plots a table written before instead.
 
 Usage: plot_jamming.py SWEEP_DIR [--out FILE.png]   (default SWEEP_DIR/plots/jamming.png)
        plot_jamming.py --table jamming.csv --out FILE.png
@@ -17,6 +18,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import polars as pl  # noqa: E402
+
+from intervals import t975  # noqa: E402
 
 p = argparse.ArgumentParser(description=__doc__)
 p.add_argument("sweep", type=Path, nargs="?")
@@ -77,23 +80,33 @@ for r in t.iter_rows(named=True):
     )
 fig, (ax0, ax1, ax2) = plt.subplots(1, 3, figsize=(13, 3.8))
 bars = dict(capsize=3, elinewidth=1)
-ax0.errorbar(t["S"], t["phi"], xerr=t["S_se"], yerr=t["phi_se"], fmt="o-", **bars)
+
+
+def t95(c):
+    """The 95% t-interval's half-width of column `c` from its standard error over repeats."""
+    return [e * t975(n - 1) if e is not None and n > 1 else 0
+            for e, n in zip(t[c + "_se"], t["repeats"])]
+
+
+ns = sorted(set(t["repeats"].to_list()))
+runs = f"n = {ns[0]}" if len(ns) == 1 else f"n = {ns[0]}-{ns[-1]}"
+ax0.errorbar(t["S"], t["phi"], xerr=t95("S"), yerr=t95("phi"), fmt="o-", **bars)
 ax0.axhline(PAPER_PHI_MAX, ls="--", color="tab:red", label=f"paper's phi_max = {PAPER_PHI_MAX}")
 ax0.axhline(phi_max, ls=":", color="grey", label=f"phi_max here = {phi_max:.3f}")
 ax0.axvline(3.81, ls="--", color="grey")
 ax0.set_xlabel("<S> (bulk cells)")
 ax0.set_ylabel("phi (bulk)")
 ax0.legend(fontsize=7)
-ax1.errorbar(t["S"], t["phi_over_phi_max"], xerr=t["S_se"], yerr=t["phi_over_phi_max_se"], fmt="o-",
+ax1.errorbar(t["S"], t["phi_over_phi_max"], xerr=t95("S"), yerr=t95("phi_over_phi_max"), fmt="o-",
              **bars)
 ax1.axvline(3.81, ls="--", color="grey", label="<S> = 3.81")
 ax1.axhline(1.0, ls=":", color="grey")
 ax1.set_xlabel("<S> (bulk cells)")
 ax1.set_ylabel("phi / phi_max")
-ax1.set_title("error bars: one standard error over the repeats (hidden where smaller "
-              "than the marker)", fontsize=8)
+ax1.set_title(f"error bars: 95% t-interval over the {runs} runs of each P~ (hidden where "
+              "smaller than the marker)", fontsize=8)
 ax1.legend(fontsize=7)
-ax2.errorbar(t["S"], t["Z"], xerr=t["S_se"], yerr=t["Z_se"], fmt="s-", **bars)
+ax2.errorbar(t["S"], t["Z"], xerr=t95("S"), yerr=t95("Z"), fmt="s-", **bars)
 ax2.axvline(3.81, ls="--", color="grey")
 ax2.axhline(5.7, ls=":", color="grey", label="Z = 5.7 (paper)")
 ax2.set_xlabel("<S> (bulk cells)")

@@ -69,9 +69,13 @@ for ax, (col, name) in zip(axes, panels):
         if sel.height:
             err = None
             if col + "_se" in sel.columns:
-                # The 95% t-interval's half-width: t(0.975, n-1) standard errors.
+                # The 95% t-interval's half-width: t(0.975, n-1) standard errors, over the runs
+                # the column was computed from (`n_from_directories` for the origin-averaged
+                # alpha2 of a table rebuilt by `sweep_table.py --from-runs`).
+                runs = (sel["n_from_directories"] if col.startswith("alpha2_origins")
+                        and "n_from_directories" in sel.columns else sel[count])
                 err = [e * t975(n - 1) if e is not None and n and n > 1 else 0
-                       for e, n in zip(sel[col + "_se"], sel[count])]
+                       for e, n in zip(sel[col + "_se"], runs)]
             ax.errorbar(sel["x"], sel[col], yerr=err, ls="none", capsize=2, label=phase, **style)
     ax.plot(t["x"], t[col], "-", color="grey", lw=0.6)
     print(f"{name}: " + ", ".join(f"({x:.3g}, {y:.4g})" for x, y in zip(t["x"], t[col])))

@@ -1,6 +1,7 @@
 """One row per run of a sweep (or per run directory given), for results that must outlive the
 run directories: the swept parameters, repeat, seed, status, steps, D_eff by the paper's
-estimator and by the ratio with their windows, the slope estimate, beta, the phase and the
+estimator and by the ratio with their windows, each with the run's own error over cells
+(`_se_cells`, `docs/output.md`) where the run's analysis has it, the slope estimate, beta, the phase and the
 estimator that decided it, and the run's window means of phi, phi', <S>, sigma_S (over cells),
 the paper's sigma_S (over time), <S>_Vor, Z, k of the k-gamma area fit, the alpha2 peak and its
 lag, wall time and speed.
@@ -77,6 +78,10 @@ for d in a.dirs:
                    paper_from_time=first(diff, "paper_from_time"),
                    paper_to_time=first(diff, "paper_to_time"),
                    d_eff_ratio=first(diff, "d_eff"), d_eff_slope=first(diff, "d_eff_slope"),
+                   # The run's own errors over cells (a lower bound: cells move together),
+                   # empty for runs analysed before the diffusivity table had them.
+                   d_eff_ratio_se_cells=first(diff, "d_eff_se_cells"),
+                   d_eff_paper_se_cells=first(diff, "d_eff_paper_se_cells"),
                    ratio_from_time=first(diff, "window_from_time"),
                    ratio_to_time=first(diff, "window_to_time"),
                    beta=first(diff, "beta"), phase=first(diff, "phase"),

@@ -36,8 +36,8 @@ Without a sweep directory it rebuilds the interval columns of a points table wri
 `--points POINTS.csv --from-runs RUNS.csv...` from the per-run tables of `tools/run_table.py`
 (seeds classified over all the runs given; also the columns that are means over the runs, with
 their `_se`, and `beta_runs`, the mean of the runs' own betas, whose interval `beta_t95_*` is;
-for a point whose runs are not the table's, the columns that need the run directories, such as
-`beta` of the ensemble MSD and the pooled alpha2, are left empty and said so), or `--points POINTS.csv --from-se --seeds common`
+the columns that need the run directories, such as `beta` of the ensemble MSD and the pooled
+alpha2, stay as the table had them, over the `n_from_directories` runs it was made from), or `--points POINTS.csv --from-se --seeds common`
 from a table that holds only each point's mean, standard error and run count (`d_eff`, `d_eff_se`,
 `repeats` of older tables; the ratio is renamed `d_eff_ratio`), with the seed policy stated.
 """
@@ -132,8 +132,8 @@ def intervals(values, beta_runs, seeds, estimator, point_phase):
 # The points table's columns that are means over the runs of `tools/run_table.py`'s columns
 # of the same name (those of `SE_FROM_RUNS` with their standard error over runs, `_se`), which
 # `--from-runs` rebuilds; `beta_runs` is the mean of the runs' own betas (`beta` is the fit to
-# the ensemble MSD). The columns of `FROM_DIRECTORIES` need the run directories: they are left
-# empty for a point whose runs are not the table's (another count).
+# the ensemble MSD). The columns of `FROM_DIRECTORIES` need the run directories: they stay as
+# the table had them, over `n_from_directories` runs (the table's count before the rebuild).
 MEANS_FROM_RUNS = ("d_eff_slope", "phi", "phi_prime", "z", "s", "sigma_s", "sigma_s_time", "s_vor",
                    "k_gamma", "alpha2_peak", "dt_star")
 SE_FROM_RUNS = ("phi", "s", "sigma_s", "sigma_s_time", "k_gamma", "alpha2_peak")
@@ -209,15 +209,12 @@ if a.sweep is None:
                                  pt.get("phase_estimator") or "ratio",
                                  pt.get("phase_point") or pt.get("phase")))
             rebuild_means(row, rs)
-            if pt.get(count) != row["n"]:
-                # Other runs than the table's: what needs the run directories is left empty.
-                blanked = [c for c in FROM_DIRECTORIES if row.get(c) is not None]
-                for c in blanked:
-                    row[c] = None
-                if blanked:
-                    print(f"{dict(zip(swept, k))}: {pt.get(count)} -> {row['n']} runs; "
-                          f"left empty (they need the run directories): {', '.join(blanked)}",
-                          file=sys.stderr)
+            # What needs the run directories stays as it was, over the runs it was made from.
+            row["n_from_directories"] = pt.get("n_from_directories") or pt.get(count)
+            if row["n_from_directories"] != row["n"]:
+                print(f"{dict(zip(swept, k))}: {row['n']} runs; {', '.join(FROM_DIRECTORIES)} "
+                      f"over the {row['n_from_directories']} the table was made from",
+                      file=sys.stderr)
             rows.append(arrange(row, swept))
     else:
         if a.seeds is None:

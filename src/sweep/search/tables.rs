@@ -132,7 +132,9 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
             .zip(&results)
             .filter(|(r, _)| r.crossing == j)
             .filter_map(|(_, res)| res.cpu_hours)
-            .sum()
+            .sum::<f64>()
+            // An empty sum is -0.0, which the table would print as such.
+            + 0.0
     };
     let count = |j: usize| state.runs.iter().filter(|r| r.crossing == j).count() as i64;
     let c = &state.crossings;
