@@ -131,7 +131,12 @@ fn a_search_killed_any_number_of_times_ends_as_one_that_never_stopped() {
     // change of the section is refused.
     let again = |sets: &[&str]| {
         let mut c = Command::new(BIN);
-        c.args(["scene", file.to_str().unwrap(), "--out", whole.to_str().unwrap()]);
+        c.args([
+            "scene",
+            file.to_str().unwrap(),
+            "--out",
+            whole.to_str().unwrap(),
+        ]);
         c.args(["--threads", "2"]);
         for s in sets {
             c.args(["--set", s]);
@@ -141,14 +146,20 @@ fn a_search_killed_any_number_of_times_ends_as_one_that_never_stopped() {
     let refused = again(&["boundary.threshold=0.3"]);
     let log = String::from_utf8_lossy(&refused.stderr);
     assert!(!refused.status.success(), "{log}");
-    assert!(log.contains("only `max_runs` and `max_cpu_hours` may change"), "{log}");
+    assert!(
+        log.contains("only `max_runs` and `max_cpu_hours` may change"),
+        "{log}"
+    );
     let more = again(&["boundary.max_runs=8"]);
     let log = String::from_utf8_lossy(&more.stderr);
     assert!(more.status.success(), "{log}");
     assert!(log.contains("round 3: 2 run(s)"), "{log}");
     let (runs, crossings, deff) = answer(&whole);
     assert_eq!(runs.as_array().unwrap().len(), 8, "{log}");
-    assert_eq!(runs.as_array().unwrap()[..6], reference.0.as_array().unwrap()[..]);
+    assert_eq!(
+        runs.as_array().unwrap()[..6],
+        reference.0.as_array().unwrap()[..]
+    );
     assert_eq!(deff[..6], reference.2[..]);
     assert_eq!(crossings[0]["status"], "budget", "{log}");
     assert!(
