@@ -645,3 +645,43 @@ fn the_validation_plots_redraw_from_their_committed_tables() {
         assert!(bytes.starts_with(b"\x89PNG"), "{name}");
     }
 }
+
+/// `tools/kernel_equivalence.py` on committed per-run tables: a set against itself agrees
+/// everywhere, and against a copy with D_eff by the ratio doubled at one point the Welch interval
+/// of that point's difference excludes zero (its five runs scatter by under a fifth).
+#[test]
+fn the_equivalence_table_compares_committed_runs() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let runs = root.join("docs/validation/fig2_paper_runs.csv");
+    let py = pyenv::python();
+    let dir = tempfile::tempdir().unwrap();
+    let compare = |b: &Path| {
+        let o = Command::new(&py)
+            .arg(root.join("tools/kernel_equivalence.py"))
+            .args([runs.as_os_str(), b.as_os_str()])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stdout).to_string()
+    };
+    let same = compare(&runs);
+    assert!(same.contains("\n0 of "), "{same}");
+    assert!(same.contains("| 0.063 | d_eff_paper |"), "{same}");
+    let doubled = dir.path().join("doubled_runs.csv");
+    let script = format!(
+        "import polars as pl; t = pl.read_csv({:?}, schema_overrides={{'seed': pl.Utf8}}); \
+         t.with_columns(pl.when(pl.col('k_adh_tilde') == 0.063).then(2 * pl.col('d_eff_ratio')) \
+         .otherwise(pl.col('d_eff_ratio')).alias('d_eff_ratio')).write_csv({:?})",
+        runs.to_str().unwrap(),
+        doubled.to_str().unwrap()
+    );
+    let o = Command::new(&py).args(["-c", &script]).output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let changed = compare(&doubled);
+    let row = changed
+        .lines()
+        .find(|l| l.starts_with("| 0.063 | d_eff_ratio |"))
+        .unwrap_or_else(|| panic!("{changed}"));
+    assert!(row.ends_with("| NO |"), "{row}");
+    assert!(changed.contains("\n1 of "), "{changed}");
+}

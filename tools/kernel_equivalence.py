@@ -5,9 +5,15 @@ where that interval holds zero. Made for a change of kernel that changes bits bu
 change statistics (the same scene and seeds on two builds: after a few thousand steps the
 trajectories are independent draws of the same process).
 
-Observables: D_eff by the ratio and by the one-origin slope (`tools/run_table.py`'s columns),
-phi, <S>, Z, and the time-averaged MSD at four lags (those the runs have: a passive sweep has
-no D_eff or MSD). With 3 points and 9 observables, 27 intervals at 95%: about one is expected
+Observables: D_eff by the ratio, by the one-origin slope and by the paper's estimator
+(`tools/run_table.py`'s columns), phi, <S>, Z, and the time-averaged MSD at four lags (those the
+runs have: a passive sweep has no D_eff or MSD, a run shorter than the paper's window no
+paper's estimate).
+
+Either set may also be a per-run table written before (`run_table.py --csv`, such as
+docs/validation/fig2_paper_runs.csv), with its MSD table beside it where one exists (the same
+name with `_runs` replaced by `_msd`); so runs whose directories are gone can be compared with
+new ones, such as the paper-scale runs at dt 0.001 with `fig2_paper_dt`'s at 0.0005. With 3 points and 9 observables, 27 intervals at 95%: about one is expected
 to miss zero by chance alone.
 
 Usage: kernel_equivalence.py SWEEP_A SWEEP_B [--names A B] [--csv OUT] [--lags T1 T2 T3 T4]
@@ -36,13 +42,21 @@ here = Path(__file__).parent
 
 
 def tables(sweep):
-    """The run table and the MSD table of a sweep's completed runs (`run_table.py`)."""
+    """The run table and the MSD table of a sweep's completed runs (`run_table.py`), or of a
+    per-run table written before."""
+    if sweep.suffix == ".csv":
+        runs = pl.read_csv(sweep, schema_overrides={"seed": pl.Utf8})
+        runs = runs.filter(pl.col("status") == "completed")
+        msd = sweep.with_name(sweep.name.replace("_runs", "_msd"))
+        has_msd = msd != sweep and msd.is_file()
+        return runs, pl.read_csv(msd) if has_msd else pl.DataFrame()
     tmp = Path(tempfile.mkdtemp())
     runs, msd = tmp / "runs.csv", tmp / "msd.csv"
     subprocess.run([sys.executable, str(here / "run_table.py"), str(sweep), "--csv", str(runs),
                     "--msd-csv", str(msd), "--completed"], check=True, capture_output=True)
     has_msd = msd.is_file() and len(msd.read_text().splitlines()) > 1
-    return pl.read_csv(runs), pl.read_csv(msd) if has_msd else pl.DataFrame()
+    return (pl.read_csv(runs, schema_overrides={"seed": pl.Utf8}),
+            pl.read_csv(msd) if has_msd else pl.DataFrame())
 
 
 def welch(x, y):
@@ -75,8 +89,9 @@ for point in sorted(set(ra[axis].to_list()) & set(rb[axis].to_list())):
     # A run without an active stage has no D_eff and no MSD: only what its runs have.
     quantities = {name: (ra.filter(pl.col(axis) == point)[name].to_list(),
                          rb.filter(pl.col(axis) == point)[name].to_list())
-                  for name in ("d_eff_ratio", "d_eff_slope", "phi", "s", "z")
-                  if ra[name].null_count() < ra.height}
+                  for name in ("d_eff_ratio", "d_eff_slope", "d_eff_paper", "phi", "s", "z")
+                  if name in ra.columns and name in rb.columns
+                  and ra[name].null_count() < ra.height and rb[name].null_count() < rb.height}
     for lag in args.lags if ma.height and mb.height else []:
         qa, qb = msd_at(ma, lag), msd_at(mb, lag)
         quantities[f"msd({lag:g})"] = (qa.filter(pl.col(axis) == point)["msd"].to_list(),
