@@ -5,7 +5,8 @@
 //! are packed once: only the kernel is timed.
 //!
 //! Run: `cargo bench --bench block_kernel` (rounds and calls per timing: `BLOCK_ROUNDS`,
-//! `BLOCK_CALLS`; `BLOCK_LEVEL=avx2` caps the level). Prints the blocks' make-up (partners per
+//! `BLOCK_CALLS`; `BLOCK_LEVEL=avx2` caps the level; `BLOCK_CELLS=4096` times a larger tissue
+//! at the same density). Prints the blocks' make-up (partners per
 //! bead, the share taken once, the share with no lane inside the cut-off), each path's median
 //! time per call with its cycles per bead and per computed partner at the nominal clock, and the
 //! ratio per round with quartiles, and the time to derive the blocks from the list (what the step
@@ -18,11 +19,15 @@ use tissue_ecs::scene::LoadedScene;
 use tissue_ecs::sim::Simulation;
 use tissue_ecs::tissue::{Beads, StepParams, Workspace};
 
-fn relaxed_tissue() -> Simulation {
+fn relaxed_tissue(cells: u32) -> Simulation {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/fig2_paper.ron");
+    // Other sizes at the paper's density: the box grows with sqrt(cells).
+    let side = 46.0 * (f64::from(cells) / 256.0).sqrt();
     let sets = [
         "sweep=None".to_string(),
         "params.k_adh_tilde=0.042".to_string(),
+        format!("cells.count={cells}"),
+        format!("box.side={side}"),
     ];
     let scene = LoadedScene::from_file(path, &sets).expect("scene");
     let mut sim = Simulation::new(&scene, None, false).expect("setup");
@@ -49,7 +54,7 @@ fn main() {
     if std::env::var("BLOCK_LEVEL").is_ok_and(|v| v == "avx2") {
         tissue_ecs::simd::set_max_level(tissue_ecs::simd::Level::Avx2);
     }
-    let mut sim = relaxed_tissue();
+    let mut sim = relaxed_tissue(env("BLOCK_CELLS", 256) as u32);
     let beads = sim.world.resource::<Beads>().clone();
     let StepParams { law, .. } = *sim.world.resource::<StepParams>();
     let ws = sim.world.resource_mut::<Workspace>().into_inner();
