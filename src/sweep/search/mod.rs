@@ -349,7 +349,7 @@ pub fn plan(
                     c.reason = match &s {
                         Stop::Failed(why) => Some(why.to_string()),
                         Stop::Budget => Some(format!(
-                            "the budget ({} runs{}) is spent; the interval is what it reached (raise it, `--set boundary.max_runs=N`, and run the same command to go on)",
+                            "the budget ({} runs{}) is spent; the interval is what it reached (raise it, `--set boundary.max_runs=N` or `boundary.max_cpu_hours=H`, and run the same command to go on)",
                             spec.max_runs,
                             spec.max_cpu_hours
                                 .map_or(String::new(), |h| format!(" or {h} CPU-hours"))

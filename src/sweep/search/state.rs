@@ -131,11 +131,10 @@ impl State {
                 imported_from: Vec::new(),
             });
         };
-        let state: Self = serde_json::from_str(&text).map_err(|e| SearchError::State {
+        let mut state: Self = serde_json::from_str(&text).map_err(|e| SearchError::State {
             path: path.clone(),
             why: format!("not a boundary search's state ({e})"),
         })?;
-        let mut state = state;
         if state.spec != *spec {
             let budget_only = BoundarySpec {
                 max_runs: spec.max_runs,
