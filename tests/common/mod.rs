@@ -91,18 +91,7 @@ pub fn scattered_rings(seed: u64, beads: usize, side: f64) -> Beads {
 
 /// The Verlet list of `beads` within `radius` in the periodic box of side `side`.
 pub fn verlet_list(beads: &Beads, side: f64, radius: f64) -> NeighbourList {
-    let mut list = NeighbourList::default();
-    let mut bins = tissue_ecs::neighbour::CellList::default();
-    tissue_ecs::neighbour::build_verlet_list(
-        &mut list,
-        &mut bins,
-        &beads.x,
-        &beads.y,
-        &beads.cell,
-        side,
-        radius,
-    );
-    list
+    tissue_ecs::analysis::contacts::inter_cell_list(beads, side, radius)
 }
 
 /// A block kernel's signature (`pair_forces_blocks` or its portable reference).

@@ -29,7 +29,8 @@ use tissue_ecs_model::tissue::Beads;
 
 /// The full list of bead pairs of different cells within `cutoff` (minimum image in a box of
 /// side `side`), as the force kernels use it.
-pub(crate) fn inter_cell_list(beads: &Beads, side: f64, cutoff: f64) -> NeighbourList {
+#[must_use]
+pub fn inter_cell_list(beads: &Beads, side: f64, cutoff: f64) -> NeighbourList {
     let mut list = NeighbourList::default();
     let mut bins = CellList::default();
     build_verlet_list(

@@ -287,7 +287,7 @@ pub fn plan(
                         None => missing = Some(r),
                     }
                 }
-                let cpu: f64 = results.iter().filter_map(|r| r.cpu_hours).sum::<f64>() + 0.0;
+                let cpu = results::total_cpu_hours(&results);
                 let mut decision = plan::decide(&settings, &obs, guess);
                 if let Some(r) = missing {
                     decision.round.clear();

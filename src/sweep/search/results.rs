@@ -17,6 +17,12 @@ pub struct RunResult {
     pub cpu_hours: Option<f64>,
 }
 
+/// The CPU-hours of `results` together (0.0 for none: an empty f64 sum is -0.0, which the tables
+/// and messages would print as such).
+pub(crate) fn total_cpu_hours<'a>(results: impl IntoIterator<Item = &'a RunResult>) -> f64 {
+    results.into_iter().filter_map(|r| r.cpu_hours).sum::<f64>() + 0.0
+}
+
 /// The first non-null value of a float64 column.
 fn column(batches: &[arrow_array::RecordBatch], name: &str) -> Option<f64> {
     use arrow_array::Array;

@@ -125,16 +125,13 @@ pub fn write_tables(out: &Path, state: &State, spec: &BoundarySpec) -> Result<()
         )
         .str("note", rounds.iter().map(|r| est(r.3).note));
     tables.write("rounds", cols)?;
-    let cpu = |j: usize| -> f64 {
-        state
+    let cpu = |j: usize| {
+        let of_crossing = state
             .runs
             .iter()
             .zip(&results)
-            .filter(|(r, _)| r.crossing == j)
-            .filter_map(|(_, res)| res.cpu_hours)
-            .sum::<f64>()
-            // An empty sum is -0.0, which the table would print as such.
-            + 0.0
+            .filter(|(r, _)| r.crossing == j);
+        super::results::total_cpu_hours(of_crossing.map(|(_, res)| res))
     };
     let count = |j: usize| state.runs.iter().filter(|r| r.crossing == j).count() as i64;
     let c = &state.crossings;
