@@ -13,8 +13,10 @@ paper's estimate).
 Either set may also be a per-run table written before (`run_table.py --csv`, such as
 docs/validation/fig2_paper_runs.csv), with its MSD table beside it where one exists (the same
 name with `_runs` replaced by `_msd`); so runs whose directories are gone can be compared with
-new ones, such as the paper-scale runs at dt 0.001 with `fig2_paper_dt`'s at 0.0005. With 3 points and 9 observables, 27 intervals at 95%: about one is expected
-to miss zero by chance alone.
+new ones, such as the paper-scale runs at dt 0.001 with `fig2_paper_dt`'s at 0.0005.
+
+With 3 points and 9 observables, 27 intervals at 95%: about one is expected to miss zero by
+chance alone.
 
 Usage: kernel_equivalence.py SWEEP_A SWEEP_B [--names A B] [--csv OUT] [--lags T1 T2 T3 T4]
 """

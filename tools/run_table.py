@@ -1,8 +1,8 @@
 """One row per run of a sweep (or per run directory given), for results that must outlive the
 run directories: the swept parameters, repeat, seed, status, steps, D_eff by the paper's
 estimator and by the ratio with their windows, each with the run's own error over cells
-(`_se_cells`, `docs/output.md`) where the run's analysis has it, the slope estimate, beta, the phase and the
-estimator that decided it, and the run's window means of phi, phi', <S>, sigma_S (over cells),
+(`_se_cells`, `docs/output.md`) where the run's analysis has it, the slope estimate, beta, the
+phase and the estimator that decided it, and the run's window means of phi, phi', <S>, sigma_S (over cells),
 the paper's sigma_S (over time), <S>_Vor, Z, k of the k-gamma area fit, the alpha2 peak and its
 lag, wall time and speed.
 The shape columns (<S>, both sigma_S, <S>_Vor) are over the paper's averaging window (active

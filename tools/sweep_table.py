@@ -37,8 +37,8 @@ Without a sweep directory it rebuilds the interval columns of a points table wri
 (seeds classified over all the runs given; also the columns that are means over the runs, with
 their `_se`, and `beta_runs`, the mean of the runs' own betas, whose interval `beta_t95_*` is;
 the columns that need the run directories, such as `beta` of the ensemble MSD and the pooled
-alpha2, stay as the table had them, over the `n_from_directories` runs it was made from), or `--points POINTS.csv --from-se --seeds common`
-from a table that holds only each point's mean, standard error and run count (`d_eff`, `d_eff_se`,
+alpha2, stay as the table had them, over the `n_from_directories` runs it was made from), or
+`--points POINTS.csv --from-se --seeds common` from a table that holds only each point's mean, standard error and run count (`d_eff`, `d_eff_se`,
 `repeats` of older tables; the ratio is renamed `d_eff_ratio`), with the seed policy stated.
 """
 import argparse
@@ -75,8 +75,8 @@ ESTIMATORS = ("d_eff_paper", "d_eff_ratio")
 ORDER = ["n", "seeds"]
 for _e, _w in zip(ESTIMATORS, ("paper_window", "ratio_window")):
     ORDER += [_e, _e + "_sd", _e + "_t95_low", _e + "_t95_high", _w]
-ORDER += ["shape_window", "d_eff_slope", "beta", "beta_runs", "beta_t95_low", "beta_t95_high", "phase",
-          "phase_estimator", "phase_paper", "phase_ratio", "phase_point"]
+ORDER += ["shape_window", "d_eff_slope", "beta", "beta_runs", "beta_t95_low", "beta_t95_high",
+          "phase", "phase_estimator", "phase_paper", "phase_ratio", "phase_point"]
 # Columns of older tables that these replace.
 REPLACED = {"repeats", "d_eff_se", "d_eff_paper_se", "d_eff_ratio_se", "beta_se"}
 
@@ -149,11 +149,10 @@ def rebuild_means(row, runs):
         v = [r.get(c) for r in runs]
         if not v or any(x is None for x in v):
             continue
-        m = sum(v) / len(v)
+        n, m, sd, _, _ = t_interval(v)
         row["beta_runs" if c == "beta" else c] = m
         if c in SE_FROM_RUNS:
-            row[c + "_se"] = ((sum((x - m) ** 2 for x in v) / (len(v) - 1) / len(v)) ** 0.5
-                              if len(v) > 1 else None)
+            row[c + "_se"] = None if sd is None else sd / n ** 0.5
 
 
 def fmt(v):
